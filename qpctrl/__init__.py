@@ -1,0 +1,1 @@
+"""qpctrl package (see README)."""

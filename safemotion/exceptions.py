@@ -1,0 +1,41 @@
+"""The one exception hierarchy of safemotion.
+
+Every error the library raises on purpose derives from :class:`SafemotionError`, so a
+caller can catch one type. Messages name what was wrong and, where there is a choice,
+list the valid choices.
+"""
+
+from __future__ import annotations
+
+
+class SafemotionError(Exception):
+    """Base class of every safemotion error."""
+
+
+class ModelError(SafemotionError):
+    """A robot model cannot be built or a name (robot, frame, joint) is unknown."""
+
+
+class ScenarioError(SafemotionError):
+    """A scenario file is invalid. ``problems`` holds one line per problem."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+class CurveError(SafemotionError):
+    """A safety curve is ill-defined (e.g. a table that is not monotone)."""
+
+
+class ArtifactError(SafemotionError):
+    """A Plan or Log cannot be saved or loaded (unknown version, missing field)."""
+
+
+class SingularityError(SafemotionError):
+    """A quantity is undefined at this configuration (e.g. rank-deficient Jacobian)."""
+
+
+def unknown_choice(kind: str, name: str, choices: list[str] | tuple[str, ...]) -> str:
+    """Format the message for an unknown name, listing the valid choices."""
+    return f"unknown {kind} {name!r}; valid choices: {', '.join(sorted(choices))}"
