@@ -48,8 +48,7 @@ class CasadiTwin:
         self.joint_names = [str(model.names[i]) for i in range(1, model.njoints)]
         self._parents = [int(p) for p in model.parents]
         self._R0 = [np.asarray(model.jointPlacements[i].rotation) for i in range(model.njoints)]
-        self._t0 = [np.asarray(model.jointPlacements[i].translation)
-                    for i in range(model.njoints)]
+        self._t0 = [np.asarray(model.jointPlacements[i].translation) for i in range(model.njoints)]
         self._axis: list[np.ndarray] = [np.zeros(3)]
         self._kind: list[str] = [""]
         for i in range(1, model.njoints):
@@ -89,8 +88,11 @@ class CasadiTwin:
             names = [str(f.name) for f in self.model.frames]
             raise ModelError(unknown_choice("frame", frame, names))
         f = self.model.frames[self.model.getFrameId(frame)]
-        return int(f.parentJoint), np.asarray(f.placement.rotation), np.asarray(
-            f.placement.translation)
+        return (
+            int(f.parentJoint),
+            np.asarray(f.placement.rotation),
+            np.asarray(f.placement.translation),
+        )
 
     def frame_pose_expr(self, q: Expr, frame: str) -> tuple[Expr, Expr]:
         """World position (3, 1) and rotation (3, 3) of ``frame``."""
@@ -105,8 +107,7 @@ class CasadiTwin:
             j = self._parents[j]
         return chain
 
-    def _point_jacobian(self, Rs: list[Expr], ps: list[Expr], j: int, point: Expr,
-                        q: Expr) -> Expr:
+    def _point_jacobian(self, Rs: list[Expr], ps: list[Expr], j: int, point: Expr, q: Expr) -> Expr:
         """LWA Jacobian (6, n) of a point attached to joint frame j, world position ``point``."""
         cols: list[Expr] = [ca.DM.zeros(6, 1) for _ in range(self.n)]
         for k in self._support(j):
@@ -204,8 +205,7 @@ class CasadiTwin:
     def jacobian_fun(self, frame: str) -> ca.Function:
         """Function q -> J (6, n), LOCAL_WORLD_ALIGNED, of ``frame``."""
         q = ca.SX.sym("q", self.n)
-        return ca.Function(f"jac_{frame}", [q], [self.frame_jacobian_expr(q, frame)],
-                           ["q"], ["J"])
+        return ca.Function(f"jac_{frame}", [q], [self.frame_jacobian_expr(q, frame)], ["q"], ["J"])
 
     @cache  # noqa: B019
     def mass_matrix_fun(self) -> ca.Function:
@@ -223,5 +223,4 @@ class CasadiTwin:
     def rnea_fun(self) -> ca.Function:
         """Function (q, v, a) -> tau (n,)."""
         q, v, a = (ca.SX.sym(s, self.n) for s in "qva")
-        return ca.Function("rnea", [q, v, a], [self.rnea_expr(q, v, a)], ["q", "v", "a"],
-                           ["tau"])
+        return ca.Function("rnea", [q, v, a], [self.rnea_expr(q, v, a)], ["q", "v", "a"], ["tau"])

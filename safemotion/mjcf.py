@@ -88,8 +88,10 @@ def to_mjcf(
         for ch in children[i]:
             tc = np.asarray(model.jointPlacements[ch].translation)
             if np.linalg.norm(tc) > 1e-6:
-                lines.append(f'{pad}  <geom type="capsule" fromto="0 0 0 {_fmt(tc)}" size="0.04"'
-                             ' contype="0" conaffinity="0" mass="0" rgba="0.8 0.8 0.85 1"/>')
+                lines.append(
+                    f'{pad}  <geom type="capsule" fromto="0 0 0 {_fmt(tc)}" size="0.04"'
+                    ' contype="0" conaffinity="0" mass="0" rgba="0.8 0.8 0.85 1"/>'
+                )
         lines += [f"{pad}  {s}" for s in sites[i]]
         for ch in children[i]:
             lines += body(ch, depth + 1)
@@ -100,26 +102,28 @@ def to_mjcf(
     for ch in children[0]:
         world += body(ch, 2)
     motors = [
-        f'    <motor name={quoteattr(robot.joint_names[k])} joint={quoteattr(robot.joint_names[k])}'
+        f"    <motor name={quoteattr(robot.joint_names[k])} joint={quoteattr(robot.joint_names[k])}"
         f' gear="1" ctrllimited="true" ctrlrange="{-robot.limits.tau_max[k]:.17g} '
         f'{robot.limits.tau_max[k]:.17g}"/>'
         for k in range(n)
     ]
-    return "\n".join([
-        f'<mujoco model={quoteattr(robot.name)}>',
-        '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
-        f'  <option timestep="{timestep:.17g}" gravity="0 0 -9.81" integrator="implicitfast">',
-        '    <flag contact="disable"/>',
-        "  </option>",
-        "  <worldbody>",
-        '    <light pos="0 0 3" dir="0 0 -1"/>',
-        '    <geom name="floor" type="plane" size="2 2 0.01" contype="0" conaffinity="0"'
-        ' rgba="0.9 0.9 0.9 1"/>',
-        *world,
-        extra_worldbody,
-        "  </worldbody>",
-        "  <actuator>",
-        *motors,
-        "  </actuator>",
-        "</mujoco>",
-    ])
+    return "\n".join(
+        [
+            f"<mujoco model={quoteattr(robot.name)}>",
+            '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
+            f'  <option timestep="{timestep:.17g}" gravity="0 0 -9.81" integrator="implicitfast">',
+            '    <flag contact="disable"/>',
+            "  </option>",
+            "  <worldbody>",
+            '    <light pos="0 0 3" dir="0 0 -1"/>',
+            '    <geom name="floor" type="plane" size="2 2 0.01" contype="0" conaffinity="0"'
+            ' rgba="0.9 0.9 0.9 1"/>',
+            *world,
+            extra_worldbody,
+            "  </worldbody>",
+            "  <actuator>",
+            *motors,
+            "  </actuator>",
+            "</mujoco>",
+        ]
+    )

@@ -52,8 +52,9 @@ class JointLimits:
         n = len(self.q_min)
         for name in ("q_max", "v_max", "a_max", "tau_max"):
             if len(getattr(self, name)) != n:
-                raise ModelError(f"JointLimits.{name} has length {len(getattr(self, name))}, "
-                                 f"expected {n}")
+                raise ModelError(
+                    f"JointLimits.{name} has length {len(getattr(self, name))}, expected {n}"
+                )
         if np.any(self.q_min >= self.q_max):
             raise ModelError("JointLimits: q_min must be < q_max for every joint")
         for name in ("v_max", "a_max", "tau_max"):
@@ -67,8 +68,10 @@ class JointLimits:
         return JointLimits(**values)
 
     def as_dict(self) -> dict[str, list[float]]:
-        return {k: np.asarray(getattr(self, k)).tolist()
-                for k in ("q_min", "q_max", "v_max", "a_max", "tau_max")}
+        return {
+            k: np.asarray(getattr(self, k)).tolist()
+            for k in ("q_min", "q_max", "v_max", "a_max", "tau_max")
+        }
 
 
 @dataclass
@@ -106,8 +109,10 @@ class RobotModel:
             raise ModelError(unknown_choice("frame", self.tcp_frame, self.frame_names))
 
     def __repr__(self) -> str:
-        return (f"RobotModel({self.name!r}, n={self.n}, tcp={self.tcp_frame!r}, "
-                f"joints={self.joint_names})")
+        return (
+            f"RobotModel({self.name!r}, n={self.n}, tcp={self.tcp_frame!r}, "
+            f"joints={self.joint_names})"
+        )
 
     # ----------------------------------------------------------------------------- names
     @property
@@ -127,8 +132,7 @@ class RobotModel:
     def frame_id(self, frame: str) -> int:
         """Pinocchio frame index of ``frame``; ModelError listing the valid names otherwise."""
         if not self.model.existFrame(frame):
-            raise ModelError(unknown_choice(f"frame of robot {self.name}", frame,
-                                            self.frame_names))
+            raise ModelError(unknown_choice(f"frame of robot {self.name}", frame, self.frame_names))
         return int(self.model.getFrameId(frame))
 
     def joint_kind(self, i: int) -> str:
@@ -167,8 +171,9 @@ class RobotModel:
 
     def bias_forces(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, v) v + g(q) (n,) [N m or N]."""
-        return pin.nonLinearEffects(self.model, self.data, self.check_q(q),
-                                    np.asarray(v, dtype=float)).copy()
+        return pin.nonLinearEffects(
+            self.model, self.data, self.check_q(q), np.asarray(v, dtype=float)
+        ).copy()
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g(q) (n,) [N m or N]."""
@@ -176,8 +181,9 @@ class RobotModel:
 
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """tau = M(q) a + C(q, v) v + g(q) (n,), link side."""
-        return pin.rnea(self.model, self.data, self.check_q(q), np.asarray(v, float),
-                        np.asarray(a, float)).copy()
+        return pin.rnea(
+            self.model, self.data, self.check_q(q), np.asarray(v, float), np.asarray(a, float)
+        ).copy()
 
     def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
         """Uniform sample inside [q_min + margin, q_max - margin] (n,)."""
@@ -218,5 +224,7 @@ def joint_axis(model: pin.Model, joint_id: int) -> tuple[np.ndarray, str]:
         return np.asarray(jm.extract().axis, dtype=float), "revolute"
     if short == "JointModelPrismaticUnaligned":
         return np.asarray(jm.extract().axis, dtype=float), "prismatic"
-    raise ModelError(f"joint {model.names[joint_id]!r}: type {short} is not supported "
-                     "(supported: revolute and prismatic 1-DoF joints)")
+    raise ModelError(
+        f"joint {model.names[joint_id]!r}: type {short} is not supported "
+        "(supported: revolute and prismatic 1-DoF joints)"
+    )

@@ -46,18 +46,41 @@ from safemotion.robots.build import (
 DEFAULT_PARAMS: dict[str, dict[str, float]] = {
     "iiwa14": {"tool_mass": 0.9, "tool_length": 0.15, "tool_radius": 0.04},
     "panda": {},
-    "iiwa14_linear_axis": {"tool_mass": 0.9, "tool_length": 0.15, "tool_radius": 0.04,
-                           "carriage_mass": 15.0, "axis_range": 1.0, "axis_velocity": 1.0,
-                           "axis_acceleration": 5.0, "axis_force": 1000.0,
-                           "carriage_height": 0.0},
-    "ur5_rcm": {"shaft_length": 0.40, "shaft_mass": 0.25, "shaft_radius": 0.0025,
-                "l7": 0.009, "wrist_link_mass": 0.01, "jaw_mass": 0.005,
-                "wrist_range": 1.5708, "wrist_velocity": 3.0, "wrist_acceleration": 20.0,
-                "wrist_torque": 0.5},
-    "panda_rcm": {"shaft_length": 0.40, "shaft_mass": 0.25, "shaft_radius": 0.0025,
-                  "l7": 0.009, "wrist_link_mass": 0.01, "jaw_mass": 0.005,
-                  "wrist_range": 1.5708, "wrist_velocity": 3.0, "wrist_acceleration": 20.0,
-                  "wrist_torque": 0.5},
+    "iiwa14_linear_axis": {
+        "tool_mass": 0.9,
+        "tool_length": 0.15,
+        "tool_radius": 0.04,
+        "carriage_mass": 15.0,
+        "axis_range": 1.0,
+        "axis_velocity": 1.0,
+        "axis_acceleration": 5.0,
+        "axis_force": 1000.0,
+        "carriage_height": 0.0,
+    },
+    "ur5_rcm": {
+        "shaft_length": 0.40,
+        "shaft_mass": 0.25,
+        "shaft_radius": 0.0025,
+        "l7": 0.009,
+        "wrist_link_mass": 0.01,
+        "jaw_mass": 0.005,
+        "wrist_range": 1.5708,
+        "wrist_velocity": 3.0,
+        "wrist_acceleration": 20.0,
+        "wrist_torque": 0.5,
+    },
+    "panda_rcm": {
+        "shaft_length": 0.40,
+        "shaft_mass": 0.25,
+        "shaft_radius": 0.0025,
+        "l7": 0.009,
+        "wrist_link_mass": 0.01,
+        "jaw_mass": 0.005,
+        "wrist_range": 1.5708,
+        "wrist_velocity": 3.0,
+        "wrist_acceleration": 20.0,
+        "wrist_torque": 0.5,
+    },
 }
 
 IIWA_ACCEL = np.array([10.0, 10.0, 10.0, 10.0, 15.0, 15.0, 20.0])
@@ -72,8 +95,10 @@ def _merge(name: str, params: dict[str, Any]) -> dict[str, float]:
     defaults = DEFAULT_PARAMS[name]
     unknown = set(params) - set(defaults)
     if unknown:
-        raise ModelError(f"robot {name}: unknown parameter(s) {sorted(unknown)}; valid: "
-                         f"{sorted(defaults) or 'none'}")
+        raise ModelError(
+            f"robot {name}: unknown parameter(s) {sorted(unknown)}; valid: "
+            f"{sorted(defaults) or 'none'}"
+        )
     out = dict(defaults)
     out.update({k: float(v) for k, v in params.items()})
     return out
@@ -90,10 +115,13 @@ def build_iiwa14(**params: Any) -> RobotModel:
     _iiwa_tool(model, j7, p)
     lim = iiwa14_limits()
     return RobotModel(
-        name="iiwa14", model=model,
+        name="iiwa14",
+        model=model,
         limits=JointLimits(a_max=IIWA_ACCEL.copy(), **lim),
-        q_home=np.asarray(data_file("iiwa14.yaml")["home"], float), tcp_frame="tcp",
-        armature=IIWA_ARMATURE.copy(), params=p,
+        q_home=np.asarray(data_file("iiwa14.yaml")["home"], float),
+        tcp_frame="tcp",
+        armature=IIWA_ARMATURE.copy(),
+        params=p,
         description="KUKA LBR iiwa 14 R820 (7-DOF SRS) with a gripper-like tool",
         extra_frames=("flange", "tcp"),
     )
@@ -103,22 +131,30 @@ def build_iiwa14_linear_axis(**params: Any) -> RobotModel:
     p = _merge("iiwa14_linear_axis", params)
     model = pin.Model()
     jx = model.addJoint(0, pin.JointModelPY(), pin.SE3.Identity(), "axis_y")
-    model.appendBodyToJoint(jx, pin.Inertia.FromBox(p["carriage_mass"], 0.4, 0.4, 0.1),
-                            pin.SE3(np.eye(3), np.array([0, 0, -0.05])))
+    model.appendBodyToJoint(
+        jx,
+        pin.Inertia.FromBox(p["carriage_mass"], 0.4, 0.4, 0.1),
+        pin.SE3(np.eye(3), np.array([0, 0, -0.05])),
+    )
     mount = pin.SE3(np.eye(3), np.array([0, 0, p["carriage_height"]]))
     model, j7 = iiwa14_model(model, jx, mount)
     _iiwa_tool(model, j7, p)
     lim = iiwa14_limits()
     r = p["axis_range"]
     return RobotModel(
-        name="iiwa14_linear_axis", model=model,
+        name="iiwa14_linear_axis",
+        model=model,
         limits=JointLimits(
-            q_min=np.r_[-r, lim["q_min"]], q_max=np.r_[r, lim["q_max"]],
+            q_min=np.r_[-r, lim["q_min"]],
+            q_max=np.r_[r, lim["q_max"]],
             v_max=np.r_[p["axis_velocity"], lim["v_max"]],
             a_max=np.r_[p["axis_acceleration"], IIWA_ACCEL],
-            tau_max=np.r_[p["axis_force"], lim["tau_max"]]),
-        q_home=np.r_[0.0, data_file("iiwa14.yaml")["home"]], tcp_frame="tcp",
-        armature=np.r_[0.0, IIWA_ARMATURE], params=p,
+            tau_max=np.r_[p["axis_force"], lim["tau_max"]],
+        ),
+        q_home=np.r_[0.0, data_file("iiwa14.yaml")["home"]],
+        tcp_frame="tcp",
+        armature=np.r_[0.0, IIWA_ARMATURE],
+        params=p,
         description="iiwa14 on a prismatic linear axis along world y (8-DOF, paper 1 sec. V)",
         extra_frames=("flange", "tcp"),
     )
@@ -130,9 +166,13 @@ def _panda_limits(n_extra: int = 0, p: dict[str, float] | None = None) -> JointL
     ids = [model.getJointId(j) for j in PANDA_JOINTS]
     qmin = np.array([model.lowerPositionLimit[model.idx_qs[i]] for i in ids])
     qmax = np.array([model.upperPositionLimit[model.idx_qs[i]] for i in ids])
-    lim = {"q_min": qmin, "q_max": qmax, "v_max": np.asarray(spec["joint_velocity"], float),
-           "a_max": np.asarray(spec["joint_acceleration"], float),
-           "tau_max": np.asarray(spec["joint_torque"], float)}
+    lim = {
+        "q_min": qmin,
+        "q_max": qmax,
+        "v_max": np.asarray(spec["joint_velocity"], float),
+        "a_max": np.asarray(spec["joint_acceleration"], float),
+        "tau_max": np.asarray(spec["joint_torque"], float),
+    }
     if n_extra:
         assert p is not None
         lim = _append_wrist(lim, p)
@@ -141,10 +181,13 @@ def _panda_limits(n_extra: int = 0, p: dict[str, float] | None = None) -> JointL
 
 def _append_wrist(lim: dict[str, np.ndarray], p: dict[str, float]) -> dict[str, np.ndarray]:
     w = p["wrist_range"]
-    return {"q_min": np.r_[lim["q_min"], -w, -w], "q_max": np.r_[lim["q_max"], w, w],
-            "v_max": np.r_[lim["v_max"], p["wrist_velocity"], p["wrist_velocity"]],
-            "a_max": np.r_[lim["a_max"], p["wrist_acceleration"], p["wrist_acceleration"]],
-            "tau_max": np.r_[lim["tau_max"], p["wrist_torque"], p["wrist_torque"]]}
+    return {
+        "q_min": np.r_[lim["q_min"], -w, -w],
+        "q_max": np.r_[lim["q_max"], w, w],
+        "v_max": np.r_[lim["v_max"], p["wrist_velocity"], p["wrist_velocity"]],
+        "a_max": np.r_[lim["a_max"], p["wrist_acceleration"], p["wrist_acceleration"]],
+        "tau_max": np.r_[lim["tau_max"], p["wrist_torque"], p["wrist_torque"]],
+    }
 
 
 def build_panda(**params: Any) -> RobotModel:
@@ -152,8 +195,13 @@ def build_panda(**params: Any) -> RobotModel:
     full = urdf_model("panda_description/urdf/panda.urdf")
     model = lock_joints(full, ["panda_finger_joint1", "panda_finger_joint2"], [0.0, 0.0])
     return RobotModel(
-        name="panda", model=model, limits=_panda_limits(), q_home=PANDA_HOME.copy(),
-        tcp_frame="panda_hand_tcp", armature=PANDA_ARMATURE.copy(), params=p,
+        name="panda",
+        model=model,
+        limits=_panda_limits(),
+        q_home=PANDA_HOME.copy(),
+        tcp_frame="panda_hand_tcp",
+        armature=PANDA_ARMATURE.copy(),
+        params=p,
         description="Franka Panda (example-robot-data), fingers locked closed",
         extra_frames=("panda_link8", "panda_hand", "panda_hand_tcp"),
     )
@@ -167,9 +215,13 @@ def build_panda_rcm(**params: Any) -> RobotModel:
     flange = model.frames[model.getFrameId("panda_link8")].placement
     add_shaft_and_wrist(model, j7, flange, p)
     return RobotModel(
-        name="panda_rcm", model=model, limits=_panda_limits(2, p),
-        q_home=np.r_[PANDA_HOME, 0.0, 0.0], tcp_frame="ee",
-        armature=np.r_[PANDA_ARMATURE, 0.0, 0.0], params=p,
+        name="panda_rcm",
+        model=model,
+        limits=_panda_limits(2, p),
+        q_home=np.r_[PANDA_HOME, 0.0, 0.0],
+        tcp_frame="ee",
+        armature=np.r_[PANDA_ARMATURE, 0.0, 0.0],
+        params=p,
         description="Panda without hand + tool shaft + 2-DoF wrist (9 joints, paper 2)",
         extra_frames=("shaft", "wrist", "ee"),
     )
@@ -184,12 +236,21 @@ def build_ur5_rcm(**params: Any) -> RobotModel:
     add_shaft_and_wrist(model, j6, tool0, p)
     q_min = np.array(model.lowerPositionLimit[:6])
     q_max = np.array(model.upperPositionLimit[:6])
-    lim = {"q_min": q_min, "q_max": q_max, "v_max": np.array(model.velocityLimit[:6]),
-           "a_max": np.full(6, 10.0), "tau_max": np.array(model.effortLimit[:6])}
+    lim = {
+        "q_min": q_min,
+        "q_max": q_max,
+        "v_max": np.array(model.velocityLimit[:6]),
+        "a_max": np.full(6, 10.0),
+        "tau_max": np.array(model.effortLimit[:6]),
+    }
     return RobotModel(
-        name="ur5_rcm", model=model, limits=JointLimits(**_append_wrist(lim, p)),
+        name="ur5_rcm",
+        model=model,
+        limits=JointLimits(**_append_wrist(lim, p)),
         q_home=np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0, 0.0, 0.0]),
-        tcp_frame="ee", armature=np.r_[UR5_ARMATURE, 0.0, 0.0], params=p,
+        tcp_frame="ee",
+        armature=np.r_[UR5_ARMATURE, 0.0, 0.0],
+        params=p,
         description="UR5 (example-robot-data) + tool shaft + 2-DoF wrist (8 joints, paper 2)",
         extra_frames=("shaft", "wrist", "ee"),
     )

@@ -42,8 +42,13 @@ def _se3(pos: Any, quat_wxyz: Any = (1, 0, 0, 0)) -> pin.SE3:
     return pin.SE3(quat.matrix(), np.asarray(pos, dtype=float))
 
 
-def add_frame(model: pin.Model, name: str, joint_id: int, placement: pin.SE3,
-              kind: Any = pin.FrameType.OP_FRAME) -> int:
+def add_frame(
+    model: pin.Model,
+    name: str,
+    joint_id: int,
+    placement: pin.SE3,
+    kind: Any = pin.FrameType.OP_FRAME,
+) -> int:
     """Add an operational frame attached to ``joint_id``."""
     parent_frame = 0
     for fid, f in enumerate(model.frames):
@@ -57,8 +62,9 @@ def add_body(model: pin.Model, joint_id: int, inertia: pin.Inertia, placement: p
     model.appendBodyToJoint(joint_id, inertia, placement)
 
 
-def iiwa14_model(parent: pin.Model | None = None, parent_joint: int = 0,
-                 mount: pin.SE3 | None = None) -> tuple[pin.Model, int]:
+def iiwa14_model(
+    parent: pin.Model | None = None, parent_joint: int = 0, mount: pin.SE3 | None = None
+) -> tuple[pin.Model, int]:
     """KUKA LBR iiwa 14 R820 from ``iiwa14.yaml`` (every joint about its local z).
 
     Args:
@@ -79,8 +85,9 @@ def iiwa14_model(parent: pin.Model | None = None, parent_joint: int = 0,
         if k == 0:
             placement = mount * placement
         jid = model.addJoint(jid, pin.JointModelRZ(), placement, b["joint"])
-        inertia = pin.Inertia(float(b["mass"]), np.asarray(b["com"], float),
-                              np.diag(np.asarray(b["inertia"], float)))
+        inertia = pin.Inertia(
+            float(b["mass"]), np.asarray(b["com"], float), np.diag(np.asarray(b["inertia"], float))
+        )
         add_body(model, jid, inertia, pin.SE3.Identity())
         add_frame(model, b["name"], jid, pin.SE3.Identity(), pin.FrameType.BODY)
     add_frame(model, "flange", jid, _se3(spec["flange"]["pos"]))
@@ -99,8 +106,15 @@ def iiwa14_limits() -> dict[str, np.ndarray]:
     }
 
 
-def add_gripper(model: pin.Model, joint_id: int, flange: pin.SE3, mass: float, length: float,
-                radius: float, tcp_frame: str = "tcp") -> None:
+def add_gripper(
+    model: pin.Model,
+    joint_id: int,
+    flange: pin.SE3,
+    mass: float,
+    length: float,
+    radius: float,
+    tcp_frame: str = "tcp",
+) -> None:
     """A gripper-like tool: a solid cylinder along the flange z axis, TCP at its far end.
 
     Args:
@@ -112,8 +126,9 @@ def add_gripper(model: pin.Model, joint_id: int, flange: pin.SE3, mass: float, l
     add_frame(model, tcp_frame, joint_id, flange * pin.SE3(np.eye(3), np.array([0, 0, length])))
 
 
-def add_shaft_and_wrist(model: pin.Model, joint_id: int, mount: pin.SE3,
-                        p: dict[str, float]) -> None:
+def add_shaft_and_wrist(
+    model: pin.Model, joint_id: int, mount: pin.SE3, p: dict[str, float]
+) -> None:
     """Straight tool shaft plus a 2-DoF wrist, as in the second paper (Fig. 1, eq. 13-17).
 
     The shaft is rigid and runs along the mount's z axis for ``shaft_length``; frames:
@@ -124,19 +139,32 @@ def add_shaft_and_wrist(model: pin.Model, joint_id: int, mount: pin.SE3,
     l8 = 0).
     """
     L = p["shaft_length"]
-    add_body(model, joint_id, pin.Inertia.FromCylinder(p["shaft_mass"], p["shaft_radius"], L),
-             mount * pin.SE3(np.eye(3), np.array([0, 0, L / 2])))
+    add_body(
+        model,
+        joint_id,
+        pin.Inertia.FromCylinder(p["shaft_mass"], p["shaft_radius"], L),
+        mount * pin.SE3(np.eye(3), np.array([0, 0, L / 2])),
+    )
     add_frame(model, "shaft", joint_id, mount)
     wrist = mount * pin.SE3(np.eye(3), np.array([0, 0, L]))
     add_frame(model, "wrist", joint_id, wrist)
     j7 = model.addJoint(joint_id, pin.JointModelRX(), wrist, "wrist_q7")
     l7 = p["l7"]
-    add_body(model, j7, pin.Inertia.FromCylinder(p["wrist_link_mass"], 0.003, l7),
-             pin.SE3(np.eye(3), np.array([0, 0, l7 / 2])))
-    j8 = model.addJoint(j7, pin.JointModelRX(), pin.SE3(np.eye(3), np.array([0, 0, l7])),
-                        "wrist_q8")
-    add_body(model, j8, pin.Inertia.FromCylinder(p["jaw_mass"], 0.003, 0.01),
-             pin.SE3(np.eye(3), np.array([0, 0, 0.005])))
+    add_body(
+        model,
+        j7,
+        pin.Inertia.FromCylinder(p["wrist_link_mass"], 0.003, l7),
+        pin.SE3(np.eye(3), np.array([0, 0, l7 / 2])),
+    )
+    j8 = model.addJoint(
+        j7, pin.JointModelRX(), pin.SE3(np.eye(3), np.array([0, 0, l7])), "wrist_q8"
+    )
+    add_body(
+        model,
+        j8,
+        pin.Inertia.FromCylinder(p["jaw_mass"], 0.003, 0.01),
+        pin.SE3(np.eye(3), np.array([0, 0, 0.005])),
+    )
     add_frame(model, "ee", j8, pin.SE3.Identity())
 
 
