@@ -18,10 +18,18 @@ def pose(position: np.ndarray, rotation: np.ndarray) -> pin.SE3:
     return pin.SE3(np.asarray(rotation, float), np.asarray(position, float))
 
 
-def solve_ik(robot: RobotModel, target: pin.SE3, q_init: np.ndarray, frame: str | None = None,
-             q_posture: np.ndarray | None = None, posture_gain: float = 1e-3,
-             tol: float = 1e-10, max_iter: int = 1000, damping: float = 1e-6,
-             respect_limits: bool = True) -> np.ndarray:
+def solve_ik(
+    robot: RobotModel,
+    target: pin.SE3,
+    q_init: np.ndarray,
+    frame: str | None = None,
+    q_posture: np.ndarray | None = None,
+    posture_gain: float = 1e-3,
+    tol: float = 1e-10,
+    max_iter: int = 1000,
+    damping: float = 1e-6,
+    respect_limits: bool = True,
+) -> np.ndarray:
     """Configuration (n,) that puts ``frame`` at ``target``.
 
     Levenberg-Marquardt on the 6-D pose error (position, world rotation vector) with a small

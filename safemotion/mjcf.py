@@ -75,14 +75,15 @@ def to_mjcf(
         axis, kind = joint_axis(model, i)
         inertia = model.inertias[i]
         I = np.asarray(inertia.inertia)
+        jtype = "hinge" if kind == "revolute" else "slide"
         lines = [
             f'{pad}<body name={quoteattr(name)} pos="{_fmt(X.translation)}" '
             f'quat="{_fmt(_quat_wxyz(X.rotation))}">',
             f'{pad}  <inertial pos="{_fmt(inertia.lever)}" mass="{inertia.mass:.17g}" '
             f'fullinertia="{_fmt([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])}"/>',
-            f'{pad}  <joint name={quoteattr(name)} type="{"hinge" if kind == "revolute" else "slide"}"'
-            f' axis="{_fmt(axis)}" range="{robot.limits.q_min[k]:.17g} {robot.limits.q_max[k]:.17g}"'
-            f' limited="false" armature="{robot.armature[k] if armature else 0.0:.17g}"'
+            f'{pad}  <joint name={quoteattr(name)} type="{jtype}" axis="{_fmt(axis)}"'
+            f' range="{robot.limits.q_min[k]:.17g} {robot.limits.q_max[k]:.17g}" limited="false"'
+            f' armature="{robot.armature[k] if armature else 0.0:.17g}"'
             f' damping="{damping[k]:.17g}" frictionloss="{frictionloss[k]:.17g}"/>',
         ]
         for ch in children[i]:

@@ -33,12 +33,6 @@ _U_TOL = 1e-9
 WORLD = pin.ReferenceFrame.WORLD
 
 
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for 3-vectors (np.cross costs ~20 µs per call on small arrays)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
 def _unit(u: np.ndarray) -> np.ndarray:
     u = np.asarray(u, dtype=float).reshape(3)
     norm = math.sqrt(u @ u)
@@ -98,38 +92,36 @@ class ReflectedMass:
         y = pin.aba(self.model, self.data, q, self._zero, f)
         return 1.0 / float(f @ y)
 
-    def mass_and_gradient(self, q: np.ndarray, frame: str,
-                          u: np.ndarray) -> tuple[float, np.ndarray]:
+    def mass_and_gradient(
+        self, q: np.ndarray, frame: str, u: np.ndarray
+    ) -> tuple[float, np.ndarray]:
         """m_u(q) [kg] and ∇_q m_u (n,) [kg/rad or kg/m], analytic (module docstring)."""
-        return self.mass_and_gradient_unchecked(self.robot.check_q(q), self._fid(frame),
-                                                _unit(u))
+        return self.mass_and_gradient_unchecked(self.robot.check_q(q), self._fid(frame), _unit(u))
 
-    def mass_and_gradient_unchecked(self, q: np.ndarray, fid: int,
-                                    u: np.ndarray) -> tuple[float, np.ndarray]:
+    def mass_and_gradient_unchecked(
+        self, q: np.ndarray, fid: int, u: np.ndarray
+    ) -> tuple[float, np.ndarray]:
         """:meth:`mass_and_gradient` for a float (n,) q, a frame index and a unit u (3,).
 
         For control loops: no validation, few numpy temporaries (each costs ~1 µs).
         """
-        model, data, zero = self.model, self.data, self._zero
+        model, data, zero, dot = self.model, self.data, self._zero, np.dot
         J = pin.computeFrameJacobian(model, data, q, fid, LWA)
         Jv = J[:3]
-        f = u @ Jv
+        f = dot(u, Jv)
         # ABA derivatives at rest without gravity: data.ddq = y = M⁻¹ f and
         # ∂y/∂q = −M⁻¹ (∂M/∂q) y, so fᵀ ∂y/∂q = −yᵀ (∂M/∂q) y.
         dy_dq = pin.computeABADerivatives(model, data, q, zero, f)[0]
         y = data.ddq
-        m = 1.0 / (f @ y)
-        # uᵀ ∂(Jv y)/∂q from the WORLD spatial velocity (v_O, ω), whose partial derivatives
-        # pinocchio gives exactly: v_p = v_O + ω × p, so
-        # ∂(uᵀ v_p) = uᵀ ∂v_O + (p × u)ᵀ ∂ω + (u × ω)ᵀ Jv.
-        p = data.oMf[fid].translation
-        c = np.empty(6)
-        c[:3] = u
-        c[3:] = _cross3(p, u)
-        duv = _cross3(u, J[3:] @ y) @ Jv
+        m = 1.0 / dot(f, y)
+        # uᵀ ∂(Jv y)/∂q: pinocchio's LOCAL_WORLD_ALIGNED velocity derivative holds the frame
+        # origin p fixed; the motion of p adds ω × ∂p/∂q = ω × Jv, i.e. (u × ω)ᵀ Jv.
         pin.computeForwardKinematicsDerivatives(model, data, q, y, zero)
-        duv += c @ pin.getFrameVelocityDerivatives(model, data, fid, WORLD)[0]
-        dA = 2.0 * duv + f @ dy_dq
+        dv_dq = pin.getFrameVelocityDerivatives(model, data, fid, LWA)[0]
+        dA = dot(u, dv_dq[:3])
+        dA += dot(dot(pin.skew(u), dot(J[3:], y)), Jv)
+        dA *= 2.0
+        dA += dot(f, dy_dq)
         return m, (-m * m) * dA
 
     def _fid(self, frame: str) -> int:
@@ -139,14 +131,14 @@ class ReflectedMass:
         return fid
 
 
-def reflected_mass(robot: RobotModel, q: np.ndarray, frame: str, u: np.ndarray,
-                   with_armature: bool = False) -> float:
+def reflected_mass(
+    robot: RobotModel, q: np.ndarray, frame: str, u: np.ndarray, with_armature: bool = False
+) -> float:
     """Convenience: m_u(q) [kg] (builds an evaluator; keep a :class:`ReflectedMass` in loops)."""
     return ReflectedMass(robot, with_armature).mass(q, frame, u)
 
 
-def lambda_v_inv_expr(robot: RobotModel, q: Any, frame: str,
-                      with_armature: bool = False) -> Any:
+def lambda_v_inv_expr(robot: RobotModel, q: Any, frame: str, with_armature: bool = False) -> Any:
     """CasADi Λv⁻¹(q) (3, 3) via a linear solve (for checks; the planner lifts M y = Jvᵀ v)."""
     twin = robot.casadi
     Jv = twin.frame_jacobian_expr(q, frame)[:3, :]
@@ -156,8 +148,9 @@ def lambda_v_inv_expr(robot: RobotModel, q: Any, frame: str,
     return Jv @ ca.solve(M, Jv.T)
 
 
-def reflected_mass_expr(robot: RobotModel, q: Any, frame: str, u: np.ndarray,
-                        with_armature: bool = False) -> Any:
+def reflected_mass_expr(
+    robot: RobotModel, q: Any, frame: str, u: np.ndarray, with_armature: bool = False
+) -> Any:
     """CasADi m_u(q) for a constant unit direction u (3,)."""
     ud = ca.DM(_unit(u))
     return 1.0 / (ud.T @ lambda_v_inv_expr(robot, q, frame, with_armature) @ ud)

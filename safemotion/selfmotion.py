@@ -33,8 +33,13 @@ class Extremum:
     reachable: bool
 
     def as_dict(self) -> dict[str, object]:
-        return {"kind": self.kind, "m_u_kg": self.m_u_kg, "dq3_rad": self.dq3,
-                "reachable": self.reachable, "q": self.q.tolist()}
+        return {
+            "kind": self.kind,
+            "m_u_kg": self.m_u_kg,
+            "dq3_rad": self.dq3,
+            "reachable": self.reachable,
+            "q": self.q.tolist(),
+        }
 
 
 @dataclass
@@ -78,16 +83,22 @@ def within_limits(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     return ok
 
 
-def pose_error(robot: RobotModel, q: np.ndarray, frame: str,
-               target: pin.SE3) -> np.ndarray:
+def pose_error(robot: RobotModel, q: np.ndarray, frame: str, target: pin.SE3) -> np.ndarray:
     """6-vector [position error; rotation error] in world axes (target minus current)."""
     p, R = robot.frame_pose(q, frame)
     return np.r_[target.translation - p, pin.log3(target.rotation @ R.T)]
 
 
-def correct_pose(robot: RobotModel, q: np.ndarray, frame: str, target: pin.SE3,
-                 free: np.ndarray | None = None, gain: float = 1.0, tol: float = 1e-12,
-                 max_iter: int = 20) -> tuple[np.ndarray, float]:
+def correct_pose(
+    robot: RobotModel,
+    q: np.ndarray,
+    frame: str,
+    target: pin.SE3,
+    free: np.ndarray | None = None,
+    gain: float = 1.0,
+    tol: float = 1e-12,
+    max_iter: int = 20,
+) -> tuple[np.ndarray, float]:
     """Drift correction q ← q + C_x J⁺ e_x (eq. 13), iterated until ‖e_x‖ < tol.
 
     Args:
@@ -202,8 +213,9 @@ def trace_self_motion(
     closed = bool(np.linalg.norm(closure) < 10 * step)
     m_u = np.array([rm.mass(qk, poi_frame, u) for qk in Q])
     reach = within_limits(robot, Q)
-    sm = SelfMotion(q=Q, dq3=dq3, m_u=m_u, pose_error=np.array(errs), reachable=reach,
-                    closed=closed)
+    sm = SelfMotion(
+        q=Q, dq3=dq3, m_u=m_u, pose_error=np.array(errs), reachable=reach, closed=closed
+    )
     sm.extrema = find_extrema(sm)
     return sm
 
@@ -217,8 +229,11 @@ def find_extrema(sm: SelfMotion) -> list[Extremum]:
         a, b = m[(i - 1) % K], m[(i + 1) % K]
         kind = "min" if m[i] < a and m[i] <= b else "max" if m[i] > a and m[i] >= b else ""
         if kind:
-            out.append(Extremum(kind, i, float(m[i]), float(sm.dq3[i]), sm.q[i].copy(),
-                                bool(sm.reachable[i])))
+            out.append(
+                Extremum(
+                    kind, i, float(m[i]), float(sm.dq3[i]), sm.q[i].copy(), bool(sm.reachable[i])
+                )
+            )
     return out
 
 
@@ -239,9 +254,16 @@ class MassGrid:
     q: np.ndarray
 
 
-def mass_grid_linear_axis(robot: RobotModel, q0: np.ndarray, u: np.ndarray,
-                          qx_values: np.ndarray, n_q3: int = 72, axis: int = 0,
-                          step: float = 0.02, frame: str | None = None) -> MassGrid:
+def mass_grid_linear_axis(
+    robot: RobotModel,
+    q0: np.ndarray,
+    u: np.ndarray,
+    qx_values: np.ndarray,
+    n_q3: int = 72,
+    axis: int = 0,
+    step: float = 0.02,
+    frame: str | None = None,
+) -> MassGrid:
     """Grid of m_u over (q_x, q3) holding the end-effector pose of q0 (§V).
 
     The axis is moved by following w⊥ of eq. 16 (drift-corrected), and at each q_x the arm's
@@ -264,8 +286,9 @@ def mass_grid_linear_axis(robot: RobotModel, q0: np.ndarray, u: np.ndarray,
     for a, seed in enumerate(seeds):
         if seed is None:
             continue
-        sm = trace_self_motion(robot, seed, u, frame, coordinate=coordinate, step=step,
-                               fixed=(axis,))
+        sm = trace_self_motion(
+            robot, seed, u, frame, coordinate=coordinate, step=step, fixed=(axis,)
+        )
         # coordinate relative to q0's q3, wrapped onto [0, 2π)
         rel = np.mod(sm.q[:, coordinate] - start3, 2 * np.pi)
         order = np.argsort(rel)
@@ -274,12 +297,20 @@ def mass_grid_linear_axis(robot: RobotModel, q0: np.ndarray, u: np.ndarray,
         idx = np.searchsorted(rel_s, grid_q3).clip(0, len(rel_s) - 1)
         reach[a] = sm.reachable[order][idx]
         qgrid[a] = sm.q[order][idx]
-    return MassGrid(qx=np.asarray(qx_values, float), dq3=grid_q3, m_u=m_grid,
-                    reachable=reach, q=qgrid)
+    return MassGrid(
+        qx=np.asarray(qx_values, float), dq3=grid_q3, m_u=m_grid, reachable=reach, q=qgrid
+    )
 
 
-def _axis_seeds(robot: RobotModel, q0: np.ndarray, frame: str, target: pin.SE3,
-                qx_values: np.ndarray, axis: int, step: float) -> list[np.ndarray | None]:
+def _axis_seeds(
+    robot: RobotModel,
+    q0: np.ndarray,
+    frame: str,
+    target: pin.SE3,
+    qx_values: np.ndarray,
+    axis: int,
+    step: float,
+) -> list[np.ndarray | None]:
     """Configurations at each requested axis position, reached along w⊥ (eq. 16)."""
     seeds: list[np.ndarray | None] = [None] * len(qx_values)
     free_arm = np.ones(robot.n, bool)

@@ -25,7 +25,8 @@ Choices made where no data file gives a value (and why):
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pinocchio as pin

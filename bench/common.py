@@ -1,0 +1,67 @@
+"""Benchmark helpers: warm up, time many calls, report median / p95 / p99, save JSON."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from collections.abc import Callable
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+OUT_DIR = Path(__file__).resolve().parent / "out"
+
+
+def time_calls(fn: Callable[[], Any], repeats: int, warmup: int = 50) -> dict[str, float]:
+    """Time ``fn`` ``repeats`` times after ``warmup`` calls; statistics in microseconds."""
+    for _ in range(warmup):
+        fn()
+    samples = np.empty(repeats)
+    for i in range(repeats):
+        t0 = time.perf_counter_ns()
+        fn()
+        samples[i] = (time.perf_counter_ns() - t0) / 1e3
+    return {
+        "median_us": float(np.median(samples)),
+        "p95_us": float(np.percentile(samples, 95)),
+        "p99_us": float(np.percentile(samples, 99)),
+        "mean_us": float(samples.mean()),
+        "min_us": float(samples.min()),
+        "repeats": repeats,
+    }
+
+
+def machine() -> dict[str, Any]:
+    import os
+
+    return {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "processor": platform.processor(),
+        "cpus": os.cpu_count(),
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def save(name: str, results: dict[str, Any]) -> Path:
+    OUT_DIR.mkdir(parents=True, exist_ok=True)
+    path = OUT_DIR / f"{name}.json"
+    payload = {"benchmark": name, "machine": machine(), "results": results}
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(payload, indent=2))
+    tmp.replace(path)
+    return path
+
+
+def report(name: str, stats: dict[str, float], target_us: float | None = None) -> None:
+    line = (
+        f"{name:<44} median {stats['median_us']:9.1f} us   p95 {stats['p95_us']:9.1f} us"
+        f"   p99 {stats['p99_us']:9.1f} us"
+    )
+    if target_us is not None:
+        verdict = "met" if stats["median_us"] <= target_us else "MISSED"
+        line += f"   target <= {target_us:g} us: {verdict}"
+    print(line, flush=True)

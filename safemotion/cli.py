@@ -1,0 +1,294 @@
+"""The ``safemotion`` command line.
+
+    safemotion robots [--json]
+    safemotion check FILE
+    safemotion curves [--scenario FILE] [--curve NAME ...] [--out PNG] [--json]
+    safemotion massmap FILE [--waypoint NAME] [--direction X,Y,Z] [--poi NAME]
+                            [--json] [--out PNG] [--grid]
+
+Exit codes: 0 success, 2 invalid input (scenario file, names, arguments: one line per problem,
+no traceback, nothing written), 1 anything else. ``--json`` prints exactly one JSON object on
+stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safemotion.exceptions import SafemotionError, ScenarioError
+
+
+def _print_json(obj: Any) -> None:
+    print(json.dumps(obj, indent=2, default=_json_default))
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x)}")
+
+
+# --------------------------------------------------------------------------------- robots
+def cmd_robots(args: argparse.Namespace) -> int:
+    from safemotion.robots import DEFAULT_PARAMS, load_robot, robot_names
+
+    rows = []
+    for name in robot_names():
+        r = load_robot(name)
+        rows.append(
+            {
+                "name": name,
+                "n_joints": r.n,
+                "description": r.description,
+                "tcp_frame": r.tcp_frame,
+                "joints": r.joint_names,
+                "frames": list(r.extra_frames),
+                "params": DEFAULT_PARAMS[name],
+                "limits": r.limits.as_dict(),
+            }
+        )
+    if args.json:
+        _print_json({"robots": rows})
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="safemotion robot catalogue")
+    for col in ("name", "joints", "tcp frame", "description", "parameters (defaults)"):
+        table.add_column(col)
+    for r in rows:
+        params = ", ".join(f"{k}={v:g}" for k, v in r["params"].items()) or "-"
+        table.add_row(r["name"], str(r["n_joints"]), r["tcp_frame"], r["description"], params)
+    Console(width=160).print(table)
+    return 0
+
+
+# ---------------------------------------------------------------------------------- check
+def cmd_check(args: argparse.Namespace) -> int:
+    from safemotion.scenario import load_scenario
+
+    sc = load_scenario(Path(args.file))
+    print(
+        f"OK {args.file}: scenario {sc.name!r}, robot {sc.robot.name} ({sc.robot.n} joints), "
+        f"{len(sc.pois)} POI(s), {len(sc.segments)} segment(s): "
+        f"{', '.join(sc.segment_names())}" + (", trocar" if sc.trocar is not None else "")
+    )
+    return 0
+
+
+# --------------------------------------------------------------------------------- curves
+DEFAULT_CURVES = ("sphere_surrogate", "iso_force:hand_fingers", "iso_force:chest")
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    from safemotion.report import plot_curves
+    from safemotion.safety import builtin_curve, curve_from_spec
+
+    curves = []
+    if args.scenario:
+        from safemotion.scenario import load_scenario
+
+        curves += list(load_scenario(Path(args.scenario)).curves.values())
+    for name in args.curve or ([] if args.scenario else DEFAULT_CURVES):
+        curves.append(builtin_curve(name))
+    if not args.scenario and not args.curve:
+        curves.append(
+            curve_from_spec(
+                {
+                    "type": "energy_geometry",
+                    "body": "unconstrained_hand_forearm",
+                    "geometry": "edge",
+                }
+            )
+        )
+    masses = [0.5, 1.0, 2.0, 3.5, 5.0, 8.0, 12.0, 20.0]
+    table = {c.name: {f"{m:g}": float(c(m)) for m in masses} for c in curves}
+    out = None
+    if args.out:
+        out = str(plot_curves(curves, Path(args.out)))
+    if args.json:
+        _print_json(
+            {
+                "curves": [
+                    {"name": c.name, "description": c.describe(), "v_safe_m_s": table[c.name]}
+                    for c in curves
+                ],
+                "figure": out,
+            }
+        )
+        return 0
+    width = max(len(c.name) for c in curves)
+    print(f"{'v_safe [m/s] at m_u [kg]':<{width}}  " + "  ".join(f"{m:>6g}" for m in masses))
+    for c in curves:
+        print(f"{c.name:<{width}}  " + "  ".join(f"{table[c.name][f'{m:g}']:6.3f}" for m in masses))
+    if out:
+        print(f"figure: {out}")
+    return 0
+
+
+# -------------------------------------------------------------------------------- massmap
+def _parse_direction(text: str) -> np.ndarray:
+    try:
+        u = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise SafemotionError(
+            f"--direction: {text!r} is not X,Y,Z (expected three numbers)"
+        ) from None
+    if u.shape != (3,) or np.linalg.norm(u) < 1e-12:
+        raise SafemotionError(f"--direction: {text!r} (expected a non-zero 3-vector X,Y,Z)")
+    return u / np.linalg.norm(u)
+
+
+def cmd_massmap(args: argparse.Namespace) -> int:
+    from safemotion.exceptions import unknown_choice
+    from safemotion.report import plot_mass_grid, plot_self_motion
+    from safemotion.scenario import load_scenario
+    from safemotion.selfmotion import mass_grid_linear_axis, trace_self_motion
+
+    sc = load_scenario(Path(args.file))
+    robot = sc.robot
+    waypoint = args.waypoint or sc.sequence[0]
+    if waypoint not in sc.waypoints:
+        raise SafemotionError(
+            "--waypoint: " + unknown_choice("waypoint", waypoint, list(sc.waypoints))
+        )
+    if args.direction:
+        u = _parse_direction(args.direction)
+        u_source = "given"
+    else:
+        i = next((k for k, (a, _) in enumerate(sc.segments) if a == waypoint), None)
+        if i is None:
+            raise SafemotionError(f"waypoint {waypoint!r} starts no segment: give --direction")
+        u = sc.segment_direction(i)
+        u_source = f"segment {sc.segment_names()[i]}"
+    poi = sc.pois[0]
+    if args.poi:
+        by_name = {p.name: p for p in sc.pois}
+        if args.poi not in by_name:
+            raise SafemotionError("--poi: " + unknown_choice("POI", args.poi, list(by_name)))
+        poi = by_name[args.poi]
+    q0 = sc.waypoint_configuration(waypoint)
+    leading = robot.n - 7
+    if leading < 0 or (leading > 0 and robot.joint_kind(0) != "prismatic"):
+        raise SafemotionError(
+            f"massmap needs one redundant DOF (7 arm joints, optionally on a "
+            f"linear axis held still); robot {robot.name} has {robot.n}"
+        )
+    fixed = tuple(range(leading))
+    sm = trace_self_motion(
+        robot,
+        q0,
+        u,
+        frame=sc.task_frame,
+        poi_frame=poi.frame,
+        fixed=fixed,
+        coordinate=leading + 2,
+        with_armature=sc.with_armature,
+    )
+    result: dict[str, Any] = {
+        "scenario": sc.name,
+        "robot": robot.name,
+        "waypoint": waypoint,
+        "poi": poi.name,
+        "direction": u.tolist(),
+        "direction_source": u_source,
+        "q0": q0.tolist(),
+        "samples": len(sm.q),
+        "closed": sm.closed,
+        "max_pose_error_m": float(sm.pose_error.max()),
+        "q3_strictly_monotone": bool(np.all(np.diff(sm.dq3) > 0)),
+        "m_u_range_kg": [float(sm.m_u.min()), float(sm.m_u.max())],
+        "reachable_fraction": float(sm.reachable.mean()),
+        "extrema": [e.as_dict() for e in sm.extrema],
+        "figure": None,
+    }
+    if args.out:
+        title = (
+            f"{robot.name}: reflected mass of {poi.name} at waypoint {waypoint}, "
+            f"u = [{u[0]:.2f}, {u[1]:.2f}, {u[2]:.2f}]"
+        )
+        result["figure"] = str(plot_self_motion(sm, Path(args.out), title))
+    if args.grid:
+        if leading != 1:
+            raise SafemotionError("--grid needs a robot on a linear axis (iiwa14_linear_axis)")
+        qx = q0[0] + np.linspace(-0.3, 0.3, 13)
+        grid = mass_grid_linear_axis(robot, q0, u, qx, n_q3=72)
+        out = Path(args.grid)
+        result["grid_figure"] = str(
+            plot_mass_grid(grid, out, f"{robot.name}: m_u of {poi.name} over (q_x, q3)")
+        )
+        result["grid_m_u_range_kg"] = [float(np.nanmin(grid.m_u)), float(np.nanmax(grid.m_u))]
+    if args.json:
+        _print_json(result)
+        return 0
+    print(
+        f"{robot.name} at waypoint {waypoint}, POI {poi.name}, u = {np.round(u, 3).tolist()} "
+        f"({u_source}): {len(sm.q)} samples, closed={sm.closed}, "
+        f"max pose error {sm.pose_error.max():.1e} m"
+    )
+    for e in sm.extrema:
+        print(
+            f"  {e.kind}: m_u = {e.m_u_kg:6.3f} kg at Δq3 = {e.dq3:5.2f} rad "
+            f"({'reachable' if e.reachable else 'outside joint limits'})"
+        )
+    for key in ("figure", "grid_figure"):
+        if result.get(key):
+            print(f"figure: {result[key]}")
+    return 0
+
+
+# ----------------------------------------------------------------------------------- main
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="safemotion", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("robots", help="list the robot catalogue")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_robots)
+    s = sub.add_parser("check", help="validate a scenario file")
+    s.add_argument("file")
+    s.set_defaults(func=cmd_check)
+    s = sub.add_parser("curves", help="tabulate and plot safety curves (paper 1, Fig. 1)")
+    s.add_argument("--scenario", help="plot the curves of this scenario")
+    s.add_argument(
+        "--curve",
+        action="append",
+        help="builtin curve name (repeatable), e.g. iso_force:hand_fingers",
+    )
+    s.add_argument("--out", help="PNG file")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_curves)
+    s = sub.add_parser("massmap", help="reflected mass over one self-motion (paper 1, Fig. 2b)")
+    s.add_argument("file")
+    s.add_argument("--waypoint", help="waypoint name (default: the first of the sequence)")
+    s.add_argument("--direction", help="X,Y,Z world direction (default: the leaving segment)")
+    s.add_argument("--poi", help="POI name (default: the first)")
+    s.add_argument("--out", help="PNG file of the self-motion plot")
+    s.add_argument("--grid", metavar="PNG", help="linear axis only: (q_x, q3) grid plot")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_massmap)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ScenarioError as e:
+        for line in e.problems:
+            print(line, file=sys.stderr)
+        return 2
+    except SafemotionError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
