@@ -863,6 +863,8 @@ class Log:
         qp_status_names: Meaning of the ``qp_status`` codes, code -> name.
         events: Events, each a dict with at least ``time`` [s] (float), ``kind`` (str)
             and ``message`` (str); further JSON-compatible keys are kept.
+        series: Further named controller series, each with first axis T (e.g. the path
+            parameter, the reference pose), stored as float arrays.
     """
 
     t: FloatArray
@@ -878,6 +880,7 @@ class Log:
     qp_status: NDArray[np.int64] | None = None
     qp_status_names: dict[int, str] = dataclasses.field(default_factory=dict)
     events: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    series: dict[str, FloatArray] = dataclasses.field(default_factory=dict)
 
     FORMAT: ClassVar[str] = LOG_FORMAT
     _ARRAYS: ClassVar[tuple[str, ...]] = ("t", "q", "qd", "tau")
@@ -902,6 +905,14 @@ class Log:
         if self.qp_status is not None:
             object.__setattr__(self, "qp_status", self._int_series(self.qp_status, T))
         object.__setattr__(self, "poi", self._check_poi(self.poi, T))
+        checked: dict[str, FloatArray] = {}
+        for key, value in dict(self.series).items():
+            arr = _frozen_array(value, f"Log.series.{key}")
+            if arr.ndim < 1 or arr.shape[0] != T or not str(key).isidentifier():
+                raise ArtifactError(f"Log.series.{key}: expected an identifier key and first "
+                                    f"axis T = {T}, got shape {arr.shape}")
+            checked[str(key)] = arr
+        object.__setattr__(self, "series", checked)
         object.__setattr__(self, "segments", _check_segments(self.segments, "Log.segments"))
         object.__setattr__(self, "qp_status_names", self._check_status_names(self.qp_status_names))
         object.__setattr__(self, "events", self._check_events(self.events))
@@ -1033,12 +1044,15 @@ class Log:
             poi_index.append({"name": name, "keys": list(series)})
             for key, arr in series.items():
                 arrays[f"poi.{i}.{key}"] = arr
+        for key, arr in self.series.items():
+            arrays[f"series.{key}"] = arr
         header = {
             "format": LOG_FORMAT,
             "format_version": FORMAT_VERSION,
             "joint_names": list(self.joint_names),
             "segments": [s.to_dict() for s in self.segments],
             "poi": poi_index,
+            "series": list(self.series),
             "qp_status_names": {str(k): v for k, v in self.qp_status_names.items()},
             "events": self.events,
             "meta": self.meta,
@@ -1084,6 +1098,8 @@ class Log:
             if not isinstance(entry, dict) or "name" not in entry or "keys" not in entry:
                 raise ArtifactError(f"{p}: bad poi header entry {entry!r}")
             required += [f"poi.{i}.{key}" for key in entry["keys"]]
+        series_keys = _header_get(p, header, "series", list, [])
+        required += [f"series.{key}" for key in series_keys]
         _require_arrays(p, arrays, required, LOG_FORMAT)
         poi = {
             entry["name"]: {key: arrays[f"poi.{i}.{key}"] for key in entry["keys"]}
@@ -1101,6 +1117,7 @@ class Log:
                 qp_status=arrays.get("qp_status"),
                 qp_status_names=_header_get(p, header, "qp_status_names", dict, {}),
                 events=_header_get(p, header, "events", list, []),
+                series={key: arrays[f"series.{key}"] for key in series_keys},
             )
         except ArtifactError as e:
             if str(e).startswith(str(p)):
@@ -1128,6 +1145,8 @@ class Log:
             and self.meta == other.meta
             and self.qp_status_names == other.qp_status_names
             and self.events == other.events
+            and self.series.keys() == other.series.keys()
+            and all(_arrays_equal(a, other.series[k]) for k, a in self.series.items())
         )
 
     __hash__ = None  # type: ignore[assignment]

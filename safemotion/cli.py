@@ -274,7 +274,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--grid", metavar="PNG", help="linear axis only: (q_x, q3) grid plot")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_massmap)
+    _register_plugins(sub)
     return p
+
+
+def _register_plugins(sub: Any) -> None:
+    import importlib
+    import pkgutil
+
+    import safemotion.commands as commands
+
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
+        importlib.import_module(f"safemotion.commands.{info.name}").register(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,294 @@
+"""MuJoCo simulation of a catalogue robot under torque control, and the closed loop that
+records a :class:`~safemotion.artifacts.Log`.
+
+The simulated robot is generated from the same description as the controller's model
+(:mod:`safemotion.mjcf`); every difference between them is an explicit, opt-in mismatch:
+
+* ``friction``: joint Coulomb friction (MuJoCo ``frictionloss``) of 1 % of the joint's torque
+  limit and viscous friction of 0.5 % of the torque limit per rad/s; the controller's model
+  has none. (Paper 1: link-side friction makes the gradient scheme stall near extrema.)
+* ``armature``: the robot's rotor inertia in the simulation only.
+* ``payload_kg``: a point mass at the task frame that the controller does not know.
+* ``force_pulse``: an external force [N, world] on the task frame for a time window.
+* ``joint_noise_std``: Gaussian noise on measured joint positions [rad or m] (velocities are
+  read noise-free: the simulated encoder is differentiated and filtered by the drive).
+
+Joint order is by name (``RobotModel.joint_names``) on both sides.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import mujoco
+import numpy as np
+
+from safemotion.artifacts import Log, Segment, standard_meta
+from safemotion.mj import dof_indices
+from safemotion.model import RobotModel
+from safemotion.reflected_mass import ReflectedMass
+from safemotion.safety import POI
+
+COULOMB_FRACTION = 0.01  # of tau_max [N m]
+VISCOUS_FRACTION = 0.005  # of tau_max, per rad/s [N m s/rad]
+
+
+@dataclass(frozen=True)
+class ForcePulse:
+    """External force on the task frame: ``force`` [N, world] during [t, t + duration) [s]."""
+
+    t: float
+    duration: float
+    force: np.ndarray
+
+
+@dataclass
+class SimOptions:
+    """Simulation settings (see the module docstring for what each mismatch means)."""
+
+    dt: float = 1e-3
+    friction: bool = False
+    armature: bool = False
+    payload_kg: float = 0.0
+    force_pulse: ForcePulse | None = None
+    joint_noise_std: float = 0.0
+    seed: int = 0
+    extra_worldbody: str = ""
+
+    @classmethod
+    def from_scenario(cls, scenario: Any, **overrides: Any) -> SimOptions:
+        """Options from ``scenario.spec.simulation`` (fields it lacks keep their defaults)."""
+        spec = getattr(getattr(scenario, "spec", None), "simulation", None)
+        values: dict[str, Any] = {"seed": int(getattr(scenario, "seed", 0))}
+        if spec is not None:
+            for key in ("dt", "friction", "armature", "payload_kg", "joint_noise_std"):
+                if hasattr(spec, key):
+                    values[key] = getattr(spec, key)
+            pulse = getattr(spec, "force_pulse", None)
+            if pulse is not None:
+                values["force_pulse"] = ForcePulse(float(pulse.t), float(pulse.duration),
+                                                   np.asarray(pulse.force, float))
+        values.update(overrides)
+        return cls(**values)
+
+
+class Simulator:
+    """A torque-controlled MuJoCo robot stepped at ``options.dt``.
+
+    Args:
+        robot: the robot (its model is the controller's model).
+        task_frame: frame that carries the payload and receives the force pulse.
+        options: simulation settings.
+    """
+
+    def __init__(self, robot: RobotModel, task_frame: str, options: SimOptions | None = None):
+        self.robot = robot
+        self.options = options or SimOptions()
+        o = self.options
+        tau_max = robot.limits.tau_max
+        xml = robot.mjcf(
+            timestep=o.dt, armature=o.armature,
+            damping=VISCOUS_FRACTION * tau_max if o.friction else None,
+            frictionloss=COULOMB_FRACTION * tau_max if o.friction else None,
+            extra_worldbody=o.extra_worldbody,
+        )
+        if o.payload_kg > 0:
+            xml = _add_payload(xml, robot, task_frame, o.payload_kg)
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.qadr, self.dadr = dof_indices(self.model, robot.joint_names)
+        self.site = self.model.site(task_frame).id
+        self.body = int(self.model.site_bodyid[self.site])
+        self.rng = np.random.default_rng(o.seed)
+        self._force = np.zeros(3)
+
+    def __repr__(self) -> str:
+        return f"Simulator({self.robot.name!r}, dt={self.options.dt}, options={self.options})"
+
+    @property
+    def t(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, q0: np.ndarray, qd0: np.ndarray | None = None) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self.qadr] = q0
+        self.data.qvel[self.dadr] = 0.0 if qd0 is None else qd0
+        mujoco.mj_forward(self.model, self.data)
+
+    def true_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.qpos[self.qadr].copy(), self.data.qvel[self.dadr].copy()
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured (q, qd) (n,) each, with the configured position noise."""
+        q, qd = self.true_state()
+        if self.options.joint_noise_std > 0:
+            q = q + self.rng.normal(0.0, self.options.joint_noise_std, q.shape)
+        return q, qd
+
+    def external_force(self, t: float) -> np.ndarray:
+        p = self.options.force_pulse
+        if p is not None and p.t <= t < p.t + p.duration:
+            return p.force
+        return np.zeros(3)
+
+    def step(self, tau: np.ndarray) -> None:
+        """Apply joint torques (n,) for one step (clipped by the actuators' torque limits)."""
+        d = self.data
+        d.ctrl[:] = 0.0
+        for k, adr in enumerate(self.dadr):
+            d.ctrl[self.model.actuator(self.robot.joint_names[k]).id] = tau[k]
+        d.qfrc_applied[:] = 0.0
+        force = self.external_force(self.t)
+        if np.any(force):
+            mujoco.mj_applyFT(self.model, d, force, np.zeros(3), d.site_xpos[self.site].copy(),
+                              self.body, d.qfrc_applied)
+        mujoco.mj_step(self.model, d)
+
+
+def _add_payload(xml: str, robot: RobotModel, frame: str, mass: float) -> str:
+    """Insert a point-like payload body (a 2 cm sphere's inertia) at ``frame``."""
+    f = robot.model.frames[robot.frame_id(frame)]
+    parent = str(robot.model.names[f.parentJoint])
+    p = np.asarray(f.placement.translation)
+    inertia = 0.4 * mass * 0.02**2
+    body = (f'<body name="payload" pos="{p[0]:.17g} {p[1]:.17g} {p[2]:.17g}">'
+            f'<inertial pos="0 0 0" mass="{mass:.17g}" diaginertia="{inertia} {inertia} '
+            f'{inertia}"/></body>')
+    marker = f'<body name="{parent}" '
+    start = xml.index(marker)
+    end = xml.index(">", start) + 1
+    return xml[:end] + body + xml[end:]
+
+
+@dataclass
+class StepOutput:
+    """What a controller returns every step.
+
+    Attributes:
+        tau: joint torques (n,) [N m or N] to apply.
+        done: the task is finished (the loop stops after ``settle`` more steps).
+        qp_status: solver status code of this step (0 = solved) or None.
+        poi: per POI name, what the controller believed: ``v`` (3,), ``m_u``, ``v_safe``.
+        values: further scalars to log (e.g. the path parameter).
+    """
+
+    tau: np.ndarray
+    done: bool = False
+    qp_status: int | None = None
+    poi: dict[str, dict[str, Any]] = field(default_factory=dict)
+    values: dict[str, float] = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    """A torque controller driven by :func:`run_closed_loop`."""
+
+    name: str
+    segments: list[Segment]
+    events: list[dict[str, Any]]
+    qp_status_names: dict[int, str]
+
+    def reset(self, t: float, q: np.ndarray, qd: np.ndarray) -> None: ...
+
+    def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput: ...
+
+
+def run_closed_loop(
+    robot: RobotModel,
+    sim: Simulator,
+    controller: Controller,
+    q0: np.ndarray,
+    t_max: float,
+    pois: list[POI],
+    with_armature: bool = False,
+    settle: float = 0.0,
+    meta: dict[str, Any] | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> Log:
+    """Simulate ``controller`` on ``sim`` from rest at q0 until it is done (+ ``settle`` s) or
+    ``t_max`` [s]; return the Log (1 sample per control step, taken before the step).
+
+    POI velocity, reflected mass and safe speed are logged as the controller reports them, or
+    computed from the measured state where it reports none (the checker recomputes them
+    independently in any case).
+    """
+    sim.reset(q0)
+    q, qd = sim.measure()
+    controller.reset(0.0, q, qd)
+    rm = ReflectedMass(robot, with_armature)
+    n_max = int(np.ceil(t_max / sim.options.dt)) + 1
+    T, Q, QD, TAU, STEP_US, STATUS = [], [], [], [], [], []
+    poi_log: dict[str, dict[str, list[Any]]] = {p.name: {"v": [], "m_u": [], "v_safe": []}
+                                                for p in pois}
+    values: dict[str, list[float]] = {}
+    done_at: float | None = None
+    for k in range(n_max):
+        t = sim.t
+        q, qd = sim.measure()
+        t0 = time.perf_counter_ns()
+        out = controller.step(t, q, qd)
+        STEP_US.append((time.perf_counter_ns() - t0) / 1e3)
+        qt, qdt = sim.true_state()
+        T.append(t)
+        Q.append(qt)
+        QD.append(qdt)
+        TAU.append(np.asarray(out.tau, float).copy())
+        STATUS.append(-1 if out.qp_status is None else int(out.qp_status))
+        for p in pois:
+            info = out.poi.get(p.name)
+            if info is None:
+                info = _poi_state(robot, rm, p, qt, qdt)
+            for key in ("v", "m_u", "v_safe"):
+                poi_log[p.name][key].append(info[key])
+        for key, val in out.values.items():
+            values.setdefault(key, [np.nan] * k).append(float(val))
+        for key in values:
+            if len(values[key]) < k + 1:
+                values[key].append(np.nan)
+        if out.done and done_at is None:
+            done_at = t
+        if done_at is not None and t >= done_at + settle:
+            break
+        sim.step(out.tau)
+        if progress is not None and k % 500 == 0:
+            progress(t, t_max)
+    else:
+        controller.events.append({"time": sim.t, "kind": "timeout",
+                                  "message": f"task not finished within {t_max:.2f} s"})
+    poi_arrays = {name: {key: np.asarray(vals, float) for key, vals in d.items()}
+                  for name, d in poi_log.items()}
+    statuses = np.asarray(STATUS, dtype=np.int64)
+    return Log(
+        t=np.asarray(T), q=np.asarray(Q), qd=np.asarray(QD), tau=np.asarray(TAU),
+        joint_names=robot.joint_names, segments=list(controller.segments),
+        meta={**standard_meta(controller=controller.name), **(meta or {}),
+              "sim_options": _options_meta(sim.options), "finished": done_at is not None},
+        poi=poi_arrays, controller_step_us=np.asarray(STEP_US),
+        qp_status=statuses if np.any(statuses >= 0) else None,
+        qp_status_names=dict(controller.qp_status_names), events=list(controller.events),
+        series={key: np.asarray(vals, float) for key, vals in values.items()},
+    )
+
+
+def _poi_state(robot: RobotModel, rm: ReflectedMass, poi: POI, q: np.ndarray,
+               qd: np.ndarray) -> dict[str, Any]:
+    J = robot.frame_jacobian(q, poi.frame)
+    v = J[:3] @ qd
+    speed = float(np.linalg.norm(v))
+    if speed < 1e-6:
+        return {"v": v, "m_u": np.nan, "v_safe": np.inf}
+    m_u = rm.mass(q, poi.frame, v / speed)
+    _, R = robot.frame_pose(q, poi.frame)
+    return {"v": v, "m_u": m_u, "v_safe": poi.safe_speed(m_u, R, v)}
+
+
+def _options_meta(o: SimOptions) -> dict[str, Any]:
+    pulse = None
+    if o.force_pulse is not None:
+        pulse = {"t": o.force_pulse.t, "duration": o.force_pulse.duration,
+                 "force": np.asarray(o.force_pulse.force).tolist()}
+    return {"dt": o.dt, "friction": o.friction, "armature": o.armature,
+            "payload_kg": o.payload_kg, "force_pulse": pulse,
+            "joint_noise_std": o.joint_noise_std, "seed": o.seed}

@@ -1,0 +1,59 @@
+"""The MuJoCo loop: the simulated robot is the model robot unless a mismatch is switched on."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from qpctrl.sim import ForcePulse, SimOptions, Simulator, StepOutput, run_closed_loop
+from safemotion.artifacts import Segment
+from safemotion.model import RobotModel
+
+
+class GravityHold:
+    """tau = g(q) + PD to q_hold: a minimal controller for the loop."""
+
+    name = "gravity_hold"
+
+    def __init__(self, robot: RobotModel, kp: float = 0.0, kd: float = 0.0, t_end: float = 0.3):
+        self.robot, self.kp, self.kd, self.t_end = robot, kp, kd, t_end
+        self.segments: list[Segment] = []
+        self.events: list[dict[str, Any]] = []
+        self.qp_status_names: dict[int, str] = {}
+
+    def reset(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        self.q_hold = q.copy()
+
+    def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
+        tau = self.robot.gravity(q) + self.kp * (self.q_hold - q) - self.kd * qd
+        return StepOutput(tau=tau, done=t >= self.t_end, values={"t_ctrl": t})
+
+
+def test_gravity_compensation_holds_the_robot(iiwa: RobotModel) -> None:
+    sim = Simulator(iiwa, "tcp")
+    q0 = iiwa.q_home + 0.1
+    log = run_closed_loop(iiwa, sim, GravityHold(iiwa), q0, t_max=1.0, pois=[])
+    assert log.t[-1] >= 0.3 and abs(log.dt - 1e-3) < 1e-12
+    # exact model, exact gravity compensation: the robot does not move
+    assert np.abs(log.q - q0).max() < 1e-6
+    np.testing.assert_allclose(log.series["t_ctrl"], log.t)
+    assert log.controller_step_us is not None and log.controller_step_us.shape == log.t.shape
+
+
+def test_unknown_payload_makes_the_robot_sag(iiwa: RobotModel) -> None:
+    sim = Simulator(iiwa, "tcp", SimOptions(payload_kg=0.5))
+    q0 = iiwa.q_home + 0.1
+    log = run_closed_loop(iiwa, sim, GravityHold(iiwa, kp=200.0, kd=20.0), q0, 1.0, pois=[])
+    p0 = iiwa.frame_pose(q0, "tcp")[0]
+    p1 = iiwa.frame_pose(log.q[-1], "tcp")[0]
+    assert p1[2] < p0[2] - 1e-4
+
+
+def test_force_pulse_pushes_the_tcp(iiwa: RobotModel) -> None:
+    pulse = ForcePulse(t=0.05, duration=0.1, force=np.array([0.0, 20.0, 0.0]))
+    sim = Simulator(iiwa, "tcp", SimOptions(force_pulse=pulse))
+    q0 = iiwa.q_home + 0.1
+    log = run_closed_loop(iiwa, sim, GravityHold(iiwa, kp=100.0, kd=10.0), q0, 1.0, pois=[])
+    y = np.array([iiwa.frame_pose(q, "tcp")[0][1] for q in log.q])
+    assert y.max() - y[0] > 1e-3  # pushed along +y
