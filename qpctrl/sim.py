@@ -103,7 +103,7 @@ class Simulator:
         self.site = self.model.site(task_frame).id
         self.body = int(self.model.site_bodyid[self.site])
         self.rng = np.random.default_rng(o.seed)
-        self._force = np.zeros(3)
+        self.force_fields: list[ForceField] = []
 
     def __repr__(self) -> str:
         return f"Simulator({self.robot.name!r}, dt={self.options.dt}, options={self.options})"
@@ -145,7 +145,16 @@ class Simulator:
         if np.any(force):
             mujoco.mj_applyFT(self.model, d, force, np.zeros(3), d.site_xpos[self.site].copy(),
                               self.body, d.qfrc_applied)
+        for field_ in self.force_fields:
+            for body, point, f in field_(self):
+                mujoco.mj_applyFT(self.model, d, np.asarray(f, float), np.zeros(3),
+                                  np.asarray(point, float), body, d.qfrc_applied)
         mujoco.mj_step(self.model, d)
+
+
+ForceField = Callable[["Simulator"], list[tuple[int, np.ndarray, np.ndarray]]]
+"""An environment force model (body wall, tissue, ...): called every step before
+``mj_step``, returns (MuJoCo body id, world point [m], world force [N]) triples."""
 
 
 def _add_payload(xml: str, robot: RobotModel, frame: str, mass: float) -> str:
