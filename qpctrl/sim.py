@@ -69,8 +69,9 @@ class SimOptions:
                     values[key] = getattr(spec, key)
             pulse = getattr(spec, "force_pulse", None)
             if pulse is not None:
-                values["force_pulse"] = ForcePulse(float(pulse.t), float(pulse.duration),
-                                                   np.asarray(pulse.force, float))
+                values["force_pulse"] = ForcePulse(
+                    float(pulse.t), float(pulse.duration), np.asarray(pulse.force, float)
+                )
         values.update(overrides)
         return cls(**values)
 
@@ -90,7 +91,8 @@ class Simulator:
         o = self.options
         tau_max = robot.limits.tau_max
         xml = robot.mjcf(
-            timestep=o.dt, armature=o.armature,
+            timestep=o.dt,
+            armature=o.armature,
             damping=VISCOUS_FRACTION * tau_max if o.friction else None,
             frictionloss=COULOMB_FRACTION * tau_max if o.friction else None,
             extra_worldbody=o.extra_worldbody,
@@ -100,6 +102,7 @@ class Simulator:
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.qadr, self.dadr = dof_indices(self.model, robot.joint_names)
+        self.actuators = np.array([self.model.actuator(j).id for j in robot.joint_names])
         self.site = self.model.site(task_frame).id
         self.body = int(self.model.site_bodyid[self.site])
         self.rng = np.random.default_rng(o.seed)
@@ -137,18 +140,30 @@ class Simulator:
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques (n,) for one step (clipped by the actuators' torque limits)."""
         d = self.data
-        d.ctrl[:] = 0.0
-        for k, adr in enumerate(self.dadr):
-            d.ctrl[self.model.actuator(self.robot.joint_names[k]).id] = tau[k]
+        d.ctrl[self.actuators] = tau
         d.qfrc_applied[:] = 0.0
         force = self.external_force(self.t)
         if np.any(force):
-            mujoco.mj_applyFT(self.model, d, force, np.zeros(3), d.site_xpos[self.site].copy(),
-                              self.body, d.qfrc_applied)
+            mujoco.mj_applyFT(
+                self.model,
+                d,
+                force,
+                np.zeros(3),
+                d.site_xpos[self.site].copy(),
+                self.body,
+                d.qfrc_applied,
+            )
         for field_ in self.force_fields:
             for body, point, f in field_(self):
-                mujoco.mj_applyFT(self.model, d, np.asarray(f, float), np.zeros(3),
-                                  np.asarray(point, float), body, d.qfrc_applied)
+                mujoco.mj_applyFT(
+                    self.model,
+                    d,
+                    np.asarray(f, float),
+                    np.zeros(3),
+                    np.asarray(point, float),
+                    body,
+                    d.qfrc_applied,
+                )
         mujoco.mj_step(self.model, d)
 
 
@@ -163,9 +178,11 @@ def _add_payload(xml: str, robot: RobotModel, frame: str, mass: float) -> str:
     parent = str(robot.model.names[f.parentJoint])
     p = np.asarray(f.placement.translation)
     inertia = 0.4 * mass * 0.02**2
-    body = (f'<body name="payload" pos="{p[0]:.17g} {p[1]:.17g} {p[2]:.17g}">'
-            f'<inertial pos="0 0 0" mass="{mass:.17g}" diaginertia="{inertia} {inertia} '
-            f'{inertia}"/></body>')
+    body = (
+        f'<body name="payload" pos="{p[0]:.17g} {p[1]:.17g} {p[2]:.17g}">'
+        f'<inertial pos="0 0 0" mass="{mass:.17g}" diaginertia="{inertia} {inertia} '
+        f'{inertia}"/></body>'
+    )
     marker = f'<body name="{parent}" '
     start = xml.index(marker)
     end = xml.index(">", start) + 1
@@ -229,8 +246,9 @@ def run_closed_loop(
     rm = ReflectedMass(robot, with_armature)
     n_max = int(np.ceil(t_max / sim.options.dt)) + 1
     T, Q, QD, TAU, STEP_US, STATUS = [], [], [], [], [], []
-    poi_log: dict[str, dict[str, list[Any]]] = {p.name: {"v": [], "m_u": [], "v_safe": []}
-                                                for p in pois}
+    poi_log: dict[str, dict[str, list[Any]]] = {
+        p.name: {"v": [], "m_u": [], "v_safe": []} for p in pois
+    }
     values: dict[str, list[float]] = {}
     done_at: float | None = None
     for k in range(n_max):
@@ -264,25 +282,39 @@ def run_closed_loop(
         if progress is not None and k % 500 == 0:
             progress(t, t_max)
     else:
-        controller.events.append({"time": sim.t, "kind": "timeout",
-                                  "message": f"task not finished within {t_max:.2f} s"})
-    poi_arrays = {name: {key: np.asarray(vals, float) for key, vals in d.items()}
-                  for name, d in poi_log.items()}
+        controller.events.append(
+            {"time": sim.t, "kind": "timeout", "message": f"task not finished within {t_max:.2f} s"}
+        )
+    poi_arrays = {
+        name: {key: np.asarray(vals, float) for key, vals in d.items()}
+        for name, d in poi_log.items()
+    }
     statuses = np.asarray(STATUS, dtype=np.int64)
     return Log(
-        t=np.asarray(T), q=np.asarray(Q), qd=np.asarray(QD), tau=np.asarray(TAU),
-        joint_names=robot.joint_names, segments=list(controller.segments),
-        meta={**standard_meta(controller=controller.name), **(meta or {}),
-              "sim_options": _options_meta(sim.options), "finished": done_at is not None},
-        poi=poi_arrays, controller_step_us=np.asarray(STEP_US),
+        t=np.asarray(T),
+        q=np.asarray(Q),
+        qd=np.asarray(QD),
+        tau=np.asarray(TAU),
+        joint_names=robot.joint_names,
+        segments=list(controller.segments),
+        meta={
+            **standard_meta(controller=controller.name),
+            **(meta or {}),
+            "sim_options": _options_meta(sim.options),
+            "finished": done_at is not None,
+        },
+        poi=poi_arrays,
+        controller_step_us=np.asarray(STEP_US),
         qp_status=statuses if np.any(statuses >= 0) else None,
-        qp_status_names=dict(controller.qp_status_names), events=list(controller.events),
+        qp_status_names=dict(controller.qp_status_names),
+        events=list(controller.events),
         series={key: np.asarray(vals, float) for key, vals in values.items()},
     )
 
 
-def _poi_state(robot: RobotModel, rm: ReflectedMass, poi: POI, q: np.ndarray,
-               qd: np.ndarray) -> dict[str, Any]:
+def _poi_state(
+    robot: RobotModel, rm: ReflectedMass, poi: POI, q: np.ndarray, qd: np.ndarray
+) -> dict[str, Any]:
     J = robot.frame_jacobian(q, poi.frame)
     v = J[:3] @ qd
     speed = float(np.linalg.norm(v))
@@ -296,8 +328,17 @@ def _poi_state(robot: RobotModel, rm: ReflectedMass, poi: POI, q: np.ndarray,
 def _options_meta(o: SimOptions) -> dict[str, Any]:
     pulse = None
     if o.force_pulse is not None:
-        pulse = {"t": o.force_pulse.t, "duration": o.force_pulse.duration,
-                 "force": np.asarray(o.force_pulse.force).tolist()}
-    return {"dt": o.dt, "friction": o.friction, "armature": o.armature,
-            "payload_kg": o.payload_kg, "force_pulse": pulse,
-            "joint_noise_std": o.joint_noise_std, "seed": o.seed}
+        pulse = {
+            "t": o.force_pulse.t,
+            "duration": o.force_pulse.duration,
+            "force": np.asarray(o.force_pulse.force).tolist(),
+        }
+    return {
+        "dt": o.dt,
+        "friction": o.friction,
+        "armature": o.armature,
+        "payload_kg": o.payload_kg,
+        "force_pulse": pulse,
+        "joint_noise_std": o.joint_noise_std,
+        "seed": o.seed,
+    }

@@ -1,0 +1,1218 @@
+"""Scenario files: schema (version 1), loader and validation.
+
+A scenario is one YAML file that says which robot does which task, and which of its points
+may hit a person with which safety curve. :func:`load_scenario` reads it in two passes and
+never writes anything:
+
+1. **schema** (pydantic, every mapping ``extra="forbid"``): keys, types, signs, list lengths
+   that do not depend on the robot, exactly one orientation form per waypoint, ...
+2. **semantics** (needs the robot): robot name and parameters, frame names, per-joint list
+   lengths, curve specs, references from faces to curves and from the sequence to the
+   waypoints. No inverse kinematics runs here: reachability is not a schema matter.
+
+Every problem of a pass is collected (not only the first) and reported in one
+:class:`~safemotion.exceptions.ScenarioError`, one line per problem::
+
+    <file>: <field.path>: <what is wrong> (expected <what was expected>)
+
+Field paths use dots and ``[i]`` for list items; keys of a name -> value mapping are
+path parts (``task.waypoints.2.position``, ``curves.edge_forearm``). Problems of the file
+itself use ``line N`` (YAML syntax errors, duplicate keys), ``(file)`` or ``(top level)`` in
+place of the field path. Pass 2 runs only when pass 1 found nothing.
+
+Scenario reference (schema version 1)
+-------------------------------------
+SI units and radians throughout; world z up. *Required* fields are marked; every other
+field is optional and the default is given.
+
+Top level
+~~~~~~~~~
+``version``
+    Schema version; only ``1`` (default ``1``).
+``name`` *(required)*
+    Scenario name, ``[a-z0-9_]+``; names the results folder.
+``description``
+    Free text (default ``""``).
+``seed``
+    Integer >= 0 (default ``0``). All randomness (multistart guesses, sensor noise) is
+    seeded from it: the same file gives the same numbers (:meth:`Scenario.rng`).
+``robot`` *(required)*, ``curves`` *(required)*, ``pois`` *(required)*, ``task`` *(required)*,
+``trocar``, ``planner``, ``controller``, ``simulation``
+    The blocks below.
+
+``robot``
+~~~~~~~~~
+``name`` *(required)*
+    A catalogue robot (:func:`safemotion.robots.robot_names`).
+``params``
+    Mapping of build parameters -> number, passed to :func:`~safemotion.robots.load_robot`
+    (e.g. ``tool_mass`` [kg], ``tool_length`` [m]); an unknown parameter is a problem that
+    lists the valid ones. Default: none (the catalogue defaults).
+``q_home``
+    n joint positions [rad, or m for prismatic joints], inside the joint limits: the seed
+    and posture of inverse kinematics. Default: the catalogue's home configuration.
+``with_armature``
+    ``true``: reflected mass includes the rotor inertia reflected through the gears;
+    default ``false``: link-side inertia (paper 1, footnote 1).
+``limits``
+    Overrides of the catalogue's joint limits. For each of ``v_max`` [rad/s or m/s],
+    ``a_max`` [rad/s^2 or m/s^2] and ``tau_max`` [N m or N], give either a list of n positive
+    numbers or a factor ``v_scale`` / ``a_scale`` / ``tau_scale`` in (0, 1] applied to the
+    catalogue value, not both. Default: no override.
+
+``curves`` *(required)*
+~~~~~~~~~~~~~~~~~~~~~~~
+Mapping of curve name -> curve spec of :func:`safemotion.safety.curve_from_spec`, e.g.
+``{type: energy_geometry, body: unconstrained_hand_forearm, geometry: edge}``,
+``{type: iso_force, region: hand_fingers}``, ``{type: energy, E_max_J: 0.375, m_H_kg: 2}``,
+``{type: table, masses_kg: [1, 5, 20], speeds_m_s: [2.0, 1.0, 0.8]}``; every type accepts
+``scale`` [-] and ``offset`` [m/s]. At least one curve. A curve maps reflected mass [kg] to
+the safe speed [m/s].
+
+``pois`` *(required)*
+~~~~~~~~~~~~~~~~~~~~~
+List (at least one) of points of interest, names unique:
+
+``name`` *(required)*
+    Name of the point.
+``frame`` *(required)*
+    A frame of the robot; the point is its origin.
+``faces`` *(required)*
+    List (at least one) of ``{axis, curve, name}``: ``axis`` is the outward direction of the
+    face in the POI frame (3 numbers, non-zero, normalised by the loader; ``null`` or omitted:
+    a face exposed in every direction); ``curve`` *(required)* is a name from ``curves``;
+    ``name`` an optional label. A face is exposed when the point moves with a positive
+    component along its axis; the safe speed is the lowest curve of the exposed faces.
+
+``task`` *(required)*
+~~~~~~~~~~~~~~~~~~~~~
+``frame``
+    The frame that visits the waypoints (default: the robot's TCP frame).
+``waypoints`` *(required)*
+    Mapping of waypoint name -> world pose of ``frame``. Names are strings; YAML integer
+    keys (``1:``) are accepted and turned into ``"1"``. A pose is ``position`` *(required)*,
+    3 numbers [m], and exactly one orientation form:
+
+    * ``rpy``: roll, pitch, yaw [rad], ``R = Rz(yaw) Ry(pitch) Rx(roll)``;
+    * ``rotation``: 3x3 matrix, as 3 rows of 3 numbers; it must be a rotation
+      (orthonormal within 1e-5, determinant +1) and is re-orthonormalised;
+    * ``quat_wxyz``: quaternion (w, x, y, z), normalised by the loader; zero is a problem.
+``sequence`` *(required)*
+    At least 2 waypoint names (integers accepted as for the keys), each in ``waypoints``, no
+    two consecutive names equal and no two consecutive waypoints at the same position
+    (1 um). The task visits them in order: segment i runs from ``sequence[i]`` to
+    ``sequence[i + 1]``.
+``path``
+    ``line`` (default): the frame's origin moves on the straight line between waypoints;
+    ``free``: any joint-space path between them.
+``orientation``
+    ``hold`` (default): the orientation is prescribed along a segment, interpolated
+    (slerp) from its start to its end orientation, hence constant when they are equal;
+    ``free``: prescribed at the waypoints only.
+``nominal_speed`` *(required)*
+    Cruise speed of the frame's origin along the path [m/s], > 0.
+``nominal_acceleration`` *(required)*
+    Acceleration to and from the cruise speed [m/s^2], > 0.
+``rest_at_waypoints``
+    ``true`` (default): the robot stops at every waypoint; ``false``: it may pass through
+    intermediate waypoints without stopping.
+``dwell``
+    Pause at each waypoint [s], >= 0 (default 0); > 0 needs ``rest_at_waypoints: true``.
+
+``trocar`` (default: none)
+~~~~~~~~~~~~~~~~~~~~~~~~~~
+The entry point in a body wall that a tool shaft must pass through (remote centre of motion).
+
+``position`` *(required)*
+    Trocar point in the world [m], 3 numbers.
+``shaft_frame`` *(required)*
+    A frame of the robot; the shaft line is ``p(s) = origin + s * axis`` in that frame.
+``shaft_axis``
+    Direction of the shaft line in the shaft frame, 3 numbers, non-zero, normalised
+    (default ``[0, 0, 1]``).
+``lateral_stiffness``
+    Stiffness of the compliant body wall against lateral shaft motion in simulation [N/m],
+    > 0 (default 500).
+``insertion_depth`` *(required)*
+    ``{min, max}`` [m], ``min < max``: the range of the line coordinate ``s`` at which the
+    trocar point may sit on the shaft line. With ``shaft_frame`` at the shaft's distal end
+    and ``shaft_axis`` pointing back along the shaft, ``s`` is the insertion depth ``b`` of
+    From et al. (distance from the trocar to the shaft end inside the body).
+
+``planner`` (all optional)
+~~~~~~~~~~~~~~~~~~~~~~~~~~
+``nodes_per_segment`` (20), ``max_iter`` (3000) and ``multistart`` (3) are integers > 0;
+``solver``: one of :data:`PLANNER_SOLVERS` (``ipopt``); ``between_nodes``: one of
+:data:`BETWEEN_NODES`: ``check`` (default: the safety constraint is enforced at the nodes
+and the plan is checked on the dense grid, violations are reported) or ``refine`` (where
+the dense check fails, nodes are added and the problem is solved again).
+
+``controller`` (all optional)
+~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
+``rate_hz``: QP rate [Hz], > 0 (default 1000); ``qp_solver``: one of :data:`QP_SOLVERS`
+(default ``proxqp``).
+
+``simulation`` (all optional)
+~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
+``dt``: simulation step [s], > 0 (default 0.001); ``duration_margin``: time simulated
+after the plan ends [s], >= 0 (default 1.0); ``friction``: joint friction on (default
+``false``); ``joint_noise_std``: standard deviation of the measured joint positions
+[rad or m], >= 0 (default 0); ``payload_kg``: extra mass at the TCP that the planner does not
+know [kg], >= 0 (default 0); ``force_pulse``: ``null`` (default) or ``{t, duration, force,
+frame}``, an external force ``force`` [N] (3 numbers, world) applied from time ``t`` [s]
+(>= 0) for ``duration`` [s] (> 0) at the origin of ``frame`` (default: the task frame).
+
+Numbers
+~~~~~~~
+Every number must be finite (no ``.nan``, ``.inf``); ``true``/``false`` and quoted strings
+are not numbers. Exponent notation without a dot (``1e-3``) is read as a number (PyYAML
+alone would read it as a string). A key given twice in one mapping is a problem.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import re
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import pinocchio as pin
+import yaml
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from safemotion.exceptions import CurveError, ModelError, SafemotionError, ScenarioError
+from safemotion.ik import solve_ik
+from safemotion.model import RobotModel
+from safemotion.robots import DEFAULT_PARAMS, load_robot, robot_names
+from safemotion.safety import POI, Face, SafetyCurve, curve_from_spec
+
+__all__ = [
+    "BETWEEN_NODES",
+    "PLANNER_SOLVERS",
+    "QP_SOLVERS",
+    "SCHEMA_VERSION",
+    "Scenario",
+    "ScenarioSpec",
+    "Trocar",
+    "load_scenario",
+    "load_scenario_dict",
+    "scenario_problems",
+]
+
+#: The schema version this loader reads.
+SCHEMA_VERSION: int = 1
+#: Valid ``planner.solver`` values.
+PLANNER_SOLVERS: tuple[str, ...] = ("ipopt",)
+#: Valid ``planner.between_nodes`` values.
+BETWEEN_NODES: tuple[str, ...] = ("check", "refine")
+#: Valid ``controller.qp_solver`` values.
+QP_SOLVERS: tuple[str, ...] = ("proxqp", "quadprog", "daqp")
+
+#: Tolerance of the orthonormality check of a ``rotation`` matrix [-].
+ROTATION_TOL: float = 1e-5
+#: Consecutive waypoints closer than this [m] make a zero-length segment (a problem).
+MIN_SEGMENT_LENGTH: float = 1e-6
+
+# ----------------------------------------------------------------------------------------
+# Field types
+# ----------------------------------------------------------------------------------------
+
+
+def _fail(what: str, expected: str) -> PydanticCustomError:
+    """A pydantic error that carries our own "what" and "expected" texts."""
+    return PydanticCustomError("safemotion", "{what}", {"what": what, "expected": expected})
+
+
+def _show(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _number_input(value: Any) -> Any:
+    """Reject booleans and strings before pydantic's (lax) number parsing."""
+    if isinstance(value, bool):
+        raise _fail(f"got {value!r} (a boolean)", "a number")
+    if isinstance(value, str):
+        raise _fail(f"got {_show(value)} (a string)", "a number")
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _integer_input(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise _fail(f"got {value!r} (a boolean)", "an integer")
+    if isinstance(value, str):
+        raise _fail(f"got {_show(value)} (a string)", "an integer")
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _vector_input(n: int, what: str) -> Any:
+    def check(value: Any) -> Any:
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        if not isinstance(value, (list, tuple)):
+            raise _fail(f"got {_show(value)}", f"{what}: a list of {n} numbers")
+        if len(value) != n:
+            raise _fail(f"got {len(value)} numbers", f"{what}: a list of {n} numbers")
+        return list(value)
+
+    return BeforeValidator(check)
+
+
+def _nonzero(value: list[float]) -> list[float]:
+    if float(np.linalg.norm(value)) < 1e-12:
+        raise _fail("vector has zero length", "a non-zero 3-vector")
+    return value
+
+
+def _name_input(value: Any) -> Any:
+    """Names: strings; YAML integer keys (``1:``) become ``"1"``."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return str(value)
+    return value
+
+
+def _names_mapping(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {_name_input(k): v for k, v in value.items()}
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_number_input), Field(allow_inf_nan=False)]
+PositiveNumber = Annotated[Number, Field(gt=0)]
+NonNegativeNumber = Annotated[Number, Field(ge=0)]
+Fraction = Annotated[Number, Field(gt=0, le=1)]
+PositiveInt = Annotated[int, BeforeValidator(_integer_input), Field(gt=0)]
+NonNegativeInt = Annotated[int, BeforeValidator(_integer_input), Field(ge=0)]
+Text = Annotated[str, Field(min_length=1)]
+Name = Annotated[str, BeforeValidator(_name_input), Field(min_length=1)]
+Vec3 = Annotated[list[Number], _vector_input(3, "a 3-vector")]
+Quaternion = Annotated[list[Number], _vector_input(4, "a quaternion (w, x, y, z)")]
+Matrix3 = Annotated[list[Vec3], _vector_input(3, "a 3x3 matrix (3 rows)")]
+JointList = Annotated[list[PositiveNumber], Field(min_length=1)]
+
+
+class _Spec(BaseModel):
+    """Base of every schema block: unknown keys are errors, values are not re-assigned."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _string_keys(cls, data: Any) -> Any:
+        """Non-string keys (YAML ``1:``, ``true:``) are reported as unknown keys by name."""
+        if isinstance(data, Mapping) and not all(isinstance(k, str) for k in data):
+            return {str(k): v for k, v in data.items()}
+        return data
+
+
+# ----------------------------------------------------------------------------------------
+# Schema
+# ----------------------------------------------------------------------------------------
+
+
+class LimitsSpec(_Spec):
+    """``robot.limits``: per-joint lists or factors (one of the two per quantity)."""
+
+    v_max: JointList | None = None
+    a_max: JointList | None = None
+    tau_max: JointList | None = None
+    v_scale: Fraction | None = None
+    a_scale: Fraction | None = None
+    tau_scale: Fraction | None = None
+
+
+class RobotSpec(_Spec):
+    """``robot``: catalogue name, build parameters, home posture, limit overrides."""
+
+    name: Text
+    params: dict[Text, Number] = Field(default_factory=dict)
+    q_home: Annotated[list[Number], Field(min_length=1)] | None = None
+    with_armature: StrictBool = False
+    limits: LimitsSpec = Field(default_factory=LimitsSpec)
+
+
+class FaceSpec(_Spec):
+    """One face of a POI: outward axis in the POI frame (or null) and a curve name."""
+
+    axis: Vec3 | None = None
+    curve: Name
+    name: str = ""
+
+    @field_validator("axis")
+    @classmethod
+    def _axis_nonzero(cls, v: list[float] | None) -> list[float] | None:
+        return None if v is None else _nonzero(v)
+
+
+class POISpec(_Spec):
+    """A point of interest: name, robot frame, faces."""
+
+    name: Text
+    frame: Text
+    faces: Annotated[list[FaceSpec], Field(min_length=1)]
+
+
+class WaypointSpec(_Spec):
+    """A world pose: position and exactly one of ``rpy``, ``rotation``, ``quat_wxyz``."""
+
+    position: Vec3
+    rpy: Vec3 | None = None
+    rotation: Matrix3 | None = None
+    quat_wxyz: Quaternion | None = None
+
+    @field_validator("rotation")
+    @classmethod
+    def _rotation_proper(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is None:
+            return None
+        R = np.asarray(v, dtype=float)
+        err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+        det = float(np.linalg.det(R))
+        if err > ROTATION_TOL or det <= 0:
+            raise _fail(
+                f"not a rotation matrix (|R^T R - I| = {err:.2g}, det = {det:.4g})",
+                f"an orthonormal 3x3 matrix with determinant +1 (tolerance {ROTATION_TOL:g})",
+            )
+        return v
+
+    @field_validator("quat_wxyz")
+    @classmethod
+    def _quat_nonzero(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and float(np.linalg.norm(v)) < 1e-9:
+            raise _fail("quaternion has zero norm", "a non-zero quaternion (w, x, y, z)")
+        return v
+
+    @model_validator(mode="after")
+    def _one_orientation(self) -> WaypointSpec:
+        given = [k for k in ("rpy", "rotation", "quat_wxyz") if getattr(self, k) is not None]
+        if len(given) != 1:
+            what = (
+                "no orientation given"
+                if not given
+                else f"{len(given)} orientation forms given ({', '.join(given)})"
+            )
+            raise _fail(what, "exactly one of rpy, rotation, quat_wxyz")
+        return self
+
+    def rotation_matrix(self) -> np.ndarray:
+        """World rotation (3, 3) of the pose, a proper rotation."""
+        if self.rpy is not None:
+            return np.asarray(pin.rpy.rpyToMatrix(*map(float, self.rpy)), dtype=float)
+        if self.quat_wxyz is not None:
+            w, x, y, z = np.asarray(self.quat_wxyz, dtype=float) / np.linalg.norm(self.quat_wxyz)
+            return np.asarray(pin.Quaternion(w, x, y, z).toRotationMatrix(), dtype=float)
+        assert self.rotation is not None
+        U, _, Vt = np.linalg.svd(np.asarray(self.rotation, dtype=float))
+        return U @ Vt
+
+    def se3(self) -> pin.SE3:
+        """The pose as a ``pin.SE3`` (world)."""
+        return pin.SE3(self.rotation_matrix(), np.asarray(self.position, dtype=float))
+
+
+class TaskSpec(_Spec):
+    """``task``: waypoints, the sequence that visits them and how to move between them."""
+
+    frame: Text | None = None
+    waypoints: Annotated[dict[Name, WaypointSpec], BeforeValidator(_names_mapping)] = Field(
+        min_length=2
+    )
+    sequence: Annotated[list[Name], Field(min_length=2)]
+    path: Literal["line", "free"] = "line"
+    orientation: Literal["hold", "free"] = "hold"
+    nominal_speed: PositiveNumber
+    nominal_acceleration: PositiveNumber
+    rest_at_waypoints: StrictBool = True
+    dwell: NonNegativeNumber = 0.0
+
+
+class DepthRange(_Spec):
+    """``trocar.insertion_depth``: ``min < max`` [m]."""
+
+    min: Number
+    max: Number
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DepthRange:
+        if not self.min < self.max:
+            raise _fail(f"min = {self.min:g} m is not below max = {self.max:g} m", "min < max")
+        return self
+
+
+class TrocarSpec(_Spec):
+    """``trocar``: entry point, shaft line, body-wall stiffness, insertion range."""
+
+    position: Vec3
+    shaft_frame: Text
+    shaft_axis: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+    lateral_stiffness: PositiveNumber = 500.0
+    insertion_depth: DepthRange
+
+    @field_validator("shaft_axis")
+    @classmethod
+    def _axis_nonzero(cls, v: list[float]) -> list[float]:
+        return _nonzero(v)
+
+
+class PlannerSpec(_Spec):
+    """``planner``: discretisation and solver settings of the offline planner."""
+
+    nodes_per_segment: PositiveInt = 20
+    solver: Literal[PLANNER_SOLVERS] = "ipopt"  # type: ignore[valid-type]
+    max_iter: PositiveInt = 3000
+    multistart: PositiveInt = 3
+    between_nodes: Literal[BETWEEN_NODES] = "check"  # type: ignore[valid-type]
+
+
+class ControllerSpec(_Spec):
+    """``controller``: rate and QP solver of the online controller."""
+
+    rate_hz: PositiveNumber = 1000.0
+    qp_solver: Literal[QP_SOLVERS] = "proxqp"  # type: ignore[valid-type]
+
+
+class ForcePulseSpec(_Spec):
+    """``simulation.force_pulse``: an external force [N] on a frame for a while."""
+
+    t: NonNegativeNumber
+    duration: PositiveNumber
+    force: Vec3
+    frame: Text | None = None
+
+
+class SimulationSpec(_Spec):
+    """``simulation``: MuJoCo step, margin and disturbances."""
+
+    dt: PositiveNumber = 0.001
+    duration_margin: NonNegativeNumber = 1.0
+    friction: StrictBool = False
+    joint_noise_std: NonNegativeNumber = 0.0
+    payload_kg: NonNegativeNumber = 0.0
+    force_pulse: ForcePulseSpec | None = None
+
+
+class ScenarioSpec(_Spec):
+    """The whole file, validated against the schema (pass 1); see the module docstring."""
+
+    version: Literal[1] = 1
+    name: Annotated[str, Field(pattern=r"^[a-z0-9_]+$")]
+    description: str = ""
+    seed: NonNegativeInt = 0
+    robot: RobotSpec
+    curves: Annotated[
+        dict[Name, dict[str, Any]], BeforeValidator(_names_mapping), Field(min_length=1)
+    ]
+    pois: Annotated[list[POISpec], Field(min_length=1)]
+    task: TaskSpec
+    trocar: TrocarSpec | None = None
+    planner: PlannerSpec = Field(default_factory=PlannerSpec)
+    controller: ControllerSpec = Field(default_factory=ControllerSpec)
+    simulation: SimulationSpec = Field(default_factory=SimulationSpec)
+
+
+# ----------------------------------------------------------------------------------------
+# Result
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, repr=False)
+class Trocar:
+    """The trocar of a scenario (remote centre of motion).
+
+    Attributes:
+        position: Trocar point in the world [(3,)] [m].
+        shaft_frame: Robot frame of the shaft line ``origin + s * shaft_axis``.
+        shaft_axis: Unit direction of the shaft line in the shaft frame [(3,)].
+        lateral_stiffness: Body-wall stiffness against lateral shaft motion [N/m].
+        depth_min: Lowest line coordinate ``s`` of the trocar point [m].
+        depth_max: Highest line coordinate ``s`` of the trocar point [m].
+    """
+
+    position: np.ndarray
+    shaft_frame: str
+    shaft_axis: np.ndarray
+    lateral_stiffness: float
+    depth_min: float
+    depth_max: float
+
+    def __repr__(self) -> str:
+        p = np.array2string(self.position, precision=4)
+        a = np.array2string(self.shaft_axis, precision=4)
+        return (
+            f"Trocar(position={p}, shaft_frame={self.shaft_frame!r}, shaft_axis={a}, "
+            f"depth=[{self.depth_min:g}, {self.depth_max:g}] m, k={self.lateral_stiffness:g})"
+        )
+
+
+IK_POSTURE_GAIN = 0.05
+"""Null-space pull toward q_home in waypoint IK: strong enough to stay on q_home's branch of the
+self-motion (an SRS arm has several disjoint ones per pose), weak enough to converge."""
+
+
+@dataclass(repr=False)
+class Scenario:
+    """A validated scenario, ready for the planner and the controllers.
+
+    Attributes:
+        name: Scenario name.
+        path: The file it was read from (None when built from a dict).
+        hash: sha256 hex digest of the file's bytes ("" when built from a dict).
+        spec: The validated schema model (planner, controller, simulation settings, ...).
+        robot: The robot, built with ``robot.params``; limit overrides and ``q_home``
+            applied.
+        curves: Safety curves by name.
+        pois: Points of interest with their faces.
+        task_frame: Frame that visits the waypoints.
+        waypoints: World poses of the task frame by waypoint name.
+        sequence: Waypoint names in visiting order.
+        segments: Consecutive pairs of ``sequence``.
+        nominal_speed: Cruise speed along the path [m/s].
+        nominal_acceleration: Acceleration to and from the cruise speed [m/s^2].
+        with_armature: Reflected mass with rotor inertia (False: link side).
+        seed: Seed of all randomness.
+        trocar: The trocar, or None.
+        q_home: IK seed and posture [(n,)] (``robot.q_home``).
+    """
+
+    name: str
+    path: Path | None
+    hash: str
+    spec: ScenarioSpec
+    robot: RobotModel
+    curves: dict[str, SafetyCurve]
+    pois: list[POI]
+    task_frame: str
+    waypoints: dict[str, pin.SE3]
+    sequence: list[str]
+    segments: list[tuple[str, str]]
+    nominal_speed: float
+    nominal_acceleration: float
+    with_armature: bool
+    seed: int
+    trocar: Trocar | None = None
+    q_home: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    _ik_cache: dict[str, np.ndarray] = field(default_factory=dict, init=False)
+
+    def __repr__(self) -> str:
+        return (
+            f"Scenario({self.name!r}, robot={self.robot.name!r}, "
+            f"sequence={'-'.join(self.sequence)}, pois={[p.name for p in self.pois]}, "
+            f"v_nominal={self.nominal_speed:g} m/s, source={str(self.path or '<dict>')!r})"
+        )
+
+    def segment_names(self) -> list[str]:
+        """Names of the segments, ``["1->2", "2->1", ...]``."""
+        return [f"{a}->{b}" for a, b in self.segments]
+
+    def segment_direction(self, i: int) -> np.ndarray:
+        """Unit vector [(3,)] (world) from the start to the end waypoint of segment ``i``.
+
+        Raises:
+            IndexError: ``i`` is not a segment index.
+        """
+        a, b = self.segments[i]
+        d = self.waypoints[b].translation - self.waypoints[a].translation
+        return d / np.linalg.norm(d)
+
+    def segment_length(self, i: int) -> float:
+        """Straight-line distance [m] between the waypoints of segment ``i``."""
+        a, b = self.segments[i]
+        return float(np.linalg.norm(self.waypoints[b].translation - self.waypoints[a].translation))
+
+    def waypoint_configuration(self, name: str, q_seed: np.ndarray | None = None) -> np.ndarray:
+        """Joint configuration [(n,)] that puts the task frame at a waypoint.
+
+        Inverse kinematics (:func:`safemotion.ik.solve_ik`) from ``q_seed`` (default
+        ``q_home``) with a posture pull toward ``q_home``; deterministic (the result for the
+        default seed is cached).
+
+        Raises:
+            ScenarioError: Unknown waypoint name (lists the valid ones).
+            SafemotionError: IK did not converge.
+        """
+        if name not in self.waypoints:
+            raise ScenarioError(
+                [
+                    _line(
+                        str(self.path or "<dict>"),
+                        "task.waypoints",
+                        f"unknown waypoint {name!r}",
+                        f"one of {', '.join(self.waypoints)}",
+                    )
+                ]
+            )
+        if q_seed is None and name in self._ik_cache:
+            return self._ik_cache[name].copy()
+        seed = self.q_home if q_seed is None else np.asarray(q_seed, dtype=float)
+        q = solve_ik(
+            self.robot, self.waypoints[name], seed, frame=self.task_frame, q_posture=self.q_home,
+            posture_gain=IK_POSTURE_GAIN,
+        )
+        if q_seed is None:
+            self._ik_cache[name] = q.copy()
+        return q
+
+    def rng(self) -> np.random.Generator:
+        """A fresh random generator seeded from ``seed`` (same file, same numbers)."""
+        return np.random.default_rng(self.seed)
+
+
+# ----------------------------------------------------------------------------------------
+# Problem lines
+# ----------------------------------------------------------------------------------------
+
+
+def _line(source: str, path: str, what: str, expected: str) -> str:
+    return f"{source}: {path}: {what} (expected {expected})"
+
+
+def _path(loc: Sequence[Any]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int) and not isinstance(part, bool):
+            out += f"[{part}]"
+        elif part == "[key]":
+            continue
+        else:
+            out += f".{part}" if out else str(part)
+    return out or "(top level)"
+
+
+def _unwrap(tp: Any) -> Any:
+    """Strip Annotated and Optional from a type annotation."""
+    while True:
+        origin = typing.get_origin(tp)
+        if origin is Annotated:
+            tp = typing.get_args(tp)[0]
+        elif origin in (typing.Union, types.UnionType):
+            args = [a for a in typing.get_args(tp) if a is not type(None)]
+            if len(args) != 1:
+                return tp
+            tp = args[0]
+        else:
+            return tp
+
+
+def _model_at(loc: Sequence[Any]) -> type[BaseModel] | None:
+    """The schema model class at a location of the document, if there is one."""
+    tp: Any = ScenarioSpec
+    for part in loc:
+        tp = _unwrap(tp)
+        origin = typing.get_origin(tp)
+        if isinstance(tp, type) and issubclass(tp, BaseModel):
+            if part not in tp.model_fields:
+                return None
+            tp = tp.model_fields[part].annotation
+        elif origin is list:
+            tp = typing.get_args(tp)[0]
+        elif origin is dict:
+            tp = typing.get_args(tp)[1]
+        else:
+            return None
+    tp = _unwrap(tp)
+    return tp if isinstance(tp, type) and issubclass(tp, BaseModel) else None
+
+
+def _field_type(loc: Sequence[Any]) -> Any:
+    """The (unwrapped) annotation of the field at ``loc``, if it is a model field."""
+    if not loc:
+        return None
+    model = _model_at(loc[:-1])
+    if model is None or loc[-1] not in model.model_fields:
+        return None
+    return _unwrap(model.model_fields[loc[-1]].annotation)
+
+
+def _bound(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+_TYPE_EXPECTED = {
+    "float_type": "a number",
+    "float_parsing": "a number",
+    "int_type": "an integer",
+    "int_parsing": "an integer",
+    "int_from_float": "an integer",
+    "bool_type": "true or false",
+    "bool_parsing": "true or false",
+    "string_type": "a string",
+    "list_type": "a list",
+    "tuple_type": "a list",
+    "dict_type": "a mapping (key: value)",
+    "model_type": "a mapping (key: value)",
+    "model_attributes_type": "a mapping (key: value)",
+    "finite_number": "a finite number",
+    "string_too_short": "a non-empty string",
+}
+
+
+def _describe(err: Mapping[str, Any]) -> tuple[str, str]:
+    """(what is wrong, what was expected) for one pydantic error."""
+    kind = err["type"]
+    ctx = err.get("ctx") or {}
+    loc = err["loc"]
+    got = f"got {_show(err.get('input'))}"
+    if kind == "safemotion":
+        return str(ctx["what"]), str(ctx["expected"])
+    if kind == "missing":
+        return "missing required field", "a value for this required field"
+    if kind == "extra_forbidden":
+        key = str(loc[-1])
+        model = _model_at(loc[:-1])
+        if model is None:
+            return f"unknown key {key!r}", "only the documented keys"
+        valid = list(model.model_fields)
+        close = difflib.get_close_matches(key, valid, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        return f"unknown key {key!r}", f"one of {', '.join(valid)}{hint}"
+    if kind == "literal_error":
+        return got, f"one of {ctx.get('expected', '')}"
+    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        op, key = {
+            "greater_than": (">", "gt"),
+            "greater_than_equal": (">=", "ge"),
+            "less_than": ("<", "lt"),
+            "less_than_equal": ("<=", "le"),
+        }[kind]
+        kind_text = "an integer" if _field_type(loc) is int else "a number"
+        text = f"{kind_text} {op} {_bound(ctx.get(key))}"
+        if loc and str(loc[-1]).endswith("_scale"):
+            text = "a factor in (0, 1]"
+        return got, text
+    if kind in ("too_short", "too_long"):
+        n = ctx.get("actual_length")
+        if kind == "too_short":
+            return f"got {n} item(s)", f"at least {ctx.get('min_length')} item(s)"
+        return f"got {n} item(s)", f"at most {ctx.get('max_length')} item(s)"
+    if kind == "string_pattern_mismatch":
+        if tuple(loc) == ("name",):
+            return got, "lower-case letters, digits and underscores ([a-z0-9_]+)"
+        return got, f"a string matching {ctx.get('pattern')}"
+    if "[key]" in loc:
+        return f"invalid name {_show(loc[-2] if len(loc) > 1 else '')}", "a string name"
+    if kind not in _TYPE_EXPECTED:
+        return f"{err.get('msg', kind)}; {got}", "a valid value"
+    return got, _TYPE_EXPECTED[kind]
+
+
+def _pydantic_problems(exc: ValidationError, source: str) -> list[str]:
+    out = []
+    for err in exc.errors(include_url=False):
+        what, expected = _describe(err)
+        out.append(_line(source, _path(err["loc"]), what, expected))
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# YAML
+# ----------------------------------------------------------------------------------------
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads ``1e-3`` as a float and records duplicate keys."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self.duplicates: list[tuple[str, int]] = []
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                if key in seen:
+                    self.duplicates.append((str(key), key_node.start_mark.line + 1))
+                seen.add(key)
+            except TypeError:  # unhashable key: SafeLoader reports it
+                pass
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def _parse_yaml(text: str, source: str) -> tuple[Any, list[str]]:
+    loader = _Loader(text)
+    try:
+        data = loader.get_single_data()
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "(file)"
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        detail = f"{problem} at column {mark.column + 1}" if mark is not None else str(problem)
+        context, cmark = getattr(exc, "context", None), getattr(exc, "context_mark", None)
+        if context:
+            detail += f" ({context}" + (
+                f" started at line {cmark.line + 1})" if cmark is not None else ")"
+            )
+        return None, [_line(source, where, f"YAML syntax error: {detail}", "valid YAML")]
+    finally:
+        loader.dispose()
+    problems = [
+        _line(source, f"line {ln}", f"duplicate key {key!r}", "each key once per mapping")
+        for key, ln in loader.duplicates
+    ]
+    return data, problems
+
+
+# ----------------------------------------------------------------------------------------
+# Semantic pass
+# ----------------------------------------------------------------------------------------
+
+
+def _frame_hint(robot: RobotModel, name: str) -> str:
+    frames = robot.frame_names
+    picks = difflib.get_close_matches(name, frames, n=3, cutoff=0.5)
+    picks += [robot.tcp_frame, *robot.extra_frames, *frames]
+    shown = list(dict.fromkeys(f for f in picks if f in frames))[:6]
+    if len(shown) < len(frames):
+        shown.append("...")
+    return f"a frame of robot {robot.name}, e.g. {', '.join(shown)} ({len(frames)} frames in all)"
+
+
+class _Semantics:
+    """Pass 2: checks that need the robot or cross-references between blocks."""
+
+    def __init__(self, spec: ScenarioSpec, source: str) -> None:
+        self.spec = spec
+        self.source = source
+        self.problems: list[str] = []
+        self.robot: RobotModel | None = None
+        self.curves: dict[str, SafetyCurve] = {}
+        self.pois: list[POI] = []
+        self.waypoints: dict[str, pin.SE3] = {}
+        self.trocar: Trocar | None = None
+
+    def add(self, path: str, what: str, expected: str) -> None:
+        self.problems.append(_line(self.source, path, what, expected))
+
+    def run(self) -> None:
+        self.build_robot()
+        self.check_curves()
+        self.check_pois()
+        self.check_task()
+        self.check_trocar()
+        self.check_simulation()
+
+    # ------------------------------------------------------------------------ robot
+    def build_robot(self) -> None:
+        rs = self.spec.robot
+        names = robot_names()
+        if rs.name not in names:
+            self.add("robot.name", f"unknown robot {rs.name!r}", f"one of {', '.join(names)}")
+            return
+        valid = DEFAULT_PARAMS.get(rs.name)
+        if valid is not None:
+            bad = [k for k in rs.params if k not in valid]
+            for k in bad:
+                expected = (
+                    f"one of {', '.join(sorted(valid))}"
+                    if valid
+                    else f"no params: robot {rs.name} takes none"
+                )
+                self.add(
+                    f"robot.params.{k}", f"unknown parameter {k!r} of robot {rs.name}", expected
+                )
+            if bad:
+                return
+        try:
+            robot = load_robot(rs.name, **rs.params)
+        except (ModelError, ValueError, ArithmeticError) as exc:
+            self.add("robot.params", str(exc), f"parameters that build robot {rs.name}")
+            return
+        # Kept even if the overrides below are wrong, so that frames can still be checked;
+        # any problem makes the whole load fail, so a half-applied robot never escapes.
+        self.robot = robot
+        n = robot.n
+        if rs.q_home is not None:
+            q = np.asarray(rs.q_home, dtype=float)
+            if q.shape != (n,):
+                self.add(
+                    "robot.q_home",
+                    f"got {len(q)} values",
+                    f"{n} joint positions (robot {rs.name} has n = {n} joints)",
+                )
+            else:
+                lo, hi = robot.limits.q_min, robot.limits.q_max
+                outside = np.flatnonzero((q < lo) | (q > hi))
+                for i in outside:
+                    self.add(
+                        f"robot.q_home[{i}]",
+                        f"{q[i]:g} is outside the limits of joint {robot.joint_names[i]}",
+                        f"a value in [{lo[i]:g}, {hi[i]:g}]",
+                    )
+                if outside.size == 0:
+                    robot.q_home = q.copy()
+        overrides = self.limit_overrides(robot)
+        if overrides:
+            try:
+                robot.limits = robot.limits.replace(**overrides)
+            except ModelError as exc:  # pragma: no cover - values are checked above
+                self.add("robot.limits", str(exc), "valid joint limits")
+
+    def limit_overrides(self, robot: RobotModel) -> dict[str, np.ndarray] | None:
+        lim = self.spec.robot.limits
+        out: dict[str, np.ndarray] = {}
+        ok = True
+        for key in ("v_max", "a_max", "tau_max"):
+            values = getattr(lim, key)
+            scale_key = key.split("_")[0] + "_scale"
+            scale = getattr(lim, scale_key)
+            if values is not None and scale is not None:
+                self.add(
+                    f"robot.limits.{scale_key}",
+                    f"both {key} and {scale_key} given",
+                    f"either a list {key} or a factor {scale_key}, not both",
+                )
+                ok = False
+            elif values is not None:
+                if len(values) != robot.n:
+                    self.add(
+                        f"robot.limits.{key}",
+                        f"got {len(values)} values",
+                        f"{robot.n} positive numbers (robot {robot.name} has n = {robot.n} joints)",
+                    )
+                    ok = False
+                else:
+                    out[key] = np.asarray(values, dtype=float)
+            elif scale is not None:
+                out[key] = scale * np.asarray(getattr(robot.limits, key), dtype=float)
+        return out if ok else None
+
+    def has_frame(self, path: str, frame: str) -> bool:
+        if self.robot is None:
+            return False
+        if frame in self.robot.frame_names:
+            return True
+        self.add(path, f"unknown frame {frame!r}", _frame_hint(self.robot, frame))
+        return False
+
+    # ----------------------------------------------------------------------- curves
+    def check_curves(self) -> None:
+        for name, cspec in self.spec.curves.items():
+            try:
+                self.curves[name] = curve_from_spec(cspec)
+            except CurveError as exc:
+                self.add(
+                    f"curves.{name}", str(exc), "a valid spec of safemotion.safety.curve_from_spec"
+                )
+
+    # ------------------------------------------------------------------------- pois
+    def check_pois(self) -> None:
+        seen: set[str] = set()
+        for i, ps in enumerate(self.spec.pois):
+            if ps.name in seen:
+                self.add(f"pois[{i}].name", f"duplicate POI name {ps.name!r}", "unique names")
+            seen.add(ps.name)
+            self.has_frame(f"pois[{i}].frame", ps.frame)
+            faces: list[Face] = []
+            for j, fs in enumerate(ps.faces):
+                path = f"pois[{i}].faces[{j}].curve"
+                if fs.curve in self.curves:
+                    faces.append(Face(fs.axis, self.curves[fs.curve], name=fs.name))
+                elif fs.curve not in self.spec.curves:
+                    valid = ", ".join(self.spec.curves)
+                    self.add(path, f"unknown curve {fs.curve!r}", f"a name from curves: {valid}")
+            if len(faces) == len(ps.faces):
+                self.pois.append(POI(ps.name, ps.frame, faces))
+
+    # ------------------------------------------------------------------------- task
+    def check_task(self) -> None:
+        ts = self.spec.task
+        if ts.frame is not None:
+            self.has_frame("task.frame", ts.frame)
+        self.waypoints = {name: wp.se3() for name, wp in ts.waypoints.items()}
+        valid = ", ".join(self.waypoints)
+        seq = ts.sequence
+        for i, name in enumerate(seq):
+            if name not in self.waypoints:
+                self.add(
+                    f"task.sequence[{i}]",
+                    f"unknown waypoint {name!r}",
+                    f"a name from task.waypoints: {valid}",
+                )
+            elif i > 0 and seq[i - 1] == name:
+                self.add(
+                    f"task.sequence[{i}]",
+                    f"waypoint {name!r} repeats the previous one",
+                    "a different waypoint than the previous entry",
+                )
+            elif i > 0 and seq[i - 1] in self.waypoints:
+                a, b = self.waypoints[seq[i - 1]], self.waypoints[name]
+                dist = float(np.linalg.norm(b.translation - a.translation))
+                if dist < MIN_SEGMENT_LENGTH:
+                    self.add(
+                        f"task.sequence[{i}]",
+                        f"waypoints {seq[i - 1]!r} and {name!r} are at the same position",
+                        f"consecutive waypoints at least {MIN_SEGMENT_LENGTH:g} m apart",
+                    )
+        if ts.dwell > 0 and not ts.rest_at_waypoints:
+            self.add(
+                "task.dwell",
+                f"a pause of {ts.dwell:g} s while rest_at_waypoints is false",
+                "dwell 0, or rest_at_waypoints: true",
+            )
+
+    # ----------------------------------------------------------------------- trocar
+    def check_trocar(self) -> None:
+        tr = self.spec.trocar
+        if tr is None:
+            return
+        self.has_frame("trocar.shaft_frame", tr.shaft_frame)
+        axis = np.asarray(tr.shaft_axis, dtype=float)
+        self.trocar = Trocar(
+            position=np.asarray(tr.position, dtype=float),
+            shaft_frame=tr.shaft_frame,
+            shaft_axis=axis / np.linalg.norm(axis),
+            lateral_stiffness=float(tr.lateral_stiffness),
+            depth_min=float(tr.insertion_depth.min),
+            depth_max=float(tr.insertion_depth.max),
+        )
+
+    # ------------------------------------------------------------------- simulation
+    def check_simulation(self) -> None:
+        pulse = self.spec.simulation.force_pulse
+        if pulse is not None and pulse.frame is not None:
+            self.has_frame("simulation.force_pulse.frame", pulse.frame)
+
+
+# ----------------------------------------------------------------------------------------
+# Public API
+# ----------------------------------------------------------------------------------------
+
+
+def _build(data: Any, source: str, path: Path | None, digest: str) -> Scenario:
+    if not isinstance(data, Mapping):
+        what = "the document is empty" if data is None else f"got a {type(data).__name__}"
+        raise ScenarioError(
+            [_line(source, "(top level)", what, "a mapping of scenario fields (name, robot, ...)")]
+        )
+    try:
+        spec = ScenarioSpec.model_validate(dict(data))
+    except ValidationError as exc:
+        raise ScenarioError(_pydantic_problems(exc, source)) from None
+    sem = _Semantics(spec, source)
+    sem.run()
+    if sem.problems:
+        raise ScenarioError(sem.problems)
+    assert sem.robot is not None
+    robot = sem.robot
+    task = spec.task
+    seq = list(task.sequence)
+    return Scenario(
+        name=spec.name,
+        path=path,
+        hash=digest,
+        spec=spec,
+        robot=robot,
+        curves=sem.curves,
+        pois=sem.pois,
+        task_frame=task.frame or robot.tcp_frame,
+        waypoints=sem.waypoints,
+        sequence=seq,
+        segments=list(zip(seq[:-1], seq[1:], strict=True)),
+        nominal_speed=float(task.nominal_speed),
+        nominal_acceleration=float(task.nominal_acceleration),
+        with_armature=bool(spec.robot.with_armature),
+        seed=int(spec.seed),
+        trocar=sem.trocar,
+        q_home=np.asarray(robot.q_home, dtype=float).copy(),
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read, validate and build a scenario file. Writes nothing.
+
+    Args:
+        path: The YAML file.
+
+    Returns:
+        The scenario.
+
+    Raises:
+        ScenarioError: The file cannot be read, is not valid YAML, or fails the schema or
+            the semantic checks; ``problems`` holds one line per problem,
+            ``<file>: <field.path>: <what is wrong> (expected <what was expected>)``.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise ScenarioError(
+            [_line(source, "(file)", "no such file", "an existing scenario file")]
+        ) from None
+    except OSError as exc:
+        raise ScenarioError(
+            [_line(source, "(file)", f"cannot read: {exc.strerror or exc}", "a readable file")]
+        ) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            [_line(source, "(file)", f"not UTF-8 text ({exc.reason})", "a UTF-8 YAML file")]
+        ) from None
+    data, problems = _parse_yaml(text, source)
+    if problems:
+        raise ScenarioError(problems)
+    return _build(data, source, path, hashlib.sha256(raw).hexdigest())
+
+
+def load_scenario_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
+    """Validate and build a scenario from an already parsed mapping (same checks as a file).
+
+    Args:
+        data: The mapping (as ``yaml.safe_load`` of a scenario file would give).
+        source: Name used in place of the file name in problem lines.
+
+    Returns:
+        The scenario (``path`` None, ``hash`` "").
+
+    Raises:
+        ScenarioError: As :func:`load_scenario`.
+    """
+    return _build(data, source, None, "")
+
+
+def scenario_problems(path: str | Path) -> list[str]:
+    """The problem lines of a scenario file; empty when it is valid.
+
+    Args:
+        path: The YAML file.
+
+    Returns:
+        One line per problem (see :func:`load_scenario`).
+    """
+    try:
+        load_scenario(path)
+    except ScenarioError as exc:
+        return list(exc.problems)
+    except SafemotionError as exc:  # pragma: no cover - a builder error not caught above
+        return [_line(str(path), "(file)", str(exc), "a scenario the library can build")]
+    return []

@@ -1,0 +1,459 @@
+"""Tests of safemotion.metrics: the independent checker, on hand-made plans with known answers."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from safemotion.artifacts import Log, Plan, Segment
+from safemotion.exceptions import ArtifactError, SafemotionError
+from safemotion.metrics import (
+    CLASSES,
+    UNSAFE_TOL,
+    CheckSeries,
+    evaluate,
+    format_metrics,
+    metrics_from_series,
+    series,
+)
+from safemotion.model import RobotModel
+from safemotion.robots import load_robot
+from safemotion.safety import POI, Face, energy_limit
+
+ROBOT = load_robot("iiwa14")
+E_MAX, M_H = 0.02, 2.0  # sharp face: E_max [J], m_H [kg]
+SHARP = energy_limit(E_MAX, M_H, name="sharp")
+TOOL = POI("tool", "tcp", [Face([0.0, 0.0, 1.0], SHARP, name="edge")])
+Q0 = np.array([0.2, 0.6, 0.1, -1.4, 0.2, 0.9, 0.3])
+NAMES = list(ROBOT.joint_names)
+
+REQUIRED_KEYS = {
+    "cycle_time_s",
+    "segments",
+    "unsafe_samples",
+    "unsafe_time_s",
+    "max_speed_ratio",
+    "max_speed_ratio_time_s",
+    "samples",
+    "dt_s",
+    "classification",
+    "pois",
+    "mean_reflected_mass_kg",
+    "limit_violations",
+    "limit_violations_total",
+    "waypoint_errors",
+    "max_waypoint_position_error_m",
+    "max_waypoint_rotation_error_rad",
+    "rcm_max_lateral_error_m",
+    "rcm_max_force_n",
+    "tracking",
+    "artifact",
+    "notes",
+}
+
+
+@dataclasses.dataclass
+class Trocar:
+    position: np.ndarray
+    shaft_frame: str
+    shaft_axis: np.ndarray
+    lateral_stiffness: float
+
+
+@dataclasses.dataclass
+class StandIn:
+    """The scenario interface the checker needs, without the scenario loader."""
+
+    robot: RobotModel
+    pois: list[POI]
+    waypoints: dict[str, pin.SE3]
+    sequence: list[str]
+    name: str = "stand-in"
+    task_frame: str = "tcp"
+    nominal_speed: float = 0.25
+    with_armature: bool = False
+    trocar: Any = None
+
+    @property
+    def segments(self) -> list[tuple[str, str]]:
+        return list(zip(self.sequence[:-1], self.sequence[1:], strict=True))
+
+    def segment_names(self) -> list[str]:
+        return [f"{a}->{b}" for a, b in self.segments]
+
+
+def pose(q: np.ndarray, frame: str = "tcp") -> pin.SE3:
+    p, R = ROBOT.frame_pose(q, frame)
+    return pin.SE3(R, p)
+
+
+def scenario_for(plan: Plan, robot: RobotModel = ROBOT, **kw: Any) -> StandIn:
+    """A stand-in whose waypoints are the plan's poses at its segment boundaries."""
+    seq = [plan.segments[0].start] + [s.end for s in plan.segments]
+    times = [plan.segments[0].t0] + [s.t1 for s in plan.segments]
+    q = plan.sample(np.array(times))[0]
+    wps = {name: pose(qk) for name, qk in zip(seq, q, strict=True)}
+    return StandIn(robot=robot, pois=[TOOL], waypoints=wps, sequence=seq, **kw)
+
+
+def z_direction(q: np.ndarray, sign: float = 1.0) -> np.ndarray:
+    """Joint direction (n,) that moves the TCP by 1 m along ±z of the tcp frame (first order)."""
+    Jv = ROBOT.frame_jacobian(q, "tcp")[:3]
+    _, R = ROBOT.frame_pose(q, "tcp")
+    return np.linalg.pinv(Jv) @ (sign * R[:, 2])
+
+
+def bang_bang(q0: np.ndarray, d: np.ndarray, T: float, tau: float = 0.0) -> Plan:
+    """Rest-to-rest motion q0 -> q0 + d in T [s]: constant ±acceleration, three knots."""
+    a = 4.0 * d / T**2
+    t = np.array([0.0, T / 2, T])
+    q = np.stack([q0, q0 + d / 2, q0 + d])
+    qd = np.stack([0 * d, a * T / 2, 0 * d])
+    qdd = np.stack([a, -a, 0 * a])
+    return Plan(
+        t=t,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        tau=np.full_like(q, tau),
+        joint_names=NAMES,
+        segments=[Segment.between("A", "B", 0.0, T)],
+    )
+
+
+def rest_plan(q0: np.ndarray, tau: float = 0.0) -> Plan:
+    t = np.array([0.0, 1.0, 2.5])
+    q = np.tile(q0, (3, 1))
+    z = np.zeros_like(q)
+    return Plan(
+        t=t,
+        q=q,
+        qd=z,
+        qdd=z,
+        tau=np.full_like(q, tau),
+        joint_names=NAMES,
+        segments=[Segment.between("A", "B", 0.0, 1.0), Segment.between("B", "C", 1.0, 2.5)],
+    )
+
+
+def expected_ratio(q: np.ndarray, qd: np.ndarray) -> tuple[float, float]:
+    """Independent (numpy only) reflected mass [kg] and speed ratio of the TCP's sharp face."""
+    J = ROBOT.frame_jacobian(q, "tcp")[:3]
+    M = ROBOT.mass_matrix(q)
+    _, R = ROBOT.frame_pose(q, "tcp")
+    v = J @ qd
+    u = v / np.linalg.norm(v)
+    m = 1.0 / float(u @ J @ np.linalg.solve(M, J.T @ u))
+    if u @ R[:, 2] <= 0.0:
+        return m, 0.0
+    v_safe = math.sqrt(2.0 * E_MAX * (1.0 / M_H + 1.0 / m))
+    return m, float(np.linalg.norm(v)) / v_safe
+
+
+def plan_state(plan: Plan, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """q, qd of a bang-bang plan at t, written out by hand (not via Plan.sample)."""
+    k = 0 if t < plan.t[1] else 1
+    h = t - plan.t[k]
+    q = plan.q[k] + plan.qd[k] * h + 0.5 * plan.qdd[k] * h**2
+    return q, plan.qd[k] + plan.qdd[k] * h
+
+
+FAST = bang_bang(Q0, 0.2 * z_direction(Q0), 0.8)  # 0.2 m in 0.8 s: 0.5 m/s peak
+SLOW = bang_bang(Q0, 0.02 * z_direction(Q0), 2.0)  # 0.02 m in 2 s: 0.02 m/s peak
+
+
+# --------------------------------------------------------------------------------------
+
+
+def test_rest_plan() -> None:
+    plan = rest_plan(Q0)
+    sc = scenario_for(plan)
+    target = pose(Q0)
+    sc.waypoints["C"] = pin.SE3(target.rotation, target.translation + [0.0, 0.01, 0.0])
+    m = evaluate(sc, plan)
+    assert m["artifact"] == "plan"
+    assert m["cycle_time_s"] == pytest.approx(2.5)
+    assert m["samples"] == 2501 and m["dt_s"] == 1e-3
+    assert m["unsafe_samples"] == 0 and m["unsafe_time_s"] == 0.0
+    assert m["max_speed_ratio"] == 0.0
+    assert m["classification"]["idle"]["samples"] == 2501
+    assert m["classification"]["idle"]["time_s"] == pytest.approx(2.5)
+    for c in ("nominal", "slowed", "unsafe"):
+        assert m["classification"][c] == {"samples": 0, "time_s": 0.0}
+    assert m["limit_violations_total"] == 0
+    assert all(b["samples"] == 0 for b in m["limit_violations"].values())
+    assert m["pois"]["tool"]["mean_reflected_mass_kg"] is None  # never moving
+    assert m["pois"]["tool"]["max_speed_m_s"] == 0.0
+    assert [s["name"] for s in m["segments"]] == ["A->B", "B->C"]
+    assert [s["samples"] for s in m["segments"]] == [1000, 1501]  # [t0, t1), last closed
+    assert m["segments"][1]["duration_s"] == pytest.approx(1.5)
+    errs = {(e["waypoint"], e["time_s"]): e for e in m["waypoint_errors"]}
+    assert set(errs) == {("A", 0.0), ("B", 1.0), ("C", 2.5)}
+    assert errs[("A", 0.0)]["position_error_m"] < 1e-12
+    assert errs[("C", 2.5)]["position_error_m"] == pytest.approx(0.01)
+    assert m["max_waypoint_position_error_m"] == pytest.approx(0.01)
+    assert m["max_waypoint_rotation_error_rad"] < 1e-9
+    assert m["rcm_max_lateral_error_m"] is None and m["rcm_max_force_n"] is None
+    assert m["tracking"] is None
+
+
+def test_fast_motion_ratio_matches_independent_computation() -> None:
+    sc = scenario_for(FAST)
+    s = series(sc, FAST)
+    tool = s.poi("tool")
+    for t in (0.05, 0.2, 0.4, 0.55, 0.7):
+        k = int(round(t / 1e-3))
+        assert s.t[k] == pytest.approx(t)
+        q, qd = plan_state(FAST, t)
+        np.testing.assert_allclose(s.q[k], q, atol=1e-12)
+        m_exp, r_exp = expected_ratio(q, qd)
+        assert r_exp > 0.0  # exposed: moving along +z of the tcp frame
+        assert tool.m_u[k] == pytest.approx(m_exp, rel=1e-9)
+        assert tool.ratio[k] == pytest.approx(r_exp, rel=1e-9)
+    m = metrics_from_series(sc, FAST, s)
+    assert m["unsafe_samples"] > 0
+    assert m["unsafe_samples"] == m["classification"]["unsafe"]["samples"]
+    assert m["max_speed_ratio"] > 1.0
+    assert m["max_speed_ratio_time_s"] == pytest.approx(0.4, abs=0.05)  # peak speed
+    k = int(round(m["max_speed_ratio_time_s"] / 1e-3))
+    assert m["max_speed_ratio"] == pytest.approx(expected_ratio(*plan_state(FAST, s.t[k]))[1])
+    assert m["segments"][0]["unsafe_samples"] == m["unsafe_samples"]
+    p = m["pois"]["tool"]
+    assert 0.45 < p["max_speed_m_s"] < 0.55
+    assert p["min_reflected_mass_kg"] <= p["mean_reflected_mass_kg"] <= p["max_reflected_mass_kg"]
+    assert m["mean_reflected_mass_kg"]["tool"] == p["mean_reflected_mass_kg"]
+    assert m["limit_violations_total"] == 0
+
+
+def test_slow_motion_is_safe_and_slowed() -> None:
+    m = evaluate(scenario_for(SLOW), SLOW)
+    assert m["unsafe_samples"] == 0
+    assert 0.0 < m["max_speed_ratio"] < 1.0
+    # The sharp face allows < 0.25 m/s at this mass: moving samples are "slowed".
+    cls = m["classification"]
+    assert cls["slowed"]["samples"] > 0 and cls["nominal"]["samples"] == 0
+    assert cls["idle"]["samples"] + cls["slowed"]["samples"] == m["samples"]
+    assert sum(c["time_s"] for c in cls.values()) == pytest.approx(2.0)
+
+
+def test_reversed_motion_exposes_no_face() -> None:
+    back = bang_bang(Q0, 0.2 * z_direction(Q0, sign=-1.0), 0.8)
+    s = series(scenario_for(back), back)
+    tool = s.poi("tool")
+    assert tool.moving.sum() > 700
+    assert not tool.exposed.any()
+    assert np.all(tool.v_safe[tool.moving] == math.inf)
+    assert np.all(tool.ratio == 0.0)
+    m = metrics_from_series(scenario_for(back), back, s)
+    assert m["unsafe_samples"] == 0 and m["max_speed_ratio"] == 0.0
+    assert m["classification"]["slowed"]["samples"] == 0
+    assert m["classification"]["nominal"]["samples"] > 0
+    # the face axis is sound: the independent computation agrees there is no exposure
+    assert expected_ratio(*plan_state(back, 0.4))[1] == 0.0
+
+
+def test_position_violation_between_knots_is_found() -> None:
+    h, w = 0.5, 0.4  # interval [s], knot speed [rad/s]; joint2 returns to its start
+    j = NAMES.index("joint2")
+    q_max = ROBOT.limits.q_max[j]
+    q0 = Q0.copy()
+    q0[j] = q_max - 0.01
+    qd0 = np.zeros(7)
+    qd0[j] = w
+    qdd = np.zeros(7)
+    qdd[j] = -2.0 * w / h
+    plan = Plan(
+        t=[0.0, h],
+        q=[q0, q0],
+        qd=[qd0, -qd0],
+        qdd=[qdd, qdd],
+        tau=np.zeros((2, 7)),
+        joint_names=NAMES,
+        segments=[Segment.between("A", "B", 0.0, h)],
+    )
+    assert plan.knot_defect()[0] < 1e-15
+    assert np.all(plan.q <= ROBOT.limits.q_max)  # a knot-only check sees nothing
+    m = evaluate(scenario_for(plan), plan)
+    pos = m["limit_violations"]["position"]
+    assert pos["samples"] > 0
+    assert pos["joints"] == ["joint2"] and pos["max_excess_joint"] == "joint2"
+    assert pos["max_excess"] == pytest.approx(w * h / 4 - 0.01, rel=1e-9)
+    assert pos["max_excess_time_s"] == pytest.approx(h / 2)
+    assert m["limit_violations_total"] >= pos["samples"]
+
+
+def test_velocity_violation_names_the_joint() -> None:
+    j = NAMES.index("joint7")
+    d = np.zeros(7)
+    d[j] = 0.9  # 0.6 s bang-bang: 10 rad/s^2, peak 3 rad/s > 2.356 rad/s
+    plan = bang_bang(Q0, d, 0.6)
+    m = evaluate(scenario_for(plan), plan)
+    vel = m["limit_violations"]["velocity"]
+    assert vel["joints"] == ["joint7"]
+    assert vel["max_excess"] == pytest.approx(3.0 - ROBOT.limits.v_max[j], rel=1e-9)
+    assert vel["max_excess_time_s"] == pytest.approx(0.3)
+    assert m["limit_violations"]["acceleration"]["samples"] == 0
+    assert m["limit_violations"]["position"]["samples"] == 0
+
+
+def test_torque_is_recomputed_not_taken_from_the_plan() -> None:
+    g = ROBOT.gravity(Q0)
+    # The plan claims an absurd torque: ignored, the recomputed one is within limits.
+    absurd = rest_plan(Q0, tau=1e4)
+    s = series(scenario_for(absurd), absurd)
+    np.testing.assert_allclose(s.tau[1234], g, atol=1e-9)
+    m = metrics_from_series(scenario_for(absurd), absurd, s)
+    assert m["limit_violations"]["torque"]["samples"] == 0
+    assert m["claimed_vs_checked"]["plan_tau_max_abs_diff_at_knots"] > 1e3
+    # The plan claims zero torque but gravity needs more than joint2's (lowered) limit.
+    j = NAMES.index("joint2")
+    tau_max = ROBOT.limits.tau_max.copy()
+    tau_max[j] = abs(g[j]) - 5.0
+    weak = dataclasses.replace(ROBOT, limits=ROBOT.limits.replace(tau_max=tau_max))
+    zero = rest_plan(Q0, tau=0.0)
+    m = evaluate(scenario_for(zero, robot=weak), zero)
+    tq = m["limit_violations"]["torque"]
+    assert tq["samples"] == m["samples"] and tq["joints"] == ["joint2"]
+    assert tq["max_excess"] == pytest.approx(5.0, rel=1e-6)
+
+
+def test_torque_with_armature() -> None:
+    j = NAMES.index("joint1")
+    d = np.zeros(7)
+    d[j] = 0.5
+    plan = bang_bang(Q0, d, 1.0)
+    s0 = series(scenario_for(plan), plan)
+    s1 = series(scenario_for(plan, with_armature=True), plan)
+    k = 100
+    assert s0.qdd is not None
+    np.testing.assert_allclose(s1.tau[k] - s0.tau[k], ROBOT.armature * s0.qdd[k], atol=1e-9)
+
+
+def test_log_gives_the_same_verdict() -> None:
+    sc = scenario_for(FAST)
+    s = series(sc, FAST)
+    m_plan = metrics_from_series(sc, FAST, s)
+    T = s.n_samples
+    # The controller believed every sample safe: its beliefs must not change the verdict.
+    beliefs = {"tool": {"v": np.zeros((T, 3)), "m_u": np.full(T, 1.0), "v_safe": np.full(T, 9.0)}}
+    log = Log(
+        t=s.t, q=s.q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=FAST.segments, poi=beliefs
+    )
+    m_log = evaluate(sc, log)
+    assert m_log["artifact"] == "log"
+    for key in ("unsafe_samples", "samples", "cycle_time_s", "limit_violations_total"):
+        assert m_log[key] == m_plan[key]
+    assert m_log["max_speed_ratio"] == pytest.approx(m_plan["max_speed_ratio"], rel=1e-12)
+    assert m_log["unsafe_time_s"] == pytest.approx(m_plan["unsafe_time_s"])
+    assert m_log["classification"] == m_plan["classification"]
+    assert m_log["limit_violations"]["acceleration"] is None
+    assert [e["waypoint"] for e in m_log["waypoint_errors"]] == ["A", "B"]
+    assert m_log["max_waypoint_position_error_m"] < 1e-12
+    dis = m_log["claimed_vs_checked"]["tool"]
+    assert dis["unsafe_samples_controller_believed_safe"] == m_plan["unsafe_samples"]
+    assert dis["max_v_diff_m_s"] > 0.4
+
+
+def test_log_at_another_rate_is_resampled() -> None:
+    sc = scenario_for(SLOW)
+    s = series(sc, SLOW, dt=2e-3)
+    log = Log(t=s.t, q=s.q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=SLOW.segments)
+    m = evaluate(sc, log)
+    assert m["samples"] == 2001
+    assert any("resampled" in n for n in m["notes"])
+    assert m["unsafe_samples"] == 0
+
+
+def test_log_with_nan_counts_as_unsafe() -> None:
+    sc = scenario_for(SLOW)
+    s = series(sc, SLOW)
+    q = s.q.copy()
+    q[500:510] = np.nan
+    log = Log(t=s.t, q=q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=SLOW.segments)
+    m = evaluate(sc, log)
+    assert m["unsafe_samples"] == 10
+    assert any("non-finite" in n for n in m["notes"])
+    json.dumps(m, allow_nan=False)
+
+
+def test_joint_columns_matched_by_name() -> None:
+    perm = np.array([3, 0, 6, 1, 5, 2, 4])
+    shuffled = Plan(
+        t=FAST.t,
+        q=FAST.q[:, perm],
+        qd=FAST.qd[:, perm],
+        qdd=FAST.qdd[:, perm],
+        tau=FAST.tau[:, perm],
+        joint_names=[NAMES[i] for i in perm],
+        segments=FAST.segments,
+    )
+    sc = scenario_for(FAST)
+    a, b = evaluate(sc, FAST), evaluate(sc, shuffled)
+    assert a["unsafe_samples"] == b["unsafe_samples"]
+    assert a["max_speed_ratio"] == pytest.approx(b["max_speed_ratio"], rel=1e-12)
+    wrong = dataclasses.replace(FAST, joint_names=[f"j{i}" for i in range(7)])
+    with pytest.raises(ArtifactError, match="joint names"):
+        evaluate(sc, wrong)
+    with pytest.raises(SafemotionError, match="dt"):
+        evaluate(sc, FAST, dt=0.0)
+
+
+def test_rcm_lateral_error() -> None:
+    plan = rest_plan(Q0)
+    p, R = ROBOT.frame_pose(Q0, "tcp")
+    offset = 0.003
+    trocar = Trocar(
+        position=p + 0.1 * R[:, 2] + offset * R[:, 0],
+        shaft_frame="tcp",
+        shaft_axis=np.array([0.0, 0.0, 1.0]),
+        lateral_stiffness=1000.0,
+    )
+    m = evaluate(scenario_for(plan, trocar=trocar), plan)
+    assert m["rcm_max_lateral_error_m"] == pytest.approx(offset, rel=1e-9)
+    assert m["rcm_max_force_n"] == pytest.approx(1000.0 * offset, rel=1e-9)
+    on_line = dataclasses.replace(trocar, position=p - 0.2 * R[:, 2])
+    m = evaluate(scenario_for(plan, trocar=on_line), plan)
+    assert m["rcm_max_lateral_error_m"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_output_is_json_and_has_the_contract_keys() -> None:
+    sc = scenario_for(FAST)
+    m = evaluate(sc, FAST)
+    assert set(m) >= REQUIRED_KEYS
+    assert set(m["classification"]) == set(CLASSES)
+    assert set(m["limit_violations"]) == {"position", "velocity", "acceleration", "torque"}
+    seg = m["segments"][0]
+    assert {"name", "start", "end", "duration_s", "unsafe_samples", "max_speed_ratio"} <= set(seg)
+    assert set(seg["mean_reflected_mass_kg"]) == {"tool"}
+    assert {
+        "max_speed_m_s",
+        "max_speed_ratio",
+        "unsafe_samples",
+        "mean_reflected_mass_kg",
+        "max_reflected_mass_kg",
+        "min_reflected_mass_kg",
+    } <= set(m["pois"]["tool"])
+    text = json.dumps(m, allow_nan=False)
+    assert json.loads(text) == m
+    table = format_metrics(m)
+    assert "UNSAFE" in table and "tool" in table and "A->B" in table
+    assert UNSAFE_TOL == 1e-6
+
+
+def test_runtime_15000_samples() -> None:
+    d = np.array([0.3, 0.2, -0.1, 0.3, 0.2, 0.1, 0.5])
+    plan = bang_bang(Q0, d, 14.999)
+    sc = scenario_for(plan)
+    series(sc, bang_bang(Q0, d, 0.1))  # warm up
+    t0 = time.perf_counter()
+    s = series(sc, plan)
+    elapsed = time.perf_counter() - t0
+    assert isinstance(s, CheckSeries) and s.n_samples == 15000
+    assert elapsed < 5.0
