@@ -909,8 +909,10 @@ class Log:
         for key, value in dict(self.series).items():
             arr = _frozen_array(value, f"Log.series.{key}")
             if arr.ndim < 1 or arr.shape[0] != T or not str(key).isidentifier():
-                raise ArtifactError(f"Log.series.{key}: expected an identifier key and first "
-                                    f"axis T = {T}, got shape {arr.shape}")
+                raise ArtifactError(
+                    f"Log.series.{key}: expected an identifier key and first "
+                    f"axis T = {T}, got shape {arr.shape}"
+                )
             checked[str(key)] = arr
         object.__setattr__(self, "series", checked)
         object.__setattr__(self, "segments", _check_segments(self.segments, "Log.segments"))

@@ -40,19 +40,19 @@ def _json_default(x: Any) -> Any:
 def cmd_robots(args: argparse.Namespace) -> int:
     from safemotion.robots import DEFAULT_PARAMS, load_robot, robot_names
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in robot_names():
-        r = load_robot(name)
+        robot = load_robot(name)
         rows.append(
             {
                 "name": name,
-                "n_joints": r.n,
-                "description": r.description,
-                "tcp_frame": r.tcp_frame,
-                "joints": r.joint_names,
-                "frames": list(r.extra_frames),
+                "n_joints": robot.n,
+                "description": robot.description,
+                "tcp_frame": robot.tcp_frame,
+                "joints": robot.joint_names,
+                "frames": list(robot.extra_frames),
                 "params": DEFAULT_PARAMS[name],
-                "limits": r.limits.as_dict(),
+                "limits": robot.limits.as_dict(),
             }
         )
     if args.json:

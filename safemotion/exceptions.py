@@ -39,3 +39,15 @@ class SingularityError(SafemotionError):
 def unknown_choice(kind: str, name: str, choices: list[str] | tuple[str, ...]) -> str:
     """Format the message for an unknown name, listing the valid choices."""
     return f"unknown {kind} {name!r}; valid choices: {', '.join(sorted(choices))}"
+
+
+class PlannerError(SafemotionError):
+    """The offline planner failed: an infeasible problem or a solver that did not converge.
+
+    ``groups`` lists the constraint groups that could not be met, largest violation first,
+    as ``(group name, largest violation)`` pairs (from the solver's last iterate).
+    """
+
+    def __init__(self, message: str, groups: list[tuple[str, float]] | None = None):
+        self.groups = list(groups or [])
+        super().__init__(message)

@@ -146,6 +146,15 @@ The entry point in a body wall that a tool shaft must pass through (remote centr
 :data:`BETWEEN_NODES`: ``check`` (default: the safety constraint is enforced at the nodes
 and the plan is checked on the dense grid, violations are reported) or ``refine`` (where
 the dense check fails, nodes are added and the problem is solved again).
+``tube_radius`` [m] (default 0.001): lateral distance of the task frame from the segment's
+line allowed at the planner's nodes (``path: line``); ``orientation_tolerance`` [rad]
+(default 0.005): deviation from the held orientation allowed between waypoints
+(``orientation: hold``; waypoints themselves are met exactly); ``safety_margin`` [-] (default
+0.02, in [0, 1)): the planner enforces ``|v| <= (1 - safety_margin) v_safe`` at its nodes and
+interval midpoints so that the plan passes the dense check; ``torque_margin`` [-] (default
+0.02, in [0, 1)): likewise ``|tau| <= (1 - torque_margin) tau_max``; ``regularisation`` [s]
+(default 0.001): weight of the mean squared normalised joint acceleration added to the total
+time in the planner's cost.
 
 ``controller`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
@@ -482,6 +491,16 @@ class PlannerSpec(_Spec):
     max_iter: PositiveInt = 3000
     multistart: PositiveInt = 3
     between_nodes: Literal[BETWEEN_NODES] = "check"  # type: ignore[valid-type]
+    #: Radius [m] of the straight-line tube around each segment's line (path: line).
+    tube_radius: NonNegativeNumber = 1e-3
+    #: Orientation tolerance [rad] of the held orientation between waypoints.
+    orientation_tolerance: NonNegativeNumber = 5e-3
+    #: Speed margin [-] of the planner's safety constraint: |v| <= (1 - margin) v_safe.
+    safety_margin: Annotated[Number, Field(ge=0, lt=1)] = 0.02
+    #: Torque margin [-] of the planner's torque limits: |tau| <= (1 - margin) tau_max.
+    torque_margin: Annotated[Number, Field(ge=0, lt=1)] = 0.02
+    #: Weight [s] of the acceleration regularisation added to the total time.
+    regularisation: NonNegativeNumber = 1e-3
 
 
 class ControllerSpec(_Spec):
@@ -665,7 +684,11 @@ class Scenario:
             return self._ik_cache[name].copy()
         seed = self.q_home if q_seed is None else np.asarray(q_seed, dtype=float)
         q = solve_ik(
-            self.robot, self.waypoints[name], seed, frame=self.task_frame, q_posture=self.q_home,
+            self.robot,
+            self.waypoints[name],
+            seed,
+            frame=self.task_frame,
+            q_posture=self.q_home,
             posture_gain=IK_POSTURE_GAIN,
         )
         if q_seed is None:

@@ -549,14 +549,25 @@ def test_log_series_round_trip(tmp_path) -> None:  # type: ignore[no-untyped-def
     from safemotion.artifacts import ArtifactError, Log
 
     T = 5
-    log = Log(t=np.arange(T) * 1e-3, q=np.zeros((T, 2)), qd=np.zeros((T, 2)),
-              tau=np.zeros((T, 2)), joint_names=["a", "b"],
-              series={"path_s": np.linspace(0, 1, T), "x_ref": np.ones((T, 3))})
+    log = Log(
+        t=np.arange(T) * 1e-3,
+        q=np.zeros((T, 2)),
+        qd=np.zeros((T, 2)),
+        tau=np.zeros((T, 2)),
+        joint_names=["a", "b"],
+        series={"path_s": np.linspace(0, 1, T), "x_ref": np.ones((T, 3))},
+    )
     back = Log.load(log.save(tmp_path / "log"))
     assert back == log
     np.testing.assert_array_equal(back.series["x_ref"], np.ones((T, 3)))
     import pytest
 
     with pytest.raises(ArtifactError, match="series.bad"):
-        Log(t=np.arange(T) * 1e-3, q=np.zeros((T, 2)), qd=np.zeros((T, 2)),
-            tau=np.zeros((T, 2)), joint_names=["a", "b"], series={"bad": np.ones(3)})
+        Log(
+            t=np.arange(T) * 1e-3,
+            q=np.zeros((T, 2)),
+            qd=np.zeros((T, 2)),
+            tau=np.zeros((T, 2)),
+            joint_names=["a", "b"],
+            series={"bad": np.ones(3)},
+        )
