@@ -84,6 +84,12 @@ class ReflectedMass:
             raise SingularityError(f"Λv⁻¹ of frame {frame!r} is singular at this q")
         return np.linalg.inv(A)
 
+    def mass_unchecked(self, q: np.ndarray, fid: int, u: np.ndarray) -> float:
+        """:meth:`mass` for a float (n,) q, a frame index and a unit u (3,) (control loops)."""
+        J = pin.computeFrameJacobian(self.model, self.data, q, fid, LWA)
+        f = np.dot(u, J[:3])
+        return 1.0 / float(np.dot(f, pin.aba(self.model, self.data, q, self._zero, f)))
+
     def mass(self, q: np.ndarray, frame: str, u: np.ndarray) -> float:
         """m_u(q) [kg] of ``frame`` in unit direction u (3,) (world; normalised here)."""
         q = self.robot.check_q(q)

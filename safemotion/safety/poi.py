@@ -233,11 +233,18 @@ class POI:
             ``min`` over exposed faces of ``face.curve(m_u)`` [m/s]; ``inf`` if none is
             exposed.
         """
-        mask = self.exposed(R_world_frame, v_world)
+        # scalar path of the same exposure rule as _exposed_series (it runs every control
+        # step): a face is exposed when cos(angle(R a, u)) = a · (Rᵀ u) > EXPOSURE_TOL
+        v = np.asarray(v_world, dtype=float)
+        speed = math.sqrt(float(v @ v))
+        u_local = None
+        if speed >= ZERO_SPEED_THRESHOLD:
+            u_local = (np.asarray(R_world_frame, dtype=float).T @ v) / speed
         m = float(m_u)
         best = math.inf
-        for face, on in zip(self._faces, mask, strict=True):
-            if on:
+        for face in self._faces:
+            axis = face.axis
+            if u_local is None or axis is None or float(axis @ u_local) > EXPOSURE_TOL:
                 best = min(best, float(face.curve(m)))
         return best
 

@@ -1,0 +1,186 @@
+"""The per-step QP: problem type with its own residual check, and the solvers.
+
+    minimise ½ xᵀ H x + gᵀ x   s.t.  A x = b,  l ≤ C x ≤ u,  lb ≤ x ≤ ub
+
+:class:`ProxQPSolver` wraps proxsuite's dense API: built once for fixed dimensions, then
+``update`` + warm-started ``solve`` every step (``qpsolvers.solve_qp`` would rebuild the solver
+at every call). Tolerances are tight and the duality gap is checked, so that a second backend
+(:func:`solve_reference`, qpsolvers with daqp or quadprog) agrees to 1e-6 on recorded problems.
+
+A solution is never trusted because a solver says "solved": :meth:`QPProblem.residuals`
+recomputes the constraint violation independently, and :class:`QPSolution.ok` requires both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import proxsuite
+
+from safemotion.exceptions import SafemotionError
+
+# status codes written to the Log (qp_status) with their names
+SOLVED, MAX_ITER, PRIMAL_INFEASIBLE, CLOSEST_FEASIBLE, DUAL_INFEASIBLE, NOT_RUN = range(6)
+RESIDUAL_CHECK_FAILED = 6
+FALLBACK = 7
+STATUS_NAMES = {
+    SOLVED: "solved",
+    MAX_ITER: "max_iter_reached",
+    PRIMAL_INFEASIBLE: "primal_infeasible",
+    CLOSEST_FEASIBLE: "solved_closest_primal_feasible",
+    DUAL_INFEASIBLE: "dual_infeasible",
+    NOT_RUN: "not_run",
+    RESIDUAL_CHECK_FAILED: "residual_check_failed",
+    FALLBACK: "fallback_safe_stop",
+}
+_PROX_STATUS = {
+    proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: SOLVED,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: MAX_ITER,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE: PRIMAL_INFEASIBLE,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: CLOSEST_FEASIBLE,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_DUAL_INFEASIBLE: DUAL_INFEASIBLE,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_NOT_RUN: NOT_RUN,
+}
+FEASIBILITY_TOL = 1e-6  # absolute constraint violation accepted on a solution [units of rows]
+
+
+class QPError(SafemotionError):
+    """A QP is malformed (shapes) or a backend failed."""
+
+
+@dataclass
+class QPProblem:
+    """Dense QP data. Shapes: H (n, n), g (n,), A (m_eq, n), b (m_eq,), C (m_in, n),
+    l, u (m_in,), lb, ub (n,). Use ±1e20 (not inf) for absent bounds (DESIGN pitfall)."""
+
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+
+    def check(self) -> None:
+        n = self.g.shape[0]
+        expected = {"H": (n, n), "A": (self.b.shape[0], n), "C": (self.l.shape[0], n),
+                    "u": self.l.shape, "lb": (n,), "ub": (n,)}
+        for name, shape in expected.items():
+            if getattr(self, name).shape != shape:
+                raise QPError(f"QPProblem.{name} has shape {getattr(self, name).shape}, "
+                              f"expected {shape}")
+
+    def residuals(self, x: np.ndarray) -> float:
+        """Largest constraint violation of x (independent of any solver); inf if x is not
+        finite."""
+        r = max((self.lb - x).max(), (x - self.ub).max(), 0.0)
+        if self.b.size:
+            r = max(r, np.abs(self.A @ x - self.b).max())
+        if self.l.size:
+            Cx = self.C @ x
+            r = max(r, (self.l - Cx).max(), (Cx - self.u).max())
+        return float(r) if np.isfinite(r) else float("inf")
+
+    def copy(self) -> QPProblem:
+        return QPProblem(*(np.array(getattr(self, f)) for f in
+                           ("H", "g", "A", "b", "C", "l", "u", "lb", "ub")))
+
+
+@dataclass
+class QPSolution:
+    x: np.ndarray
+    status: int
+    iterations: int
+    residual: float
+
+    @property
+    def ok(self) -> bool:
+        """Solved by the backend *and* feasible by the independent residual check."""
+        return self.status == SOLVED and self.residual <= FEASIBILITY_TOL
+
+
+class ProxQPSolver:
+    """proxsuite dense QP for fixed dimensions, updated and warm-started every step."""
+
+    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float = 1e-9,
+                 max_iter: int = 200):
+        self.dims = (n, n_eq, n_in)
+        self.eps_abs, self.max_iter = eps_abs, max_iter
+        self.qp = self._new_qp()
+        self._initialised = False
+        self.cold_restarts = 0
+
+    def _new_qp(self) -> proxsuite.proxqp.dense.QP:
+        qp = proxsuite.proxqp.dense.QP(*self.dims, True)
+        s = qp.settings
+        s.eps_abs = self.eps_abs
+        s.eps_rel = 0.0
+        s.check_duality_gap = True
+        s.eps_duality_gap_abs = self.eps_abs
+        s.eps_duality_gap_rel = 0.0
+        s.max_iter = self.max_iter
+        s.verbose = False
+        return qp
+
+    def __repr__(self) -> str:
+        return f"ProxQPSolver(n, n_eq, n_in = {self.dims})"
+
+    def solve(self, p: QPProblem) -> QPSolution:
+        A = p.A if p.b.size else None
+        b = p.b if p.b.size else None
+        C = p.C if p.l.size else None
+        l = p.l if p.l.size else None
+        u = p.u if p.l.size else None
+        if not self._initialised:
+            self.qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
+            self.qp.solve()
+            # warm start only once a previous result exists: asking for it before the first
+            # solve crashes proxsuite 0.8 (segmentation fault)
+            self.qp.settings.initial_guess = (
+                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+            self._initialised = True
+        else:
+            self.qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, update_preconditioner=False)
+            self.qp.solve()
+        status = _PROX_STATUS.get(self.qp.results.info.status, NOT_RUN)
+        if status != SOLVED:
+            # a warm start from a different active set can stall (seen as max_iter at the
+            # step where a safe-speed row becomes active): retry once from scratch
+            # with a new solver object (re-``init`` keeps the adapted penalty parameters and
+            # can stall the same way)
+            self.cold_restarts += 1
+            self.qp = self._new_qp()
+            self.qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
+            self.qp.solve()
+            self.qp.settings.initial_guess = (
+                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+            status = _PROX_STATUS.get(self.qp.results.info.status, NOT_RUN)
+        res = self.qp.results
+        x = np.array(res.x)
+        return QPSolution(x=x, status=status, iterations=int(res.info.iter),
+                          residual=p.residuals(x))
+
+
+def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
+    """Solve with qpsolvers (daqp or quadprog) for cross-checks; QPError if it fails."""
+    import qpsolvers
+
+    G_rows, h_rows = [], []
+    if p.l.size:
+        finite_u = p.u < 1e19
+        finite_l = p.l > -1e19
+        G_rows += [p.C[finite_u], -p.C[finite_l]]
+        h_rows += [p.u[finite_u], -p.l[finite_l]]
+    G = np.vstack(G_rows) if G_rows else None
+    h = np.concatenate(h_rows) if h_rows else None
+    try:
+        x = qpsolvers.solve_qp(p.H, p.g, G, h, p.A if p.b.size else None,
+                               p.b if p.b.size else None, lb=p.lb, ub=p.ub, solver=solver)
+    except Exception as e:  # backend errors wrapped in the library's own exception
+        raise QPError(f"{solver} failed: {e}") from e
+    if x is None:
+        raise QPError(f"{solver} found no solution")
+    return np.asarray(x)

@@ -1,0 +1,332 @@
+"""QP whole-body controller: tracks a Plan at 1 kHz with one QP per step.
+
+Decision variable: joint accelerations q̈ (n). The torque τ = M(q) q̈ + h(q, q̇) is affine in
+q̈, so torque limits are linear rows and τ needs no variables of its own.
+
+Tasks (weighted least squares; the weights give the priority order, each level ~10³ above the
+next, so lower levels act in the null space of higher ones to first order):
+
+1. end-effector pose (task frame) along the plan: J q̈ + J̇ q̇ = ẍ_ref + K_p e + K_d ė,
+   weight ``w_ee`` (1e3);
+2. joint-space plan tracking (feed-forward q̈_ref + PD), weight ``w_joint`` (1): it keeps the
+   plan's null-space posture (the OCP's planned reconfiguration);
+3. reflected-mass minimisation of each POI in its direction of motion: q̈ = −k ∇m_u (paper 1,
+   eq. 7-8 in acceleration form), weight ``w_mass`` (0 = off); it pulls against task 2 only in
+   the null space of task 1, so it improves a plan's posture where the plan leaves room;
+4. posture regularisation q̈ = −K_d q̇ (1e-3).
+
+Hard constraints: torque limits; joint position / velocity / acceleration limits as bounds on
+q̈ that stay feasible (a position bound never asks for more deceleration than ``a_max``
+allows: the viability bound of Del Prete, RA-L 2018); for every POI with an exposed face,
+the speed in its current direction of motion after the step ≤ v_safe(m_u(q)) (linearised;
+the checker checks exactly); the trocar equality on trocar scenarios (when the RCM module is
+available).
+
+When the QP fails (solver status or the independent residual check): the soft tasks cannot
+make it infeasible, so the hard constraints are; the controller then brakes (safe stop):
+q̈ = −q̇ / T_stop within the torque limits and the safety rows, or, if even that fails,
+τ = g(q) − D q̇ saturated at the torque limits; the reference is frozen and an event logged.
+No unchecked torque is ever applied: every τ is checked finite and within its limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from qpctrl.qp import FALLBACK, STATUS_NAMES, ProxQPSolver, QPProblem, QPSolution
+from qpctrl.sim import StepOutput
+from safemotion.artifacts import Plan, Segment
+from safemotion.model import LWA, RobotModel
+from safemotion.reflected_mass import ReflectedMass
+from safemotion.safety import EXPOSURE_TOL, POI
+
+BIG = 1e20  # "no bound" for the QP (not inf)
+
+
+@dataclass
+class WBCGains:
+    """Gains and weights of the QP controller (SI units)."""
+
+    kp_ee: float = 400.0  # 1/s²
+    kd_ee: float = 40.0  # 1/s
+    kp_joint: float = 400.0
+    kd_joint: float = 40.0
+    w_ee: float = 1e3
+    w_joint: float = 1.0
+    w_mass: float = 0.0  # reflected-mass task off by default
+    k_mass: float = 50.0  # gradient gain [rad/s² per kg/rad]
+    w_posture: float = 1e-3
+    kd_posture: float = 10.0
+    t_stop: float = 0.15  # braking time constant of the safe stop [s]
+    viability_horizon: float = 0.05  # s, look-ahead of the position bounds
+    safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the
+    # linearisation: direction and reflected mass change within the step)
+
+
+@dataclass
+class _PoiRow:
+    poi: POI
+    fid: int
+
+
+@dataclass
+class QPTrackingController:
+    """Tracks ``plan`` on ``robot``; implements the qpctrl.sim Controller protocol.
+
+    Args:
+        robot: the controller's model.
+        plan: the plan to track.
+        task_frame: end-effector frame of the pose task.
+        pois: points of interest (safe-speed rows; mass task when ``gains.w_mass > 0``).
+        waypoints: world poses of the segment ends, for the honest segment bookkeeping
+            (a segment ends when the task frame is within ``arrive_tol`` of its waypoint).
+        dt: control period [s].
+    """
+
+    robot: RobotModel
+    plan: Plan
+    task_frame: str
+    pois: list[POI]
+    waypoints: dict[str, pin.SE3]
+    dt: float = 1e-3
+    gains: WBCGains = field(default_factory=WBCGains)
+    with_armature: bool = False
+    arrive_tol: float = 1e-3
+    name: str = "qp"
+
+    def __post_init__(self) -> None:
+        r = self.robot
+        self.model = r.model
+        self.data = self.model.createData()
+        self.ref_data = self.model.createData()
+        self.fid = r.frame_id(self.task_frame)
+        self.rows = [_PoiRow(p, r.frame_id(p.frame)) for p in self.pois]
+        self.rm = ReflectedMass(r, self.with_armature)
+        n = r.n
+        self.solver = ProxQPSolver(n, 0, n + len(self.pois))
+        self.segments: list[Segment] = []
+        self.events: list[dict[str, Any]] = []
+        self.qp_status_names = dict(STATUS_NAMES)
+        self.recorded: list[QPProblem] = []  # filled when record_qps is set
+        self.record_qps = False
+        self.lim = r.limits
+        self._eye = np.eye(n)
+        self._v_over_dt = self.lim.v_max / self.dt
+        self._tau_tol = self.lim.tau_max * (1 + 1e-6)
+        self._tabulate_reference()
+        m_in = n + len(self.pois)
+        self._lo0 = np.full(m_in, -BIG)
+        self._up0 = np.full(m_in, BIG)
+        self._C0 = np.zeros((m_in, n))
+        self._A0, self._b0 = np.zeros((0, n)), np.zeros(0)
+        self._faces = [[(f.axis, f.curve) for f in p.faces] for p in self.pois]
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        self.stopped = False
+        self.t_ref = 0.0
+        self._seg = 0
+        self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
+        self.segments = []
+        self.events = []
+
+    def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
+        if not self.stopped:
+            self.t_ref = t
+        problem, poi_info = self.build(q, qd, self._ref_index(self.t_ref))
+        if self.record_qps:
+            self.recorded.append(problem.copy())
+        status: int
+        if self.stopped:
+            tau, status = self.safe_stop(q, qd, problem)
+        else:
+            sol = self.solver.solve(problem)
+            tau = self._tau(sol)
+            status = sol.status
+            if not sol.ok or tau is None:
+                self.stopped = True
+                self.events.append({
+                    "time": t, "kind": "qp_failure",
+                    "message": f"QP {STATUS_NAMES.get(sol.status, sol.status)} (residual "
+                               f"{sol.residual:.2e}): safe stop, reference frozen"})
+                tau, status = self.safe_stop(q, qd, problem)
+        self._bookkeeping(t, q)
+        done = self.stopped and float(np.abs(qd).max()) < 1e-3 or (
+            not self.stopped and t >= self.plan.t[-1] and len(self.segments) == len(
+                self.plan.segments))
+        return StepOutput(tau=tau, done=bool(done), qp_status=status, poi=poi_info,
+                          values={"t_ref": self.t_ref})
+
+    def _tabulate_reference(self) -> None:
+        """Sample the plan on the control grid once: joint reference and the task frame's
+        reference pose, twist and classical acceleration (world), exact at the grid times
+        under the plan's interpolation. Each step then only indexes these tables."""
+        plan, model = self.plan, self.model
+        t = np.arange(0.0, plan.t[-1] + 0.5 * self.dt, self.dt)
+        q, qd, qdd = plan.sample(t)
+        data = model.createData()
+        K = len(t)
+        p, R = np.empty((K, 3)), np.empty((K, 3, 3))
+        v, a = np.empty((K, 6)), np.empty((K, 6))
+        for k in range(K):
+            pin.forwardKinematics(model, data, q[k], qd[k], qdd[k])
+            pin.updateFramePlacements(model, data)
+            oMf = data.oMf[self.fid]
+            p[k], R[k] = oMf.translation, oMf.rotation
+            v[k] = pin.getFrameVelocity(model, data, self.fid, LWA).vector
+            a[k] = pin.getFrameClassicalAcceleration(model, data, self.fid, LWA).vector
+        qdd[-1] = 0.0
+        a[-1] = 0.0
+        self._ref = (q, qd, qdd, p, R, v, a)
+        self._ref_len = K
+
+    def _ref_index(self, t: float) -> int:
+        return min(int(round(t / self.dt)), self._ref_len - 1)
+
+    def reference_pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Task-frame reference position (3,) and rotation (3, 3) at time t."""
+        k = self._ref_index(t)
+        return self._ref[3][k], self._ref[4][k]
+
+    # ---------------------------------------------------------------------- QP
+    def build(self, q: np.ndarray, qd: np.ndarray,
+              k: int) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
+        """The QP of this step at reference index k (module docstring), and what the
+        controller believes per POI (velocity, reflected mass, safe speed)."""
+        g_, model, data, dt = self.gains, self.model, self.data, self.dt
+        n = self.robot.n
+        q_ref, qd_ref, qdd_ref, p_ref, R_ref, v_ref, a_ref = (x[k] for x in self._ref)
+        pin.computeAllTerms(model, data, q, qd)
+        pin.updateFramePlacements(model, data)
+        self.M, self.h = data.M, data.nle
+        # 1. end-effector pose task: J q̈ = a_ref + Kp e + Kd (v_ref - J q̇) - J̇ q̇
+        J = pin.getFrameJacobian(model, data, self.fid, LWA)
+        oMf = data.oMf[self.fid]
+        e = np.concatenate((p_ref - oMf.translation, pin.log3(R_ref @ oMf.rotation.T)))
+        a_des = a_ref - pin.getFrameClassicalAcceleration(model, data, self.fid, LWA).vector
+        a_des += g_.kp_ee * e
+        a_des += g_.kd_ee * (v_ref - J @ qd)
+        Jt = g_.w_ee * J.T
+        H = Jt @ J
+        grad = -(Jt @ a_des)
+        # 2. joint tracking and 4. posture damping
+        H.flat[:: n + 1] += g_.w_joint + g_.w_posture
+        grad -= g_.w_joint * (qdd_ref + g_.kp_joint * (q_ref - q) + g_.kd_joint * (qd_ref - qd))
+        grad += (g_.w_posture * g_.kd_posture) * qd
+        # hard rows: torque limits, then one safe-speed row per POI
+        C, lo, up = self._C0.copy(), self._lo0.copy(), self._up0.copy()
+        C[:n] = self.M
+        lo[:n] = -self.lim.tau_max - self.h
+        up[:n] = self.lim.tau_max - self.h
+        info: dict[str, dict[str, Any]] = {}
+        factored = False
+        for i, row in enumerate(self.rows):
+            Jp = pin.getFrameJacobian(model, data, row.fid, LWA)[:3]
+            v = Jp @ qd
+            speed = math.sqrt(v @ v)
+            if speed > 1e-6:
+                u = v / speed
+            else:  # at rest: the planned direction of motion (of the task frame)
+                vr = v_ref[:3]
+                nr = math.sqrt(vr @ vr)
+                if nr <= 1e-9:
+                    info[row.poi.name] = {"v": v, "m_u": np.nan, "v_safe": np.inf}
+                    continue
+                u = vr / nr
+            if g_.w_mass > 0:  # 3. reflected-mass task
+                m_u, dm = self.rm.mass_and_gradient_unchecked(q, row.fid, u)
+                H.flat[:: n + 1] += g_.w_mass
+                grad += (g_.w_mass * g_.k_mass) * dm
+            elif self.with_armature:
+                m_u = self.rm.mass_unchecked(q, row.fid, u)
+            else:  # m_u = 1 / (fᵀ M⁻¹ f), f = Jvᵀ u, with this step's M (Cholesky, once)
+                if not factored:
+                    pin.cholesky.decompose(model, data)
+                    factored = True
+                f = u @ Jp
+                m_u = 1.0 / float(f @ pin.cholesky.solve(model, data, f))
+            v_safe = self._safe_speed(i, m_u, data.oMf[row.fid].rotation, u)
+            info[row.poi.name] = {"v": v, "m_u": m_u, "v_safe": v_safe}
+            if v_safe < math.inf:
+                # uᵀ (v + (Jp q̈ + J̇p q̇) dt) ≤ margin · v_safe
+                dJp = pin.getFrameClassicalAcceleration(model, data, row.fid, LWA).linear
+                C[n + i] = dt * (u @ Jp)
+                up[n + i] = g_.safety_margin * v_safe - speed - dt * (u @ dJp)
+        lb, ub = self._joint_bounds(q, qd)
+        return QPProblem(H=H, g=grad, A=self._A0, b=self._b0, C=C, l=lo, u=up, lb=lb,
+                         ub=ub), info
+
+    def _safe_speed(self, i: int, m_u: float, R: np.ndarray, u: np.ndarray) -> float:
+        """POI.safe_speed for a unit direction u: the same exposure rule, without the
+        general-purpose checks (this runs every step)."""
+        u_local = R.T @ u
+        best = math.inf
+        for axis, curve in self._faces[i]:
+            if axis is None or float(axis @ u_local) > EXPOSURE_TOL:
+                best = min(best, float(curve(m_u)))
+        return best
+
+    def _joint_bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Acceleration bounds from position, velocity and acceleration limits (viable).
+
+        Position: q + q̇ T + ½ q̈ T² stays within the limits over the horizon T, but never asks
+        for more deceleration than a_max (viability: the bound stays satisfiable).
+        """
+        a, vdt, T = self.lim.a_max, self._v_over_dt, self.gains.viability_horizon
+        qd_dt = qd / self.dt
+        k = 2.0 / T**2
+        ub = np.minimum(np.minimum(a, vdt - qd_dt),
+                        np.maximum(k * (np.maximum(self.lim.q_max - q, 0.0) - qd * T), -a))
+        lb = np.maximum(np.maximum(-a, -vdt - qd_dt),
+                        np.minimum(-k * (np.maximum(q - self.lim.q_min, 0.0) + qd * T), a))
+        return lb, np.maximum(ub, lb)  # keep the box non-empty
+
+    def _tau(self, sol: QPSolution) -> np.ndarray | None:
+        """τ = M q̈ + h, or None when it is not finite or exceeds the torque limits."""
+        tau = self.M @ sol.x + self.h
+        if not (np.abs(tau) <= self._tau_tol).all():  # also False for NaN
+            return None
+        return tau
+
+    # --------------------------------------------------------------- fallback
+    def safe_stop(self, q: np.ndarray, qd: np.ndarray, problem: QPProblem) -> tuple[
+            np.ndarray, int]:
+        """Brake: q̈ = −q̇ / T_stop within torque limits and safety rows; else damping."""
+        n = self.robot.n
+        stop = problem.copy()
+        stop.H = np.eye(n)
+        stop.g = qd / self.gains.t_stop
+        stop.lb = np.full(n, -BIG)
+        stop.ub = np.full(n, BIG)
+        sol = ProxQPSolver(n, 0, stop.l.shape[0]).solve(stop)
+        tau = self._tau(sol) if sol.ok else None
+        if tau is None:
+            tau = np.clip(self.robot.gravity(q) - 2.0 * self.lim.tau_max / self.lim.v_max * qd,
+                          -self.lim.tau_max, self.lim.tau_max)
+            if not self.events or self.events[-1]["kind"] != "safe_stop_damping":
+                self.events.append({"time": float("nan"), "kind": "safe_stop_damping",
+                                    "message": "braking QP infeasible: gravity + damping"})
+        return tau, FALLBACK
+
+    # ----------------------------------------------------------- segments
+    def _bookkeeping(self, t: float, q: np.ndarray) -> None:
+        """A segment ends once its planned end time has passed and the task frame is within
+        ``arrive_tol`` of the segment's end waypoint (honest: not copied from the plan)."""
+        segs = self.plan.segments
+        if self._seg >= len(segs):
+            return
+        s = segs[self._seg]
+        if self.t_ref < s.t1:
+            return
+        p = self.data.oMf[self.fid].translation
+        if np.linalg.norm(p - self.waypoints[s.end].translation) <= self.arrive_tol:
+            self.segments.append(Segment(name=s.name, start=s.start, end=s.end,
+                                         t0=self._seg_t0, t1=t))
+            self._seg_t0 = t
+            self._seg += 1
+

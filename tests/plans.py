@@ -1,0 +1,39 @@
+"""Hand-made plans for controller tests (the planner is tested on its own)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safemotion.artifacts import Plan, Segment
+from safemotion.model import RobotModel
+
+
+def joint_plan(robot: RobotModel, configs: list[np.ndarray], names: list[str],
+               durations: list[float], dt: float = 1e-3) -> Plan:
+    """Rest-to-rest joint-space motion through ``configs`` with a cosine velocity profile
+    per segment, integrated exactly under piecewise-constant acceleration."""
+    t_all, q_all, qd_all, qdd_all = [0.0], [configs[0]], [np.zeros(robot.n)], []
+    segments = []
+    t = 0.0
+    for k, T in enumerate(durations):
+        dq = configs[k + 1] - configs[k]
+        steps = int(round(T / dt))
+        for i in range(steps):
+            tm = (i + 0.5) * dt
+            # qd = dq / T (1 - cos(2 pi t / T)); qdd = dq / T 2 pi / T sin(2 pi t / T)
+            qdd = dq / T * (2 * np.pi / T) * np.sin(2 * np.pi * tm / T)
+            qdd_all.append(qdd)
+            q_prev, qd_prev = q_all[-1], qd_all[-1]
+            q_all.append(q_prev + qd_prev * dt + 0.5 * qdd * dt**2)
+            qd_all.append(qd_prev + qdd * dt)
+            t_all.append(t + (i + 1) * dt)
+        # remove integration drift at the knot
+        q_all[-1] = configs[k + 1].copy()
+        qd_all[-1] = np.zeros(robot.n)
+        segments.append(Segment.between(names[k], names[k + 1], t, t + steps * dt))
+        t += steps * dt
+    qdd_all.append(np.zeros(robot.n))
+    q, qd, qdd = np.array(q_all), np.array(qd_all), np.array(qdd_all)
+    tau = np.array([robot.inverse_dynamics(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    return Plan(t=np.array(t_all), q=q, qd=qd, qdd=qdd, tau=tau, joint_names=robot.joint_names,
+                segments=segments)
