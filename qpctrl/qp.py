@@ -66,12 +66,19 @@ class QPProblem:
 
     def check(self) -> None:
         n = self.g.shape[0]
-        expected = {"H": (n, n), "A": (self.b.shape[0], n), "C": (self.l.shape[0], n),
-                    "u": self.l.shape, "lb": (n,), "ub": (n,)}
+        expected = {
+            "H": (n, n),
+            "A": (self.b.shape[0], n),
+            "C": (self.l.shape[0], n),
+            "u": self.l.shape,
+            "lb": (n,),
+            "ub": (n,),
+        }
         for name, shape in expected.items():
             if getattr(self, name).shape != shape:
-                raise QPError(f"QPProblem.{name} has shape {getattr(self, name).shape}, "
-                              f"expected {shape}")
+                raise QPError(
+                    f"QPProblem.{name} has shape {getattr(self, name).shape}, expected {shape}"
+                )
 
     def residuals(self, x: np.ndarray) -> float:
         """Largest constraint violation of x (independent of any solver); inf if x is not
@@ -85,8 +92,9 @@ class QPProblem:
         return float(r) if np.isfinite(r) else float("inf")
 
     def copy(self) -> QPProblem:
-        return QPProblem(*(np.array(getattr(self, f)) for f in
-                           ("H", "g", "A", "b", "C", "l", "u", "lb", "ub")))
+        return QPProblem(
+            *(np.array(getattr(self, f)) for f in ("H", "g", "A", "b", "C", "l", "u", "lb", "ub"))
+        )
 
 
 @dataclass
@@ -105,8 +113,7 @@ class QPSolution:
 class ProxQPSolver:
     """proxsuite dense QP for fixed dimensions, updated and warm-started every step."""
 
-    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float = 1e-9,
-                 max_iter: int = 200):
+    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float = 1e-9, max_iter: int = 200):
         self.dims = (n, n_eq, n_in)
         self.eps_abs, self.max_iter = eps_abs, max_iter
         self.qp = self._new_qp()
@@ -122,6 +129,10 @@ class ProxQPSolver:
         s.eps_duality_gap_abs = self.eps_abs
         s.eps_duality_gap_rel = 0.0
         s.max_iter = self.max_iter
+        # the default infeasibility thresholds (1e-4) declare thin feasible sets infeasible
+        # (seen when a safe-speed row and the joint acceleration bounds nearly conflict)
+        s.eps_primal_inf = 1e-9
+        s.eps_dual_inf = 1e-9
         s.verbose = False
         return qp
 
@@ -140,7 +151,8 @@ class ProxQPSolver:
             # warm start only once a previous result exists: asking for it before the first
             # solve crashes proxsuite 0.8 (segmentation fault)
             self.qp.settings.initial_guess = (
-                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            )
             self._initialised = True
         else:
             self.qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, update_preconditioner=False)
@@ -156,12 +168,14 @@ class ProxQPSolver:
             self.qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
             self.qp.solve()
             self.qp.settings.initial_guess = (
-                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            )
             status = _PROX_STATUS.get(self.qp.results.info.status, NOT_RUN)
         res = self.qp.results
         x = np.array(res.x)
-        return QPSolution(x=x, status=status, iterations=int(res.info.iter),
-                          residual=p.residuals(x))
+        return QPSolution(
+            x=x, status=status, iterations=int(res.info.iter), residual=p.residuals(x)
+        )
 
 
 def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
@@ -177,8 +191,17 @@ def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
     G = np.vstack(G_rows) if G_rows else None
     h = np.concatenate(h_rows) if h_rows else None
     try:
-        x = qpsolvers.solve_qp(p.H, p.g, G, h, p.A if p.b.size else None,
-                               p.b if p.b.size else None, lb=p.lb, ub=p.ub, solver=solver)
+        x = qpsolvers.solve_qp(
+            p.H,
+            p.g,
+            G,
+            h,
+            p.A if p.b.size else None,
+            p.b if p.b.size else None,
+            lb=p.lb,
+            ub=p.ub,
+            solver=solver,
+        )
     except Exception as e:  # backend errors wrapped in the library's own exception
         raise QPError(f"{solver} failed: {e}") from e
     if x is None:

@@ -54,6 +54,10 @@ class WBCGains:
 
     kp_ee: float = 400.0  # 1/s²
     kd_ee: float = 40.0  # 1/s
+    # integral action on the pose error (1/s³) against unmodelled loads (payload, friction);
+    # Routh: stable for ki < kp·kd. The integral is clamped at ``i_clamp`` [m s, rad s].
+    ki_ee: float = 3000.0
+    i_clamp: float = 0.005
     kp_joint: float = 400.0
     kd_joint: float = 40.0
     w_ee: float = 1e3
@@ -64,6 +68,10 @@ class WBCGains:
     kd_posture: float = 10.0
     t_stop: float = 0.15  # braking time constant of the safe stop [s]
     viability_horizon: float = 0.05  # s, look-ahead of the position bounds
+    # the acceleration limits are a planning quantity; rejecting a push may need more (the
+    # torque limits stay hard): the controller's bound is this factor times a_max
+    acceleration_scale: float = 3.0
+    recovery_deceleration: float = 5.0  # m/s², POI deceleration asked for above the limit
     safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the
     # linearisation: direction and reflected mass change within the step)
 
@@ -117,6 +125,7 @@ class QPTrackingController:
         self.lim = r.limits
         self._eye = np.eye(n)
         self._v_over_dt = self.lim.v_max / self.dt
+        self._a_ctrl = self.gains.acceleration_scale * self.lim.a_max
         self._tau_tol = self.lim.tau_max * (1 + 1e-6)
         self._tabulate_reference()
         m_in = n + len(self.pois)
@@ -134,6 +143,7 @@ class QPTrackingController:
         self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
         self.segments = []
         self.events = []
+        self._e_int = np.zeros(6)
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
         if not self.stopped:
@@ -150,17 +160,28 @@ class QPTrackingController:
             status = sol.status
             if not sol.ok or tau is None:
                 self.stopped = True
-                self.events.append({
-                    "time": t, "kind": "qp_failure",
-                    "message": f"QP {STATUS_NAMES.get(sol.status, sol.status)} (residual "
-                               f"{sol.residual:.2e}): safe stop, reference frozen"})
+                self.events.append(
+                    {
+                        "time": t,
+                        "kind": "qp_failure",
+                        "message": f"QP {STATUS_NAMES.get(sol.status, sol.status)} (residual "
+                        f"{sol.residual:.2e}): safe stop, reference frozen",
+                    }
+                )
                 tau, status = self.safe_stop(q, qd, problem)
         self._bookkeeping(t, q)
-        done = self.stopped and float(np.abs(qd).max()) < 1e-3 or (
-            not self.stopped and t >= self.plan.t[-1] and len(self.segments) == len(
-                self.plan.segments))
-        return StepOutput(tau=tau, done=bool(done), qp_status=status, poi=poi_info,
-                          values={"t_ref": self.t_ref})
+        done = (
+            self.stopped
+            and float(np.abs(qd).max()) < 1e-3
+            or (
+                not self.stopped
+                and t >= self.plan.t[-1]
+                and len(self.segments) == len(self.plan.segments)
+            )
+        )
+        return StepOutput(
+            tau=tau, done=bool(done), qp_status=status, poi=poi_info, values={"t_ref": self.t_ref}
+        )
 
     def _tabulate_reference(self) -> None:
         """Sample the plan on the control grid once: joint reference and the task frame's
@@ -194,8 +215,9 @@ class QPTrackingController:
         return self._ref[3][k], self._ref[4][k]
 
     # ---------------------------------------------------------------------- QP
-    def build(self, q: np.ndarray, qd: np.ndarray,
-              k: int) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
+    def build(
+        self, q: np.ndarray, qd: np.ndarray, k: int
+    ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
         """The QP of this step at reference index k (module docstring), and what the
         controller believes per POI (velocity, reflected mass, safe speed)."""
         g_, model, data, dt = self.gains, self.model, self.data, self.dt
@@ -210,6 +232,9 @@ class QPTrackingController:
         e = np.concatenate((p_ref - oMf.translation, pin.log3(R_ref @ oMf.rotation.T)))
         a_des = a_ref - pin.getFrameClassicalAcceleration(model, data, self.fid, LWA).vector
         a_des += g_.kp_ee * e
+        if not self.stopped:
+            self._e_int = np.clip(self._e_int + e * dt, -g_.i_clamp, g_.i_clamp)
+        a_des += g_.ki_ee * self._e_int
         a_des += g_.kd_ee * (v_ref - J @ qd)
         Jt = g_.w_ee * J.T
         H = Jt @ J
@@ -255,11 +280,13 @@ class QPTrackingController:
             if v_safe < math.inf:
                 # uᵀ (v + (Jp q̈ + J̇p q̇) dt) ≤ margin · v_safe
                 dJp = pin.getFrameClassicalAcceleration(model, data, row.fid, LWA).linear
+                # when a disturbance has already pushed the POI above the limit, ask for the
+                # recovery deceleration instead of the impossible return within one step
+                target = max(g_.safety_margin * v_safe, speed - g_.recovery_deceleration * dt)
                 C[n + i] = dt * (u @ Jp)
-                up[n + i] = g_.safety_margin * v_safe - speed - dt * (u @ dJp)
+                up[n + i] = target - speed - dt * (u @ dJp)
         lb, ub = self._joint_bounds(q, qd)
-        return QPProblem(H=H, g=grad, A=self._A0, b=self._b0, C=C, l=lo, u=up, lb=lb,
-                         ub=ub), info
+        return QPProblem(H=H, g=grad, A=self._A0, b=self._b0, C=C, l=lo, u=up, lb=lb, ub=ub), info
 
     def _safe_speed(self, i: int, m_u: float, R: np.ndarray, u: np.ndarray) -> float:
         """POI.safe_speed for a unit direction u: the same exposure rule, without the
@@ -277,13 +304,17 @@ class QPTrackingController:
         Position: q + q̇ T + ½ q̈ T² stays within the limits over the horizon T, but never asks
         for more deceleration than a_max (viability: the bound stays satisfiable).
         """
-        a, vdt, T = self.lim.a_max, self._v_over_dt, self.gains.viability_horizon
+        a, vdt, T = self._a_ctrl, self._v_over_dt, self.gains.viability_horizon
         qd_dt = qd / self.dt
         k = 2.0 / T**2
-        ub = np.minimum(np.minimum(a, vdt - qd_dt),
-                        np.maximum(k * (np.maximum(self.lim.q_max - q, 0.0) - qd * T), -a))
-        lb = np.maximum(np.maximum(-a, -vdt - qd_dt),
-                        np.minimum(-k * (np.maximum(q - self.lim.q_min, 0.0) + qd * T), a))
+        ub = np.minimum(
+            np.minimum(a, vdt - qd_dt),
+            np.maximum(k * (np.maximum(self.lim.q_max - q, 0.0) - qd * T), -a),
+        )
+        lb = np.maximum(
+            np.maximum(-a, -vdt - qd_dt),
+            np.minimum(-k * (np.maximum(q - self.lim.q_min, 0.0) + qd * T), a),
+        )
         return lb, np.maximum(ub, lb)  # keep the box non-empty
 
     def _tau(self, sol: QPSolution) -> np.ndarray | None:
@@ -294,8 +325,9 @@ class QPTrackingController:
         return tau
 
     # --------------------------------------------------------------- fallback
-    def safe_stop(self, q: np.ndarray, qd: np.ndarray, problem: QPProblem) -> tuple[
-            np.ndarray, int]:
+    def safe_stop(
+        self, q: np.ndarray, qd: np.ndarray, problem: QPProblem
+    ) -> tuple[np.ndarray, int]:
         """Brake: q̈ = −q̇ / T_stop within torque limits and safety rows; else damping."""
         n = self.robot.n
         stop = problem.copy()
@@ -306,11 +338,19 @@ class QPTrackingController:
         sol = ProxQPSolver(n, 0, stop.l.shape[0]).solve(stop)
         tau = self._tau(sol) if sol.ok else None
         if tau is None:
-            tau = np.clip(self.robot.gravity(q) - 2.0 * self.lim.tau_max / self.lim.v_max * qd,
-                          -self.lim.tau_max, self.lim.tau_max)
+            tau = np.clip(
+                self.robot.gravity(q) - 2.0 * self.lim.tau_max / self.lim.v_max * qd,
+                -self.lim.tau_max,
+                self.lim.tau_max,
+            )
             if not self.events or self.events[-1]["kind"] != "safe_stop_damping":
-                self.events.append({"time": float("nan"), "kind": "safe_stop_damping",
-                                    "message": "braking QP infeasible: gravity + damping"})
+                self.events.append(
+                    {
+                        "time": float("nan"),
+                        "kind": "safe_stop_damping",
+                        "message": "braking QP infeasible: gravity + damping",
+                    }
+                )
         return tau, FALLBACK
 
     # ----------------------------------------------------------- segments
@@ -325,8 +365,8 @@ class QPTrackingController:
             return
         p = self.data.oMf[self.fid].translation
         if np.linalg.norm(p - self.waypoints[s.end].translation) <= self.arrive_tol:
-            self.segments.append(Segment(name=s.name, start=s.start, end=s.end,
-                                         t0=self._seg_t0, t1=t))
+            self.segments.append(
+                Segment(name=s.name, start=s.start, end=s.end, t0=self._seg_t0, t1=t)
+            )
             self._seg_t0 = t
             self._seg += 1
-

@@ -8,8 +8,13 @@ from safemotion.artifacts import Plan, Segment
 from safemotion.model import RobotModel
 
 
-def joint_plan(robot: RobotModel, configs: list[np.ndarray], names: list[str],
-               durations: list[float], dt: float = 1e-3) -> Plan:
+def joint_plan(
+    robot: RobotModel,
+    configs: list[np.ndarray],
+    names: list[str],
+    durations: list[float],
+    dt: float = 1e-3,
+) -> Plan:
     """Rest-to-rest joint-space motion through ``configs`` with a cosine velocity profile
     per segment, integrated exactly under piecewise-constant acceleration."""
     t_all, q_all, qd_all, qdd_all = [0.0], [configs[0]], [np.zeros(robot.n)], []
@@ -35,5 +40,12 @@ def joint_plan(robot: RobotModel, configs: list[np.ndarray], names: list[str],
     qdd_all.append(np.zeros(robot.n))
     q, qd, qdd = np.array(q_all), np.array(qd_all), np.array(qdd_all)
     tau = np.array([robot.inverse_dynamics(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
-    return Plan(t=np.array(t_all), q=q, qd=qd, qdd=qdd, tau=tau, joint_names=robot.joint_names,
-                segments=segments)
+    return Plan(
+        t=np.array(t_all),
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        tau=tau,
+        joint_names=robot.joint_names,
+        segments=segments,
+    )

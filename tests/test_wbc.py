@@ -1,0 +1,115 @@
+"""QP whole-body controller on hand-made plans (the planner's plans are tracked in the
+comparison): tracking, safety under an unsafe plan, fallback, disturbances, backends."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from plans import joint_plan
+
+from qpctrl.qp import FALLBACK, SOLVED, solve_reference
+from qpctrl.sim import ForcePulse, SimOptions, Simulator, run_closed_loop
+from qpctrl.wbc import QPTrackingController
+from safemotion.artifacts import Log, Plan
+from safemotion.metrics import evaluate
+from safemotion.scenario import Scenario, load_scenario
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    return load_scenario(SCENARIO)
+
+
+def _plan(sc: Scenario, duration: float) -> Plan:
+    q1 = sc.waypoint_configuration("1")
+    q2 = sc.waypoint_configuration("2", q1)
+    return joint_plan(sc.robot, [q1, q2, q1], ["1", "2", "1"], [duration, duration])
+
+
+def _run(
+    sc: Scenario, plan: Plan, options: SimOptions | None = None, record: bool = False
+) -> tuple[Log, QPTrackingController]:
+    ctrl = QPTrackingController(sc.robot, plan, sc.task_frame, sc.pois, sc.waypoints)
+    ctrl.record_qps = record
+    sim = Simulator(sc.robot, sc.task_frame, options or SimOptions())
+    log = run_closed_loop(sc.robot, sim, ctrl, plan.q[0], plan.t[-1] + 2.0, sc.pois, settle=0.05)
+    return log, ctrl
+
+
+def _ee_error(sc: Scenario, log: Log, ctrl: QPTrackingController) -> np.ndarray:
+    err = []
+    for t, q in zip(log.t, log.q, strict=True):
+        p_ref, _ = ctrl.reference_pose(t)
+        err.append(np.linalg.norm(sc.robot.frame_pose(q, sc.task_frame)[0] - p_ref))
+    return np.array(err)
+
+
+def test_tracks_a_safe_plan_within_a_millimetre(scenario: Scenario) -> None:
+    plan = _plan(scenario, 3.0)
+    assert evaluate(scenario, plan)["unsafe_samples"] == 0
+    log, ctrl = _run(scenario, plan, record=True)
+    m = evaluate(scenario, log)
+    assert m["unsafe_samples"] == 0
+    assert abs(m["cycle_time_s"] - plan.duration) <= 0.03 * plan.duration
+    err = _ee_error(scenario, log, ctrl)
+    assert np.sqrt(np.mean(err**2)) <= 1e-3
+    assert np.all(log.qp_status == SOLVED)
+    # proxsuite and a second backend agree on recorded QPs
+    for p in ctrl.recorded[:: len(ctrl.recorded) // 25]:
+        x_prox = ctrl.solver.solve(p).x
+        for backend in ("daqp", "quadprog"):
+            np.testing.assert_allclose(solve_reference(p, backend), x_prox, atol=1e-6)
+
+
+def test_keeps_the_poi_safe_when_the_plan_is_not(scenario: Scenario) -> None:
+    plan = _plan(scenario, 1.2)
+    assert evaluate(scenario, plan)["unsafe_samples"] > 0
+    log, _ = _run(scenario, plan)
+    m = evaluate(scenario, log)
+    assert m["unsafe_samples"] == 0, m["max_speed_ratio"]
+    assert m["classification"]["slowed"]["samples"] > 0
+
+
+def test_disturbance_pulse_and_unknown_payload(scenario: Scenario) -> None:
+    """20 N for 0.2 s pressing down on the gripper (along −z0, where the TCP's reflected mass
+    is ≈5.5 kg) and an unknown 0.5 kg payload. Laterally the TCP reflects only ≈0.75 kg and the
+    same push displaces it by decimetres (reported in the README, not hidden)."""
+    plan = _plan(scenario, 3.0)
+    pulse = ForcePulse(t=1.0, duration=0.2, force=np.array([0.0, 0.0, -20.0]))
+    log, ctrl = _run(scenario, plan, SimOptions(payload_kg=0.5, force_pulse=pulse))
+    m = evaluate(scenario, log)
+    assert m["unsafe_samples"] == 0
+    err = _ee_error(scenario, log, ctrl)
+    after = log.t >= pulse.t + pulse.duration + 0.5
+    assert err[after].max() <= 1e-3, err[after].max()
+    assert err.max() > 1e-4  # the pulse did push
+
+
+class _Injected(QPTrackingController):
+    """Adds an infeasible bound (q̈_1 ≥ 1 and q̈_1 ≤ −1) after t = 0.5 s."""
+
+    def build(self, q, qd, k):  # type: ignore[no-untyped-def]
+        p, info = super().build(q, qd, k)
+        if k * self.dt >= 0.5:
+            p.lb[0], p.ub[0] = 1.0, -1.0
+        return p, info
+
+
+def test_infeasible_constraints_lead_to_a_checked_safe_stop(scenario: Scenario) -> None:
+    plan = _plan(scenario, 3.0)
+    sc = scenario
+    ctrl = _Injected(sc.robot, plan, sc.task_frame, sc.pois, sc.waypoints)
+    sim = Simulator(sc.robot, sc.task_frame)
+    log = run_closed_loop(sc.robot, sim, ctrl, plan.q[0], 3.0, sc.pois)
+    kinds = [e["kind"] for e in log.events]
+    assert "qp_failure" in kinds
+    k_fail = int(np.argmax(log.qp_status == FALLBACK))
+    assert log.t[k_fail] == pytest.approx(0.5, abs=2e-3)
+    assert np.all(log.qp_status[k_fail:] == FALLBACK)
+    assert np.all(np.abs(log.tau) <= sc.robot.limits.tau_max * (1 + 1e-6))
+    assert np.abs(log.qd[-1]).max() < 1e-3  # stopped
+    assert evaluate(sc, log)["unsafe_samples"] == 0
