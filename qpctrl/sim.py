@@ -18,6 +18,7 @@ Joint order is by name (``RobotModel.joint_names``) on both sides.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -240,6 +241,29 @@ def run_closed_loop(
     computed from the measured state where it reports none (the checker recomputes them
     independently in any case).
     """
+    # the garbage collector's passes over the growing log lists cost milliseconds every few
+    # dozen steps: a real-time loop runs with it off (re-enabled on exit)
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _loop(robot, sim, controller, q0, t_max, pois, with_armature, settle, meta, progress)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+
+
+def _loop(
+    robot: RobotModel,
+    sim: Simulator,
+    controller: Controller,
+    q0: np.ndarray,
+    t_max: float,
+    pois: list[POI],
+    with_armature: bool,
+    settle: float,
+    meta: dict[str, Any] | None,
+    progress: Callable[[float, float], None] | None,
+) -> Log:
     sim.reset(q0)
     q, qd = sim.measure()
     controller.reset(0.0, q, qd)

@@ -233,7 +233,9 @@ class QPTrackingController:
         a_des = a_ref - pin.getFrameClassicalAcceleration(model, data, self.fid, LWA).vector
         a_des += g_.kp_ee * e
         if not self.stopped:
-            self._e_int = np.clip(self._e_int + e * dt, -g_.i_clamp, g_.i_clamp)
+            self._e_int += e * dt
+            np.minimum(self._e_int, g_.i_clamp, out=self._e_int)
+            np.maximum(self._e_int, -g_.i_clamp, out=self._e_int)
         a_des += g_.ki_ee * self._e_int
         a_des += g_.kd_ee * (v_ref - J @ qd)
         Jt = g_.w_ee * J.T
@@ -307,14 +309,11 @@ class QPTrackingController:
         a, vdt, T = self._a_ctrl, self._v_over_dt, self.gains.viability_horizon
         qd_dt = qd / self.dt
         k = 2.0 / T**2
-        ub = np.minimum(
-            np.minimum(a, vdt - qd_dt),
-            np.maximum(k * (np.maximum(self.lim.q_max - q, 0.0) - qd * T), -a),
-        )
-        lb = np.maximum(
-            np.maximum(-a, -vdt - qd_dt),
-            np.minimum(-k * (np.maximum(q - self.lim.q_min, 0.0) + qd * T), a),
-        )
+        qdT = qd * T
+        ub = np.minimum(a, vdt - qd_dt)
+        np.minimum(ub, np.maximum(k * (self.lim.q_max - q - qdT), -a), out=ub)
+        lb = np.maximum(-a, -vdt - qd_dt)
+        np.maximum(lb, np.minimum(k * (self.lim.q_min - q - qdT), a), out=lb)
         return lb, np.maximum(ub, lb)  # keep the box non-empty
 
     def _tau(self, sol: QPSolution) -> np.ndarray | None:
