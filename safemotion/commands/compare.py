@@ -1,0 +1,100 @@
+"""``safemotion compare FILE [--json] [--out DIR] [--only LABEL ...]``: run every controller
+on one scenario (see :mod:`safemotion.compare`), check them all, and write the report into
+``DIR`` (default ``results/<scenario>/``): ``report.md``, ``metrics.json``, ``metrics.csv``,
+the Logs and Plans, and the figures (Fig. 5 layout, speed vs safe speed and reflected mass per
+POI, cycle times, Fig. 2b at the first waypoint, Fig. 6 for the linear axis). Progress goes to
+stderr; ``--json`` prints ``metrics.json`` on stdout and nothing else.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def register(subparsers: Any) -> None:
+    from safemotion.compare import CONTROLLERS
+
+    s = subparsers.add_parser("compare", help="run and compare every controller on a scenario")
+    s.add_argument("file", help="scenario YAML")
+    s.add_argument("--out", help="output directory (default results/<scenario>)")
+    s.add_argument("--only", nargs="+", choices=CONTROLLERS, help="run only these controllers")
+    s.add_argument("--json", action="store_true", help="print metrics.json on stdout")
+    s.set_defaults(func=cmd_compare)
+
+
+def figures(comp: Any, out_dir: Path) -> list[Path]:
+    """Every figure of the report (files in ``out_dir``)."""
+    from qpctrl.local_figures import plot_fig5, plot_fig6
+    from safemotion.report import plot_self_motion
+    from safemotion.report_compare import plot_cycle_times, plot_speed_and_mass
+    from safemotion.selfmotion import trace_self_motion
+
+    sc = comp.scenario
+    logs = {label: run.artifact for label, run in comp.runs.items()}
+    paths = [plot_cycle_times(comp, out_dir)]
+    paths.append(plot_fig5(sc, logs, out_dir / "fig5.png"))
+    paths += plot_speed_and_mass(comp, out_dir)
+    robot = sc.robot
+    leading = robot.n - 7
+    if leading in (0, 1) and (leading == 0 or robot.joint_kind(0) == "prismatic"):
+        wp = sc.sequence[0]
+        sm = trace_self_motion(
+            robot,
+            sc.waypoint_configuration(wp),
+            sc.segment_direction(0),
+            frame=sc.task_frame,
+            poi_frame=sc.pois[0].frame,
+            fixed=tuple(range(leading)),
+            coordinate=leading + 2,
+            with_armature=sc.with_armature,
+        )
+        u = sc.segment_direction(0)
+        paths.append(
+            plot_self_motion(
+                sm,
+                out_dir / "fig2b_first_waypoint.png",
+                f"{robot.name}: m_u of {sc.pois[0].name} at waypoint {wp}, "
+                f"u = [{u[0]:.2f}, {u[1]:.2f}, {u[2]:.2f}]",
+            )
+        )
+    if leading == 1:
+        pair = {k: v for k, v in logs.items() if k in ("smu", "smu+massmin")}
+        if pair:
+            paths.append(plot_fig6(sc, pair, out_dir / "fig6.png"))
+    return paths
+
+
+def cmd_compare(args: Any) -> int:
+    from safemotion.compare import CONTROLLERS, run_comparison, save_artifacts
+    from safemotion.report_compare import write_report
+    from safemotion.scenario import load_scenario
+
+    scenario = load_scenario(Path(args.file))
+    out_dir = Path(args.out) if args.out else Path("results") / scenario.name
+    comp = run_comparison(scenario, quiet=args.json, controllers=tuple(args.only or CONTROLLERS))
+    save_artifacts(comp, out_dir)
+    figs = figures(comp, out_dir)
+    paths = write_report(comp, out_dir, figs)
+    if args.json:
+        print(paths["json"].read_text())
+        return 0
+    data = json.loads(paths["json"].read_text())
+    lb = data["lower_bound_s"]
+    print(
+        f"{'controller':<14} {'cycle [s]':>9} {'/ bound':>8} {'unsafe':>7} {'max ratio':>9}",
+        file=sys.stdout,
+    )
+    for label, m in data["controllers"].items():
+        cycle = m.get("cycle_time_s")
+        ratio = f"{cycle / lb:8.2f}" if (lb and cycle) else f"{'-':>8}"
+        print(
+            f"{label:<14} {cycle if cycle is not None else np.nan:9.3f} {ratio} "
+            f"{m.get('unsafe_samples', 0):7d} {m.get('max_speed_ratio') or 0:9.3f}"
+        )
+    print(f"report: {paths['md']}")
+    return 0

@@ -1,0 +1,157 @@
+"""The comparison of issue 7: every controller on the same scenario, judged by the checker.
+
+Controllers (labels used in tables, files and figures):
+
+* ``nominal``: Cartesian impedance, no safety layer (paper 1, black line);
+* ``smu``: the Safe Motion Unit's velocity scaling only (blue);
+* ``smu+massmin``: SMU + null-space reflected-mass minimisation, attractive potential (green);
+* ``toppra+qp``: the fixed-path toppra plan (null space held nominally) tracked by the QP
+  controller — the best a velocity-scaling layer can do without the null space;
+* ``ocp+qp``: the OCP plan (ours) tracked by the QP controller.
+
+The plans themselves (``plan:toppra``, ``plan:ocp``) are checked too, and the lower bound of the
+cycle time is reported with the ratio of every cycle time to it.
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from safemotion.artifacts import Log, Plan, software_versions
+from safemotion.exceptions import SafemotionError
+from safemotion.metrics import evaluate
+
+LOCAL = ("nominal", "smu", "smu+massmin")
+PLANNED = (("toppra+qp", "toppra"), ("ocp+qp", "ocp"))
+CONTROLLERS = (*LOCAL, *(label for label, _ in PLANNED))
+SCHEMA = "safemotion.comparison/1"
+
+
+@dataclass
+class Run:
+    """One controller's result: its artifact (Log or Plan) and the checker's metrics."""
+
+    label: str
+    artifact: Log | Plan
+    metrics: dict[str, Any]
+
+
+@dataclass
+class Comparison:
+    scenario: Any
+    runs: dict[str, Run] = field(default_factory=dict)
+    plans: dict[str, Run] = field(default_factory=dict)
+    lower_bound_s: float | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def as_json(self) -> dict[str, Any]:
+        """The documented ``metrics.json`` object (schema ``safemotion.comparison/1``)."""
+        sc = self.scenario
+        lb = self.lower_bound_s
+        controllers = {}
+        for label, run in {**self.runs, **{f"plan:{k}": v for k, v in self.plans.items()}}.items():
+            m = dict(run.metrics)
+            cycle = m.get("cycle_time_s")
+            m["ratio_to_lower_bound"] = cycle / lb if (lb and cycle) else None
+            controllers[label] = m
+        return {
+            "schema": SCHEMA,
+            "scenario": sc.name,
+            "scenario_hash": sc.hash,
+            "robot": sc.robot.name,
+            "generated_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "software": software_versions(),
+            "machine": {
+                "python": platform.python_version(),
+                "platform": platform.platform(),
+                "processor": platform.processor() or platform.machine(),
+            },
+            "lower_bound_s": lb,
+            "controllers": controllers,
+            "notes": self.notes,
+        }
+
+
+def _progress(label: str, quiet: bool) -> Callable[[float, float], None] | None:
+    if quiet:
+        return None
+
+    def report(t: float, t_max: float) -> None:
+        print(f"\r  {label}: simulated {t:6.2f} s", end="", file=sys.stderr, flush=True)
+
+    return report
+
+
+def _say(quiet: bool, text: str) -> None:
+    if not quiet:
+        print(text, file=sys.stderr, flush=True)
+
+
+def run_comparison(
+    scenario: Any, quiet: bool = False, controllers: tuple[str, ...] = CONTROLLERS
+) -> Comparison:
+    """Run the requested controllers on ``scenario`` and check every result."""
+    from qpctrl.local import run_local
+
+    from safemotion.commands.track import run_tracking
+
+    comp = Comparison(scenario)
+    for c in LOCAL:
+        if c not in controllers:
+            continue
+        _say(quiet, f"[{c}] local scheme in MuJoCo")
+        t0 = time.perf_counter()
+        log = run_local(scenario, c, "potential", progress=_progress(c, quiet))
+        _say(quiet, f"\r  {c}: done in {time.perf_counter() - t0:.1f} s")
+        m = evaluate(scenario, log)
+        m.update(_controller_timing(log))
+        comp.runs[c] = Run(c, log, m)
+    from planner.api import lower_bound, make_plan
+
+    for label, method in PLANNED:
+        if label not in controllers:
+            continue
+        _say(quiet, f"[{label}] planning ({method})")
+        t0 = time.perf_counter()
+        plan = make_plan(scenario, method, quiet=quiet)
+        solve = time.perf_counter() - t0
+        pm = evaluate(scenario, plan)
+        pm["planner_solve_time_s"] = plan.meta.get("solve_time_s", solve)
+        comp.plans[method] = Run(f"plan:{method}", plan, pm)
+        _say(quiet, f"[{label}] tracking with the QP controller")
+        log, extra = run_tracking(scenario, plan, progress=not quiet)
+        m = evaluate(scenario, log)
+        m.update(extra)
+        m["planner_solve_time_s"] = pm["planner_solve_time_s"]
+        comp.runs[label] = Run(label, log, m)
+    try:
+        comp.lower_bound_s = float(lower_bound(scenario))
+    except SafemotionError as e:
+        comp.notes.append(f"lower bound not available: {e}")
+    return comp
+
+
+def _controller_timing(log: Log) -> dict[str, Any]:
+    import numpy as np
+
+    us = log.controller_step_us
+    if us is None or not len(us):
+        return {}
+    return {
+        "controller_step_us": {"median": float(np.median(us)), "p99": float(np.percentile(us, 99))}
+    }
+
+
+def save_artifacts(comp: Comparison, out_dir: Path) -> None:
+    """Logs and Plans next to the report (atomic writes)."""
+    for label, run in comp.runs.items():
+        run.artifact.save(Path(out_dir) / f"{label.replace('+', '_')}.npz")
+    for method, run in comp.plans.items():
+        run.artifact.save(Path(out_dir) / f"plan_{method}.npz")

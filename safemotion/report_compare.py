@@ -1,0 +1,211 @@
+"""The comparison report: ``report.md`` (tables, figures inline), ``metrics.json`` (schema
+``safemotion.comparison/1``, see ``safemotion/data/comparison.schema.json``), ``metrics.csv``
+(long format: scenario, controller, metric, value) and PNG figures, all written atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from safemotion.compare import Comparison  # noqa: E402
+from safemotion.io import atomic_path, atomic_write_text  # noqa: E402
+from safemotion.metrics import series  # noqa: E402
+
+COLOURS = {
+    "nominal": "black",
+    "smu": "tab:blue",
+    "smu+massmin": "tab:green",
+    "toppra+qp": "tab:orange",
+    "ocp+qp": "tab:red",
+}
+
+
+def _num(x: Any, fmt: str = ".3f") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return format(x, fmt)
+
+
+def flatten(obj: Any, prefix: str = "") -> list[tuple[str, float]]:
+    """Numeric leaves of a metrics dict as (dotted name, value); lists of segments by name."""
+    out: list[tuple[str, float]] = []
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out += flatten(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            key = v.get("name", v.get("waypoint", str(i))) if isinstance(v, dict) else str(i)
+            out += flatten(v, f"{prefix}[{key}]")
+    elif isinstance(obj, bool):
+        out.append((prefix, float(obj)))
+    elif isinstance(obj, (int, float)) and obj is not None:
+        out.append((prefix, float(obj)))
+    return out
+
+
+def metrics_csv(data: dict[str, Any]) -> str:
+    """Long-format CSV text: one row per (controller, metric)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["scenario", "controller", "metric", "value"])
+    for label, m in data["controllers"].items():
+        for name, value in flatten(m):
+            if math.isfinite(value):
+                w.writerow([data["scenario"], label, name, repr(value)])
+    if data.get("lower_bound_s") is not None:
+        w.writerow([data["scenario"], "lower_bound", "cycle_time_s", repr(data["lower_bound_s"])])
+    return buf.getvalue()
+
+
+def _save(fig: Any, out: Path) -> Path:
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
+    plt.close(fig)
+    return out
+
+
+def plot_speed_and_mass(comp: Comparison, out_dir: Path) -> list[Path]:
+    """Speed against safe speed and reflected mass over time, per POI, all controllers."""
+    sc = comp.scenario
+    paths = []
+    for i, poi in enumerate(sc.pois):
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+        for label, run in comp.runs.items():
+            s = series(sc, run.artifact)
+            ps = s.pois[i]
+            c = COLOURS.get(label)
+            a1.plot(s.t, ps.speed, color=c, lw=1.2, label=f"{label}: ‖v‖")
+            vs = np.where(np.isfinite(ps.v_safe), ps.v_safe, np.nan)
+            a1.plot(s.t, vs, color=c, lw=0.8, ls="--")
+            a2.plot(s.t, ps.m_u, color=c, lw=1.2, label=label)
+        a1.set_ylabel(f"{poi.name}: speed [m/s]\n(dashed: safe speed)")
+        a2.set_ylabel(f"{poi.name}: m_u in direction\nof motion [kg]")
+        a2.set_xlabel("time [s]")
+        a1.legend(fontsize=7, ncol=2)
+        a2.legend(fontsize=7, ncol=3)
+        for a in (a1, a2):
+            a.grid(alpha=0.3)
+        a1.set_title(f"{sc.name}: speed vs safe speed and reflected mass ({poi.name})")
+        paths.append(_save(fig, out_dir / f"speed_mass_{poi.name}.png"))
+    return paths
+
+
+def plot_cycle_times(comp: Comparison, out_dir: Path) -> Path:
+    """Bar chart: cycle time per controller, unsafe ones hatched, lower bound as a line."""
+    labels = list(comp.runs)
+    times = [comp.runs[k].metrics.get("cycle_time_s") or 0.0 for k in labels]
+    unsafe = [comp.runs[k].metrics.get("unsafe_samples", 0) > 0 for k in labels]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    bars = ax.bar(labels, times, color=[COLOURS.get(k, "grey") for k in labels])
+    for b, u in zip(bars, unsafe, strict=True):
+        if u:
+            b.set_hatch("//")
+            b.set_edgecolor("white")
+    if comp.lower_bound_s:
+        ax.axhline(comp.lower_bound_s, color="k", ls=":", label="lower bound")
+        ax.legend()
+    ax.set_ylabel("cycle time [s]")
+    ax.set_title(f"{comp.scenario.name}: cycle time (hatched: unsafe samples)")
+    ax.grid(axis="y", alpha=0.3)
+    return _save(fig, out_dir / "cycle_times.png")
+
+
+def write_report(comp: Comparison, out_dir: Path, figures: list[Path]) -> dict[str, Path]:
+    """Write report.md, metrics.json and metrics.csv into ``out_dir``; return their paths."""
+    out_dir = Path(out_dir)
+    data = comp.as_json()
+    paths = {
+        "json": atomic_write_text(
+            out_dir / "metrics.json", json.dumps(data, indent=2, allow_nan=False, default=float)
+        ),
+        "csv": atomic_write_text(out_dir / "metrics.csv", metrics_csv(data)),
+    }
+    paths["md"] = atomic_write_text(out_dir / "report.md", _markdown(comp, data, figures, out_dir))
+    return paths
+
+
+def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_dir: Path) -> str:
+    sc = comp.scenario
+    lb = data["lower_bound_s"]
+    lines = [
+        f"# {sc.name}: comparison",
+        "",
+        f"Robot `{sc.robot.name}`, {len(sc.pois)} POI(s), segments "
+        f"{', '.join(sc.segment_names())}; nominal speed {sc.nominal_speed} m/s. "
+        f"Every number below is the independent checker's, on a 1 ms grid.",
+        "",
+        "| controller | cycle time [s] | / lower bound | unsafe samples | unsafe time [s] "
+        "| max ‖v‖/v_safe | "
+        + " | ".join(f"mean m_u {p.name} [kg]" for p in sc.pois)
+        + " | tracking rms [mm] | step median / p99 [µs] | plan solve [s] |",
+        "|" + "---|" * (9 + len(sc.pois)),
+    ]
+    for label, m in data["controllers"].items():
+        tr = m.get("tracking") or {}
+        step = m.get("controller_step_us") or {}
+        masses = " | ".join(
+            _num((m.get("mean_reflected_mass_kg") or {}).get(p.name), ".2f") for p in sc.pois
+        )
+        lines.append(
+            f"| {label} | {_num(m.get('cycle_time_s'))} | {_num(m.get('ratio_to_lower_bound'))}"
+            f" | {m.get('unsafe_samples', '–')} | {_num(m.get('unsafe_time_s'))}"
+            f" | {_num(m.get('max_speed_ratio'))} | {masses}"
+            f" | {_num(tr.get('rms_m') * 1e3 if tr.get('rms_m') is not None else None)}"
+            f" | {_num(step.get('median'), '.0f')} / {_num(step.get('p99'), '.0f')}"
+            f" | {_num(m.get('planner_solve_time_s'), '.1f')} |"
+        )
+    lines += ["", f"Lower bound of the cycle time: {_num(lb)} s.", ""]
+    seg_names = sc.segment_names()
+    lines += [
+        "## Segment durations [s]",
+        "",
+        "| controller | " + " | ".join(seg_names) + " |",
+        "|" + "---|" * (1 + len(seg_names)),
+    ]
+    for label, m in data["controllers"].items():
+        by_name = {s["name"]: s for s in m.get("segments", [])}
+        cells = [_num(by_name.get(n, {}).get("duration_s")) for n in seg_names]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if sc.trocar is not None:
+        lines += [
+            "",
+            "## Trocar",
+            "",
+            "| controller | max lateral RCM error [mm] | max trocar force [N] |",
+            "|---|---|---|",
+        ]
+        for label, m in data["controllers"].items():
+            e = m.get("rcm_max_lateral_error_m")
+            lines.append(
+                f"| {label} | {_num(e * 1e3 if e is not None else None)} | "
+                f"{_num(m.get('rcm_max_force_n'))} |"
+            )
+    if comp.notes:
+        lines += ["", "## Notes", "", *[f"- {n}" for n in comp.notes]]
+    lines += ["", "## Figures", ""]
+    for f in figures:
+        lines.append(f"![{f.stem}]({Path(f).relative_to(out_dir)})")
+        lines.append("")
+    sw = data["software"]
+    lines += [
+        "## Provenance",
+        "",
+        f"Generated {data['generated_utc']} on {data['machine']['platform']} "
+        f"({data['machine']['processor']}), Python {data['machine']['python']}; "
+        + ", ".join(f"{k} {v}" for k, v in sw.items())
+        + ".",
+        f"Scenario hash `{data['scenario_hash'][:16]}`.",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,79 @@
+"""The comparison report's files: metrics.json against its schema, tidy metrics.csv,
+report.md with every controller and figure (short real runs, no planner needed)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from importlib import resources
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+import yaml
+
+from safemotion.compare import Comparison, Run
+from safemotion.metrics import evaluate
+from safemotion.report_compare import plot_cycle_times, plot_speed_and_mass, write_report
+from safemotion.scenario import load_scenario_dict
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
+
+
+@pytest.fixture(scope="module")
+def short_comparison() -> Comparison:
+    from qpctrl.local import run_local
+
+    spec = yaml.safe_load(SCENARIO.read_text())
+    spec["name"] = "short_pick"
+    first = spec["task"]["sequence"][0]
+    wp = spec["task"]["waypoints"]
+    low = dict(wp[first])
+    low["position"] = list(np.add(wp[first]["position"], [0.0, 0.0, -0.06]))
+    wp["low"] = low
+    spec["task"]["sequence"] = [first, "low"]
+    sc = load_scenario_dict(spec, "short_pick.yaml")
+    comp = Comparison(sc)
+    for c in ("nominal", "smu"):
+        log = run_local(sc, c)
+        comp.runs[c] = Run(c, log, evaluate(sc, log))
+    comp.lower_bound_s = 0.1
+    return comp
+
+
+def test_files_are_complete_and_valid(short_comparison: Comparison, tmp_path: Path) -> None:
+    comp = short_comparison
+    figs = [plot_cycle_times(comp, tmp_path), *plot_speed_and_mass(comp, tmp_path)]
+    paths = write_report(comp, tmp_path, figs)
+    data = json.loads(paths["json"].read_text())
+    schema = json.loads(
+        resources.files("safemotion.data").joinpath("comparison.schema.json").read_text()
+    )
+    jsonschema.validate(data, schema)
+    assert set(data["controllers"]) == {"nominal", "smu"}
+    assert data["controllers"]["smu"]["ratio_to_lower_bound"] == pytest.approx(
+        data["controllers"]["smu"]["cycle_time_s"] / 0.1
+    )
+    rows = list(csv.DictReader(paths["csv"].open()))
+    assert rows and set(rows[0]) == {"scenario", "controller", "metric", "value"}
+    keys = {(r["controller"], r["metric"]) for r in rows}
+    assert len(keys) == len(rows)  # tidy: one row per (controller, metric)
+    assert ("smu", "cycle_time_s") in keys
+    for r in rows:
+        float(r["value"])
+    md = paths["md"].read_text()
+    for label in ("nominal", "smu"):
+        assert f"| {label} |" in md
+    for f in figs:
+        assert f.name in md and f.stat().st_size > 5000
+    assert sorted(p.suffix for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def test_csv_loads_in_pandas(short_comparison: Comparison, tmp_path: Path) -> None:
+    pd = pytest.importorskip("pandas")
+    paths = write_report(short_comparison, tmp_path, [])
+    df = pd.read_csv(paths["csv"])
+    assert list(df.columns) == ["scenario", "controller", "metric", "value"]
+    assert df["value"].dtype.kind == "f"
+    assert not df.duplicated(["controller", "metric"]).any()
