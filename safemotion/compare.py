@@ -99,7 +99,6 @@ def run_comparison(
 ) -> Comparison:
     """Run the requested controllers on ``scenario`` and check every result."""
     from qpctrl.local import run_local
-
     from safemotion.commands.track import run_tracking
 
     comp = Comparison(scenario)

@@ -47,9 +47,7 @@ def flatten(obj: Any, prefix: str = "") -> list[tuple[str, float]]:
         for i, v in enumerate(obj):
             key = v.get("name", v.get("waypoint", str(i))) if isinstance(v, dict) else str(i)
             out += flatten(v, f"{prefix}[{key}]")
-    elif isinstance(obj, bool):
-        out.append((prefix, float(obj)))
-    elif isinstance(obj, (int, float)) and obj is not None:
+    elif isinstance(obj, (bool, int, float)):
         out.append((prefix, float(obj)))
     return out
 
