@@ -25,7 +25,9 @@ from safemotion.scenario import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "scenarios" / "pick_place_iiwa.yaml"
+# A frozen copy of an early pick_place_iiwa.yaml: the loader's tests pin its exact content,
+# while the shipped scenarios may evolve (each of them is loaded by test_every_shipped_...).
+SHIPPED = ROOT / "tests" / "data" / "scenario_reference.yaml"
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # rotation about x by pi: tool z axis points down
 
 
@@ -99,6 +101,14 @@ def test_shipped_scenario_loads(shipped: Scenario) -> None:
     assert curve.E_max == pytest.approx(0.375) and curve.m_H == pytest.approx(2.0)
     np.testing.assert_allclose(s.q_home, s.robot.q_home)
     assert "pick_place_iiwa" in repr(s) and "1-2-1-3-4-3-1" in repr(s)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.yaml")),
+                         ids=lambda p: p.stem)
+def test_every_shipped_scenario_is_valid(path: Path) -> None:
+    assert scenario_problems(path) == []
+    s = load_scenario(path)
+    assert s.name == path.stem
 
 
 def test_shipped_segment_directions(shipped: Scenario) -> None:
