@@ -58,6 +58,8 @@ class WBCGains:
     # Routh: stable for ki < kp·kd. The integral is clamped at ``i_clamp`` [m s, rad s].
     ki_ee: float = 3000.0
     i_clamp: float = 0.005
+    kp_rcm: float = 2500.0  # 1/s², trocar lateral error
+    kd_rcm: float = 100.0  # 1/s
     kp_joint: float = 400.0
     kd_joint: float = 40.0
     w_ee: float = 1e3
@@ -105,6 +107,7 @@ class QPTrackingController:
     gains: WBCGains = field(default_factory=WBCGains)
     with_armature: bool = False
     arrive_tol: float = 1e-3
+    trocar: Any = None  # a scenario Trocar: hard RCM equality (safemotion.rcm)
     name: str = "qp"
 
     def __post_init__(self) -> None:
@@ -116,7 +119,12 @@ class QPTrackingController:
         self.rows = [_PoiRow(p, r.frame_id(p.frame)) for p in self.pois]
         self.rm = ReflectedMass(r, self.with_armature)
         n = r.n
-        self.solver = ProxQPSolver(n, 0, n + len(self.pois))
+        self.rcm = None
+        if self.trocar is not None:
+            from safemotion.rcm import RcmConstraint
+
+            self.rcm = RcmConstraint.from_trocar(r, self.trocar)
+        self.solver = ProxQPSolver(n, 0 if self.rcm is None else 2, n + len(self.pois))
         self.segments: list[Segment] = []
         self.events: list[dict[str, Any]] = []
         self.qp_status_names = dict(STATUS_NAMES)
@@ -288,7 +296,15 @@ class QPTrackingController:
                 C[n + i] = dt * (u @ Jp)
                 up[n + i] = target - speed - dt * (u @ dJp)
         lb, ub = self._joint_bounds(q, qd)
-        return QPProblem(H=H, g=grad, A=self._A0, b=self._b0, C=C, l=lo, u=up, lb=lb, ub=ub), info
+        A, b = self._A0, self._b0
+        if self.rcm is not None:
+            # trocar: with e the lateral error and ė = −J_rcm q̇ (safemotion.rcm), ask
+            # ë = −Kp e − Kd ė, i.e. J_rcm q̈ = Kp e + Kd ė − J̇_rcm q̇ (hard equality)
+            e_rcm, _, J_rcm = self.rcm.terms_from_data(data)
+            A = J_rcm
+            b = g_.kp_rcm * e_rcm - g_.kd_rcm * (J_rcm @ qd) - self.rcm.jdot_qdot(q, qd)
+            self.last_rcm_error = e_rcm
+        return QPProblem(H=H, g=grad, A=A, b=b, C=C, l=lo, u=up, lb=lb, ub=ub), info
 
     def _safe_speed(self, i: int, m_u: float, R: np.ndarray, u: np.ndarray) -> float:
         """POI.safe_speed for a unit direction u: the same exposure rule, without the
