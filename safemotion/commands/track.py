@@ -65,6 +65,7 @@ def run_tracking(
         scenario.waypoints,
         gains=gains,
         with_armature=scenario.with_armature,
+        trocar=scenario.trocar,
     )
     options = SimOptions.from_scenario(scenario)
     sim = Simulator(robot, scenario.task_frame, options)
