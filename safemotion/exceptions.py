@@ -36,6 +36,11 @@ class SingularityError(SafemotionError):
     """A quantity is undefined at this configuration (e.g. rank-deficient Jacobian)."""
 
 
+class RcmError(SafemotionError):
+    """Trocar (RCM) kinematics or control cannot do what was asked: a trocar out of reach,
+    a pose not reachable through it, an insertion depth or wrist angle outside its range."""
+
+
 def unknown_choice(kind: str, name: str, choices: list[str] | tuple[str, ...]) -> str:
     """Format the message for an unknown name, listing the valid choices."""
     return f"unknown {kind} {name!r}; valid choices: {', '.join(sorted(choices))}"

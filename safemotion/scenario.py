@@ -138,6 +138,9 @@ The entry point in a body wall that a tool shaft must pass through (remote centr
     trocar point may sit on the shaft line. With ``shaft_frame`` at the shaft's distal end
     and ``shaft_axis`` pointing back along the shaft, ``s`` is the insertion depth ``b`` of
     From et al. (distance from the trocar to the shaft end inside the body).
+``lateral_damping``
+    Damping of the body wall against lateral shaft motion in simulation [N s/m], >= 0
+    (default 5).
 
 ``planner`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~
@@ -161,15 +164,33 @@ time in the planner's cost.
 ``rate_hz``: QP rate [Hz], > 0 (default 1000); ``qp_solver``: one of :data:`QP_SOLVERS`
 (default ``proxqp``).
 
+``rcm`` (all optional): gains of the RCM controllers of ``safemotion rcm``
+(:mod:`qpctrl.rcm_control`): ``ee_gain`` end-effector position/orientation loop [1/s]
+(default 20); ``rcm_gain`` lateral trocar-error loop [1/s] (100); ``joint_bandwidth`` of
+the computed-torque joint servo [rad/s] (60); ``wrist_balance_gain`` pull of the wrist
+self-motion toward q7 = q8 [1/s] (2); ``posture_gain`` null-space pull of a redundant arm
+toward ``robot.q_home`` [1/s] (1); ``length_scale`` that weighs rotations against
+translations in the pseudo-inverse of the RCM Jacobian [m] (0.05); impedance (eq. 50)
+``impedance_stiffness`` K_c [N/m] (300), ``impedance_damping`` D_c [N s/m] (40),
+``impedance_mass`` M_c [kg] (1); hybrid force/motion ``hybrid_force`` set point [N] (2),
+``force_gain`` [m/(N s)] (0.03), ``force_integral_gain`` [m/(N s^2)] (0.3), ``force_axis``
+world direction of force control, 3 numbers (default: the tissue normal).
+
 ``simulation`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
 ``dt``: simulation step [s], > 0 (default 0.001); ``duration_margin``: time simulated
 after the plan ends [s], >= 0 (default 1.0); ``friction``: joint friction on (default
-``false``); ``joint_noise_std``: standard deviation of the measured joint positions
+``false``); ``armature``: the robot's rotor inertia in the simulated robot only, unknown to
+the controllers' model (default ``false``); ``joint_noise_std``: standard deviation of the measured joint positions
 [rad or m], >= 0 (default 0); ``payload_kg``: extra mass at the TCP that the planner does not
 know [kg], >= 0 (default 0); ``force_pulse``: ``null`` (default) or ``{t, duration, force,
 frame}``, an external force ``force`` [N] (3 numbers, world) applied from time ``t`` [s]
-(>= 0) for ``duration`` [s] (> 0) at the origin of ``frame`` (default: the task frame).
+(>= 0) for ``duration`` [s] (> 0) at the origin of ``frame`` (default: the task frame);
+``tissue``: ``null`` (default) or ``{point, normal, stiffness, damping, frame}``, a compliant
+frictionless tissue half-space below the plane through ``point`` [m] with outward
+``normal`` (default ``[0, 0, 1]``), pushing on the origin of ``frame`` (default: the task
+frame) with ``max(0, stiffness * depth - damping * depth rate)`` along the normal
+(``stiffness`` [N/m], default 500; ``damping`` [N s/m], default 5).
 
 Numbers
 ~~~~~~~
@@ -476,6 +497,8 @@ class TrocarSpec(_Spec):
     shaft_axis: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
     lateral_stiffness: PositiveNumber = 500.0
     insertion_depth: DepthRange
+    #: Body-wall damping against lateral shaft motion in simulation [N s/m].
+    lateral_damping: NonNegativeNumber = 5.0
 
     @field_validator("shaft_axis")
     @classmethod
@@ -503,11 +526,35 @@ class PlannerSpec(_Spec):
     regularisation: NonNegativeNumber = 1e-3
 
 
+class RcmControlSpec(_Spec):
+    """``controller.rcm``: gains of the RCM controllers (``safemotion rcm``), SI units."""
+
+    ee_gain: PositiveNumber = 20.0
+    rcm_gain: PositiveNumber = 100.0
+    joint_bandwidth: PositiveNumber = 60.0
+    wrist_balance_gain: NonNegativeNumber = 2.0
+    posture_gain: NonNegativeNumber = 1.0
+    length_scale: PositiveNumber = 0.05
+    impedance_stiffness: PositiveNumber = 300.0
+    impedance_damping: PositiveNumber = 40.0
+    impedance_mass: PositiveNumber = 1.0
+    hybrid_force: PositiveNumber = 2.0
+    force_gain: PositiveNumber = 0.03
+    force_integral_gain: NonNegativeNumber = 0.3
+    force_axis: Vec3 | None = None
+
+    @field_validator("force_axis")
+    @classmethod
+    def _force_axis_nonzero(cls, v: list[float] | None) -> list[float] | None:
+        return None if v is None else _nonzero(v)
+
+
 class ControllerSpec(_Spec):
     """``controller``: rate and QP solver of the online controller."""
 
     rate_hz: PositiveNumber = 1000.0
     qp_solver: Literal[QP_SOLVERS] = "proxqp"  # type: ignore[valid-type]
+    rcm: RcmControlSpec = Field(default_factory=RcmControlSpec)
 
 
 class ForcePulseSpec(_Spec):
@@ -519,15 +566,32 @@ class ForcePulseSpec(_Spec):
     frame: Text | None = None
 
 
+class TissueSpec(_Spec):
+    """``simulation.tissue``: a compliant tissue surface acting on the tool tip."""
+
+    point: Vec3
+    normal: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+    stiffness: PositiveNumber = 500.0
+    damping: NonNegativeNumber = 5.0
+    frame: Text | None = None
+
+    @field_validator("normal")
+    @classmethod
+    def _normal_nonzero(cls, v: list[float]) -> list[float]:
+        return _nonzero(v)
+
+
 class SimulationSpec(_Spec):
     """``simulation``: MuJoCo step, margin and disturbances."""
 
     dt: PositiveNumber = 0.001
     duration_margin: NonNegativeNumber = 1.0
     friction: StrictBool = False
+    armature: StrictBool = False
     joint_noise_std: NonNegativeNumber = 0.0
     payload_kg: NonNegativeNumber = 0.0
     force_pulse: ForcePulseSpec | None = None
+    tissue: TissueSpec | None = None
 
 
 class ScenarioSpec(_Spec):

@@ -11,7 +11,8 @@ name: pick_place_iiwa              # [a-z0-9_]+; names the results folder result
 description: >-
   Paper 1, sec. IV: the end effector visits four positions in the y0/z0 plane in the order
   1-2-1-3-4-3-1, gripper pointing down, on straight lines at a nominal 0.5 m/s; the sharp
-  face of the gripper may hit an unconstrained hand or forearm.
+  face of the gripper may hit an unconstrained upper arm or torso (energy-limited edge
+  contact).
 seed: 0                            # every random number (multistart guesses, noise) comes from it
 
 # The robot: a catalogue name plus build parameters. The iiwa14 carries a gripper-like tool
@@ -32,20 +33,22 @@ robot:
 # Safety curves by name: maximum safe impact speed [m/s] as a function of the robot's
 # reflected mass [kg] at the point of interest, in the direction of motion.
 #
-# Why an energy-limited edge-contact curve and not the ISO/TS 15066 force values: the ISO
-# hand/finger force limit (280 N, k = 75 N/mm, m_H = 0.6 kg) allows 1.67 m/s at 1 kg and
-# still 1.34 m/s at 20 kg: it never binds at the speeds of this task. The edge impactor
-# energy of Kirschner et al. (2024) on an unconstrained hand/forearm (E_max = 0.375 J,
-# m_H = 2 kg) allows 1.06 m/s at 1 kg, 0.87 m/s at 2 kg, 0.72 m/s at 5 kg and tends to
-# 0.61 m/s for heavy robots. At the waypoints the tcp's link-side reflected mass along -z is
-# about 5.6 kg, where the curve allows 0.72 m/s: a few tenths of a m/s above the nominal
-# 0.5 m/s, so the limit binds for a faster (time-optimal) plan, and it depends strongly on the
-# reflected mass, which is what reflected-mass minimisation exploits. The curve is used as
-# published: no arbitrary scale or offset.
+# The choice (lead's decision, measured with `safemotion curves` and `safemotion massmap`):
+# the energy-limited EDGE-contact curve for an unconstrained upper arm / torso of Kirschner
+# et al. (2024): E_max = 0.2 J, m_H = 40 kg, v_safe = sqrt(2 E_max (1/m_H + 1/m_u)). For the
+# iiwa's link-side reflected mass at the tcp along -z (about 5.5 kg at the elbow-left/right
+# minima, up to about 6.8 kg with the elbow up at the low poses) it allows 0.29 m/s down to
+# 0.26 m/s and scales about 1/sqrt(m_u): it binds on the downward segments at the nominal
+# 0.5 m/s and depends strongly on the reflected mass, which is what the null-space
+# minimisation exploits. Used as published: no scale, no offset (the paper shifted its curve
+# instead). Rejected: the ISO/TS 15066 hand/finger force limit (1.67 m/s at 1 kg, 1.34 m/s at
+# 20 kg: never binds here) and the hand/forearm edge curve (E_max = 0.375 J, m_H = 2 kg), which
+# saturates at these masses (0.72 m/s at 5 kg, 0.61 m/s for heavy robots) and hardly depends on
+# the mass.
 curves:
-  edge_hand:
+  edge_upper_arm:
     type: energy_geometry
-    body: unconstrained_hand_forearm
+    body: unconstrained_upper_arm_torso
     geometry: edge
 
 # Points of interest: robot points that may hit a person. A face is "exposed" when the point
@@ -59,19 +62,24 @@ pois:
       # With the gripper pointing down, the face is exposed on the downward moves 1->2 and
       # 3->4; on the upward and horizontal moves it is not (a blunt face could be added with
       # axis: null, exposed in every direction).
-      - {axis: [0, 0, 1], curve: edge_hand, name: fingertip_edge}
+      - {axis: [0, 0, 1], curve: edge_upper_arm, name: fingertip_edge}
 
 # The task: waypoints of the tcp frame in the world, and the order in which they are visited.
 task:
   frame: tcp                       # default: the robot's TCP frame
   waypoints:
-    # position [m] (world); orientation: rpy [rad] with R = Rz(yaw) Ry(pitch) Rx(roll). A
-    # rotation about x by pi points the tool's z axis down. Alternatives: rotation (3 rows of
-    # 3 numbers) or quat_wxyz (4 numbers); exactly one per waypoint.
-    1: {position: [0.55, -0.25, 0.45], rpy: [3.14159265358979, 0, 0]}   # above the pick place
-    2: {position: [0.55, -0.25, 0.15], rpy: [3.14159265358979, 0, 0]}   # pick, 0.3 m below 1
-    3: {position: [0.55, 0.25, 0.45], rpy: [3.14159265358979, 0, 0]}    # above the place place
-    4: {position: [0.55, 0.25, 0.15], rpy: [3.14159265358979, 0, 0]}    # place, 0.3 m below 3
+    # position [m] (world); orientation: rpy [rad] with R = Rz(yaw) Ry(pitch) Rx(roll).
+    # rpy [pi, 0, pi] points the tool's z axis down with q7 near 0 for the elbow-up posture.
+    # Alternatives: rotation (3 rows of 3 numbers) or quat_wxyz (4 numbers); one per waypoint.
+    # Placement (checked with `safemotion massmap ... --direction 0,0,-1`): at the low poses
+    # 2 and 4 (tcp z = 0.15 m) the elbow-up posture that IK gives is a local MAXIMUM of m_u in
+    # -z0 (6.8 kg) and elbow left/right are minima (5.5 kg), as in the paper's Fig. 2; at the
+    # high poses 1 and 3 (z = 0.45 m) elbow up is already near the minimum (5.5 kg). So the
+    # nominal posture is not a minimum for the critical downward segments 1->2 and 3->4.
+    1: {position: [0.55, -0.25, 0.45], rpy: [3.14159265358979, 0, 3.14159265358979]}  # above pick
+    2: {position: [0.55, -0.25, 0.15], rpy: [3.14159265358979, 0, 3.14159265358979]}  # pick
+    3: {position: [0.55, 0.25, 0.45], rpy: [3.14159265358979, 0, 3.14159265358979]}   # above place
+    4: {position: [0.55, 0.25, 0.15], rpy: [3.14159265358979, 0, 3.14159265358979]}   # place
   sequence: [1, 2, 1, 3, 4, 3, 1]  # integer names are read as "1", "2", ...
   path: line                       # straight Cartesian lines between waypoints (free: any path)
   orientation: hold                # orientation prescribed along each segment (constant here)
@@ -101,11 +109,14 @@ controller:
   rate_hz: 1000                    # Hz
   qp_solver: proxqp                # proxqp | quadprog | daqp
 
-# MuJoCo simulation: all optional, these are the defaults.
+# MuJoCo simulation: all optional. The local-scheme runs simulate what the controller's model
+# does not know, like the paper's real robot: joint friction (Coulomb 1 % and viscous 0.5 % of
+# the torque limit per rad/s, qpctrl/sim.py) and the rotor inertia (armature).
 simulation:
   dt: 0.001                        # s, simulation step
   duration_margin: 1.0             # s simulated after the plan ends
-  friction: false                  # joint friction
+  friction: true                   # joint friction (the controller's model has none)
+  armature: true                   # rotor inertia in the simulated robot only
   joint_noise_std: 0.0             # rad, noise on the measured joint positions
   payload_kg: 0.0                  # kg at the tcp that the planner does not know about
   force_pulse: null                # or {t: 2.0, duration: 0.1, force: [0, 0, -20]} (s, s, N)

@@ -1,0 +1,611 @@
+"""Multi-segment free-time optimal control of a scenario's task (CasADi + IPOPT).
+
+Formulation
+-----------
+The task has S segments (waypoint to waypoint); each has its own free duration ``T_i`` and
+``N`` intervals of length ``h_i = T_i / N``. Decision variables:
+
+* states at the K = S N + 1 nodes: joint positions ``q_k`` and velocities ``q̇_k``;
+* control: a joint acceleration ``q̈_k`` constant on each interval (normalised by ``a_max``);
+* the segment durations ``T_i``;
+* lifted variables ``y`` (one n-vector per POI and evaluation point) with ``M(q) y = Jvᵀ v``.
+
+Why piecewise-constant acceleration: it is the Plan artifact's own interpolation
+(``piecewise_constant_acceleration``), so the discretisation is *exact*: the double
+integrator ``q_{k+1} = q_k + h q̇_k + h²/2 q̈_k``, ``q̇_{k+1} = q̇_k + h q̈_k`` is the trajectory
+the checker samples, with no integration error. Velocity is linear on an interval, so its
+limits at the nodes hold everywhere; acceleration limits are exact. Only the nonlinear
+quantities (torque, Cartesian pose, safety) can differ between nodes; they are handled below.
+
+Constraints
+-----------
+* joint positions at nodes and interval midpoints; velocities at nodes (exact, see above);
+  accelerations (box); torques ``RNEA(q, q̇, q̈)`` of the CasADi twin at both ends of every
+  interval (q̈ jumps at nodes), with ``torque_margin``;
+* waypoint poses at the segment ends (equalities: position and orientation);
+* ``path: line``: the task frame stays within ``tube_radius`` of the segment's line and its
+  progress within [0, L] at every node; ``orientation: hold``: within
+  ``orientation_tolerance`` of the held orientation (the error is the sine-vector
+  ``½ vee(R_refᵀ R − Rᵀ R_ref)``);
+* rest at segment boundaries (``rest_at_waypoints``; always at the first and last node);
+* safety, for every POI and its faces, at every node that is not at rest and at every
+  interval midpoint (intermediate checks): the division-free residual of the face's curve
+  ``curve.speed_residual(k s, k w) <= 0`` with ``s = |v|²``, ``w = (Jvᵀv)ᵀ y``, ``M y = Jvᵀ v``
+  and ``k = (1 − safety_margin)⁻²`` (the curve's condition at speed ``|v| / (1 − margin)``:
+  same mass ``s / w``, see ``ShiftedCurve``). At rest nodes the constraint is left off: its
+  gradient vanishes there (constraint qualification) and it holds trivially.
+
+Face exposure: fixed per segment from the scenario's direction of motion. For a POI at the
+task frame, the frame moves along the segment direction ``d`` (tube) with its orientation held,
+so a face with world axis ``a`` is *exposed* when ``d·a > grazing_cos``, *hidden* when
+``d·a < −grazing_cos`` and *grazing* otherwise. Hidden faces get no speed limit but the
+prediction is enforced: ``v·a <= −hidden_slope |v|²`` at the same evaluation points (a margin
+of ``hidden_slope`` [s/m] on the cosine, so the sign of ``v·a`` cannot flip between points).
+Grazing faces (a horizontal move with a downward edge) are treated as exposed: with a dense
+checker that counts a face as exposed at a cosine of 1e-9, a grazing face *is* exposed by
+rounding alone, so anything else would be a plan that only looks safe. POIs at other frames
+move in directions the task does not prescribe: all their faces count as exposed. A smooth
+exposure weighting was rejected because it makes the safety constraint non-smooth at the
+switching cosine and either exposes too much or admits exposures the checker counts.
+
+Cost: ``Σ T_i + regularisation · Σ_i h_i Σ_k |q̈_k / a_max|² / n`` (small, documented: it
+removes the acceleration chattering of a pure minimum-time problem on the singular arcs where
+no limit is active; at the default 1e-3 s it changes the time by well under 1 %).
+
+Implementation: every per-point quantity is one SX ``casadi.Function`` mapped over the points
+(``Function.map``), the NLP is assembled on MX from these few calls, and IPOPT gets exact
+Hessians. See ``bench/bench_planner.py`` for where the time goes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import sys
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from safemotion.exceptions import PlannerError
+from safemotion.path import Line, task_lines
+
+__all__ = ["OcpOptions", "OcpResult", "TaskOcp", "exposure_table"]
+
+FloatArray = np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class OcpOptions:
+    """Options of :class:`TaskOcp` (defaults from the scenario's ``planner`` block).
+
+    Attributes:
+        nodes_per_segment: Intervals N per segment.
+        safety: Enforce the safety constraints (False: the no-safety optimum).
+        safety_margin: Speed margin [-] (module docstring).
+        torque_margin: Torque margin [-].
+        tube_radius: Tube radius [m]; 0 makes the line an equality at the nodes.
+        orientation_tolerance: Orientation tolerance [rad]; 0: equality.
+        regularisation: Weight [s] of the acceleration regularisation.
+        grazing_cos: Cosine [-] below which a face counts as grazing (treated as exposed).
+        hidden_slope: Margin [s/m] of the hidden-face condition ``v·a <= -slope |v|²``.
+        midpoints: Intermediate checks at interval midpoints (safety, position).
+        max_iter: IPOPT iteration limit.
+        tol: IPOPT tolerance.
+        verbose: IPOPT print level 5 (on stderr) instead of 0.
+        lock_path: Optional nominal joint path per segment, each (M, n) samples over the
+            segment's progress [0, 1]: joint ``lock_joint`` is then tied to it, which with the
+            six task equalities locks the null space (cross-check with toppra).
+        lock_joint: Joint index tied to the nominal path in ``lock_path`` mode.
+        jit: Compile the NLP's functions with the C compiler (CasADi JIT).
+    """
+
+    nodes_per_segment: int = 20
+    safety: bool = True
+    safety_margin: float = 0.02
+    torque_margin: float = 0.02
+    tube_radius: float = 1e-3
+    orientation_tolerance: float = 5e-3
+    regularisation: float = 1e-3
+    grazing_cos: float = 0.05
+    hidden_slope: float = 0.05
+    midpoints: bool = True
+    max_iter: int = 3000
+    tol: float = 1e-7
+    verbose: bool = False
+    lock_path: tuple[FloatArray, ...] | None = None
+    lock_joint: int = 2
+    jit: bool = False
+    expand: bool = True
+
+    @classmethod
+    def from_scenario(cls, scenario: Any, **overrides: Any) -> OcpOptions:
+        p = scenario.spec.planner
+        base = {
+            "nodes_per_segment": int(p.nodes_per_segment),
+            "max_iter": int(p.max_iter),
+            "safety_margin": float(p.safety_margin),
+            "torque_margin": float(p.torque_margin),
+            "tube_radius": float(p.tube_radius),
+            "orientation_tolerance": float(p.orientation_tolerance),
+            "regularisation": float(p.regularisation),
+        }
+        base.update(overrides)
+        return cls(**base)
+
+
+@dataclasses.dataclass
+class OcpResult:
+    """Solution (or last iterate) of a :class:`TaskOcp`.
+
+    Attributes:
+        t: Node times (K,) [s]; q, qd (K, n); qdd (K, n) (the last row repeats the last
+            interval's acceleration); durations (S,) [s].
+        success: IPOPT converged.
+        status: IPOPT return status.
+        iterations: IPOPT iterations.
+        solve_time_s: Wall time of the solve [s] (build excluded).
+        build_time_s: Wall time to build the NLP [s].
+        objective: Final cost [s].
+        violations: Largest violation per constraint group (last iterate).
+        t_wall_eval: IPOPT's function-evaluation times per kind [s].
+    """
+
+    t: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    durations: FloatArray
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    build_time_s: float
+    objective: float
+    violations: dict[str, float]
+    t_wall_eval: dict[str, float]
+
+    @property
+    def total_time(self) -> float:
+        return float(np.sum(self.durations))
+
+    def worst_groups(self, tol: float = 1e-6) -> list[tuple[str, float]]:
+        bad = [(k, v) for k, v in self.violations.items() if v > tol]
+        return sorted(bad, key=lambda kv: -kv[1])
+
+
+def _orientation_error(R: Any, R_ref: Any) -> Any:
+    """Sine-vector ½ vee(R_refᵀ R − Rᵀ R_ref) (3,) [-] (≈ rotation vector for small errors)."""
+    E = R_ref.T @ R
+    return 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
+
+
+def _perp_basis(d: FloatArray) -> tuple[FloatArray, FloatArray]:
+    a = np.eye(3)[int(np.argmin(np.abs(d)))]
+    e1 = np.cross(d, a)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(d, e1)
+
+
+def exposure_table(scenario: Any, grazing_cos: float = 0.05) -> list[list[list[str]]]:
+    """Exposure of every face per segment: ``table[i][p][f]`` in {exposed, hidden, grazing}.
+
+    See the module docstring (POIs at the task frame only can be hidden or grazing).
+    """
+    out: list[list[list[str]]] = []
+    for i, (a, _b) in enumerate(scenario.segments):
+        d = scenario.segment_direction(i)
+        R_task = scenario.waypoints[a].rotation
+        seg: list[list[str]] = []
+        for poi in scenario.pois:
+            faces = []
+            for face in poi.faces:
+                if face.axis is None or poi.frame != scenario.task_frame:
+                    faces.append("exposed")
+                    continue
+                c = float(d @ (R_task @ face.axis))
+                faces.append("exposed" if c > grazing_cos else "hidden" if c < -grazing_cos
+                             else "grazing")
+            seg.append(faces)
+        out.append(seg)
+    return out
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """Redirect the C-level stdout (IPOPT's output) to stderr for the duration."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+class TaskOcp:
+    """The free-time OCP of a scenario's task (module docstring).
+
+    Args:
+        scenario: The scenario (robot, task, POIs, limits).
+        options: The options.
+    """
+
+    def __init__(self, scenario: Any, options: OcpOptions):
+        t0 = time.perf_counter()
+        self.sc = scenario
+        self.opt = options
+        self.robot = scenario.robot
+        self.lines: list[Line] = task_lines(scenario)
+        self.S = len(self.lines)
+        self.N = int(options.nodes_per_segment)
+        self.n = self.robot.n
+        self.K = self.S * self.N + 1
+        self.exposure = exposure_table(scenario, options.grazing_cos)
+        self._build()
+        self.build_time_s = time.perf_counter() - t0
+
+    def __repr__(self) -> str:
+        return f"TaskOcp({self.sc.name!r}, S={self.S}, N={self.N}, n={self.n})"
+
+    # ------------------------------------------------------------------ point functions
+    def _point_functions(self) -> None:
+        twin, n, sc = self.robot.casadi, self.n, self.sc
+        q, v, a, y = (ca.SX.sym(s, n) for s in "qvay")
+        lim = self.robot.limits
+        # task frame pose relative to a line: (tube 2, progress 1, orientation 3)
+        p0, e1, e2, dvec = (ca.SX.sym(s, 3) for s in ("p0", "e1", "e2", "d"))
+        Rref = ca.SX.sym("Rref", 3, 3)
+        p, R = twin.frame_pose_expr(q, sc.task_frame)
+        dp = p - p0
+        pose_out = ca.vertcat(ca.dot(e1, dp), ca.dot(e2, dp), ca.dot(dvec, dp),
+                              _orientation_error(R, Rref))
+        self.f_pose = ca.Function("pose", [q, p0, e1, e2, dvec, Rref], [pose_out])
+        self.f_pos = ca.Function("pos", [q], [p, ca.reshape(R, 9, 1)])
+        tau = twin.rnea_expr(q, v, a * ca.DM(lim.a_max))
+        if sc.with_armature:
+            tau = tau + ca.DM(self.robot.armature) * a * ca.DM(lim.a_max)
+        self.f_tau = ca.Function("tau", [q, v, a], [tau / ca.DM(lim.tau_max)])
+        # safety per POI: (M y - Jv^T v_poi) (n), residual per face (F), v.a_world per face (F)
+        M = twin.mass_matrix_expr(q)
+        if sc.with_armature:
+            M = M + ca.diag(ca.DM(self.robot.armature))
+        k = 1.0 / (1.0 - self.opt.safety_margin) ** 2
+        self.f_safe = []
+        for poi in sc.pois:
+            J = twin.frame_jacobian_expr(q, poi.frame)
+            _, Rp = twin.frame_pose_expr(q, poi.frame)
+            Jv = J[:3, :]
+            vp = Jv @ v
+            f = Jv.T @ vp
+            s = ca.dot(vp, vp)
+            w = ca.dot(f, y)
+            res, dots = [], []
+            for face in poi.faces:
+                # residual in units of (0.5 m/s)^4: s^2-type polynomial, O(1) near the limit
+                res.append(face.curve.speed_residual(k * s, k * w) / 0.0625)
+                if face.axis is None:
+                    dots.append(ca.SX(0))
+                else:
+                    dots.append(ca.dot(vp, Rp @ ca.DM(face.axis)) + self.opt.hidden_slope * s)
+            self.f_safe.append(
+                ca.Function(f"safe_{poi.name}", [q, v, y],
+                            [M @ y - f, ca.vertcat(*res), ca.vertcat(*dots)])
+            )
+
+    # ----------------------------------------------------------------------- the NLP
+    def _build(self) -> None:
+        self._point_functions()
+        n, N, S, K = self.n, self.N, self.S, self.K
+        opt, sc, lim = self.opt, self.sc, self.robot.limits
+        Q = ca.MX.sym("Q", n, K)
+        V = ca.MX.sym("V", n, K)
+        A = ca.MX.sym("A", n, S * N)
+        T = ca.MX.sym("T", S)
+        P = len(sc.pois)
+        use_safety = opt.safety and P > 0
+        Mmid = S * N if opt.midpoints else 0
+        Yn = [ca.MX.sym(f"Yn{j}", n, K) for j in range(P)] if use_safety else []
+        Ym = [ca.MX.sym(f"Ym{j}", n, Mmid) for j in range(P)] if use_safety and Mmid else []
+        parts = [Q, V, A, T, *Yn, *Ym]
+        self._shapes = [(x.shape, x.name()) for x in parts]
+        x = ca.vertcat(*[ca.vec(p) for p in parts])
+        self._nx = x.shape[0]
+
+        seg_of_int = np.repeat(np.arange(S), N)  # segment of each interval
+        h_int = ca.vertcat(*[T[i] / N for i in seg_of_int]).T  # (1, S N)
+        amax = ca.DM(lim.a_max)
+        Aphys = A * ca.repmat(amax, 1, S * N)
+
+        g: list[Any] = []
+        lbg: list[FloatArray] = []
+        ubg: list[FloatArray] = []
+        self.groups: list[tuple[str, int, int]] = []
+
+        def add(name: str, expr: Any, lo: Any, hi: Any) -> None:
+            e = ca.vec(expr)
+            m = e.shape[0]
+            start = sum(x.shape[0] for x in g)
+            g.append(e)
+            lbg.append(np.broadcast_to(np.asarray(lo, float), (m,)).copy() if np.ndim(lo) == 0
+                       else np.asarray(lo, float).reshape(-1))
+            ubg.append(np.broadcast_to(np.asarray(hi, float), (m,)).copy() if np.ndim(hi) == 0
+                       else np.asarray(hi, float).reshape(-1))
+            self.groups.append((name, start, start + m))
+
+        # exact double-integrator dynamics
+        Hn = ca.repmat(h_int, n, 1)
+        q0, v0 = Q[:, :-1], V[:, :-1]
+        add("dynamics (position)", Q[:, 1:] - (q0 + Hn * v0 + 0.5 * Hn**2 * Aphys), 0, 0)
+        add("dynamics (velocity)", V[:, 1:] - (v0 + Hn * Aphys), 0, 0)
+
+        # torque at both ends of every interval
+        ftau = self.f_tau.map(S * N)
+        lim_t = 1.0 - opt.torque_margin
+        add("torque limits", ftau(q0, v0, A), -lim_t, lim_t)
+        add("torque limits", ftau(Q[:, 1:], V[:, 1:], A), -lim_t, lim_t)
+
+        # position limits at interval midpoints (nodes: bounds on x)
+        if opt.midpoints:
+            Qm = q0 + 0.5 * Hn * v0 + 0.125 * Hn**2 * Aphys
+            Vm = v0 + 0.5 * Hn * Aphys
+            add("joint position limits", Qm, np.repeat(lim.q_min, S * N).reshape(n, -1, order="C")
+                .reshape(-1, order="F") if False else np.tile(lim.q_min, S * N),
+                np.tile(lim.q_max, S * N))
+
+        # waypoints, tube, orientation
+        fpose = self.f_pose
+        ntube = K - 1  # evaluated per segment on its nodes
+        del ntube
+        rot_tol = opt.orientation_tolerance
+        for i, line in enumerate(self.lines):
+            d = line.direction
+            e1, e2 = _perp_basis(d)
+            p0 = line.start.translation
+            Rref = line.start.rotation  # held orientation (slerp when the ends differ)
+            ks = np.arange(i * N, (i + 1) * N + 1)
+            held = np.allclose(line.start.rotation, line.end.rotation, atol=1e-9)
+            for k in ks:
+                lam = (k - i * N) / N
+                Rk = line.pose(lam * line.length).rotation if not held else Rref
+                out = fpose(Q[:, int(k)], p0, e1, e2, d, Rk)
+                if k == ks[0] or k == ks[-1]:
+                    if k == ks[0] and i > 0:
+                        continue  # same node as the previous segment's end
+                    prog = 0.0 if k == ks[0] else line.length
+                    add("waypoint pose", ca.vertcat(out[:2], out[2] - prog, out[3:]), 0, 0)
+                    continue
+                if sc.spec.task.path == "line":
+                    r = opt.tube_radius
+                    add("straight-line tube", out[:2], -r, r)
+                    add("straight-line tube", out[2], -r, line.length + r)
+                if sc.spec.task.orientation == "hold":
+                    add("orientation hold", out[3:], -rot_tol, rot_tol)
+
+        # locked null space (cross-check): joint j follows the nominal path by progress
+        if opt.lock_path is not None:
+            j = opt.lock_joint
+            for i, (line, qpath) in enumerate(zip(self.lines, opt.lock_path, strict=True)):
+                grid = np.linspace(0.0, 1.0, qpath.shape[0])
+                interp = ca.interpolant(f"lock{i}", "bspline", [grid.tolist()],
+                                        qpath[:, j].tolist())
+                d = line.direction
+                p0 = line.start.translation
+                for k in range(i * N + 1, (i + 1) * N):
+                    p, _ = self.f_pos(Q[:, k])
+                    lam = ca.dot(ca.DM(d), p - p0) / line.length
+                    lam = ca.fmin(ca.fmax(lam, 0), 1)
+                    add("locked null space", Q[j, k] - interp(lam), 0, 0)
+
+        # safety
+        if use_safety:
+            rest_nodes = self._rest_nodes()
+            for j, (poi, fs) in enumerate(zip(sc.pois, self.f_safe, strict=True)):
+                F = len(poi.faces)
+                lo_r, hi_r, lo_d, hi_d = self._safety_bounds(j, F, rest_nodes)
+                eq, res, dots = fs.map(K)(Q, V, Yn[j])
+                add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0)
+                add(f"safety ({poi.name})", res, lo_r[0], hi_r[0])
+                add(f"exposure prediction ({poi.name})", dots, lo_d[0], hi_d[0])
+                if Mmid:
+                    eq, res, dots = fs.map(S * N)(Qm, Vm, Ym[j])
+                    add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0)
+                    add(f"safety ({poi.name})", res, lo_r[1], hi_r[1])
+                    add(f"exposure prediction ({poi.name})", dots, lo_d[1], hi_d[1])
+
+        # bounds on x
+        lbx = {"Q": np.tile(lim.q_min, K), "Q_": np.tile(lim.q_max, K)}
+        vmax = np.tile(lim.v_max, K).reshape(K, n).T.copy()
+        vlo = -vmax.copy()
+        for k in self._rest_nodes():
+            vmax[:, k] = 0.0
+            vlo[:, k] = 0.0
+        lb = [np.tile(lim.q_min, K), vlo.reshape(-1, order="F"), -np.ones(n * S * N),
+              np.full(S, 0.02)]
+        ub = [np.tile(lim.q_max, K), vmax.reshape(-1, order="F"), np.ones(n * S * N),
+              np.full(S, 60.0)]
+        del lbx
+        for y in [*Yn, *Ym]:
+            lb.append(np.full(y.numel(), -1e3))
+            ub.append(np.full(y.numel(), 1e3))
+        self.lbx, self.ubx = np.concatenate(lb), np.concatenate(ub)
+
+        cost = ca.sum1(T) + opt.regularisation * ca.sum2(h_int * ca.sum1(A**2)) / n
+        self.g = ca.vertcat(*g)
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self._x = x
+        self._parts = parts
+        nlp = {"x": x, "f": cost, "g": self.g}
+        ipopt = {
+            "max_iter": int(opt.max_iter),
+            "tol": opt.tol,
+            "acceptable_tol": 1e-5,
+            "constr_viol_tol": 1e-9,
+            "print_level": 5 if opt.verbose else 0,
+            "mu_strategy": "adaptive",
+            "linear_solver": "mumps",
+            "nlp_scaling_method": "gradient-based",
+            "bound_relax_factor": 1e-10,
+        }
+        solver_opts: dict[str, Any] = {"ipopt": ipopt, "print_time": False,
+                                       "error_on_fail": False, "expand": opt.expand}
+        if opt.jit:
+            solver_opts.update({"jit": True, "compiler": "shell",
+                                "jit_options": {"flags": ["-O1"], "verbose": False}})
+        self.solver = ca.nlpsol("ocp", "ipopt", nlp, solver_opts)
+        self.g_fun = ca.Function("g", [x], [self.g])
+
+    def _rest_nodes(self) -> list[int]:
+        if self.sc.spec.task.rest_at_waypoints:
+            return [i * self.N for i in range(self.S + 1)]
+        return [0, self.K - 1]
+
+    def _safety_bounds(
+        self, j: int, F: int, rest_nodes: list[int]
+    ) -> tuple[list[FloatArray], list[FloatArray], list[FloatArray], list[FloatArray]]:
+        """Bounds (nodes, midpoints) of the residual and exposure rows of POI j."""
+        N, S, K = self.N, self.S, self.K
+        inf = np.inf
+        lo_r = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
+        hi_r = [np.full((F, K), inf), np.full((F, S * N), inf)]
+        lo_d = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
+        hi_d = [np.full((F, K), inf), np.full((F, S * N), inf)]
+        for i in range(S):
+            kinds = self.exposure[i][j]
+            node_idx = np.arange(i * N, (i + 1) * N + 1)
+            mid_idx = np.arange(i * N, (i + 1) * N)
+            for f, kind in enumerate(kinds):
+                for arr_r, arr_d, idx in ((hi_r[0], hi_d[0], node_idx),
+                                          (hi_r[1], hi_d[1], mid_idx)):
+                    if kind == "hidden":
+                        arr_d[f, idx] = np.minimum(arr_d[f, idx], 0.0)
+                    else:
+                        arr_r[f, idx] = 0.0
+        for k in rest_nodes:
+            hi_r[0][:, k] = inf
+            hi_d[0][:, k] = inf
+        # where one face is hidden on one side of a non-rest node and exposed on the other,
+        # the exposed side wins (the hidden prediction is dropped)
+        for a in (hi_d[0],):
+            a[np.isfinite(hi_r[0])] = inf
+        return ([x.T.reshape(-1) for x in lo_r], [x.T.reshape(-1) for x in hi_r],
+                [x.T.reshape(-1) for x in lo_d], [x.T.reshape(-1) for x in hi_d])
+
+    # ------------------------------------------------------------------- guesses / solve
+    def pack(self, q: FloatArray, durations: FloatArray) -> FloatArray:
+        """Initial guess vector from node configurations q (K, n) and durations (S,).
+
+        Velocities and accelerations are finite differences of q on the guess' time grid
+        (consistent with the dynamics up to O(h)); the lifted y solve M y = Jvᵀ v numerically.
+        """
+        n, N, S, K = self.n, self.N, self.S, self.K
+        h = np.repeat(np.asarray(durations, float) / N, N)
+        t = np.concatenate([[0.0], np.cumsum(h)])
+        qd = np.gradient(q, t, axis=0)
+        for k in self._rest_nodes():
+            qd[k] = 0.0
+        qdd = np.diff(qd, axis=0) / h[:, None]
+        a = np.clip(qdd / self.robot.limits.a_max, -1, 1)
+        vals = [q.T, qd.T, a.T, np.asarray(durations, float).reshape(S, 1)]
+        P = len(self.sc.pois)
+        if self.opt.safety and P:
+            qm = q[:-1] + 0.5 * h[:, None] * qd[:-1]
+            vm = 0.5 * (qd[:-1] + qd[1:])
+            Yn, Ym = [], []
+            for poi in self.sc.pois:
+                Yn.append(self._y(q, qd, poi.frame))
+                if self.opt.midpoints:
+                    Ym.append(self._y(qm, vm, poi.frame))
+            vals += Yn + Ym
+        out = [np.asarray(v, float).reshape(-1, order="F") for v in vals]
+        x0 = np.concatenate(out)
+        assert x0.shape[0] == self._nx, (x0.shape, self._nx)
+        del n, K
+        return x0
+
+    def _y(self, q: FloatArray, qd: FloatArray, frame: str) -> FloatArray:
+        rob = self.robot
+        out = np.zeros((rob.n, q.shape[0]))
+        for k in range(q.shape[0]):
+            Jv = rob.frame_jacobian(q[k], frame)[:3]
+            M = rob.mass_matrix(q[k], with_armature=bool(self.sc.with_armature))
+            out[:, k] = np.linalg.solve(M, Jv.T @ (Jv @ qd[k]))
+        return out
+
+    def unpack(self, x: FloatArray) -> dict[str, FloatArray]:
+        out, i = {}, 0
+        for (shape, name) in self._shapes:
+            m = shape[0] * shape[1]
+            out[name] = np.asarray(x[i:i + m]).reshape(shape, order="F")
+            i += m
+        return out
+
+    def violations(self, x: FloatArray) -> dict[str, float]:
+        """Largest violation per constraint group and of the variable bounds at x."""
+        gval = np.asarray(self.g_fun(x)).reshape(-1)
+        viol = np.maximum(self.lbg - gval, gval - self.ubg)
+        viol = np.nan_to_num(viol, nan=np.inf)
+        out: dict[str, float] = {}
+        for name, a, b in self.groups:
+            if b > a:
+                out[name] = max(out.get(name, 0.0), float(np.max(viol[a:b])))
+        xb = np.maximum(self.lbx - x, x - self.ubx)
+        parts = self.unpack(xb)
+        for key, label in (("Q", "joint position limits"), ("V", "joint velocity limits / rest"),
+                           ("A", "joint acceleration limits"), ("T", "segment durations")):
+            out[label] = max(out.get(label, 0.0), float(np.max(parts[key])))
+        return out
+
+    def solve(self, x0: FloatArray) -> OcpResult:
+        """Run IPOPT from x0; never raises on non-convergence (see ``success``)."""
+        t0 = time.perf_counter()
+        ctx = _stdout_to_stderr() if self.opt.verbose else contextlib.nullcontext()
+        with ctx:
+            sol = self.solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        wall = time.perf_counter() - t0
+        st = self.solver.stats()
+        x = np.asarray(sol["x"]).reshape(-1)
+        parts = self.unpack(x)
+        T = parts["T"].reshape(-1)
+        N = self.N
+        h = np.repeat(T / N, N)
+        t = np.concatenate([[0.0], np.cumsum(h)])
+        a = parts["A"].T * self.robot.limits.a_max[None, :]
+        qdd = np.vstack([a, a[-1:]])
+        evals = {k.replace("t_wall_", ""): float(v) for k, v in st.items()
+                 if k.startswith("t_wall_") and isinstance(v, float)}
+        return OcpResult(
+            t=t, q=parts["Q"].T.copy(), qd=parts["V"].T.copy(), qdd=qdd, durations=T,
+            success=bool(st.get("success", False)), status=str(st.get("return_status", "?")),
+            iterations=int(st.get("iter_count", -1)), solve_time_s=wall,
+            build_time_s=self.build_time_s, objective=float(sol["f"]),
+            violations=self.violations(x), t_wall_eval=evals,
+        )
+
+
+def segment_rotation(line: Line, lam: float) -> FloatArray:
+    """Held orientation of a line at progress lam in [0, 1]."""
+    return np.asarray(line.pose(lam * line.length).rotation)
+
+
+def _unused() -> None:  # pragma: no cover - keeps pin imported for type users
+    del pin
+
+
+def raise_infeasible(res: OcpResult, what: str) -> None:
+    """Raise :class:`PlannerError` naming the constraint groups that were not met."""
+    groups = res.worst_groups()
+    if not groups:
+        groups = [("(no group violated: the solver stopped for another reason)", 0.0)]
+    listing = "; ".join(f"{g}: {v:.3g}" for g, v in groups[:4])
+    raise PlannerError(
+        f"{what}: IPOPT status {res.status} after {res.iterations} iterations; "
+        f"constraint groups not met (largest violation): {listing}",
+        groups,
+    )

@@ -1,0 +1,89 @@
+# The rcm_ur5 task on the Panda + shaft + 2-DoF wrist (9 joints): under the trocar constraint
+# the arm keeps one redundant DOF (the elbow), held by a null-space posture pull here and
+# available to the planner and the QP controller for reflected-mass minimisation of the
+# elbow toward the surgical staff (POI elbow).
+#   safemotion rcm scenarios/rcm_panda.yaml --controller position|impedance|hybrid
+
+name: rcm_panda
+description: >-
+  The rcm_ur5 task on panda_rcm: one redundant arm DOF under the trocar constraint;
+  elbow POI toward the surgical staff.
+seed: 0
+
+robot:
+  name: panda_rcm
+  q_home: [0, -0.785398, 0, -2.356194, 0, 1.570796, 1.570796, 0, 0]   # IK seed and posture (shaft pointing down)
+
+curves:
+  hand_force: {type: iso_force, region: hand_fingers}
+  edge_hand: {type: energy_geometry, body: unconstrained_hand_forearm, geometry: edge}
+
+pois:
+  - name: tool_tip
+    frame: ee
+    faces:
+      - {axis: null, curve: edge_hand, name: jaws}
+  - name: elbow
+    frame: panda_link4
+    faces:
+      # the staff stands on the robot's -y side; the face of link 4 toward them (world -y at
+      # the home posture is the link's +z axis)
+      - {axis: [0, 0, 1], curve: hand_force, name: toward_staff}
+
+task:
+  frame: ee
+  waypoints:
+    # End-effector poses. Rotation rows: x_e = world -y (the wrist axes), z_e down. The
+    # parallel-axis wrist of the paper reaches only poses with x_e . (p_e - p_t) = 0, so
+    # every position lies in the plane y = y_trocar and every reorientation is about x_e.
+    entry: {position: [0.4, 0, 0.31], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c0: {position: [0.415, 0, 0.24], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c1: {position: [0.41299, 0, 0.2475], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c2: {position: [0.4075, 0, 0.25299], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c3: {position: [0.4, 0, 0.255], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c4: {position: [0.3925, 0, 0.25299], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c5: {position: [0.38701, 0, 0.2475], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c6: {position: [0.385, 0, 0.24], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c7: {position: [0.38701, 0, 0.2325], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c8: {position: [0.3925, 0, 0.22701], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c9: {position: [0.4, 0, 0.225], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c10: {position: [0.4075, 0, 0.22701], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    c11: {position: [0.41299, 0, 0.2325], rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]}
+    reorient: {position: [0.415, 0, 0.23], rotation: [[0, -0.877583, 0.479426], [-1, 0, 0], [0, -0.479426, -0.877583]]}
+    press: {position: [0.415, 0, 0.205], rotation: [[0, -0.877583, 0.479426], [-1, 0, 0], [0, -0.479426, -0.877583]]}
+  sequence: [entry, c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, c0, reorient, press, reorient, entry]
+  path: line
+  orientation: hold
+  nominal_speed: 0.02            # m/s, a careful surgical speed
+  nominal_acceleration: 0.2      # m/s^2
+  rest_at_waypoints: true
+  dwell: 0.4                     # s at each waypoint (quasi-static contact at the press)
+
+trocar:
+  position: [0.4, 0, 0.36]
+  shaft_frame: wrist             # distal end of the shaft
+  shaft_axis: [0, 0, -1]         # back along the shaft: s = insertion depth b
+  lateral_stiffness: 500.0       # N/m, body wall
+  lateral_damping: 5.0           # N s/m
+  insertion_depth: {min: 0.02, max: 0.25}
+
+controller:
+  rcm:
+    ee_gain: 20.0
+    rcm_gain: 100.0
+    joint_bandwidth: 60.0
+    impedance_stiffness: 300.0   # K_c, N/m
+    impedance_damping: 40.0      # D_c, N s/m
+    impedance_mass: 1.0          # M_c, kg
+    hybrid_force: 2.0            # N along the tissue normal
+    force_gain: 0.03             # m/(N s)
+    force_integral_gain: 0.3     # m/(N s^2)
+
+simulation:
+  dt: 0.001
+  duration_margin: 0.5
+  tissue:                        # compliant tissue below the circle (press segment)
+    point: [0.4, 0, 0.213]
+    normal: [0, 0, 1]
+    stiffness: 500.0             # N/m
+    damping: 5.0                 # N s/m

@@ -1,0 +1,175 @@
+"""Goal search (paper 1, eq. 13-15): one test per joint-limit case of Fig. 3, on constructed
+situations; and the friction experiment of sec. III-A/B (acceptance 5 of issue 3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from qpctrl.impedance import CartesianImpedance
+from qpctrl.massmin import GoalSearch, MassMinimizer, SearchConfig
+from qpctrl.sim import SimOptions, Simulator
+from safemotion.reflected_mass import ReflectedMass
+from safemotion.scenario import load_scenario
+from safemotion.selfmotion import trace_self_motion
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
+U = np.array([0.0, 0.0, -1.0])
+WIDE = 10.0
+
+
+@pytest.fixture(scope="module")
+def landscape():
+    """The self-motion at waypoint 2 (tcp z = 0.15 m) and m_u in -z0 along it.
+
+    Elbow up (the start, dq3 ~ 0) is a local maximum (~6.8 kg); minima (~5.5 kg) at
+    dq3 ~ +1.55 and ~ -1.56 rad.
+    """
+    sc = load_scenario(SCENARIO)
+    robot = sc.robot
+    q0 = sc.waypoint_configuration("2")
+    sm = trace_self_motion(robot, q0, U, step=0.01)
+    rm = ReflectedMass(robot)
+    target = pin.SE3(*robot.frame_pose(q0, "tcp")[::-1])
+    return robot, rm, sm, target
+
+
+def _at(sm, dq3: float) -> np.ndarray:
+    """Configuration of the traced loop nearest to dq3 (wrapped onto [0, 2π))."""
+    x = np.mod(dq3, 2 * np.pi)
+    return sm.q[int(np.argmin(np.abs(sm.dq3 - x)))].copy()
+
+
+def _search(robot, rm, q3_lo: float, q3_hi: float) -> GoalSearch:
+    gs = GoalSearch(robot, "tcp", "tcp", rm, SearchConfig(step=0.01, dq_max=0.3))
+    lo = np.full(robot.n, -WIDE)
+    hi = np.full(robot.n, WIDE)
+    lo[2], hi[2] = q3_lo, q3_hi
+    gs.ev.set_bounds(lo, hi)
+    return gs
+
+
+def _run(gs: GoalSearch, q: np.ndarray, target: pin.SE3) -> np.ndarray:
+    gs.restart(q, U, target)
+    for _ in range(3000):
+        if gs.state.terminated:
+            break
+        gs.iterate(target, max_iter=10)
+    assert gs.state.terminated
+    return gs.goal
+
+
+def _min_mass(sm, lo: float, hi: float) -> float:
+    sel = (sm.dq3 > lo) & (sm.dq3 < hi)
+    return float(sm.m_u[sel].min())
+
+
+def _pose_ok(robot, q: np.ndarray, target: pin.SE3) -> None:
+    p = robot.frame_pose(q, "tcp")[0]
+    assert np.linalg.norm(p - target.translation) < 1e-6
+
+
+def test_landscape_is_the_papers(landscape) -> None:
+    robot, rm, sm, target = landscape
+    m_start = sm.m_u[0]
+    assert m_start > 6.5 and _min_mass(sm, 1.0, 2.0) < 5.6 and _min_mass(sm, 4.2, 5.2) < 5.6
+
+
+def test_case1_unconstrained_descent_reaches_the_minimum(landscape) -> None:
+    robot, rm, sm, target = landscape
+    q3_0 = sm.q[0, 2]
+    gs = _search(robot, rm, -WIDE, WIDE)
+    goal = _run(gs, _at(sm, 0.6), target)
+    assert gs.state.cases == [1]
+    assert abs(goal[2] - q3_0 - 1.55) < 0.1
+    assert gs.goal_mass < _min_mass(sm, 1.0, 2.0) + 0.01
+    _pose_ok(robot, goal, target)
+
+
+def test_case2_minimum_beyond_the_bound_goal_on_the_bound(landscape) -> None:
+    robot, rm, sm, target = landscape
+    q3_0 = sm.q[0, 2]
+    gs = _search(robot, rm, -WIDE, q3_0 + 1.0)
+    q = _at(sm, 0.6)
+    m_start = rm.mass(q, "tcp", U)
+    goal = _run(gs, q, target)
+    assert gs.state.cases == [2]
+    assert q3_0 + 1.0 - 0.02 < goal[2] <= q3_0 + 1.0
+    assert gs.goal_mass < m_start
+
+
+def test_case3_start_outside_descent_outward_reverses_to_the_bound(landscape) -> None:
+    robot, rm, sm, target = landscape
+    q3_0 = sm.q[0, 2]
+    gs = _search(robot, rm, -WIDE, q3_0 + 1.0)
+    q = _at(sm, 1.2)  # violates q3 <= q3_0 + 1; the minimum (+1.55) lies further out
+    m_start = rm.mass(q, "tcp", U)
+    goal = _run(gs, q, target)
+    assert gs.state.cases[0] == 3 and 5 not in gs.state.cases
+    assert q3_0 + 1.0 - 0.02 < goal[2] <= q3_0 + 1.0
+    assert gs.goal_mass > m_start  # back inside costs mass: the bound wins
+
+
+def test_case4_start_outside_descent_inward_follows_the_gradient(landscape) -> None:
+    robot, rm, sm, target = landscape
+    q3_0 = sm.q[0, 2]
+    gs = _search(robot, rm, q3_0 + 0.8, WIDE)
+    goal = _run(gs, _at(sm, 0.6), target)  # violates q3 >= q3_0 + 0.8; descent is +q3
+    assert gs.state.cases[0] == 4
+    assert abs(goal[2] - q3_0 - 1.55) < 0.1
+    assert gs.goal_mass < _min_mass(sm, 1.0, 2.0) + 0.01
+
+
+def test_case5_bound_next_to_a_maximum_reverses_past_it(landscape) -> None:
+    robot, rm, sm, target = landscape
+    q3_0 = sm.q[0, 2]
+    gs = _search(robot, rm, -WIDE, q3_0 + 0.25)
+    q = _at(sm, 0.08)  # just past the elbow-up maximum, descending toward the bound
+    goal = _run(gs, q, target)
+    assert 5 in gs.state.cases
+    assert abs(goal[2] - q3_0 + 1.56) < 0.15  # the minimum on the other side
+    assert gs.goal_mass < _min_mass(sm, 4.2, 5.2) + 0.01
+    _pose_ok(robot, goal, target)
+
+
+def test_search_respects_the_iteration_cap(landscape) -> None:
+    robot, rm, sm, target = landscape
+    gs = GoalSearch(robot, "tcp", "tcp", rm, SearchConfig(max_iter=3))
+    gs.restart(_at(sm, 0.6), U, target)
+    before = gs.state.iterations
+    gs.iterate(target)
+    assert gs.state.iterations - before <= 3
+
+
+def _hold_with(robot, rm, variant: str, q0: np.ndarray, seconds: float) -> np.ndarray:
+    """Hold the tcp pose of q0 with friction in the simulation; minimise m_u in -z0."""
+    sim = Simulator(robot, "tcp", SimOptions(friction=True))
+    sim.reset(q0)
+    imp = CartesianImpedance(robot, "tcp")
+    mm = MassMinimizer(robot, "tcp", "tcp", rm, variant)
+    pose = pin.SE3(*robot.frame_pose(q0, "tcp")[::-1])
+    q, qd = sim.measure()
+    mm.restart(q, U, pose)
+    for _ in range(int(seconds / sim.options.dt)):
+        q, qd = sim.measure()
+        tau, terms = imp.terms(q, qd, pose, np.zeros(6), np.zeros(6))
+        target = pin.SE3(terms.rotation, terms.position)
+        tau = tau + mm.torque(q, qd, U, target, terms.project)
+        sim.step(tau)
+    return sim.true_state()[0]
+
+
+def test_friction_stalls_the_gradient_scheme_but_not_the_potential(landscape) -> None:
+    robot, rm, sm, target = landscape
+    top = max((e for e in sm.extrema if e.kind == "max" and e.reachable), key=lambda e: e.m_u_kg)
+    q0 = np.mod(top.q + np.pi, 2 * np.pi) - np.pi  # revolute joints into their range
+    m0 = rm.mass(q0, "tcp", U)
+    m_min = min(e.m_u_kg for e in sm.extrema if e.kind == "min" and e.reachable)
+    q_grad = _hold_with(robot, rm, "gradient", q0, 1.5)
+    q_pot = _hold_with(robot, rm, "potential", q0, 1.5)
+    m_grad, m_pot = rm.mass(q_grad, "tcp", U), rm.mass(q_pot, "tcp", U)
+    assert abs(q_grad[2] - q0[2]) < 0.05 and m_grad > m0 - 0.05  # stuck at the maximum
+    assert abs(q_pot[2] - q0[2]) > 1.0 and m_pot < m_min + 0.1  # reached the next minimum
