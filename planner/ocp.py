@@ -121,6 +121,7 @@ class OcpOptions:
     lock_joint: int = 2
     jit: bool = False
     expand: bool = True
+    hessian: str = "exact"
 
     @classmethod
     def from_scenario(cls, scenario: Any, **overrides: Any) -> OcpOptions:
@@ -215,6 +216,15 @@ def exposure_table(scenario: Any, grazing_cos: float = 0.05) -> list[list[list[s
     return out
 
 
+def _jit_dir() -> str:
+    """Directory of CasADi's JIT sources (never the working directory)."""
+    import tempfile
+
+    d = os.path.join(tempfile.gettempdir(), "safemotion_planner_jit")
+    os.makedirs(d, exist_ok=True)
+    return d + os.sep
+
+
 @contextlib.contextmanager
 def _stdout_to_stderr() -> Iterator[None]:
     """Redirect the C-level stdout (IPOPT's output) to stderr for the duration."""
@@ -256,50 +266,94 @@ class TaskOcp:
 
     # ------------------------------------------------------------------ point functions
     def _point_functions(self) -> None:
+        """One SX function per kind of evaluation point (node, midpoint), shared by all points.
+
+        ``M y`` is computed as ``RNEA(q, 0, y)`` without gravity (O(n), much smaller than the
+        twin's mass-matrix expression, whose second derivatives dominated the Hessian).
+        """
         twin, n, sc = self.robot.casadi, self.n, self.sc
-        q, v, a, y = (ca.SX.sym(s, n) for s in "qvay")
         lim = self.robot.limits
-        # task frame pose relative to a line: (tube 2, progress 1, orientation 3)
-        p0, e1, e2, dvec = (ca.SX.sym(s, 3) for s in ("p0", "e1", "e2", "d"))
-        Rref = ca.SX.sym("Rref", 3, 3)
+        q, v, a_in, a_out = (ca.SX.sym(s, n) for s in ("q", "v", "a_in", "a_out"))
+        ys = [ca.SX.sym(f"y{j}", n) for j in range(len(sc.pois))]
+        ref = ca.SX.sym("ref", 21)  # p0, e1, e2, d, vec(R_ref)
+        p0, e1, e2, dvec = ref[0:3], ref[3:6], ref[6:9], ref[9:12]
+        Rref = ca.reshape(ref[12:21], 3, 3)
         p, R = twin.frame_pose_expr(q, sc.task_frame)
         dp = p - p0
         pose_out = ca.vertcat(ca.dot(e1, dp), ca.dot(e2, dp), ca.dot(dvec, dp),
                               _orientation_error(R, Rref))
-        self.f_pose = ca.Function("pose", [q, p0, e1, e2, dvec, Rref], [pose_out])
         self.f_pos = ca.Function("pos", [q], [p, ca.reshape(R, 9, 1)])
-        tau = twin.rnea_expr(q, v, a * ca.DM(lim.a_max))
-        if sc.with_armature:
-            tau = tau + ca.DM(self.robot.armature) * a * ca.DM(lim.a_max)
-        self.f_tau = ca.Function("tau", [q, v, a], [tau / ca.DM(lim.tau_max)])
-        # safety per POI: (M y - Jv^T v_poi) (n), residual per face (F), v.a_world per face (F)
-        M = twin.mass_matrix_expr(q)
-        if sc.with_armature:
-            M = M + ca.diag(ca.DM(self.robot.armature))
+        amax, taumax = ca.DM(lim.a_max), ca.DM(lim.tau_max)
+
+        def tau(acc: Any) -> Any:
+            t = twin.rnea_expr(q, v, acc * amax)
+            if sc.with_armature:
+                t = t + ca.DM(self.robot.armature) * acc * amax
+            return t / taumax
+
         k = 1.0 / (1.0 - self.opt.safety_margin) ** 2
-        self.f_safe = []
-        for poi in sc.pois:
+        zero = ca.DM.zeros(n)
+        safety: list[Any] = []
+        for poi, y in zip(sc.pois, ys, strict=True):
             J = twin.frame_jacobian_expr(q, poi.frame)
             _, Rp = twin.frame_pose_expr(q, poi.frame)
             Jv = J[:3, :]
             vp = Jv @ v
             f = Jv.T @ vp
+            My = twin.rnea_expr(q, zero, y, gravity=False)
+            if sc.with_armature:
+                My = My + ca.DM(self.robot.armature) * y
             s = ca.dot(vp, vp)
             w = ca.dot(f, y)
             res, dots = [], []
             for face in poi.faces:
-                # residual in units of (0.5 m/s)^4: s^2-type polynomial, O(1) near the limit
+                # residual in units of (0.5 m/s)^4 (O(1) near the limit)
                 res.append(face.curve.speed_residual(k * s, k * w) / 0.0625)
                 if face.axis is None:
                     dots.append(ca.SX(0))
                 else:
                     dots.append(ca.dot(vp, Rp @ ca.DM(face.axis)) + self.opt.hidden_slope * s)
-            self.f_safe.append(
-                ca.Function(f"safe_{poi.name}", [q, v, y],
-                            [M @ y - f, ca.vertcat(*res), ca.vertcat(*dots)])
-            )
+            safety += [My - f, ca.vertcat(*res), ca.vertcat(*dots)]
+        use = self.opt.safety and len(sc.pois) > 0
+        self._use_safety = use
+        node_out = [tau(a_in), tau(a_out), pose_out] + (safety if use else [])
+        node_in = [q, v, a_in, a_out, ref] + (ys if use else [])
+        self.f_node = ca.Function("node", node_in, node_out)
+        self.f_mid = ca.Function("mid", [q, v, *ys], safety) if use else None
 
     # ----------------------------------------------------------------------- the NLP
+    def _node_references(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Per node: reference (21, K) and pose bounds (6, K) lo/hi (module docstring)."""
+        N, K, sc, opt = self.N, self.K, self.sc, self.opt
+        ref = np.zeros((21, K))
+        lo = np.full((6, K), -np.inf)
+        hi = np.full((6, K), np.inf)
+        for i, line in enumerate(self.lines):
+            d = line.direction
+            e1, e2 = _perp_basis(d)
+            held = np.allclose(line.start.rotation, line.end.rotation, atol=1e-9)
+            for k in range(i * N, (i + 1) * N + 1):
+                lam = (k - i * N) / N
+                if k == i * N and i > 0:
+                    continue  # the previous segment's end node (same waypoint)
+                Rk = line.start.rotation if held else line.pose(lam * line.length).rotation
+                if k == (i + 1) * N or k == 0:
+                    Rk = (line.end if k > 0 else line.start).rotation
+                ref[:, k] = np.concatenate([line.start.translation, e1, e2, d,
+                                            np.asarray(Rk).reshape(-1, order="F")])
+                if k == 0 or k == (i + 1) * N:
+                    prog = 0.0 if k == 0 else line.length
+                    lo[:, k] = hi[:, k] = [0, 0, prog, 0, 0, 0]
+                    continue
+                if sc.spec.task.path == "line":
+                    r = opt.tube_radius
+                    lo[:3, k] = [-r, -r, -r]
+                    hi[:3, k] = [r, r, line.length + r]
+                if sc.spec.task.orientation == "hold":
+                    lo[3:, k] = -opt.orientation_tolerance
+                    hi[3:, k] = opt.orientation_tolerance
+        return ref, lo, hi
+
     def _build(self) -> None:
         self._point_functions()
         n, N, S, K = self.n, self.N, self.S, self.K
@@ -309,7 +363,7 @@ class TaskOcp:
         A = ca.MX.sym("A", n, S * N)
         T = ca.MX.sym("T", S)
         P = len(sc.pois)
-        use_safety = opt.safety and P > 0
+        use_safety = self._use_safety
         Mmid = S * N if opt.midpoints else 0
         Yn = [ca.MX.sym(f"Yn{j}", n, K) for j in range(P)] if use_safety else []
         Ym = [ca.MX.sym(f"Ym{j}", n, Mmid) for j in range(P)] if use_safety and Mmid else []
@@ -319,7 +373,9 @@ class TaskOcp:
         self._nx = x.shape[0]
 
         seg_of_int = np.repeat(np.arange(S), N)  # segment of each interval
-        h_int = ca.vertcat(*[T[i] / N for i in seg_of_int]).T  # (1, S N)
+        sel = np.zeros((S, S * N))
+        sel[seg_of_int, np.arange(S * N)] = 1.0 / N
+        h_int = (ca.DM(sel).T @ T).T  # (1, S N)
         amax = ca.DM(lim.a_max)
         Aphys = A * ca.repmat(amax, 1, S * N)
 
@@ -327,17 +383,18 @@ class TaskOcp:
         lbg: list[FloatArray] = []
         ubg: list[FloatArray] = []
         self.groups: list[tuple[str, int, int]] = []
+        count = [0]
 
         def add(name: str, expr: Any, lo: Any, hi: Any) -> None:
             e = ca.vec(expr)
             m = e.shape[0]
-            start = sum(x.shape[0] for x in g)
             g.append(e)
-            lbg.append(np.broadcast_to(np.asarray(lo, float), (m,)).copy() if np.ndim(lo) == 0
-                       else np.asarray(lo, float).reshape(-1))
-            ubg.append(np.broadcast_to(np.asarray(hi, float), (m,)).copy() if np.ndim(hi) == 0
-                       else np.asarray(hi, float).reshape(-1))
-            self.groups.append((name, start, start + m))
+            lbg.append(np.broadcast_to(np.asarray(lo, float).reshape(-1, order="F")
+                                       if np.ndim(lo) else np.asarray(lo, float), (m,)).copy())
+            ubg.append(np.broadcast_to(np.asarray(hi, float).reshape(-1, order="F")
+                                       if np.ndim(hi) else np.asarray(hi, float), (m,)).copy())
+            self.groups.append((name, count[0], count[0] + m))
+            count[0] += m
 
         # exact double-integrator dynamics
         Hn = ca.repmat(h_int, n, 1)
@@ -345,48 +402,35 @@ class TaskOcp:
         add("dynamics (position)", Q[:, 1:] - (q0 + Hn * v0 + 0.5 * Hn**2 * Aphys), 0, 0)
         add("dynamics (velocity)", V[:, 1:] - (v0 + Hn * Aphys), 0, 0)
 
-        # torque at both ends of every interval
-        ftau = self.f_tau.map(S * N)
+        # node function: torque at both ends of every interval, pose, safety
+        zero_col = ca.MX.zeros(n, 1)
+        A_in = ca.horzcat(zero_col, A)
+        A_out = ca.horzcat(A, zero_col)
+        ref, pose_lo, pose_hi = self._node_references()
+        outs = self.f_node.map(K)(Q, V, A_in, A_out, ca.DM(ref), *Yn)
         lim_t = 1.0 - opt.torque_margin
-        add("torque limits", ftau(q0, v0, A), -lim_t, lim_t)
-        add("torque limits", ftau(Q[:, 1:], V[:, 1:], A), -lim_t, lim_t)
+        t_lo = np.full((n, K), -lim_t)
+        t_hi = np.full((n, K), lim_t)
+        t_lo_in, t_hi_in = t_lo.copy(), t_hi.copy()
+        t_lo_in[:, 0], t_hi_in[:, 0] = -np.inf, np.inf
+        t_lo_out, t_hi_out = t_lo.copy(), t_hi.copy()
+        t_lo_out[:, -1], t_hi_out[:, -1] = -np.inf, np.inf
+        add("torque limits", outs[0], t_lo_in, t_hi_in)
+        add("torque limits", outs[1], t_lo_out, t_hi_out)
+        wp = np.isfinite(pose_lo[0]) & (pose_lo[0] == pose_hi[0])
+        pose = outs[2]
+        add("waypoint pose", pose[:, np.flatnonzero(wp).tolist()], pose_lo[:, wp], pose_hi[:, wp])
+        inner = np.flatnonzero(~wp).tolist()
+        if sc.spec.task.path == "line":
+            add("straight-line tube", pose[:3, inner], pose_lo[:3, ~wp], pose_hi[:3, ~wp])
+        if sc.spec.task.orientation == "hold":
+            add("orientation hold", pose[3:, inner], pose_lo[3:, ~wp], pose_hi[3:, ~wp])
 
         # position limits at interval midpoints (nodes: bounds on x)
+        Qm = q0 + 0.5 * Hn * v0 + 0.125 * Hn**2 * Aphys
+        Vm = v0 + 0.5 * Hn * Aphys
         if opt.midpoints:
-            Qm = q0 + 0.5 * Hn * v0 + 0.125 * Hn**2 * Aphys
-            Vm = v0 + 0.5 * Hn * Aphys
-            add("joint position limits", Qm, np.repeat(lim.q_min, S * N).reshape(n, -1, order="C")
-                .reshape(-1, order="F") if False else np.tile(lim.q_min, S * N),
-                np.tile(lim.q_max, S * N))
-
-        # waypoints, tube, orientation
-        fpose = self.f_pose
-        ntube = K - 1  # evaluated per segment on its nodes
-        del ntube
-        rot_tol = opt.orientation_tolerance
-        for i, line in enumerate(self.lines):
-            d = line.direction
-            e1, e2 = _perp_basis(d)
-            p0 = line.start.translation
-            Rref = line.start.rotation  # held orientation (slerp when the ends differ)
-            ks = np.arange(i * N, (i + 1) * N + 1)
-            held = np.allclose(line.start.rotation, line.end.rotation, atol=1e-9)
-            for k in ks:
-                lam = (k - i * N) / N
-                Rk = line.pose(lam * line.length).rotation if not held else Rref
-                out = fpose(Q[:, int(k)], p0, e1, e2, d, Rk)
-                if k == ks[0] or k == ks[-1]:
-                    if k == ks[0] and i > 0:
-                        continue  # same node as the previous segment's end
-                    prog = 0.0 if k == ks[0] else line.length
-                    add("waypoint pose", ca.vertcat(out[:2], out[2] - prog, out[3:]), 0, 0)
-                    continue
-                if sc.spec.task.path == "line":
-                    r = opt.tube_radius
-                    add("straight-line tube", out[:2], -r, r)
-                    add("straight-line tube", out[2], -r, line.length + r)
-                if sc.spec.task.orientation == "hold":
-                    add("orientation hold", out[3:], -rot_tol, rot_tol)
+            add("joint position limits", Qm, np.tile(lim.q_min, S * N), np.tile(lim.q_max, S * N))
 
         # locked null space (cross-check): joint j follows the nominal path by progress
         if opt.lock_path is not None:
@@ -406,15 +450,16 @@ class TaskOcp:
         # safety
         if use_safety:
             rest_nodes = self._rest_nodes()
-            for j, (poi, fs) in enumerate(zip(sc.pois, self.f_safe, strict=True)):
+            mid_outs = self.f_mid.map(S * N)(Qm, Vm, *Ym) if Mmid else None
+            for j, poi in enumerate(sc.pois):
                 F = len(poi.faces)
                 lo_r, hi_r, lo_d, hi_d = self._safety_bounds(j, F, rest_nodes)
-                eq, res, dots = fs.map(K)(Q, V, Yn[j])
+                eq, res, dots = outs[3 + 3 * j: 6 + 3 * j]
                 add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0)
                 add(f"safety ({poi.name})", res, lo_r[0], hi_r[0])
                 add(f"exposure prediction ({poi.name})", dots, lo_d[0], hi_d[0])
-                if Mmid:
-                    eq, res, dots = fs.map(S * N)(Qm, Vm, Ym[j])
+                if mid_outs is not None:
+                    eq, res, dots = mid_outs[3 * j: 3 + 3 * j]
                     add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0)
                     add(f"safety ({poi.name})", res, lo_r[1], hi_r[1])
                     add(f"exposure prediction ({poi.name})", dots, lo_d[1], hi_d[1])
@@ -452,12 +497,13 @@ class TaskOcp:
             "linear_solver": "mumps",
             "nlp_scaling_method": "gradient-based",
             "bound_relax_factor": 1e-10,
+            "hessian_approximation": opt.hessian,
         }
         solver_opts: dict[str, Any] = {"ipopt": ipopt, "print_time": False,
                                        "error_on_fail": False, "expand": opt.expand}
         if opt.jit:
             solver_opts.update({"jit": True, "compiler": "shell",
-                                "jit_options": {"flags": ["-O1"], "verbose": False}})
+                                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": _jit_dir()}})
         self.solver = ca.nlpsol("ocp", "ipopt", nlp, solver_opts)
         self.g_fun = ca.Function("g", [x], [self.g])
 

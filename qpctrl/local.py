@@ -138,6 +138,7 @@ class LocalController:
         self.tau_max = robot.limits.tau_max
         self.tau_max_min = float(self.tau_max.min())
         self.name = self._name()
+        self.segments: list[Segment] = self.ref.segments
         self.events: list[dict[str, Any]] = []
         self._data = robot.model.createData()
         self._last_segment = -1
@@ -152,12 +153,9 @@ class LocalController:
     def __repr__(self) -> str:
         return f"LocalController({self.name!r}, {self.scenario.name!r})"
 
-    @property
-    def segments(self) -> list[Segment]:
-        return self.ref.segments
-
     def reset(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
         self.ref.reset(t)
+        self.segments = self.ref.segments  # filled by the reference as segments end
         self.smu.reset()
         self._last_segment = -1
         self.events = []

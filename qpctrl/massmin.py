@@ -35,9 +35,10 @@ compared (eq. 14): a mass that rises means a minimum was passed. Conservative bo
 The search is incremental: at most ``max_iter`` iterations per control cycle; between cycles
 it keeps its state, and the current goal is drift-corrected to the task pose of the new cycle
 (the end effector moves while the search runs). After termination the goal *tracks* the
-minimum as the pose moves: each cycle probes one step each way and moves if the mass drops
-without a bound being violated further. The search is restarted (from the current q) when
-the direction u changes to a new segment.
+minimum as the pose moves: each cycle probes one step (alternating the direction after a
+failed probe) and moves if the mass drops without a bound being violated further; a goal that
+the moving pose carried outside the bounds steps back inside first. The search is restarted
+(from the current q) when the direction u changes to a new segment.
 
 Two redundant DOF (sec. V) -- :class:`GoalSearch2D`
 --------------------------------------------------
@@ -150,20 +151,21 @@ class _Evaluator:
             for k in range(robot.n):
                 if robot.joint_kind(k) == "prismatic":
                     margin[k] = 2.0 * float(cfg.margin)
-        self.lo = robot.limits.q_min + margin
-        self.hi = robot.limits.q_max - margin
         self.zero = np.zeros(robot.n)
+        self.set_bounds(robot.limits.q_min + margin, robot.limits.q_max - margin)
 
     def set_bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """Override the conservative bounds (tests construct Fig. 3 situations with this)."""
         self.lo, self.hi = np.asarray(lo, float), np.asarray(hi, float)
+        self._mid, self._half = 0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo)
 
     def violation(self, q: np.ndarray) -> float:
-        over = q - self.hi
-        under = self.lo - q
-        if over.max() <= 0.0 and under.max() <= 0.0:
+        """Σ_k distance of q_k outside [lo_k, hi_k] (0 inside) [rad | m]."""
+        x = np.abs(q - self._mid)
+        x -= self._half
+        if x.max() <= 0.0:
             return 0.0
-        return float(over[over > 0].sum() + under[under > 0].sum())
+        return float(x[x > 0].sum())
 
     def pose_error(self, target: pin.SE3) -> np.ndarray:
         """e_x of the frame placement last computed (data.oMf) w.r.t. ``target``."""
@@ -344,6 +346,14 @@ class GoalSearch:
         if budget <= 0:
             return
         self.state.iterations += 1
+        if cur.viol > 0:
+            # the moving task pose carried the goal outside the conservative bounds: step
+            # back inside along the self-motion, whatever the mass does (as in case 3)
+            gv = (cur.q > self.ev.hi).astype(float) - (cur.q < self.ev.lo).astype(float)
+            d_in = -1.0 if float(gv @ cur.w) > 0 else 1.0
+            self.cur = self._step_from(cur, d_in, target)
+            self._set_goal(self.cur)
+            return
         d = self.state.d
         nxt = self._step_from(cur, d, target)
         if nxt.m < cur.m and nxt.viol <= cur.viol + 1e-12:
@@ -455,9 +465,8 @@ class GoalSearch2D:
         self, q: np.ndarray, target: pin.SE3
     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
         J, e, _ = self.ev.jac_pose(q, target)
-        w, w_perp = _pair(J, self.axis)
-        U, s, Vt = np.linalg.svd(J, full_matrices=False)
-        corr = self.cfg.gain * (Vt.T @ ((U.T @ e) / s))
+        w, w_perp, corr = _pair_and_correction(J, e, self.axis)
+        corr = self.cfg.gain * corr
         m, g = self.rm.mass_and_gradient_unchecked(q, self.ev.poi_fid, self.u)
         return m, g, w, w_perp, corr, self.ev.violation(q)
 
@@ -474,6 +483,19 @@ class GoalSearch2D:
         self.goal, self.goal_mass = q.copy(), m
         for _ in range(budget - 1):
             self.state.iterations += 1
+            if viol > 0:
+                # the task pose moved the goal outside the conservative bounds: step back
+                # inside along the null-space direction that reduces the violation (case 3
+                # of Fig. 3 in two dimensions), whatever the mass does
+                gv = (q > self.ev.hi).astype(float) - (q < self.ev.lo).astype(float)
+                a, b = float(gv @ w), float(gv @ wp)
+                nv = math.hypot(a, b)
+                if nv > 1e-12:
+                    if 3 not in self.state.cases:
+                        self.state.cases.append(3)
+                    q = q - self.cfg.step * (a * w + b * wp) / nv + corr
+                    m, g, w, wp, corr, viol = self._eval(q, target)
+                    continue
             gw, gp = float(g @ w), float(g @ wp)
             norm = math.hypot(gw, gp)
             if norm < 1e-12:
@@ -503,7 +525,7 @@ class GoalSearch2D:
             if not moved:
                 continue
         self.q = q + corr
-        self.goal, self.goal_mass = q.copy(), m
+        self.goal, self.goal_mass = q + corr, m
         return self.goal
 
 
@@ -556,10 +578,25 @@ def _kernel_and_correction(
     return w, Vt[:6].T @ ((U.T @ e) / s), Ainv
 
 
-def _pair(J: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    from safemotion.selfmotion import null_space_pair
-
-    return null_space_pair(J, axis)
+def _pair_and_correction(
+    J: np.ndarray, e: np.ndarray, axis: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """w, w⊥ of eq. 16 (as :func:`safemotion.selfmotion.null_space_pair`) and J⁺ e, from one
+    SVD of the 6×8 J."""
+    U, s, Vt = np.linalg.svd(J)
+    if s[-1] < 1e-9 * s[0]:
+        raise SingularityError("goal search: task Jacobian is singular")
+    v21, v22 = Vt[-2], Vt[-1]
+    if abs(v22[axis]) < 1e-12:
+        w, other = v22, v21
+    else:
+        w, other = v21 - v21[axis] / v22[axis] * v22, v22
+    w = w / math.sqrt(float(w @ w))
+    w_perp = other - (other @ w) * w
+    w_perp = w_perp / math.sqrt(float(w_perp @ w_perp))
+    if w_perp[axis] < 0:
+        w_perp = -w_perp
+    return w, w_perp, Vt[:6].T @ ((U.T @ e) / s)
 
 
 class MassMinimizer:

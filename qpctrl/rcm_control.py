@@ -308,6 +308,7 @@ class RcmController:
         self._depth_flag = False
         self.dt = 1e-3
         self._axis_row = self.rcm.axis.copy()
+        self._i7, self._i8 = self.paper.i7, self.paper.i8
         # the scenario's shaft line in F_r coordinates when both frames are on one link:
         # s = d_rᵀ (r_local - t_rs) (no second frame lookup in the loop)
         fr = robot.model.frames[self.paper.f_r]
@@ -343,10 +344,11 @@ class RcmController:
     def _cartesian(
         self, t: float, ref: PathSample, p: np.ndarray, R: np.ndarray, dt: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, float]]:
-        """World (v_cmd, ω_cmd) and the commanded position; position law (eq. 49 + loop)."""
+        """(v_cmd (world), ω_cmd (end-effector frame), commanded position, logged values):
+        the position law (eq. 49 plus the outer loop)."""
         k = self.gains.ee_gain
         v = ref.v + k * (ref.p - p)
-        w = ref.w + k * (R @ pin.log3(R.T @ ref.R))
+        w = R.T @ ref.w + k * pin.log3(R.T @ ref.R)  # body frame
         return v, w, ref.p, {}
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
@@ -369,35 +371,31 @@ class RcmController:
             a, self.paper.L - a, float(q[self.paper.i7]), float(q[self.paper.i8]), r_local[:2]
         )
         ref = self.path.at(t)
-        v_w, w_w, p_cmd, extra = self._cartesian(t, ref, p_e, R_e, dt)
-        V_e = np.concatenate((R_e.T @ v_w, R_e.T @ w_w))
+        v_w, w_b, p_cmd, extra = self._cartesian(t, ref, p_e, R_e, dt)
+        V_e = (R_e.T @ v_w).tolist() + w_b.tolist()
         dq = 0.5 * (st.q7 - st.q8) * self.gains.wrist_balance_gain
-        u_null = np.array([0.0, 0.0, 0.0, 0.0, -dq, dq])
-        u, V_ach = self.paper.solve(st, V_e, self.gains.length_scale, u_null)
+        u, residual, _ = self.paper.solve_floats(
+            st.a, st.b, st.q7, st.q8, V_e, self.gains.length_scale, (0.0, 0.0, 0.0, 0.0, -dq, dq)
+        )
         # eq. 40 (rebuilt): V_r = (v1, v2, v_z, v2/a, -v1/a, ω_z), plus the lateral
         # entry-point correction rcm_gain * e added to (v_x, v_y) (eq. 7)
         k_rcm = self.gains.rcm_gain
         inv_a = 1.0 / st.a
+        e1, e2 = st.lateral.tolist()
         V_r = np.array(
-            [
-                u[0] + k_rcm * st.lateral[0],
-                u[1] + k_rcm * st.lateral[1],
-                u[2],
-                u[1] * inv_a,
-                -u[0] * inv_a,
-                u[3],
-            ]
+            [u[0] + k_rcm * e1, u[1] + k_rcm * e2, u[2], u[1] * inv_a, -u[0] * inv_a, u[3]]
         )
         Jr = pin.getFrameJacobian(model, data, self.paper.f_r, LOCAL)[:, self._arm_slice]
         qd_des = np.empty(self.robot.n)
         if self.redundant:
             # minimum-norm rates plus the posture pull projected on the null space:
             # Jᵀ (J Jᵀ)⁻¹ (V_r - J pull) + pull
-            pull = self.gains.posture_gain * (self.q_posture[self.arm] - q[self.arm])
-            qd_des[self.arm] = Jr.T @ np.linalg.solve(Jr @ Jr.T, V_r - Jr @ pull) + pull
+            pull = self.gains.posture_gain * (self.q_posture[self._arm_slice] - q[self._arm_slice])
+            qd_des[self._arm_slice] = Jr.T @ np.linalg.solve(Jr @ Jr.T, V_r - Jr @ pull) + pull
         else:
-            qd_des[self.arm] = np.linalg.solve(Jr, V_r)
-        qd_des[self.iw] = u[4:6]
+            qd_des[self._arm_slice] = np.linalg.solve(Jr, V_r)
+        qd_des[self._i7] = u[4]
+        qd_des[self._i8] = u[5]
         tau = self._servo(t, q, qd, qd_des, dt)
         if self._depth_from_r is not None:
             t_rs, d_r = self._depth_from_r
@@ -406,14 +404,11 @@ class RcmController:
             oMs = data.oMf[self.rcm.fid]
             depth = float(self._axis_row @ (oMs.rotation.T @ (self.rcm.position - oMs.translation)))
         self._check_depth(t, depth)
-        res = V_e - V_ach
-        res[3:] *= self.gains.length_scale
-        lat = st.lateral.tolist()
         rp = ref.p.tolist()
         pc = p_cmd.tolist()
         values = {
-            "rcm_e1": lat[0],
-            "rcm_e2": lat[1],
+            "rcm_e1": e1,
+            "rcm_e2": e2,
             "a": st.a,
             "b": st.b,
             "depth": depth,
@@ -423,7 +418,7 @@ class RcmController:
             "cmd_x": pc[0],
             "cmd_y": pc[1],
             "cmd_z": pc[2],
-            "twist_residual": math.sqrt(float(res @ res)),
+            "twist_residual": residual,
             **extra,
         }
         return StepOutput(tau=tau, done=t >= self.path.duration, values=values)
@@ -497,7 +492,7 @@ class RcmImpedanceController(RcmController):
         p_c = ref.p + self.p_dc
         k = g.ee_gain
         v = ref.v + self.pd_dc + k * (p_c - p)
-        w = ref.w + k * (R @ pin.log3(R.T @ ref.R))
+        w = R.T @ ref.w + k * pin.log3(R.T @ ref.R)  # body frame
         extra = {"F_x": float(F[0]), "F_y": float(F[1]), "F_z": float(F[2])}
         return v, w, p_c, extra
 
@@ -539,7 +534,7 @@ class RcmHybridController(RcmController):
         n = self.n
         Fn = float(n @ F)
         k = g.ee_gain
-        w = ref.w + k * (R @ pin.log3(R.T @ ref.R))
+        w = R.T @ ref.w + k * pin.log3(R.T @ ref.R)  # body frame
         mode = self._wants_contact(ref)
         if mode and not self.force_mode:
             self.integral = 0.0

@@ -69,8 +69,9 @@ def plot_rcm_error(log: Any, out: Path, title: str, tolerance_m: float = 1e-4) -
     return _save(fig, out)
 
 
-def plot_rcm_path(log: Any, out: Path, title: str) -> Path:
-    """End-effector path vs reference (world x-z plane) and tracking error over time."""
+def plot_rcm_path(log: Any, out: Path, title: str, tissue_height_m: float | None = None) -> Path:
+    """End-effector path vs reference (world x-z plane) and tracking error over time;
+    ``tissue_height_m``: world z of a horizontal tissue surface to draw."""
     t = np.asarray(log.t)
     p = np.column_stack([log.series[k] for k in ("ee_x", "ee_y", "ee_z")])
     r = np.column_stack([log.series[k] for k in ("ref_x", "ref_y", "ref_z")])
@@ -87,6 +88,8 @@ def plot_rcm_path(log: Any, out: Path, title: str) -> Path:
             label="commanded (compliant / force axis)",
         )
     ax1.plot(p[:, 0] * 1e3, p[:, 2] * 1e3, color="tab:blue", lw=1, label="end effector")
+    if tissue_height_m is not None:
+        ax1.axhline(tissue_height_m * 1e3, color="tab:green", lw=1, ls=":", label="tissue surface")
     ax1.set_xlabel("world x [mm]")
     ax1.set_ylabel("world z [mm]")
     ax1.set_aspect("equal", adjustable="datalim")

@@ -67,6 +67,7 @@ Two layers, one module:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -114,6 +115,13 @@ def cross_section_basis(axis_local: np.ndarray) -> np.ndarray:
 
 def _skew_np(x: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (np.cross costs ~10 µs on 3-vectors; this ~1 µs)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def _skew_ca(x: Any) -> Any:
@@ -248,8 +256,8 @@ class RcmConstraint:
         v_o, w_ = vel.linear, vel.angular
         a_o, alpha = acc.linear, acc.angular
         r = self.position - o
-        w = v_o + np.cross(w_, r)
-        return self.B.T @ (R.T @ (a_o + np.cross(alpha, r) - np.cross(w_, v_o) - np.cross(w_, w)))
+        w = v_o + _cross(w_, r)
+        return self.B.T @ (R.T @ (a_o + _cross(alpha, r) - _cross(w_, v_o + w)))
 
     def within_depth(self, s: float) -> bool:
         """``s`` inside [depth_min, depth_max] (bounds that are None are ignored)."""
@@ -294,7 +302,7 @@ class RcmConstraint:
 # ------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class RcmState:
     """The paper's geometric quantities at one configuration.
 
@@ -514,7 +522,7 @@ class PaperRcm:
         st: RcmState,
         V_e: np.ndarray,
         length_scale: float = 0.05,
-        u_null: np.ndarray | None = None,
+        u_null: Sequence[float] | np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Weighted pseudo-inverse of eq. 39 (J_ep^m has rank 5, module docstring).
 
@@ -532,20 +540,44 @@ class PaperRcm:
         Args:
             st: the state (a, b, q7, q8).
             V_e: desired end-effector body twist (6,).
-            u_null: preferred inputs (6,) projected onto the null space (self-motion).
+            u_null: preferred inputs (6 floats or (6,)) projected onto the null space
+                (the self-motion).
 
         Returns:
             u (6,) = (v1, v2, v_z, ω_z, q̇7, q̇8) and the achieved twist J_ep^m u (6,).
         """
-        a, b, l7 = st.a, st.b, self.l7
-        if abs(a) < 1e-9 or b + l7 * math.cos(st.q7) <= 1e-9:
+        u, _, res = self.solve_floats(st.a, st.b, st.q7, st.q8, V_e.tolist(), length_scale, u_null)
+        achieved = np.array(
+            [
+                V_e[0] - res[0],
+                V_e[1],
+                V_e[2],
+                V_e[3],
+                V_e[4] - res[1] / length_scale,
+                V_e[5] - res[2] / length_scale,
+            ]
+        )
+        return np.array(u), achieved
+
+    def solve_floats(
+        self,
+        a: float,
+        b: float,
+        q7: float,
+        q8: float,
+        V: list[float],
+        ell: float,
+        u_null: Sequence[float] | np.ndarray | None = None,
+    ) -> tuple[list[float], float, tuple[float, float, float]]:
+        """:meth:`solve` on plain floats (the control loop): (u (6 floats), weighted norm of
+        the twist residual [m/s], block-A residual (v_ex, ℓ ω_ey, ℓ ω_ez))."""
+        l7 = self.l7
+        if abs(a) < 1e-9 or b + l7 * math.cos(q7) <= 1e-9:
             raise RcmError(f"J_ep^m: a = {a:.4g} m, b = {b:.4g} m: the wrist is not inside")
-        c, s = math.cos(st.q7 + st.q8), math.sin(st.q7 + st.q8)
-        c7, s7 = math.cos(st.q7), math.sin(st.q7)
-        c8, s8 = math.cos(st.q8), math.sin(st.q8)
-        ell = length_scale
-        V = V_e.tolist()
-        # block A: rows (v_ex, ℓ ω_ey, ℓ ω_ez), scaled inputs (v1, ℓ⁻¹... ) -> x1 = v1, x4 = ℓ ω_z
+        c, s = math.cos(q7 + q8), math.sin(q7 + q8)
+        c7, s7 = math.cos(q7), math.sin(q7)
+        c8, s8 = math.cos(q8), math.sin(q8)
+        # block A: rows (v_ex, ℓ ω_ey, ℓ ω_ez), scaled inputs (v1, ℓ ω_z)
         a1 = (-(b + l7 * c7) / a, -ell * c / a, ell * s / a)
         a2 = (l7 * s7 / ell, s, c)
         ya = (V[0], ell * V[4], ell * V[5])
@@ -558,45 +590,46 @@ class PaperRcm:
         x1 = (g22 * r1 - g12 * r2) / det
         x4 = (g11 * r2 - g12 * r1) / det
         # block B: rows (v_ey, v_ez, ℓ ω_ex), scaled inputs (v2, v_z, ℓ q̇7, ℓ q̇8)
-        B = (
-            (-(b * c + l7 * c8) / a, s, -l7 * c8 / ell, 0.0),
-            ((b * s + l7 * s8) / a, c, l7 * s8 / ell, 0.0),
-            (ell / a, 0.0, 1.0, 1.0),
-        )
-        yb = [V[1], V[2], ell * V[3]]
+        b0 = (-(b * c + l7 * c8) / a, s, -l7 * c8 / ell, 0.0)
+        b1 = ((b * s + l7 * s8) / a, c, l7 * s8 / ell, 0.0)
+        b2 = (ell / a, 0.0, 1.0, 1.0)
+        yb0, yb1, yb2 = V[1], V[2], ell * V[3]
         if u_null is not None:
-            z = (float(u_null[1]), float(u_null[2]), ell * float(u_null[4]), ell * float(u_null[5]))
-            for i in range(3):
-                yb[i] -= B[i][0] * z[0] + B[i][1] * z[1] + B[i][2] * z[2] + B[i][3] * z[3]
+            z = (float(u_null[1]), float(u_null[2]), ell * u_null[4], ell * u_null[5])
+            yb0 -= b0[0] * z[0] + b0[1] * z[1] + b0[2] * z[2]
+            yb1 -= b1[0] * z[0] + b1[1] * z[1] + b1[2] * z[2]
+            yb2 -= b2[0] * z[0] + b2[2] * z[2] + b2[3] * z[3]
         else:
             z = (0.0, 0.0, 0.0, 0.0)
-        b0, b1, b2 = B
+        m00 = b0[0] * b0[0] + b0[1] * b0[1] + b0[2] * b0[2]
+        m11 = b1[0] * b1[0] + b1[1] * b1[1] + b1[2] * b1[2]
+        m22 = b2[0] * b2[0] + b2[2] * b2[2] + b2[3] * b2[3]
         m01 = b0[0] * b1[0] + b0[1] * b1[1] + b0[2] * b1[2]
-        m02 = b0[0] * b2[0] + b0[2] * b2[2] + b0[3] * b2[3]
-        m12 = b1[0] * b2[0] + b1[2] * b2[2] + b1[3] * b2[3]
-        m = (
-            (b0[0] * b0[0] + b0[1] * b0[1] + b0[2] * b0[2], m01, m02),
-            (m01, b1[0] * b1[0] + b1[1] * b1[1] + b1[2] * b1[2], m12),
-            (m02, m12, b2[0] * b2[0] + b2[2] * b2[2] + b2[3] * b2[3]),
-        )
-        c00 = m[1][1] * m[2][2] - m[1][2] * m[2][1]
-        c01 = m[1][2] * m[2][0] - m[1][0] * m[2][2]
-        c02 = m[1][0] * m[2][1] - m[1][1] * m[2][0]
-        detm = m[0][0] * c00 + m[0][1] * c01 + m[0][2] * c02
-        inv = (
-            (c00, m[0][2] * m[2][1] - m[0][1] * m[2][2], m[0][1] * m[1][2] - m[0][2] * m[1][1]),
-            (c01, m[0][0] * m[2][2] - m[0][2] * m[2][0], m[0][2] * m[1][0] - m[0][0] * m[1][2]),
-            (c02, m[0][1] * m[2][0] - m[0][0] * m[2][1], m[0][0] * m[1][1] - m[0][1] * m[1][0]),
-        )
-        lam = [(inv[i][0] * yb[0] + inv[i][1] * yb[1] + inv[i][2] * yb[2]) / detm for i in range(3)]
-        xb = [z[k] + b0[k] * lam[0] + b1[k] * lam[1] + b2[k] * lam[2] for k in range(4)]
-        u = np.array([x1, xb[0], xb[1], x4 / ell, xb[2] / ell, xb[3] / ell])
+        m02 = b0[0] * b2[0] + b0[2] * b2[2]
+        m12 = b1[0] * b2[0] + b1[2] * b2[2]
+        # symmetric 3 x 3 inverse by cofactors
+        c00 = m11 * m22 - m12 * m12
+        c01 = m12 * m02 - m01 * m22
+        c02 = m01 * m12 - m11 * m02
+        c11 = m00 * m22 - m02 * m02
+        c12 = m02 * m01 - m00 * m12
+        c22 = m00 * m11 - m01 * m01
+        detm = m00 * c00 + m01 * c01 + m02 * c02
+        l0 = (c00 * yb0 + c01 * yb1 + c02 * yb2) / detm
+        l1 = (c01 * yb0 + c11 * yb1 + c12 * yb2) / detm
+        l2 = (c02 * yb0 + c12 * yb1 + c22 * yb2) / detm
+        xb0 = z[0] + b0[0] * l0 + b1[0] * l1 + b2[0] * l2
+        xb1 = z[1] + b0[1] * l0 + b1[1] * l1
+        xb2 = z[2] + b0[2] * l0 + b1[2] * l1 + b2[2] * l2
+        xb3 = z[3] + b2[3] * l2
+        u = [x1, xb0, xb1, x4 / ell, xb2 / ell, xb3 / ell]
         # block B has full row rank: only block A leaves a residual (the unreachable twist)
-        res = [ya[i] - a1[i] * x1 - a2[i] * x4 for i in range(3)]
-        achieved = np.array(
-            [V[0] - res[0], V[1], V[2], V[3], V[4] - res[1] / ell, V[5] - res[2] / ell]
+        res = (
+            ya[0] - a1[0] * x1 - a2[0] * x4,
+            ya[1] - a1[1] * x1 - a2[1] * x4,
+            ya[2] - a1[2] * x1 - a2[2] * x4,
         )
-        return u, achieved
+        return u, math.sqrt(res[0] ** 2 + res[1] ** 2 + res[2] ** 2), res
 
     def solve_svd(
         self,

@@ -144,9 +144,11 @@ def test_search_respects_the_iteration_cap(landscape) -> None:
     assert gs.state.iterations - before <= 3
 
 
-def _hold_with(robot, rm, variant: str, q0: np.ndarray, seconds: float) -> np.ndarray:
-    """Hold the tcp pose of q0 with friction in the simulation; minimise m_u in -z0."""
-    sim = Simulator(robot, "tcp", SimOptions(friction=True))
+def _hold_with(
+    robot, rm, variant: str, q0: np.ndarray, seconds: float, friction: bool = True
+) -> np.ndarray:
+    """Hold the tcp pose of q0 (friction in the simulation or not); minimise m_u in -z0."""
+    sim = Simulator(robot, "tcp", SimOptions(friction=friction))
     sim.reset(q0)
     imp = CartesianImpedance(robot, "tcp")
     mm = MassMinimizer(robot, "tcp", "tcp", rm, variant)
@@ -173,3 +175,16 @@ def test_friction_stalls_the_gradient_scheme_but_not_the_potential(landscape) ->
     m_grad, m_pot = rm.mass(q_grad, "tcp", U), rm.mass(q_pot, "tcp", U)
     assert abs(q_grad[2] - q0[2]) < 0.05 and m_grad > m0 - 0.05  # stuck at the maximum
     assert abs(q_pot[2] - q0[2]) > 1.0 and m_pot < m_min + 0.1  # reached the next minimum
+
+
+def test_near_the_maximum_friction_is_what_stalls_the_gradient_scheme(landscape) -> None:
+    """Started slightly off the maximum, the gradient scheme descends without friction and
+    hardly moves with it (the paper's observation on the LWR, sec. III-A)."""
+    robot, rm, sm, target = landscape
+    top = max((e for e in sm.extrema if e.kind == "max" and e.reachable), key=lambda e: e.m_u_kg)
+    q0 = np.mod(sm.q[(top.index + 15) % len(sm.q)] + np.pi, 2 * np.pi) - np.pi
+    m0 = rm.mass(q0, "tcp", U)
+    m_free = rm.mass(_hold_with(robot, rm, "gradient", q0, 1.5, friction=False), "tcp", U)
+    m_fric = rm.mass(_hold_with(robot, rm, "gradient", q0, 1.5, friction=True), "tcp", U)
+    assert m0 - m_free > 0.2  # descends toward the minimum without friction
+    assert m0 - m_fric < 0.05  # stalls with friction

@@ -194,3 +194,20 @@ def test_fast_time_law_equals_the_kernel_time_law() -> None:
         for t in np.linspace(-0.1, law.duration + 0.1, 101):
             s, sd, _ = law.at(float(t))
             assert fast.at(float(t)) == pytest.approx((s, sd), abs=1e-15)
+
+
+def test_panda_keeps_the_trocar_with_its_redundant_arm() -> None:
+    """The 9-joint panda_rcm: pseudo-inverse of the arm Jacobian plus null-space posture."""
+    d = yaml.safe_load((ROOT / "scenarios" / "rcm_panda.yaml").read_text())
+    wps = d["task"]["waypoints"]
+    d["task"]["waypoints"] = {k: wps[k] for k in ("c0", "c3", "reorient")}
+    d["task"]["sequence"] = ["c0", "c3", "reorient"]
+    d["task"]["nominal_speed"] = 0.04
+    d["simulation"]["duration_margin"] = 0.1
+    sc = load_scenario_dict(d, "short_rcm_panda")
+    run = simulate(sc, "position")
+    s = run.summary
+    assert s["finished"] and not s["events"]
+    assert s["max_lateral_error_m"] <= 1e-4
+    assert s["ee_tracking_rms_m"] < 2e-4
+    assert "elbow" in run.log.poi

@@ -86,8 +86,13 @@ def handle(args: argparse.Namespace) -> int:
         figures.append(
             str(plot_rcm_error(run.log, out_dir / f"rcm_{args.controller}_error.png", title))
         )
+        tissue = sc.spec.simulation.tissue
+        flat = (
+            tissue is not None and abs(abs(tissue.normal[2]) - np.linalg.norm(tissue.normal)) < 1e-9
+        )
+        height = float(tissue.point[2]) if tissue is not None and flat else None
         figures.append(
-            str(plot_rcm_path(run.log, out_dir / f"rcm_{args.controller}_path.png", title))
+            str(plot_rcm_path(run.log, out_dir / f"rcm_{args.controller}_path.png", title, height))
         )
     metrics = evaluate(sc, run.log)
     s = run.summary
