@@ -160,6 +160,7 @@ class QPTrackingController:
         if self.record_qps:
             self.recorded.append(problem.copy())
         status: int
+        tau: np.ndarray | None
         if self.stopped:
             tau, status = self.safe_stop(q, qd, problem)
         else:

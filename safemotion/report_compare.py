@@ -151,6 +151,7 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
     ]
     for label, m in data["controllers"].items():
         tr = m.get("tracking") or {}
+        rms = tr.get("rms_m")
         step = m.get("controller_step_us") or {}
         masses = " | ".join(
             _num((m.get("mean_reflected_mass_kg") or {}).get(p.name), ".2f") for p in sc.pois
@@ -159,7 +160,7 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
             f"| {label} | {_num(m.get('cycle_time_s'))} | {_num(m.get('ratio_to_lower_bound'))}"
             f" | {m.get('unsafe_samples', '–')} | {_num(m.get('unsafe_time_s'))}"
             f" | {_num(m.get('max_speed_ratio'))} | {masses}"
-            f" | {_num(tr.get('rms_m') * 1e3 if tr.get('rms_m') is not None else None)}"
+            f" | {_num(rms * 1e3 if rms is not None else None)}"
             f" | {_num(step.get('median'), '.0f')} / {_num(step.get('p99'), '.0f')}"
             f" | {_num(m.get('planner_solve_time_s'), '.1f')} |"
         )

@@ -103,8 +103,7 @@ def test_shipped_scenario_loads(shipped: Scenario) -> None:
     assert "pick_place_iiwa" in repr(s) and "1-2-1-3-4-3-1" in repr(s)
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.yaml")),
-                         ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.yaml")), ids=lambda p: p.stem)
 def test_every_shipped_scenario_is_valid(path: Path) -> None:
     assert scenario_problems(path) == []
     s = load_scenario(path)

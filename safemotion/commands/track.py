@@ -95,6 +95,7 @@ def run_tracking(
     if progress:
         print(file=sys.stderr)
     us = log.controller_step_us
+    assert us is not None and log.qp_status is not None  # the QP controller logs both
     statuses, counts = np.unique(log.qp_status, return_counts=True)
     err = tracking_error(robot, scenario.task_frame, log, plan)
     extra = {
