@@ -613,9 +613,11 @@ def _claimed_vs_checked(
             ratio_b = np.where(np.isinf(vs_b), 0.0, np.linalg.norm(v_b, axis=1) / vs_b)
         missed = ps.unsafe & ~(np.nan_to_num(ratio_b, nan=0.0) > 1.0 + UNSAFE_TOL)
         v_diff = np.linalg.norm(v_b - ps.v, axis=1)
+        with np.errstate(invalid="ignore"):  # inf - inf where both say "no face exposed"
+            m_diff, vs_diff = np.abs(m_b - ps.m_u), np.abs(vs_b - ps.v_safe)
         out[ps.name] = {
-            "max_abs_m_u_diff_kg": _max_where(np.abs(m_b - ps.m_u), both_m),
-            "max_abs_v_safe_diff_m_s": _max_where(np.abs(vs_b - ps.v_safe), both_v),
+            "max_abs_m_u_diff_kg": _max_where(m_diff, both_m),
+            "max_abs_v_safe_diff_m_s": _max_where(vs_diff, both_v),
             "max_v_diff_m_s": _max_where(v_diff, np.isfinite(v_diff)),
             "unsafe_samples_controller_believed_safe": int(missed.sum()),
         }
