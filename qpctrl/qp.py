@@ -24,6 +24,7 @@ from safemotion.exceptions import SafemotionError
 SOLVED, MAX_ITER, PRIMAL_INFEASIBLE, CLOSEST_FEASIBLE, DUAL_INFEASIBLE, NOT_RUN = range(6)
 RESIDUAL_CHECK_FAILED = 6
 FALLBACK = 7
+SOLVED_BY_BACKUP = 8
 STATUS_NAMES = {
     SOLVED: "solved",
     MAX_ITER: "max_iter_reached",
@@ -33,6 +34,7 @@ STATUS_NAMES = {
     NOT_RUN: "not_run",
     RESIDUAL_CHECK_FAILED: "residual_check_failed",
     FALLBACK: "fallback_safe_stop",
+    SOLVED_BY_BACKUP: "solved_by_backup_daqp",
 }
 _PROX_STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: SOLVED,

@@ -38,7 +38,18 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from qpctrl.qp import FALLBACK, STATUS_NAMES, ProxQPSolver, QPProblem, QPSolution
+from qpctrl.qp import (
+    FALLBACK,
+    NOT_RUN,
+    SOLVED,
+    SOLVED_BY_BACKUP,
+    STATUS_NAMES,
+    ProxQPSolver,
+    QPError,
+    QPProblem,
+    QPSolution,
+    solve_reference,
+)
 from qpctrl.sim import StepOutput
 from safemotion.artifacts import Plan, Segment
 from safemotion.model import LWA, RobotModel
@@ -73,6 +84,8 @@ class WBCGains:
     # the acceleration limits are a planning quantity; rejecting a push may need more (the
     # torque limits stay hard): the controller's bound is this factor times a_max
     acceleration_scale: float = 3.0
+    observer_time_constant: float = 0.002  # s, disturbance-torque observer (0: off)
+    observer_limit: float = 0.3  # fraction of tau_max the observer may compensate
     recovery_deceleration: float = 5.0  # m/s², POI deceleration asked for above the limit
     safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the
     # linearisation: direction and reflected mass change within the step)
@@ -130,6 +143,7 @@ class QPTrackingController:
         self.qp_status_names = dict(STATUS_NAMES)
         self.recorded: list[QPProblem] = []  # filled when record_qps is set
         self.record_qps = False
+        self.backup_solves = 0
         self.lim = r.limits
         self._eye = np.eye(n)
         self._v_over_dt = self.lim.v_max / self.dt
@@ -152,6 +166,8 @@ class QPTrackingController:
         self.segments = []
         self.events = []
         self._e_int = np.zeros(6)
+        self.d_hat = np.zeros(self.robot.n)
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
         if not self.stopped:
@@ -168,16 +184,24 @@ class QPTrackingController:
             tau = self._tau(sol)
             status = sol.status
             if not sol.ok or tau is None:
+                # relaxation order, fixed: proxsuite warm start -> proxsuite from scratch
+                # (inside ProxQPSolver) -> the active-set backup daqp -> safe stop; every
+                # candidate passes the same independent residual and torque checks
+                sol = self._backup(problem)
+                tau = self._tau(sol) if sol.ok else None
+                status = SOLVED_BY_BACKUP
+            if tau is None:
                 self.stopped = True
                 self.events.append(
                     {
                         "time": t,
                         "kind": "qp_failure",
-                        "message": f"QP {STATUS_NAMES.get(sol.status, sol.status)} (residual "
+                        "message": "QP failed with proxsuite and daqp (backup residual "
                         f"{sol.residual:.2e}): safe stop, reference frozen",
                     }
                 )
                 tau, status = self.safe_stop(q, qd, problem)
+        self._prev = (qd.copy(), self.M.copy(), data_nle_copy(self.data), tau.copy())
         self._bookkeeping(t, q)
         done = (
             self.stopped
@@ -234,7 +258,10 @@ class QPTrackingController:
         q_ref, qd_ref, qdd_ref, p_ref, R_ref, v_ref, a_ref = (x[k] for x in self._ref)
         pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacements(model, data)
-        self.M, self.h = data.M, data.nle
+        self.M = data.M
+        self._observe(qd)
+        # h: the model's bias forces minus the estimated disturbance torque (observer below)
+        self.h = data.nle - self.d_hat
         # 1. end-effector pose task: J q̈ = a_ref + Kp e + Kd (v_ref - J q̇) - J̇ q̇
         J = pin.getFrameJacobian(model, data, self.fid, LWA)
         oMf = data.oMf[self.fid]
@@ -333,12 +360,38 @@ class QPTrackingController:
         np.maximum(lb, np.minimum(k * (self.lim.q_min - q - qdT), a), out=lb)
         return lb, np.maximum(ub, lb)  # keep the box non-empty
 
+    def _observe(self, qd: np.ndarray) -> None:
+        """Disturbance-torque observer (first order): the rigid-body model predicts
+        M q̈ + h = τ; the difference with the applied τ, at the measured q̈ (velocity
+        difference over one step), is what the model does not know — joint friction, rotor
+        inertia, a payload, a push. It is low-pass filtered (time constant
+        ``gains.observer_time_constant``), clipped to ``observer_limit`` × τ_max, and
+        compensated through h. Without it, friction on the light wrist joints (1 % of τ_max
+        is several rad/s² there) defeats acceleration-level feedback."""
+        g_ = self.gains
+        if self._prev is None or g_.observer_time_constant <= 0:
+            return
+        qd_prev, M_prev, h_prev, tau_prev = self._prev
+        residual = M_prev @ ((qd - qd_prev) / self.dt) + h_prev - tau_prev
+        alpha = self.dt / (g_.observer_time_constant + self.dt)
+        self.d_hat += alpha * (residual - self.d_hat)
+        lim = g_.observer_limit * self.lim.tau_max
+        np.clip(self.d_hat, -lim, lim, out=self.d_hat)
+
     def _tau(self, sol: QPSolution) -> np.ndarray | None:
         """τ = M q̈ + h, or None when it is not finite or exceeds the torque limits."""
         tau = self.M @ sol.x + self.h
         if not (np.abs(tau) <= self._tau_tol).all():  # also False for NaN
             return None
         return tau
+
+    def _backup(self, problem: QPProblem) -> QPSolution:
+        try:
+            x = solve_reference(problem, "daqp")
+        except QPError:
+            return QPSolution(np.full(self.robot.n, np.nan), NOT_RUN, 0, float("inf"))
+        self.backup_solves += 1
+        return QPSolution(x=x, status=SOLVED, iterations=0, residual=problem.residuals(x))
 
     # --------------------------------------------------------------- fallback
     def safe_stop(
@@ -386,3 +439,8 @@ class QPTrackingController:
             )
             self._seg_t0 = t
             self._seg += 1
+
+
+def data_nle_copy(data: pin.Data) -> np.ndarray:
+    """The model's bias forces of the last step (copied: pinocchio reuses its buffers)."""
+    return np.array(data.nle)

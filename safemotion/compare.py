@@ -118,20 +118,29 @@ def run_comparison(
         if label not in controllers:
             continue
         _say(quiet, f"[{label}] planning ({method})")
-        t0 = time.perf_counter()
-        plan = make_plan(scenario, method, quiet=quiet)
-        solve = time.perf_counter() - t0
+        plan, stats = make_plan(scenario, method, quiet=True)
         pm = evaluate(scenario, plan)
-        pm["planner_solve_time_s"] = plan.meta.get("solve_time_s", solve)
+        pm["planner_solve_time_s"] = plan.meta["solve_time_s"]
+        pm["planner_status"] = str(stats.get("status", ""))
         comp.plans[method] = Run(f"plan:{method}", plan, pm)
-        _say(quiet, f"[{label}] tracking with the QP controller")
+        _say(
+            quiet,
+            f"  {method}: T = {pm['cycle_time_s']:.3f} s in "
+            f"{pm['planner_solve_time_s']:.1f} s; tracking with the QP controller",
+        )
         log, extra = run_tracking(scenario, plan, progress=not quiet)
         m = evaluate(scenario, log)
         m.update(extra)
         m["planner_solve_time_s"] = pm["planner_solve_time_s"]
         comp.runs[label] = Run(label, log, m)
+    _say(quiet, "[lower bound] kinematic safety bound and the no-safety optimum")
     try:
-        comp.lower_bound_s = float(lower_bound(scenario))
+        bound = lower_bound(scenario)
+        comp.lower_bound_s = float(bound["lower_bound_s"])
+        comp.notes.append(
+            f"lower bound = max(kinematic safety bound {bound['a_kinematic_s']:.3f} s, "
+            f"no-safety optimum {bound['b_nosafety_s']:.3f} s)"
+        )
     except SafemotionError as e:
         comp.notes.append(f"lower bound not available: {e}")
     return comp

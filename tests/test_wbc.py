@@ -75,11 +75,10 @@ def test_keeps_the_poi_safe_when_the_plan_is_not(scenario: Scenario) -> None:
 
 
 def test_disturbance_pulse_and_unknown_payload(scenario: Scenario) -> None:
-    """20 N for 0.2 s pressing down on the gripper (along −z0, where the TCP's reflected mass
-    is ≈5.5 kg) and an unknown 0.5 kg payload. Laterally the TCP reflects only ≈0.75 kg and the
-    same push displaces it by decimetres (reported in the README, not hidden)."""
+    """20 N for 0.2 s sideways on the gripper (along x0, where the TCP reflects only ≈0.75 kg)
+    and an unknown 0.5 kg payload: the disturbance observer lets the QP reject both."""
     plan = _plan(scenario, 3.0)
-    pulse = ForcePulse(t=1.0, duration=0.2, force=np.array([0.0, 0.0, -20.0]))
+    pulse = ForcePulse(t=1.0, duration=0.2, force=np.array([20.0, 0.0, 0.0]))
     log, ctrl = _run(scenario, plan, SimOptions(payload_kg=0.5, force_pulse=pulse))
     m = evaluate(scenario, log)
     assert m["unsafe_samples"] == 0

@@ -1,0 +1,46 @@
+"""The planner's entry points for other packages (the comparison): one call per method.
+
+``make_plan(scenario, method)`` returns a :class:`~safemotion.artifacts.Plan` whose ``meta``
+carries ``method`` and ``solve_time_s``; ``lower_bound(scenario)`` returns the cycle-time
+lower bound [s] (:mod:`planner.lower_bound`) and the details.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+from safemotion.artifacts import Plan
+from safemotion.exceptions import PlannerError
+
+METHODS = ("ocp", "toppra", "nosafety")
+
+
+def make_plan(scenario: Any, method: str, quiet: bool = False) -> tuple[Plan, dict[str, Any]]:
+    """Plan ``scenario`` with ``method`` (``ocp``, ``toppra`` or ``nosafety``).
+
+    Returns:
+        The Plan (``meta["method"]``, ``meta["solve_time_s"]`` set) and the planner's stats.
+    """
+    t0 = time.perf_counter()
+    if method in ("ocp", "nosafety"):
+        from planner.solve import plan_ocp
+
+        plan, stats = plan_ocp(scenario, safety=method == "ocp", verbose=not quiet)
+    elif method == "toppra":
+        from planner.toppra_baseline import plan_toppra
+
+        plan, stats = plan_toppra(scenario)
+    else:
+        raise PlannerError(f"unknown planning method {method!r}; valid: {', '.join(METHODS)}")
+    solve = float(stats.get("solve_time_s", time.perf_counter() - t0))
+    meta = {**plan.meta, "method": method, "solve_time_s": solve}
+    return dataclasses.replace(plan, meta=meta), stats
+
+
+def lower_bound(scenario: Any, nosafety_T: float | None = None) -> dict[str, Any]:
+    """The cycle-time lower bound: ``{"lower_bound_s": ..., ...}`` (planner.lower_bound)."""
+    from planner.lower_bound import lower_bound as bound
+
+    return bound(scenario, nosafety_T=nosafety_T)
