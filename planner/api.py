@@ -16,14 +16,34 @@ from safemotion.exceptions import PlannerError
 
 METHODS = ("ocp", "toppra", "nosafety")
 
+CONTROL_MARGIN = 0.05
+"""Fraction of the joint velocity and acceleration limits that a plan made for tracking leaves
+to the controller: a time-optimal plan rides its limits, and a tracking controller needs
+headroom to correct errors (friction, rotor inertia and payload the model does not know).
+The plan is still checked against the full limits."""
 
-def make_plan(scenario: Any, method: str, quiet: bool = False) -> tuple[Plan, dict[str, Any]]:
-    """Plan ``scenario`` with ``method`` (``ocp``, ``toppra`` or ``nosafety``).
+
+def with_control_margin(scenario: Any, margin: float = CONTROL_MARGIN) -> Any:
+    """A copy of ``scenario`` whose robot has its v_max and a_max scaled by (1 − margin)."""
+    robot = scenario.robot
+    lim = robot.limits.replace(
+        v_max=(1 - margin) * robot.limits.v_max, a_max=(1 - margin) * robot.limits.a_max
+    )
+    return dataclasses.replace(scenario, robot=dataclasses.replace(robot, limits=lim))
+
+
+def make_plan(
+    scenario: Any, method: str, quiet: bool = False, control_margin: float = CONTROL_MARGIN
+) -> tuple[Plan, dict[str, Any]]:
+    """Plan ``scenario`` with ``method`` (``ocp``, ``toppra`` or ``nosafety``), leaving
+    ``control_margin`` of the velocity and acceleration limits to the tracking controller.
 
     Returns:
-        The Plan (``meta["method"]``, ``meta["solve_time_s"]`` set) and the planner's stats.
+        The Plan (``meta["method"]``, ``meta["solve_time_s"]``, ``meta["control_margin"]``
+        set) and the planner's stats.
     """
     t0 = time.perf_counter()
+    scenario = with_control_margin(scenario, control_margin) if control_margin else scenario
     if method in ("ocp", "nosafety"):
         from planner.solve import plan_ocp
 
@@ -35,7 +55,7 @@ def make_plan(scenario: Any, method: str, quiet: bool = False) -> tuple[Plan, di
     else:
         raise PlannerError(f"unknown planning method {method!r}; valid: {', '.join(METHODS)}")
     solve = float(stats.get("solve_time_s", time.perf_counter() - t0))
-    meta = {**plan.meta, "method": method, "solve_time_s": solve}
+    meta = {**plan.meta, "method": method, "solve_time_s": solve, "control_margin": control_margin}
     return dataclasses.replace(plan, meta=meta), stats
 
 

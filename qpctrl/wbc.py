@@ -63,8 +63,8 @@ BIG = 1e20  # "no bound" for the QP (not inf)
 class WBCGains:
     """Gains and weights of the QP controller (SI units)."""
 
-    kp_ee: float = 400.0  # 1/s²
-    kd_ee: float = 40.0  # 1/s
+    kp_ee: float = 900.0  # 1/s²
+    kd_ee: float = 60.0  # 1/s
     # integral action on the pose error (1/s³) against unmodelled loads (payload, friction);
     # Routh: stable for ki < kp·kd. The integral is clamped at ``i_clamp`` [m s, rad s].
     ki_ee: float = 3000.0
@@ -87,6 +87,7 @@ class WBCGains:
     observer_time_constant: float = 0.002  # s, disturbance-torque observer (0: off)
     observer_limit: float = 0.3  # fraction of tau_max the observer may compensate
     recovery_deceleration: float = 5.0  # m/s², POI deceleration asked for above the limit
+    grazing_cos: float = 0.05  # faces within ~3° of perpendicular to the motion: exposed
     safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the
     # linearisation: direction and reflected mass change within the step)
 
@@ -339,8 +340,12 @@ class QPTrackingController:
         general-purpose checks (this runs every step)."""
         u_local = R.T @ u
         best = math.inf
+        # a grazing face (motion nearly perpendicular to it) counts as exposed: the checker's
+        # rule flips with the sign of a tiny velocity component, so the controller is
+        # stricter by ``gains.grazing_cos`` (as the planner's exposure table)
+        threshold = EXPOSURE_TOL - self.gains.grazing_cos
         for axis, curve in self._faces[i]:
-            if axis is None or float(axis @ u_local) > EXPOSURE_TOL:
+            if axis is None or float(axis @ u_local) > threshold:
                 best = min(best, float(curve(m_u)))
         return best
 
