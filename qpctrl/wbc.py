@@ -71,6 +71,7 @@ class WBCGains:
     i_clamp: float = 0.005
     kp_rcm: float = 2500.0  # 1/s², trocar lateral error
     kd_rcm: float = 100.0  # 1/s
+    rcm_max_correction: float = 2.0  # m/s², largest lateral acceleration asked of the shaft
     kp_joint: float = 400.0
     kd_joint: float = 40.0
     w_ee: float = 1e3
@@ -331,7 +332,13 @@ class QPTrackingController:
             # ë = −Kp e − Kd ė, i.e. J_rcm q̈ = Kp e + Kd ė − J̇_rcm q̇ (hard equality)
             e_rcm, _, J_rcm = self.rcm.terms_from_data(data)
             A = J_rcm
-            b = g_.kp_rcm * e_rcm - g_.kd_rcm * (J_rcm @ qd) - self.rcm.jdot_qdot(q, qd)
+            # the correction is saturated (``rcm_max_correction``) so that a plan that starts
+            # off the trocar is pulled onto it, not made infeasible by one huge demand
+            corr = g_.kp_rcm * e_rcm - g_.kd_rcm * (J_rcm @ qd)
+            norm = math.sqrt(corr @ corr)
+            if norm > g_.rcm_max_correction:
+                corr *= g_.rcm_max_correction / norm
+            b = corr - self.rcm.jdot_qdot(q, qd)
             self.last_rcm_error = e_rcm
         return QPProblem(H=H, g=grad, A=A, b=b, C=C, l=lo, u=up, lb=lb, ub=ub), info
 
@@ -409,7 +416,7 @@ class QPTrackingController:
         stop.g = qd / self.gains.t_stop
         stop.lb = np.full(n, -BIG)
         stop.ub = np.full(n, BIG)
-        sol = ProxQPSolver(n, 0, stop.l.shape[0]).solve(stop)
+        sol = ProxQPSolver(n, stop.b.shape[0], stop.l.shape[0]).solve(stop)
         tau = self._tau(sol) if sol.ok else None
         if tau is None:
             tau = np.clip(
