@@ -8,7 +8,9 @@ lower bound [s] (:mod:`planner.lower_bound`) and the details.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import time
+from pathlib import Path
 from typing import Any
 
 from safemotion.artifacts import Plan
@@ -21,6 +23,39 @@ CONTROL_MARGIN = 0.05
 to the controller: a time-optimal plan rides its limits, and a tracking controller needs
 headroom to correct errors (friction, rotor inertia and payload the model does not know).
 The plan is still checked against the full limits."""
+
+
+def planner_fingerprint() -> str:
+    """sha256 of the planner's source files: a cached Plan is reused only by the same code."""
+    h = hashlib.sha256()
+    for f in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def cached_plan(
+    path: Path, scenario: Any, method: str, control_margin: float = CONTROL_MARGIN
+) -> Plan | None:
+    """The Plan at ``path`` if it was made by this planner code, with this method and margin,
+    for this exact scenario file (sha256); otherwise None (it must be solved again)."""
+    from safemotion.artifacts import load_artifact
+    from safemotion.exceptions import ArtifactError
+
+    if not Path(path).is_file():
+        return None
+    try:
+        plan = load_artifact(path)
+    except ArtifactError:
+        return None
+    m = plan.meta if isinstance(plan, Plan) else {}
+    ok = (
+        m.get("method") == method
+        and m.get("scenario_sha256") == scenario.hash
+        and m.get("planner_fingerprint") == planner_fingerprint()
+        and m.get("control_margin") == control_margin
+    )
+    return plan if ok else None
 
 
 def with_control_margin(scenario: Any, margin: float = CONTROL_MARGIN) -> Any:
@@ -64,3 +99,9 @@ def lower_bound(scenario: Any, nosafety_T: float | None = None) -> dict[str, Any
     from planner.lower_bound import lower_bound as bound
 
     return bound(scenario, nosafety_T=nosafety_T)
+
+
+def _jsonable(stats: dict[str, Any]) -> dict[str, Any]:
+    import json
+
+    return json.loads(json.dumps(stats, default=lambda x: getattr(x, "tolist", str)()))

@@ -95,9 +95,18 @@ def _say(quiet: bool, text: str) -> None:
 
 
 def run_comparison(
-    scenario: Any, quiet: bool = False, controllers: tuple[str, ...] = CONTROLLERS
+    scenario: Any,
+    quiet: bool = False,
+    controllers: tuple[str, ...] = CONTROLLERS,
+    plan_dir: Path | None = None,
+    replan: bool = False,
 ) -> Comparison:
-    """Run the requested controllers on ``scenario`` and check every result."""
+    """Run the requested controllers on ``scenario`` and check every result.
+
+    Args:
+        plan_dir: where up-to-date plans may be reused from (``planner.api.cached_plan``).
+        replan: solve every plan again even if an up-to-date one exists.
+    """
     from qpctrl.local import run_local
     from safemotion.commands.track import run_tracking
 
@@ -112,20 +121,38 @@ def run_comparison(
         m = evaluate(scenario, log)
         m.update(_controller_timing(log))
         comp.runs[c] = Run(c, log, m)
-    from planner.api import lower_bound, make_plan
+    from planner.api import cached_plan, lower_bound, make_plan
+
+    def plan_for(method: str) -> Plan:
+        """Offline plans are artifacts: reuse the one in ``plan_dir`` when the same planner
+        code made it for this exact scenario file, else solve (and say which)."""
+        cached = (
+            cached_plan(plan_dir / f"plan_{method}.npz", scenario, method)
+            if (plan_dir is not None and not replan)
+            else None
+        )
+        if cached is not None:
+            comp.notes.append(
+                f"plan {method}: reused {plan_dir / f'plan_{method}.npz'} (same "
+                "scenario sha256 and planner code; solve time as measured then)"
+            )
+            _say(quiet, f"  {method}: reusing the up-to-date plan in {plan_dir}")
+            return cached
+        plan, _ = make_plan(scenario, method, quiet=True)
+        return plan
 
     for label, method in PLANNED:
         if label not in controllers:
             continue
         _say(quiet, f"[{label}] planning ({method})")
-        plan, stats = make_plan(scenario, method, quiet=True)
+        plan = plan_for(method)
         pm = evaluate(scenario, plan)
         pm["planner_solve_time_s"] = plan.meta["solve_time_s"]
-        pm["planner_status"] = str(stats.get("status", ""))
+        pm["planner_status"] = str(plan.meta.get("planner_stats", {}).get("status", ""))
         comp.plans[method] = Run(f"plan:{method}", plan, pm)
         _say(
             quiet,
-            f"  {method}: T = {pm['cycle_time_s']:.3f} s in "
+            f"  {method}: T = {pm['cycle_time_s']:.3f} s, solved in "
             f"{pm['planner_solve_time_s']:.1f} s; tracking with the QP controller",
         )
         log, extra = run_tracking(scenario, plan, progress=not quiet)
@@ -135,7 +162,10 @@ def run_comparison(
         comp.runs[label] = Run(label, log, m)
     _say(quiet, "[lower bound] kinematic safety bound and the no-safety optimum")
     try:
-        bound = lower_bound(scenario)
+        nosafety = plan_for("nosafety")
+        comp.plans["nosafety"] = Run("plan:nosafety", nosafety, evaluate(scenario, nosafety))
+        T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
+        bound = lower_bound(scenario, nosafety_T=T_free)
         comp.lower_bound_s = float(bound["lower_bound_s"])
         comp.notes.append(
             f"lower bound = max(kinematic safety bound {bound['a_kinematic_s']:.3f} s, "

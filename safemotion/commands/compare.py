@@ -23,6 +23,11 @@ def register(subparsers: Any) -> None:
     s.add_argument("file", help="scenario YAML")
     s.add_argument("--out", help="output directory (default results/<scenario>)")
     s.add_argument("--only", nargs="+", choices=CONTROLLERS, help="run only these controllers")
+    s.add_argument(
+        "--replan",
+        action="store_true",
+        help="solve the plans again even if up-to-date ones are in the output dir",
+    )
     s.add_argument("--json", action="store_true", help="print metrics.json on stdout")
     s.set_defaults(func=cmd_compare)
 
@@ -76,7 +81,13 @@ def cmd_compare(args: Any) -> int:
 
     scenario = load_scenario(Path(args.file))
     out_dir = Path(args.out) if args.out else Path("results") / scenario.name
-    comp = run_comparison(scenario, quiet=args.json, controllers=tuple(args.only or CONTROLLERS))
+    comp = run_comparison(
+        scenario,
+        quiet=args.json,
+        controllers=tuple(args.only or CONTROLLERS),
+        plan_dir=out_dir,
+        replan=args.replan,
+    )
     save_artifacts(comp, out_dir)
     figs = figures(comp, out_dir)
     paths = write_report(comp, out_dir, figs)
