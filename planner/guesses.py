@@ -61,14 +61,21 @@ def branch_configurations(
             out[name] = q_nom
             continue
         try:
-            sm = trace_self_motion(robot, q_nom, u, frame=scenario.task_frame,
-                                   poi_frame=poi_frame, step=0.02,
-                                   with_armature=bool(scenario.with_armature))
+            sm = trace_self_motion(
+                robot,
+                q_nom,
+                u,
+                frame=scenario.task_frame,
+                poi_frame=poi_frame,
+                step=0.02,
+                with_armature=bool(scenario.with_armature),
+            )
         except SafemotionError:
             out[name] = q_nom
             continue
-        mins = sorted((e for e in sm.extrema if e.kind == "min" and e.reachable),
-                      key=lambda e: e.m_u_kg)
+        mins = sorted(
+            (e for e in sm.extrema if e.kind == "min" and e.reachable), key=lambda e: e.m_u_kg
+        )
         if not mins:
             reach = np.flatnonzero(sm.reachable)
             if reach.size == 0:
@@ -94,8 +101,9 @@ def line_path(scenario: Any, i: int, qa: np.ndarray, qb: np.ndarray, M: int) -> 
             break
         target = line.pose(lam * line.length)
         posture = (1 - lam) * qa + lam * qb
-        q = _ik(robot, pin.SE3(target.rotation, target.translation), q, scenario.task_frame,
-                posture)
+        q = _ik(
+            robot, pin.SE3(target.rotation, target.translation), q, scenario.task_frame, posture
+        )
         out.append(q.copy())
     return np.array(out)
 
@@ -104,8 +112,17 @@ def _ik(robot: Any, target: pin.SE3, q: np.ndarray, frame: str, posture: np.ndar
     """IK for a guess: posture-pulled first; without the pull, then unclipped, as fallbacks."""
     for gain, limits in ((0.05, True), (1e-3, True), (0.0, False)):
         try:
-            q_new = solve_ik(robot, target, q, frame=frame, q_posture=posture,
-                             posture_gain=gain, max_iter=400, tol=1e-8, respect_limits=limits)
+            q_new = solve_ik(
+                robot,
+                target,
+                q,
+                frame=frame,
+                q_posture=posture,
+                posture_gain=gain,
+                max_iter=400,
+                tol=1e-8,
+                respect_limits=limits,
+            )
             return np.clip(q_new, robot.limits.q_min, robot.limits.q_max)
         except SafemotionError:
             continue
@@ -113,11 +130,14 @@ def _ik(robot: Any, target: pin.SE3, q: np.ndarray, frame: str, posture: np.ndar
 
 
 def nominal_durations(scenario: Any) -> np.ndarray:
-    return np.array([
-        TimeLaw(scenario.segment_length(i), scenario.nominal_speed,
-                scenario.nominal_acceleration).duration
-        for i in range(len(scenario.segments))
-    ])
+    return np.array(
+        [
+            TimeLaw(
+                scenario.segment_length(i), scenario.nominal_speed, scenario.nominal_acceleration
+            ).duration
+            for i in range(len(scenario.segments))
+        ]
+    )
 
 
 def guess_from_waypoints(scenario: Any, name: str, wq: dict[str, np.ndarray], N: int) -> Guess:

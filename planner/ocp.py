@@ -27,6 +27,11 @@ Constraints
   progress within [0, L] at every node; ``orientation: hold``: within
   ``orientation_tolerance`` of the held orientation (the error is the sine-vector
   ``½ vee(R_refᵀ R − Rᵀ R_ref)``);
+* ``path: line``: the task frame's velocity stays in a cone of half-angle
+  ``direction_cone`` (0.02 rad) around the line direction, at the nodes and check points.
+  Without it the optimiser zig-zags inside the tube so that the *direction of motion* at the
+  check points is one of low reflected mass while between them it is not (found by the dense
+  checker at N = 20: ratio 1.05 with the mass swinging 1.1-5.6 kg within one interval);
 * rest at segment boundaries (``rest_at_waypoints``; always at the first and last node);
 * safety, for every POI and its faces, at every node that is not at rest and at every
   interval midpoint (intermediate checks): the division-free residual of the face's curve
@@ -34,6 +39,11 @@ Constraints
   and ``k = (1 − safety_margin)⁻²`` (the curve's condition at speed ``|v| / (1 − margin)``:
   same mass ``s / w``, see ``ShiftedCurve``). At rest nodes the constraint is left off: its
   gradient vanishes there (constraint qualification) and it holds trivially.
+
+* trocar scenarios: zero lateral RCM error ``e(q)`` of :class:`safemotion.rcm.RcmConstraint`
+  at every node (equality) and within 5 µm at the check points between nodes (equalities
+  there would over-determine the accelerations), insertion depth ``s(q)`` within
+  ``[depth_min, depth_max]`` at the nodes.
 
 Face exposure: fixed per segment from the scenario's direction of motion. For a POI at the
 task frame, the frame moves along the segment direction ``d`` (tube) with its orientation held,
@@ -52,9 +62,17 @@ Cost: ``Σ T_i + regularisation · Σ_i h_i Σ_k |q̈_k / a_max|² / n`` (small,
 removes the acceleration chattering of a pure minimum-time problem on the singular arcs where
 no limit is active; at the default 1e-3 s it changes the time by well under 1 %).
 
-Implementation: every per-point quantity is one SX ``casadi.Function`` mapped over the points
-(``Function.map``), the NLP is assembled on MX from these few calls, and IPOPT gets exact
-Hessians. See ``bench/bench_planner.py`` for where the time goes.
+Implementation and where the time goes (``bench/bench_planner.py``): every per-point quantity
+is one SX ``casadi.Function`` (node: torques, pose, safety, RCM; check point: safety, RCM)
+mapped over the points, the NLP is assembled on MX from these few calls and *expanded* to SX
+(``expand=True``) so that IPOPT's exact Hessian of the Lagrangian is evaluated on the SX
+virtual machine with its full sparsity. Measured on the pick-and-place cycle at N = 10: the
+unexpanded MX graph spent 0.33 s per Hessian (the issue's 0.4 s), the expanded one 0.07 s.
+``M y`` is computed by RNEA(q, 0, y) without gravity instead of the twin's mass matrix (its
+second derivatives were the largest part of the Hessian). JIT code generation of the expanded
+problem was tried and rejected: the generated C source of the N = 10 cycle was 900 MB; of the
+unexpanded one compiled in 150 s for a 2x faster Hessian. Several starts are solved in forked
+worker processes (one per core) that inherit the built NLP.
 """
 
 from __future__ import annotations
@@ -69,7 +87,6 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 
 from safemotion.exceptions import PlannerError
 from safemotion.path import Line, task_lines
@@ -101,6 +118,8 @@ class OcpOptions:
             segment's progress [0, 1]: joint ``lock_joint`` is then tied to it, which with the
             six task equalities locks the null space (cross-check with toppra).
         lock_joint: Joint index tied to the nominal path in ``lock_path`` mode.
+        direction_cone: Half-angle [rad] of the cone around the line direction that holds the
+            task frame's velocity (``path: line``; module docstring).
         jit: Compile the NLP's functions with the C compiler (CasADi JIT).
     """
 
@@ -114,6 +133,8 @@ class OcpOptions:
     grazing_cos: float = 0.05
     hidden_slope: float = 0.05
     midpoints: bool = True
+    checks_per_interval: int = 3
+    jerk_regularisation: float = 1e-3
     max_iter: int = 3000
     tol: float = 1e-7
     verbose: bool = False
@@ -122,6 +143,8 @@ class OcpOptions:
     jit: bool = False
     expand: bool = True
     hessian: str = "exact"
+    ipopt_options: tuple[tuple[str, Any], ...] = ()
+    direction_cone: float = 0.02
 
     @classmethod
     def from_scenario(cls, scenario: Any, **overrides: Any) -> OcpOptions:
@@ -209,8 +232,9 @@ def exposure_table(scenario: Any, grazing_cos: float = 0.05) -> list[list[list[s
                     faces.append("exposed")
                     continue
                 c = float(d @ (R_task @ face.axis))
-                faces.append("exposed" if c > grazing_cos else "hidden" if c < -grazing_cos
-                             else "grazing")
+                faces.append(
+                    "exposed" if c > grazing_cos else "hidden" if c < -grazing_cos else "grazing"
+                )
             seg.append(faces)
         out.append(seg)
     return out
@@ -280,9 +304,21 @@ class TaskOcp:
         Rref = ca.reshape(ref[12:21], 3, 3)
         p, R = twin.frame_pose_expr(q, sc.task_frame)
         dp = p - p0
-        pose_out = ca.vertcat(ca.dot(e1, dp), ca.dot(e2, dp), ca.dot(dvec, dp),
-                              _orientation_error(R, Rref))
+        pose_out = ca.vertcat(
+            ca.dot(e1, dp), ca.dot(e2, dp), ca.dot(dvec, dp), _orientation_error(R, Rref)
+        )
         self.f_pos = ca.Function("pos", [q], [p, ca.reshape(R, 9, 1)])
+        # direction cone: lateral task-frame velocity <= tan(cone) * velocity along the line
+        Jt = twin.frame_jacobian_expr(q, sc.task_frame)[:3, :]
+        vt = Jt @ v
+        kc = float(np.tan(self.opt.direction_cone))
+        along = ca.dot(dvec, vt)
+        cone = ca.vertcat(
+            ca.dot(e1, vt) - kc * along,
+            -ca.dot(e1, vt) - kc * along,
+            ca.dot(e2, vt) - kc * along,
+            -ca.dot(e2, vt) - kc * along,
+        )
         amax, taumax = ca.DM(lim.a_max), ca.DM(lim.tau_max)
 
         def tau(acc: Any) -> Any:
@@ -316,10 +352,20 @@ class TaskOcp:
             safety += [My - f, ca.vertcat(*res), ca.vertcat(*dots)]
         use = self.opt.safety and len(sc.pois) > 0
         self._use_safety = use
-        node_out = [tau(a_in), tau(a_out), pose_out] + (safety if use else [])
+        rcm_out: list[Any] = []
+        self._trocar = getattr(sc, "trocar", None)
+        if self._trocar is not None:
+            from safemotion.rcm import RcmConstraint
+
+            rc = RcmConstraint.from_trocar(self.robot, self._trocar)
+            e, depth, _ = rc.error_expr(q)
+            rcm_out = [ca.vertcat(e, depth)]
+        node_out = [tau(a_in), tau(a_out), pose_out, cone] + (safety if use else []) + rcm_out
         node_in = [q, v, a_in, a_out, ref] + (ys if use else [])
         self.f_node = ca.Function("node", node_in, node_out)
-        self.f_mid = ca.Function("mid", [q, v, *ys], safety) if use else None
+        mid_in = [q, v, ref, *ys] if use else [q, v, ref]
+        mid_out = [cone] + (safety if use else []) + rcm_out
+        self.f_mid = ca.Function("mid", mid_in, mid_out) if mid_out else None
 
     # ----------------------------------------------------------------------- the NLP
     def _node_references(self) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -339,8 +385,9 @@ class TaskOcp:
                 Rk = line.start.rotation if held else line.pose(lam * line.length).rotation
                 if k == (i + 1) * N or k == 0:
                     Rk = (line.end if k > 0 else line.start).rotation
-                ref[:, k] = np.concatenate([line.start.translation, e1, e2, d,
-                                            np.asarray(Rk).reshape(-1, order="F")])
+                ref[:, k] = np.concatenate(
+                    [line.start.translation, e1, e2, d, np.asarray(Rk).reshape(-1, order="F")]
+                )
                 if k == 0 or k == (i + 1) * N:
                     prog = 0.0 if k == 0 else line.length
                     lo[:, k] = hi[:, k] = [0, 0, prog, 0, 0, 0]
@@ -364,7 +411,8 @@ class TaskOcp:
         T = ca.MX.sym("T", S)
         P = len(sc.pois)
         use_safety = self._use_safety
-        Mmid = S * N if opt.midpoints else 0
+        fr = self._fractions()
+        Mmid = S * N * len(fr)
         Yn = [ca.MX.sym(f"Yn{j}", n, K) for j in range(P)] if use_safety else []
         Ym = [ca.MX.sym(f"Ym{j}", n, Mmid) for j in range(P)] if use_safety and Mmid else []
         parts = [Q, V, A, T, *Yn, *Ym]
@@ -389,10 +437,22 @@ class TaskOcp:
             e = ca.vec(expr)
             m = e.shape[0]
             g.append(e)
-            lbg.append(np.broadcast_to(np.asarray(lo, float).reshape(-1, order="F")
-                                       if np.ndim(lo) else np.asarray(lo, float), (m,)).copy())
-            ubg.append(np.broadcast_to(np.asarray(hi, float).reshape(-1, order="F")
-                                       if np.ndim(hi) else np.asarray(hi, float), (m,)).copy())
+            lbg.append(
+                np.broadcast_to(
+                    np.asarray(lo, float).reshape(-1, order="F")
+                    if np.ndim(lo)
+                    else np.asarray(lo, float),
+                    (m,),
+                ).copy()
+            )
+            ubg.append(
+                np.broadcast_to(
+                    np.asarray(hi, float).reshape(-1, order="F")
+                    if np.ndim(hi)
+                    else np.asarray(hi, float),
+                    (m,),
+                ).copy()
+            )
             self.groups.append((name, count[0], count[0] + m))
             count[0] += m
 
@@ -427,18 +487,25 @@ class TaskOcp:
             add("orientation hold", pose[3:, inner], pose_lo[3:, ~wp], pose_hi[3:, ~wp])
 
         # position limits at interval midpoints (nodes: bounds on x)
-        Qm = q0 + 0.5 * Hn * v0 + 0.125 * Hn**2 * Aphys
-        Vm = v0 + 0.5 * Hn * Aphys
         if opt.midpoints:
-            add("joint position limits", Qm, np.tile(lim.q_min, S * N), np.tile(lim.q_max, S * N))
+            Qh = q0 + 0.5 * Hn * v0 + 0.125 * Hn**2 * Aphys
+            add("joint position limits", Qh, np.tile(lim.q_min, S * N), np.tile(lim.q_max, S * N))
+        # intermediate safety check points at fractions c of every interval
+        Qm = (
+            ca.horzcat(*[q0 + c * Hn * v0 + 0.5 * (c * Hn) ** 2 * Aphys for c in fr])
+            if fr
+            else None
+        )
+        Vm = ca.horzcat(*[v0 + c * Hn * Aphys for c in fr]) if fr else None
 
         # locked null space (cross-check): joint j follows the nominal path by progress
         if opt.lock_path is not None:
             j = opt.lock_joint
             for i, (line, qpath) in enumerate(zip(self.lines, opt.lock_path, strict=True)):
                 grid = np.linspace(0.0, 1.0, qpath.shape[0])
-                interp = ca.interpolant(f"lock{i}", "bspline", [grid.tolist()],
-                                        qpath[:, j].tolist())
+                interp = ca.interpolant(
+                    f"lock{i}", "bspline", [grid.tolist()], qpath[:, j].tolist()
+                )
                 d = line.direction
                 p0 = line.start.translation
                 for k in range(i * N + 1, (i + 1) * N):
@@ -447,41 +514,77 @@ class TaskOcp:
                     lam = ca.fmin(ca.fmax(lam, 0), 1)
                     add("locked null space", Q[j, k] - interp(lam), 0, 0)
 
+        mid_outs = None
+        if Mmid:
+            ref_int = np.tile(ref[:, 1:], (1, len(fr)))  # an interval's end node carries its line
+            mid_outs = self.f_mid.map(Mmid)(Qm, Vm, ca.DM(ref_int), *Ym)
+        if sc.spec.task.path == "line":
+            cone_ok = np.ones(K, bool)
+            cone_ok[self._rest_nodes()] = False
+            add(
+                "direction of motion (cone)",
+                outs[3][:, np.flatnonzero(cone_ok).tolist()],
+                -np.inf,
+                0.0,
+            )
+            if mid_outs is not None:
+                add("direction of motion (cone)", mid_outs[0], -np.inf, 0.0)
+        # trocar: zero lateral RCM error at every node and check point, depth bounds at nodes
+        if self._trocar is not None:
+            tr = self._trocar
+            rcm = outs[-1]
+            add("RCM lateral error", rcm[:2, :], 0, 0)
+            add("insertion depth", rcm[2, :], tr.depth_min, tr.depth_max)
+            if mid_outs is not None:
+                # between the nodes: within half the checker's 0.01 mm (equalities at three
+                # check points per interval would over-determine the accelerations)
+                tol = 5e-6
+                add("RCM lateral error", mid_outs[-1][:2, :], -tol, tol)
         # safety
         if use_safety:
             rest_nodes = self._rest_nodes()
-            mid_outs = self.f_mid.map(S * N)(Qm, Vm, *Ym) if Mmid else None
             for j, poi in enumerate(sc.pois):
                 F = len(poi.faces)
                 lo_r, hi_r, lo_d, hi_d = self._safety_bounds(j, F, rest_nodes)
-                eq, res, dots = outs[3 + 3 * j: 6 + 3 * j]
+                eq, res, dots = outs[4 + 3 * j : 7 + 3 * j]
                 add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0)
                 add(f"safety ({poi.name})", res, lo_r[0], hi_r[0])
                 add(f"exposure prediction ({poi.name})", dots, lo_d[0], hi_d[0])
                 if mid_outs is not None:
-                    eq, res, dots = mid_outs[3 * j: 3 + 3 * j]
+                    eq, res, dots = mid_outs[1 + 3 * j : 4 + 3 * j]
                     add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0)
                     add(f"safety ({poi.name})", res, lo_r[1], hi_r[1])
                     add(f"exposure prediction ({poi.name})", dots, lo_d[1], hi_d[1])
 
         # bounds on x
-        lbx = {"Q": np.tile(lim.q_min, K), "Q_": np.tile(lim.q_max, K)}
         vmax = np.tile(lim.v_max, K).reshape(K, n).T.copy()
         vlo = -vmax.copy()
         for k in self._rest_nodes():
             vmax[:, k] = 0.0
             vlo[:, k] = 0.0
-        lb = [np.tile(lim.q_min, K), vlo.reshape(-1, order="F"), -np.ones(n * S * N),
-              np.full(S, 0.02)]
-        ub = [np.tile(lim.q_max, K), vmax.reshape(-1, order="F"), np.ones(n * S * N),
-              np.full(S, 60.0)]
-        del lbx
+        lb = [
+            np.tile(lim.q_min, K),
+            vlo.reshape(-1, order="F"),
+            -np.ones(n * S * N),
+            np.full(S, 0.02),
+        ]
+        ub = [
+            np.tile(lim.q_max, K),
+            vmax.reshape(-1, order="F"),
+            np.ones(n * S * N),
+            np.full(S, 60.0),
+        ]
         for y in [*Yn, *Ym]:
             lb.append(np.full(y.numel(), -1e3))
             ub.append(np.full(y.numel(), 1e3))
         self.lbx, self.ubx = np.concatenate(lb), np.concatenate(ub)
 
-        cost = ca.sum1(T) + opt.regularisation * ca.sum2(h_int * ca.sum1(A**2)) / n
+        dA = A[:, 1:] - A[:, :-1]
+        cost = (
+            ca.sum1(T)
+            + opt.regularisation * ca.sum2(h_int * ca.sum1(A**2)) / n
+            + opt.jerk_regularisation * ca.sumsqr(dA) / (n * N)
+        )
         self.g = ca.vertcat(*g)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._x = x
@@ -498,14 +601,32 @@ class TaskOcp:
             "nlp_scaling_method": "gradient-based",
             "bound_relax_factor": 1e-10,
             "hessian_approximation": opt.hessian,
+            "sb": "yes",
+            **dict(opt.ipopt_options),
         }
-        solver_opts: dict[str, Any] = {"ipopt": ipopt, "print_time": False,
-                                       "error_on_fail": False, "expand": opt.expand}
+        solver_opts: dict[str, Any] = {
+            "ipopt": ipopt,
+            "print_time": False,
+            "error_on_fail": False,
+            "expand": opt.expand,
+        }
         if opt.jit:
-            solver_opts.update({"jit": True, "compiler": "shell",
-                                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": _jit_dir()}})
+            solver_opts.update(
+                {
+                    "jit": True,
+                    "compiler": "shell",
+                    "jit_options": {"flags": ["-O1"], "verbose": False, "directory": _jit_dir()},
+                }
+            )
         self.solver = ca.nlpsol("ocp", "ipopt", nlp, solver_opts)
         self.g_fun = ca.Function("g", [x], [self.g])
+
+    def _fractions(self) -> list[float]:
+        """Fractions of an interval where the safety is checked between the nodes."""
+        if not self.opt.midpoints or self.opt.checks_per_interval < 1:
+            return []
+        m = int(self.opt.checks_per_interval)
+        return [(j + 1) / (m + 1) for j in range(m)]
 
     def _rest_nodes(self) -> list[int]:
         if self.sc.spec.task.rest_at_waypoints:
@@ -527,8 +648,10 @@ class TaskOcp:
             node_idx = np.arange(i * N, (i + 1) * N + 1)
             mid_idx = np.arange(i * N, (i + 1) * N)
             for f, kind in enumerate(kinds):
-                for arr_r, arr_d, idx in ((hi_r[0], hi_d[0], node_idx),
-                                          (hi_r[1], hi_d[1], mid_idx)):
+                for arr_r, arr_d, idx in (
+                    (hi_r[0], hi_d[0], node_idx),
+                    (hi_r[1], hi_d[1], mid_idx),
+                ):
                     if kind == "hidden":
                         arr_d[f, idx] = np.minimum(arr_d[f, idx], 0.0)
                     else:
@@ -540,8 +663,15 @@ class TaskOcp:
         # the exposed side wins (the hidden prediction is dropped)
         for a in (hi_d[0],):
             a[np.isfinite(hi_r[0])] = inf
-        return ([x.T.reshape(-1) for x in lo_r], [x.T.reshape(-1) for x in hi_r],
-                [x.T.reshape(-1) for x in lo_d], [x.T.reshape(-1) for x in hi_d])
+        reps = max(len(self._fractions()), 1)
+        for arrs in (lo_r, hi_r, lo_d, hi_d):
+            arrs[1] = np.tile(arrs[1], (1, reps))
+        return (
+            [x.T.reshape(-1) for x in lo_r],
+            [x.T.reshape(-1) for x in hi_r],
+            [x.T.reshape(-1) for x in lo_d],
+            [x.T.reshape(-1) for x in hi_d],
+        )
 
     # ------------------------------------------------------------------- guesses / solve
     def pack(self, q: FloatArray, durations: FloatArray) -> FloatArray:
@@ -561,12 +691,22 @@ class TaskOcp:
         vals = [q.T, qd.T, a.T, np.asarray(durations, float).reshape(S, 1)]
         P = len(self.sc.pois)
         if self.opt.safety and P:
-            qm = q[:-1] + 0.5 * h[:, None] * qd[:-1]
-            vm = 0.5 * (qd[:-1] + qd[1:])
+            fr = self._fractions()
+            qm = (
+                np.vstack(
+                    [
+                        q[:-1] + c * h[:, None] * qd[:-1] + 0.5 * (c * h[:, None]) ** 2 * qdd
+                        for c in fr
+                    ]
+                )
+                if fr
+                else None
+            )
+            vm = np.vstack([qd[:-1] + c * h[:, None] * qdd for c in fr]) if fr else None
             Yn, Ym = [], []
             for poi in self.sc.pois:
                 Yn.append(self._y(q, qd, poi.frame))
-                if self.opt.midpoints:
+                if fr:
                     Ym.append(self._y(qm, vm, poi.frame))
             vals += Yn + Ym
         out = [np.asarray(v, float).reshape(-1, order="F") for v in vals]
@@ -586,9 +726,9 @@ class TaskOcp:
 
     def unpack(self, x: FloatArray) -> dict[str, FloatArray]:
         out, i = {}, 0
-        for (shape, name) in self._shapes:
+        for shape, name in self._shapes:
             m = shape[0] * shape[1]
-            out[name] = np.asarray(x[i:i + m]).reshape(shape, order="F")
+            out[name] = np.asarray(x[i : i + m]).reshape(shape, order="F")
             i += m
         return out
 
@@ -603,16 +743,19 @@ class TaskOcp:
                 out[name] = max(out.get(name, 0.0), float(np.max(viol[a:b])))
         xb = np.maximum(self.lbx - x, x - self.ubx)
         parts = self.unpack(xb)
-        for key, label in (("Q", "joint position limits"), ("V", "joint velocity limits / rest"),
-                           ("A", "joint acceleration limits"), ("T", "segment durations")):
+        for key, label in (
+            ("Q", "joint position limits"),
+            ("V", "joint velocity limits / rest"),
+            ("A", "joint acceleration limits"),
+            ("T", "segment durations"),
+        ):
             out[label] = max(out.get(label, 0.0), float(np.max(parts[key])))
         return out
 
     def solve(self, x0: FloatArray) -> OcpResult:
         """Run IPOPT from x0; never raises on non-convergence (see ``success``)."""
         t0 = time.perf_counter()
-        ctx = _stdout_to_stderr() if self.opt.verbose else contextlib.nullcontext()
-        with ctx:
+        with _stdout_to_stderr():
             sol = self.solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         wall = time.perf_counter() - t0
         st = self.solver.stats()
@@ -624,29 +767,36 @@ class TaskOcp:
         t = np.concatenate([[0.0], np.cumsum(h)])
         a = parts["A"].T * self.robot.limits.a_max[None, :]
         qdd = np.vstack([a, a[-1:]])
-        evals = {k.replace("t_wall_", ""): float(v) for k, v in st.items()
-                 if k.startswith("t_wall_") and isinstance(v, float)}
+        evals = {
+            k.replace("t_wall_", ""): float(v)
+            for k, v in st.items()
+            if k.startswith("t_wall_") and isinstance(v, float)
+        }
         return OcpResult(
-            t=t, q=parts["Q"].T.copy(), qd=parts["V"].T.copy(), qdd=qdd, durations=T,
-            success=bool(st.get("success", False)), status=str(st.get("return_status", "?")),
-            iterations=int(st.get("iter_count", -1)), solve_time_s=wall,
-            build_time_s=self.build_time_s, objective=float(sol["f"]),
-            violations=self.violations(x), t_wall_eval=evals,
+            t=t,
+            q=parts["Q"].T.copy(),
+            qd=parts["V"].T.copy(),
+            qdd=qdd,
+            durations=T,
+            success=bool(st.get("success", False)),
+            status=str(st.get("return_status", "?")),
+            iterations=int(st.get("iter_count", -1)),
+            solve_time_s=wall,
+            build_time_s=self.build_time_s,
+            objective=float(sol["f"]),
+            violations=self.violations(x),
+            t_wall_eval=evals,
         )
 
 
-def segment_rotation(line: Line, lam: float) -> FloatArray:
-    """Held orientation of a line at progress lam in [0, 1]."""
-    return np.asarray(line.pose(lam * line.length).rotation)
+def raise_infeasible(res: OcpResult, what: str, first: list[str] | None = None) -> None:
+    """Raise :class:`PlannerError` naming the constraint groups that were not met.
 
-
-def _unused() -> None:  # pragma: no cover - keeps pin imported for type users
-    del pin
-
-
-def raise_infeasible(res: OcpResult, what: str) -> None:
-    """Raise :class:`PlannerError` naming the constraint groups that were not met."""
+    ``first``: groups a necessary-condition check identified as the cause (listed first).
+    """
     groups = res.worst_groups()
+    if first:
+        groups = sorted(groups, key=lambda gv: (gv[0] not in first, -gv[1]))
     if not groups:
         groups = [("(no group violated: the solver stopped for another reason)", 0.0)]
     listing = "; ".join(f"{g}: {v:.3g}" for g, v in groups[:4])

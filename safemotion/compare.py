@@ -160,6 +160,9 @@ def run_comparison(
         m.update(extra)
         m["planner_solve_time_s"] = pm["planner_solve_time_s"]
         comp.runs[label] = Run(label, log, m)
+    if "ocp+qp" not in controllers:
+        comp.notes.append("ocp+qp not run: no lower bound computed (it needs the OCP)")
+        return comp
     _say(quiet, "[lower bound] kinematic safety bound and the no-safety optimum")
     try:
         nosafety = plan_for("nosafety")

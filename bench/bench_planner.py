@@ -1,0 +1,116 @@
+"""Planner benchmark: OCP solve time against nodes per segment N and against the DOF.
+
+    .venv/bin/python bench/bench_planner.py [--quick]
+
+* vs N: ``pick_place_iiwa`` (whole cycle, nominal start) at N in (10, 20, 40) (``--quick``:
+  (8, 12));
+* vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a
+  9-joint robot when the catalogue has one, at N = 10.
+
+For each run: build time (symbolic construction + expansion), IPOPT wall time, iterations,
+time per iteration and IPOPT's function-evaluation times (where the time goes). The growth
+exponent is the slope of log(time per iteration) against log(N) (resp. log(n)). Saved as JSON
+through ``bench/common.py`` (``bench/out/bench_planner.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import save  # noqa: E402
+
+from planner.guesses import guesses  # noqa: E402
+from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
+from safemotion.scenario import load_scenario, load_scenario_dict  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(sc, N: int) -> dict:
+    opt = OcpOptions.from_scenario(sc, nodes_per_segment=N, max_iter=1000)
+    ocp = TaskOcp(sc, opt)
+    g = guesses(sc, ocp.exposure, N, 1)[0]
+    res = ocp.solve(ocp.pack(g.q, g.durations))
+    it = max(res.iterations, 1)
+    return {
+        "N": N,
+        "n": sc.robot.n,
+        "build_s": ocp.build_time_s,
+        "solve_s": res.solve_time_s,
+        "iterations": res.iterations,
+        "per_iteration_s": res.solve_time_s / it,
+        "status": res.status,
+        "T_s": res.total_time,
+        "eval_s": res.t_wall_eval,
+    }
+
+
+def exponent(xs: list[float], ys: list[float]) -> float | None:
+    if len(xs) < 2:
+        return None
+    return float(np.polyfit(np.log(xs), np.log(ys), 1)[0])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    Ns = (8, 12) if args.quick else (10, 20, 40)
+    sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
+    vs_n = []
+    for N in Ns:
+        r = run(sc, N)
+        vs_n.append(r)
+        print(
+            f"N={N:3d}: build {r['build_s']:.1f} s, solve {r['solve_s']:.1f} s, "
+            f"{r['iterations']} it, {r['per_iteration_s'] * 1e3:.0f} ms/it",
+            flush=True,
+        )
+    vs_dof = []
+    data = yaml.safe_load((ROOT / "scenarios" / "pick_place_iiwa.yaml").read_text())
+    data["task"]["sequence"] = [1, 2, 1]
+    for robot in ("iiwa14", "iiwa14_linear_axis", "panda_rcm"):
+        d = copy.deepcopy(data)
+        d["robot"] = {"name": robot}
+        if robot == "panda_rcm":  # 9 joints; its tool frame is "ee"
+            d["pois"][0]["frame"] = "ee"
+            d["task"]["frame"] = "ee"
+            for wp in d["task"]["waypoints"].values():
+                wp["position"] = [0.45, wp["position"][1] * 0.4, wp["position"][2] + 0.1]
+        try:
+            s2 = load_scenario_dict(d, robot)
+        except Exception as exc:  # noqa: BLE001 - a robot the catalogue lacks is skipped
+            print(f"{robot}: skipped ({str(exc).splitlines()[0][:100]})")
+            continue
+        try:
+            r = run(s2, 10)
+        except Exception as exc:  # noqa: BLE001 - report and continue
+            print(f"{robot}: failed ({exc})")
+            continue
+        vs_dof.append(r)
+        print(
+            f"n={r['n']}: solve {r['solve_s']:.1f} s, {r['per_iteration_s'] * 1e3:.0f} ms/it",
+            flush=True,
+        )
+    out = {
+        "vs_N": vs_n,
+        "growth_exponent_N": exponent([r["N"] for r in vs_n], [r["per_iteration_s"] for r in vs_n]),
+        "vs_dof": vs_dof,
+        "growth_exponent_dof": exponent(
+            [r["n"] for r in vs_dof], [r["per_iteration_s"] for r in vs_dof]
+        ),
+    }
+    print(f"growth exponent (time/iteration vs N): {out['growth_exponent_N']}")
+    print(f"growth exponent (time/iteration vs n): {out['growth_exponent_dof']}")
+    print(f"saved {save('bench_planner', out)}")
+
+
+if __name__ == "__main__":
+    main()

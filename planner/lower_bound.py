@@ -1,0 +1,105 @@
+"""Lower bounds on the cycle time of a scenario (the ``oracle``).
+
+(a) Kinematic safety bound. On a segment whose faces are exposed (exposure table of
+    :mod:`planner.ocp`) the task frame moves along the line (tube of radius r: its progress
+    covers at least L - 2r), and at every point its speed is at most
+    ``v_safe_max(s) = max over the self-motion of the pose at s (within the joint limits) of
+    min over exposed faces v_safe(m_u(q, d))``, i.e. the curve at the *minimum* reflected
+    mass in the direction of motion d over every configuration that could be there. Hence
+    ``T_i >= ∫ ds / v_safe_max(s)``; segments with no exposed face contribute 0 (a valid,
+    weak bound), and the bound is the sum. Assumptions: the POI is the task frame moving in the
+    segment direction (true up to the tube; the integral is taken over L - 2r), the curve is
+    non-increasing in m (all shipped curves), and the self-motion is sampled at ``samples``
+    points per segment and ``step`` rad along the loop: the minimum over a sampled loop is an
+    upper estimate of the true minimum, so between samples the bound is approximate to the
+    sampling (reported). Acceleration limits are ignored (the bound stays valid without them).
+(b) The no-safety optimum: the same OCP with every safety constraint removed. Its optimum is a
+    lower bound of the safe optimum when IPOPT finds the global optimum of the relaxed problem
+    (it is local: we solve it from the same starts and keep the best).
+
+``lower_bound_s = max(a, b)``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from planner.guesses import line_path
+from planner.ocp import exposure_table
+from safemotion.exceptions import SafemotionError
+from safemotion.selfmotion import trace_self_motion
+
+__all__ = ["kinematic_bound", "lower_bound"]
+
+
+def kinematic_bound(scenario: Any, samples: int = 7, step: float = 0.02) -> dict[str, Any]:
+    """Bound (a) (module docstring): per-segment times and the sum [s]."""
+    exposure = exposure_table(scenario)
+    robot = scenario.robot
+    r = float(scenario.spec.planner.tube_radius)
+    out: list[float] = []
+    vmax_series: list[list[float]] = []
+    wq = {w: scenario.waypoint_configuration(w) for w in dict.fromkeys(scenario.sequence)}
+    for i, (a, b) in enumerate(scenario.segments):
+        faces = [
+            (poi, f)
+            for j, poi in enumerate(scenario.pois)
+            for f, kind in zip(poi.faces, exposure[i][j], strict=True)
+            if kind != "hidden"
+        ]
+        if not faces or robot.n - 6 != 1:
+            out.append(0.0)
+            vmax_series.append([])
+            continue
+        d = scenario.segment_direction(i)
+        L = scenario.segment_length(i)
+        qs = line_path(scenario, i, wq[a], wq[b], samples - 1)
+        vs = []
+        for q in qs:
+            best = np.inf
+            for poi, _ in faces:
+                try:
+                    sm = trace_self_motion(
+                        robot,
+                        q,
+                        d,
+                        frame=scenario.task_frame,
+                        poi_frame=poi.frame,
+                        step=step,
+                        with_armature=bool(scenario.with_armature),
+                    )
+                    m = sm.m_u[sm.reachable]
+                    m_min = float(m.min()) if m.size else float(sm.m_u.min())
+                except SafemotionError:
+                    m_min = 0.0
+                best = min(best, min(float(f.curve(m_min)) for p2, f in faces if p2 is poi))
+            vs.append(best)
+        vs_arr = np.array(vs)
+        # ∫ ds / v over L - 2r with the trapezoid rule on 1/v
+        inv = 1.0 / vs_arr
+        ds = (L - 2 * r) / (len(vs) - 1)
+        out.append(float(np.sum(0.5 * (inv[1:] + inv[:-1]) * ds)))
+        vmax_series.append(vs_arr.tolist())
+    return {"segments_s": out, "total_s": float(sum(out)), "v_safe_max_m_s": vmax_series}
+
+
+def lower_bound(scenario: Any, nosafety_T: float | None = None, **kw: Any) -> dict[str, Any]:
+    """``{"a_s", "b_s", "lower_bound_s", ...}``: max of bound (a) and the no-safety optimum."""
+    t0 = time.perf_counter()
+    a = kinematic_bound(scenario)
+    if nosafety_T is None:
+        from planner.solve import plan_ocp
+
+        _, st = plan_ocp(scenario, safety=False, **kw)
+        nosafety_T = float(st["T_s"])
+    return {
+        "a_kinematic_s": a["total_s"],
+        "a_segments_s": a["segments_s"],
+        "a_v_safe_max_m_s": a["v_safe_max_m_s"],
+        "b_nosafety_s": float(nosafety_T),
+        "lower_bound_s": max(a["total_s"], float(nosafety_T)),
+        "time_s": time.perf_counter() - t0,
+    }

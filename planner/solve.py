@@ -1,0 +1,240 @@
+"""Orchestration: scenario -> OCP multi-start -> Plan (with solver statistics in ``meta``).
+
+``plan_ocp(scenario)`` builds one :class:`~planner.ocp.TaskOcp` for the whole cycle, solves it
+from every initial guess of :mod:`planner.guesses` (nominal and reflected-mass-minimum
+branches), keeps the feasible solution of least total time (ties: the first guess, so the
+result is deterministic) and returns it as a :class:`~safemotion.artifacts.Plan` whose
+interpolation (piecewise-constant acceleration) is exactly the OCP's dynamics. An infeasible
+problem raises :class:`~safemotion.exceptions.PlannerError` naming the constraint groups of the
+best last iterate that were not met.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+from planner.guesses import guesses
+from planner.ocp import OcpOptions, OcpResult, TaskOcp, raise_infeasible
+from safemotion.artifacts import Plan, Segment, standard_meta
+from safemotion.exceptions import PlannerError
+
+__all__ = ["plan_from_result", "plan_ocp", "segments_of"]
+
+
+def segments_of(scenario: Any, durations: np.ndarray) -> list[Segment]:
+    """Plan segments from the segment durations (S,) [s]."""
+    t = np.concatenate([[0.0], np.cumsum(durations)])
+    return [
+        Segment.between(a, b, float(t[i]), float(t[i + 1]))
+        for i, (a, b) in enumerate(scenario.segments)
+    ]
+
+
+def _with_dwell(scenario: Any, res: OcpResult) -> tuple[np.ndarray, ...]:
+    """Knots with the scenario's dwell inserted at every intermediate waypoint (at rest).
+
+    Returns (t, q, qd, qdd, segment start times, segment end times).
+    """
+    dwell = float(scenario.spec.task.dwell)
+    S = len(res.durations)
+    N = (res.t.shape[0] - 1) // S
+    seg_t0 = np.concatenate([[0.0], np.cumsum(res.durations)[:-1]])
+    seg_t1 = np.cumsum(res.durations)
+    if dwell <= 0 or S < 2:
+        return res.t, res.q, res.qd, res.qdd, seg_t0, seg_t1
+    tt, qq, vv, aa = [], [], [], []
+    shift = 0.0
+    for k in range(res.t.shape[0]):
+        tt.append(res.t[k] + shift)
+        qq.append(res.q[k])
+        vv.append(res.qd[k])
+        if k % N == 0 and 0 < k < res.t.shape[0] - 1:
+            aa.append(np.zeros_like(res.q[k]))  # hold still for the dwell
+            shift += dwell
+            tt.append(res.t[k] + shift)
+            qq.append(res.q[k])
+            vv.append(res.qd[k])
+        aa.append(res.qdd[k])
+    seg_t0 = seg_t0 + dwell * np.arange(S)
+    seg_t1 = seg_t1 + dwell * np.arange(S)
+    return np.array(tt), np.array(qq), np.array(vv), np.array(aa), seg_t0, seg_t1
+
+
+def plan_from_result(scenario: Any, res: OcpResult, method: str, meta: dict[str, Any]) -> Plan:
+    """The Plan of an OCP solution (torques recomputed by pinocchio's RNEA at the knots).
+
+    The scenario's ``dwell`` is inserted at rest at every intermediate waypoint (the
+    segments keep their moving time only).
+    """
+    robot = scenario.robot
+    t, q, qd, qdd, t0s, t1s = _with_dwell(scenario, res)
+    tau = np.array([robot.inverse_dynamics(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    if scenario.with_armature:
+        tau = tau + qdd * robot.armature[None, :]
+    segments = [
+        Segment.between(a, b, float(t0s[i]), float(t1s[i]))
+        for i, (a, b) in enumerate(scenario.segments)
+    ]
+    return Plan(
+        t=t,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        tau=tau,
+        joint_names=list(robot.joint_names),
+        segments=segments,
+        interpolation="piecewise_constant_acceleration",
+        meta=standard_meta(
+            scenario=scenario.name,
+            scenario_path=scenario.path,
+            solver_stats=meta,
+            planner=method,
+        ),
+    )
+
+
+_OCP: TaskOcp | None = None  # the problem the forked workers solve (inherited by fork)
+
+
+def _solve_one(x0: np.ndarray) -> OcpResult:
+    assert _OCP is not None
+    return _OCP.solve(x0)
+
+
+def _solve_all(ocp: TaskOcp, x0s: list[np.ndarray], parallel: bool) -> list[OcpResult]:
+    """Solve from every start; in forked processes (built NLP inherited) where it pays."""
+    global _OCP
+    workers = min(len(x0s), os.cpu_count() or 1)
+    if not parallel or workers < 2 or "fork" not in mp.get_all_start_methods():
+        return [ocp.solve(x0) for x0 in x0s]
+    _OCP = ocp
+    try:
+        with mp.get_context("fork").Pool(workers) as pool:
+            return pool.map(_solve_one, x0s, chunksize=1)
+    finally:
+        _OCP = None
+
+
+def diagnose(
+    scenario: Any, waypoint_q: dict[str, np.ndarray], opt: OcpOptions
+) -> list[tuple[str, float]]:
+    """Necessary conditions checked after a failed solve, to name the group that cannot be met.
+
+    * torque limits: the gravity torque at rest at a waypoint configuration exceeds
+      ``(1 - torque_margin) tau_max`` (value: largest ratio - 1);
+    * segment durations: even at the joint velocity limits the task frame cannot cover a
+      segment within the longest allowed duration (60 s): ``L / (Σ_j |J_j| v_max_j) > 60 s``.
+    """
+    robot = scenario.robot
+    lim = robot.limits
+    out: list[tuple[str, float]] = []
+    worst = 0.0
+    for q in waypoint_q.values():
+        g = robot.gravity(q)
+        worst = max(worst, float(np.max(np.abs(g) / ((1 - opt.torque_margin) * lim.tau_max))))
+    if worst > 1.0:
+        out.append(("torque limits", worst - 1.0))
+    for i, (a, _b) in enumerate(scenario.segments):
+        J = robot.frame_jacobian(waypoint_q[a], scenario.task_frame)[:3]
+        v_cap = float(np.sum(np.linalg.norm(J, axis=0) * lim.v_max))
+        t_min = scenario.segment_length(i) / max(v_cap, 1e-12)
+        if t_min > 60.0:
+            out.append(("segment durations", t_min - 60.0))
+            break
+    return out
+
+
+def plan_ocp(
+    scenario: Any,
+    *,
+    safety: bool = True,
+    nodes_per_segment: int | None = None,
+    multistart: int | None = None,
+    verbose: bool = False,
+    parallel: bool = True,
+    **overrides: Any,
+) -> tuple[Plan, dict[str, Any]]:
+    """Solve the scenario's OCP from several starts and return the best Plan and statistics.
+
+    Args:
+        scenario: The scenario.
+        safety: False gives the no-safety optimum (lower bound (b), price of safety).
+        nodes_per_segment: Override of ``planner.nodes_per_segment``.
+        multistart: Override of ``planner.multistart`` (number of initial guesses).
+        verbose: IPOPT progress on stderr.
+        parallel: Solve the starts in forked worker processes (one per core) when there are
+            several starts and cores; results do not depend on it.
+        **overrides: Further :class:`OcpOptions` fields.
+
+    Returns:
+        ``(plan, stats)``; stats holds ``solve_time_s`` (whole cycle: build, guesses and all
+        starts), ``iterations`` (of the kept start), ``status``, ``starts`` (per start: name,
+        status, iterations, time, T) and ``build_time_s``.
+
+    Raises:
+        PlannerError: No start converged to a feasible point.
+    """
+    t0 = time.perf_counter()
+    kw: dict[str, Any] = {"safety": safety, "verbose": verbose, **overrides}
+    if nodes_per_segment is not None:
+        kw["nodes_per_segment"] = int(nodes_per_segment)
+    opt = OcpOptions.from_scenario(scenario, **kw)
+    ocp = TaskOcp(scenario, opt)
+    count = int(multistart if multistart is not None else scenario.spec.planner.multistart)
+    try:
+        starts = guesses(scenario, ocp.exposure, opt.nodes_per_segment, count)
+    except Exception as exc:  # noqa: BLE001 - IK failures of an unreachable waypoint
+        raise PlannerError(
+            f"initial guess: inverse kinematics failed ({exc}); constraint group not met: "
+            f"waypoint pose (a waypoint is out of reach)",
+            [("waypoint pose", float("inf"))],
+        ) from None
+    x0s = [ocp.pack(g.q, g.durations) for g in starts]
+    results = _solve_all(ocp, x0s, parallel)
+    runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]
+    feasible = [(name, r) for name, r in runs if r.success and not r.worst_groups(1e-6)]
+    total = time.perf_counter() - t0
+    start_stats = [
+        {
+            "guess": name,
+            "status": r.status,
+            "iterations": r.iterations,
+            "solve_time_s": r.solve_time_s,
+            "T_s": r.total_time,
+            "feasible": (name, r) in feasible,
+        }
+        for name, r in runs
+    ]
+    if not feasible:
+        best = min(runs, key=lambda nr: max([v for _, v in nr[1].worst_groups()] or [0.0]))
+        diag = diagnose(scenario, starts[0].waypoint_q, ocp.opt)
+        if diag:
+            best[1].violations = {**best[1].violations, **dict(diag)}
+        raise_infeasible(
+            best[1],
+            f"OCP of {scenario.name!r} infeasible from all {len(runs)} starts (best: {best[0]})",
+            first=[g for g, _ in diag],
+        )
+    name, res = min(feasible, key=lambda nr: nr[1].total_time)
+    stats = {
+        "solver": "ipopt",
+        "solve_time_s": total,
+        "build_time_s": ocp.build_time_s,
+        "iterations": res.iterations,
+        "status": res.status,
+        "best_guess": name,
+        "starts": start_stats,
+        "nodes_per_segment": opt.nodes_per_segment,
+        "safety": safety,
+        "T_s": res.total_time,
+        "durations_s": res.durations.tolist(),
+        "exposure": ocp.exposure,
+        "eval_time_s": res.t_wall_eval,
+    }
+    method = "ocp" if safety else "nosafety"
+    return plan_from_result(scenario, res, method, stats), stats

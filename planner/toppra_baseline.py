@@ -1,0 +1,179 @@
+"""Baseline: the nominal joint path retimed time-optimally by toppra (TOPP-RA).
+
+The path: inverse kinematics along each Cartesian line with the null space held nominally
+(waypoints by IK nearest the home posture, nodes seeded by their predecessor and pulled toward
+the interpolation of the end configurations: :func:`planner.guesses.line_path`), as a cubic
+spline ``q(s)`` over the arc length s of the line. Each segment is retimed rest to rest with
+
+* joint velocity and acceleration limits,
+* joint torque limits (pinocchio RNEA; with ``torque_margin``),
+* the safety curve as a path-dependent speed limit for every POI and every face that is
+  exposed on the segment (same exposure table as the OCP, grazing counts as exposed):
+  ``ṡ <= (1 - margin) v_safe(m_u(q(s), u(s))) / |Jv(q(s)) q'(s)|`` with u the POI's direction
+  of motion along the path; toppra takes it as a varying joint-velocity limit
+  ``|q'_j(s) ṡ| <= |q'_j(s)| ṡ_max(s)`` (the same bound on ṡ for every joint).
+
+This is the best a velocity-scaling safety layer can do without using the null space. toppra
+constrains only its grid points: the result is sampled on the checker's 1 ms grid as a Plan
+(``interpolation: linear`` between 1 ms knots) and judged there; a dense violation is reported,
+not hidden (the grid is fine and the limits carry the same margins as the OCP's).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import toppra as ta
+import toppra.algorithm as algo
+import toppra.constraint as constraint
+
+from planner.guesses import line_path
+from planner.ocp import exposure_table
+from planner.solve import segments_of
+from safemotion.artifacts import Plan, standard_meta
+from safemotion.exceptions import PlannerError
+from safemotion.reflected_mass import ReflectedMass
+
+__all__ = ["nominal_paths", "plan_toppra"]
+
+ta.setup_logging("WARNING")
+
+
+def nominal_paths(scenario: Any, samples: int = 20) -> list[np.ndarray]:
+    """Nominal joint path per segment: (samples + 1, n) configurations at equal arc length."""
+    wq = {w: scenario.waypoint_configuration(w) for w in dict.fromkeys(scenario.sequence)}
+    return [
+        line_path(scenario, i, wq[a], wq[b], samples) for i, (a, b) in enumerate(scenario.segments)
+    ]
+
+
+def _speed_cap(
+    scenario: Any,
+    path: ta.SplineInterpolator,
+    ss: np.ndarray,
+    seg: int,
+    exposure: list[list[list[str]]],
+    margin: float,
+) -> np.ndarray:
+    """ṡ_max(s) from the safety curves at the grid points (inf where nothing is exposed)."""
+    robot = scenario.robot
+    rm = ReflectedMass(robot, with_armature=bool(scenario.with_armature))
+    cap = np.full(ss.shape, np.inf)
+    q, dq = path(ss), path(ss, 1)
+    for j, poi in enumerate(scenario.pois):
+        kinds = exposure[seg][j]
+        faces = [f for f, k in zip(poi.faces, kinds, strict=True) if k != "hidden"]
+        if not faces:
+            continue
+        for i in range(ss.shape[0]):
+            Jv = robot.frame_jacobian(q[i], poi.frame)[:3]
+            dp = Jv @ dq[i]
+            nrm = float(np.linalg.norm(dp))
+            if nrm < 1e-9:
+                continue
+            m = rm.mass(q[i], poi.frame, dp / nrm)
+            vs = min(float(f.curve(m)) for f in faces)
+            cap[i] = min(cap[i], (1 - margin) * vs / nrm)
+    return cap
+
+
+def plan_toppra(
+    scenario: Any, *, gridpoints: int = 200, samples: int = 20, margin: float | None = None
+) -> tuple[Plan, dict[str, Any]]:
+    """Retime the nominal path with toppra (module docstring). Returns (plan, stats)."""
+    t0 = time.perf_counter()
+    robot = scenario.robot
+    lim = robot.limits
+    p = scenario.spec.planner
+    margin = float(p.safety_margin if margin is None else margin)
+    tmarg = float(p.torque_margin)
+    exposure = exposure_table(scenario)
+    paths = nominal_paths(scenario, samples)
+    pieces_t, pieces_q, pieces_qd, pieces_qdd, durations = [], [], [], [], []
+    armature = robot.armature if scenario.with_armature else np.zeros(robot.n)
+
+    def inv_dyn(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        return robot.inverse_dynamics(q, qd, qdd) + armature * qdd
+
+    tau_lim = np.column_stack([-(1 - tmarg) * lim.tau_max, (1 - tmarg) * lim.tau_max])
+    for i, qs in enumerate(paths):
+        L = scenario.segment_length(i)
+        s_knots = np.linspace(0.0, L, qs.shape[0])
+        path = ta.SplineInterpolator(s_knots, qs, bc_type="clamped")
+        ss = np.linspace(0.0, L, gridpoints + 1)
+        cap = _speed_cap(scenario, path, ss, i, exposure, margin)
+        vm, am = (1 - tmarg) * lim.v_max, (1 - tmarg) * lim.a_max  # grid-point-only limits
+        cons = [
+            constraint.JointVelocityConstraint(np.column_stack([-vm, vm])),
+            constraint.JointAccelerationConstraint(np.column_stack([-am, am])),
+            constraint.JointTorqueConstraint(inv_dyn, tau_lim, np.zeros(robot.n)),
+        ]
+        if np.isfinite(cap).any():
+            cap_f = np.where(np.isfinite(cap), cap, 1e6)
+
+            def vlim(s: float, path: Any = path, ss: Any = ss, cap_f: Any = cap_f) -> Any:
+                c = float(np.interp(s, ss, cap_f))
+                v = np.abs(path(s, 1)) * c + 1e-9
+                v = np.minimum(v, 1e3)
+                return np.column_stack([-v, v])
+
+            cons.append(constraint.JointVelocityConstraintVarying(vlim))
+        for c in cons:
+            c.discretization_type = constraint.DiscretizationType.Interpolation
+        inst = algo.TOPPRA(cons, path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
+        traj = inst.compute_trajectory(0.0, 0.0)
+        if traj is None:
+            raise PlannerError(
+                f"toppra: segment {scenario.segment_names()[i]} has no feasible retiming "
+                f"(joint velocity/acceleration/torque limits or the safety speed limit)",
+                [("toppra path constraints", float("inf"))],
+            )
+        T = float(traj.duration)
+        durations.append(T)
+        tt = np.arange(0.0, T, 1e-3)
+        tt = np.append(tt, T)
+        off = float(sum(durations[:-1]))
+        sl = slice(1, None) if i > 0 else slice(None)
+        pieces_t.append(tt[sl] + off)
+        q_, qd_, qdd_ = traj(tt), traj(tt, 1), traj(tt, 2)
+        qd_[0] = 0.0
+        qd_[-1] = 0.0
+        pieces_q.append(q_[sl])
+        pieces_qd.append(qd_[sl])
+        pieces_qdd.append(qdd_[sl])
+    t = np.concatenate(pieces_t)
+    q = np.vstack(pieces_q)
+    qd = np.vstack(pieces_qd)
+    qdd = np.vstack(pieces_qdd)
+    # knots are strictly increasing: drop a duplicate at a segment junction if any
+    keep = np.concatenate([[True], np.diff(t) > 1e-12])
+    t, q, qd, qdd = t[keep], q[keep], qd[keep], qdd[keep]
+    tau = np.array([inv_dyn(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    stats = {
+        "solver": "toppra",
+        "solve_time_s": time.perf_counter() - t0,
+        "iterations": gridpoints,
+        "status": "ok",
+        "T_s": float(sum(durations)),
+        "durations_s": durations,
+        "exposure": exposure,
+    }
+    plan = Plan(
+        t=t,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        tau=tau,
+        joint_names=list(robot.joint_names),
+        segments=segments_of(scenario, np.array(durations)),
+        interpolation="linear",
+        meta=standard_meta(
+            scenario=scenario.name,
+            scenario_path=scenario.path,
+            solver_stats=stats,
+            planner="toppra",
+        ),
+    )
+    return plan, stats

@@ -1,0 +1,129 @@
+"""``safemotion plan FILE [--method ocp|toppra|nosafety|oracle] [--json] [--out PATH]``.
+
+Plans the scenario's task offline, writes the Plan (``results/<scenario>/plan_<method>.npz``
+by default; the oracle writes nothing: it prints its lower bound) and prints the checker's
+metrics (:func:`safemotion.metrics.evaluate`) plus the planner's keys ``solve_time_s``,
+``iterations``, ``status``, ``plan_path`` and, where computed, ``lower_bound_s`` and
+``t_toppra_s``. IPOPT's progress goes to stderr unless ``--json``. An infeasible problem exits
+with code 1, names the constraint groups that were not met and writes no Plan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safemotion.exceptions import PlannerError
+
+METHODS = ("ocp", "toppra", "nosafety", "oracle")
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("plan", help="plan a scenario offline (OCP, toppra, oracle)")
+    p.add_argument("file", help="scenario YAML file")
+    p.add_argument("--method", choices=METHODS, default="ocp")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--out", default=None, help="Plan file (default results/<name>/plan_<m>.npz)")
+    p.add_argument("--nodes", type=int, default=None, help="override planner.nodes_per_segment")
+    p.add_argument("--multistart", type=int, default=None, help="override planner.multistart")
+    p.add_argument("--no-baseline", action="store_true", help="skip t_toppra_s for --method ocp")
+    p.set_defaults(func=run)
+
+
+def _default(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(type(x).__name__)
+
+
+def run(args: argparse.Namespace) -> int:
+    from safemotion.metrics import evaluate, format_metrics
+    from safemotion.scenario import load_scenario
+
+    sc = load_scenario(Path(args.file))
+    verbose = not args.json
+    try:
+        out = _plan(sc, args, verbose)
+    except PlannerError as exc:
+        print(f"safemotion plan: {exc}", file=sys.stderr)
+        if args.json:
+            print(
+                json.dumps(
+                    {
+                        "status": "infeasible",
+                        "error": str(exc),
+                        "failing_groups": [g for g, _ in exc.groups],
+                    }
+                )
+            )
+        return 1
+    plan, extra = out
+    if plan is None:
+        result = extra
+    else:
+        metrics = evaluate(sc, plan)
+        path = Path(args.out) if args.out else Path("results") / sc.name / f"plan_{args.method}.npz"
+        written = plan.save(path)
+        result = {**metrics, **extra, "plan_path": str(written)}
+    if args.json:
+        print(json.dumps(result, default=_default))
+    else:
+        if plan is not None:
+            print(format_metrics(result))
+        keys = (
+            "solve_time_s",
+            "iterations",
+            "status",
+            "lower_bound_s",
+            "t_toppra_s",
+            "t_nosafety_s",
+            "plan_path",
+        )
+        for k in keys:
+            if k in result:
+                print(f"{k}: {result[k]}")
+    return 0
+
+
+def _plan(sc: Any, args: argparse.Namespace, verbose: bool) -> tuple[Any, dict[str, Any]]:
+    from planner.solve import plan_ocp
+    from planner.toppra_baseline import plan_toppra
+
+    kw = {"nodes_per_segment": args.nodes, "multistart": args.multistart, "verbose": verbose}
+    if args.method == "toppra":
+        plan, st = plan_toppra(sc)
+        return plan, {
+            "solve_time_s": st["solve_time_s"],
+            "iterations": st["iterations"],
+            "status": st["status"],
+            "t_toppra_s": st["T_s"],
+        }
+    if args.method == "oracle":
+        from planner.lower_bound import lower_bound
+
+        lb = lower_bound(sc, **kw)
+        return None, {**lb, "status": "ok", "solve_time_s": lb["time_s"]}
+    plan, st = plan_ocp(sc, safety=args.method == "ocp", **kw)
+    extra = {
+        "solve_time_s": st["solve_time_s"],
+        "iterations": st["iterations"],
+        "status": st["status"],
+        "starts": st["starts"],
+        "best_guess": st["best_guess"],
+    }
+    if args.method == "ocp" and not args.no_baseline:
+        try:
+            _, tst = plan_toppra(sc)
+            extra["t_toppra_s"] = tst["T_s"]
+            extra["ratio_ocp_toppra"] = st["T_s"] / tst["T_s"]
+        except PlannerError as exc:
+            extra["t_toppra_s"] = None
+            extra["toppra_error"] = str(exc)
+    return plan, extra

@@ -1,0 +1,28 @@
+"""``safemotion plan``: an infeasible scenario exits non-zero, names the group, writes nothing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import yaml
+
+from safemotion.cli import main
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
+
+
+def test_plan_infeasible_writes_no_plan(tmp_path, capsys):
+    data = yaml.safe_load(SCENARIO.read_text())
+    data["task"]["waypoints"][2]["position"] = [2.5, -0.25, 0.33]  # out of reach
+    data["task"]["sequence"] = [1, 2]
+    data["planner"] = {"nodes_per_segment": 4, "multistart": 1}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "plan.npz"
+    code = main(["plan", str(path), "--json", "--out", str(out), "--no-baseline"])
+    assert code == 1
+    assert not out.exists()
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["status"] == "infeasible"
+    assert "waypoint pose" in printed["failing_groups"]

@@ -1,0 +1,112 @@
+"""Planner: OCP on a short task passes the checker, is deterministic, and fails loudly.
+
+Small problems only (one or two short segments, few nodes): full sizes live in bench/.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from planner.ocp import OcpOptions, TaskOcp, exposure_table
+from planner.solve import plan_ocp
+from planner.toppra_baseline import nominal_paths, plan_toppra
+from safemotion.exceptions import PlannerError
+from safemotion.metrics import evaluate
+from safemotion.scenario import load_scenario_dict
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
+
+
+def _small(**changes: object) -> dict:
+    data = yaml.safe_load(SCENARIO.read_text())
+    data = copy.deepcopy(data)
+    data["task"]["waypoints"][2]["position"] = [0.55, -0.25, 0.33]  # 0.12 m below 1
+    data["task"]["sequence"] = [1, 2]
+    data["planner"] = {"nodes_per_segment": 6, "multistart": 1, "max_iter": 300}
+    for key, value in changes.items():
+        block, _, field = key.partition("__")
+        data[block][field] = value
+    return data
+
+
+@pytest.fixture(scope="module")
+def small():
+    return load_scenario_dict(_small(), "small")
+
+
+@pytest.fixture(scope="module")
+def solved(small):
+    return plan_ocp(small)
+
+
+def test_exposure_table(small):
+    assert exposure_table(small) == [[["exposed"]]]
+
+
+def test_ocp_plan_passes_checker(small, solved):
+    plan, stats = solved
+    m = evaluate(small, plan)
+    assert stats["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert m["unsafe_samples"] == 0
+    assert m["max_speed_ratio"] <= 1.0
+    assert m["limit_violations_total"] == 0
+    assert m["max_waypoint_position_error_m"] <= 1e-4
+    assert m["max_waypoint_rotation_error_rad"] <= 1e-3
+    assert max(plan.knot_defect()) < 1e-6
+
+
+def test_ocp_deterministic(small, solved):
+    plan2, _ = plan_ocp(small)
+    plan1, _ = solved
+    np.testing.assert_array_equal(plan1.t, plan2.t)
+    np.testing.assert_array_equal(plan1.q, plan2.q)
+    np.testing.assert_array_equal(plan1.qdd, plan2.qdd)
+
+
+def test_ocp_beats_or_matches_toppra(small, solved):
+    plan, _ = solved
+    tplan, tst = plan_toppra(small)
+    assert plan.duration <= 1.02 * tst["T_s"]
+
+
+def test_locked_null_space_reproduces_toppra(small):
+    """The OCP restricted to toppra's joint path finds toppra's time within 2 %."""
+    paths = tuple(nominal_paths(small, 30))
+    _, tst = plan_toppra(small, samples=30)
+    opt = OcpOptions.from_scenario(
+        small, nodes_per_segment=16, lock_path=paths, tube_radius=0.0, orientation_tolerance=0.0
+    )
+    ocp = TaskOcp(small, opt)
+    q0 = np.vstack([paths[0][np.round(np.linspace(0, 30, 17)).astype(int)]])
+    res = ocp.solve(ocp.pack(q0, np.array([tst["T_s"]])))
+    assert res.success, res.status
+    assert abs(res.total_time - tst["T_s"]) <= 0.02 * tst["T_s"], (res.total_time, tst["T_s"])
+
+
+@pytest.mark.parametrize(
+    ("changes", "group"),
+    [
+        (
+            {
+                "task__waypoints": {
+                    1: {"position": [0.55, -0.25, 0.45], "rpy": [3.14159265358979, 0, 0]},
+                    2: {"position": [2.5, -0.25, 0.33], "rpy": [3.14159265358979, 0, 0]},
+                }
+            },
+            "waypoint pose",
+        ),
+        ({"robot__limits": {"tau_scale": 0.01}}, "torque limits"),
+        ({"robot__limits": {"v_scale": 0.0001}}, "segment durations"),
+    ],
+    ids=["unreachable_waypoint", "torque_cannot_hold_gravity", "too_slow_for_time_bound"],
+)
+def test_infeasible_names_group(changes, group, tmp_path):
+    sc = load_scenario_dict(_small(**changes), "bad")
+    with pytest.raises(PlannerError) as err:
+        plan_ocp(sc, max_iter=150)
+    assert group in str(err.value)
