@@ -184,8 +184,9 @@ after the plan ends [s], >= 0 (default 1.0); ``friction``: joint friction on (de
 the controllers' model (default ``false``); ``joint_noise_std``: standard deviation of the
 measured joint positions [rad or m], >= 0 (default 0); ``payload_kg``: extra mass at the TCP
 that the planner does not know [kg], >= 0 (default 0); ``force_pulse``: ``null`` (default)
-or ``{t, duration, force, frame}``, an external force ``force`` [N] (3 numbers, world) applied from time ``t`` [s]
-(>= 0) for ``duration`` [s] (> 0) at the origin of ``frame`` (default: the task frame);
+or ``{t, duration, force, frame}``, an external force ``force`` [N] (3 numbers, world)
+applied from time ``t`` [s] (>= 0) for ``duration`` [s] (> 0) at the origin of ``frame``
+(default: the task frame);
 ``tissue``: ``null`` (default) or ``{point, normal, stiffness, damping, frame}``, a compliant
 frictionless tissue half-space below the plane through ``point`` [m] with outward
 ``normal`` (default ``[0, 0, 1]``), pushing on the origin of ``frame`` (default: the task
