@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from safemotion.artifacts import Log, Plan, software_versions
-from safemotion.exceptions import SafemotionError
+from safemotion.exceptions import PlannerError, SafemotionError
 from safemotion.metrics import evaluate
 
 LOCAL = ("nominal", "smu", "smu+massmin")
@@ -145,7 +145,12 @@ def run_comparison(
         if label not in controllers:
             continue
         _say(quiet, f"[{label}] planning ({method})")
-        plan = plan_for(method)
+        try:
+            plan = plan_for(method)
+        except PlannerError as e:
+            comp.notes.append(f"{label} omitted: the {method} planner failed: {e}")
+            _say(quiet, f"  {method}: FAILED: {e}")
+            continue
         pm = evaluate(scenario, plan)
         pm["planner_solve_time_s"] = plan.meta["solve_time_s"]
         pm["planner_status"] = str(plan.meta.get("planner_stats", {}).get("status", ""))
@@ -160,8 +165,8 @@ def run_comparison(
         m.update(extra)
         m["planner_solve_time_s"] = pm["planner_solve_time_s"]
         comp.runs[label] = Run(label, log, m)
-    if "ocp+qp" not in controllers:
-        comp.notes.append("ocp+qp not run: no lower bound computed (it needs the OCP)")
+    if "ocp+qp" not in comp.runs:
+        comp.notes.append("no OCP plan: no lower bound computed (it needs the OCP)")
         return comp
     _say(quiet, "[lower bound] kinematic safety bound and the no-safety optimum")
     try:

@@ -82,3 +82,8 @@ simulation:
     normal: [0, 0, 1]
     stiffness: 500.0             # N/m
     damping: 5.0                 # N s/m
+
+# The OCP with the trocar equality does not converge yet from the IK guesses (they ignore the
+# trocar): a small problem and an iteration cap, so that the comparison reports the failure in
+# minutes, not hours.
+planner: {max_iter: 150, nodes_per_segment: 4, multistart: 1}
