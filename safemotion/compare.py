@@ -131,7 +131,7 @@ def run_comparison(
             if (plan_dir is not None and not replan)
             else None
         )
-        if cached is not None:
+        if cached is not None and plan_dir is not None:
             comp.notes.append(
                 f"plan {method}: reused {plan_dir / f'plan_{method}.npz'} (same "
                 "scenario sha256 and planner code; solve time as measured then)"
