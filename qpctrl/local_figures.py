@@ -27,10 +27,11 @@ from safemotion.io import atomic_path  # noqa: E402
 from safemotion.metrics import CLASSES, series  # noqa: E402
 
 COLOURS = {
-    "local_nominal": "black",
-    "local_smu": "tab:blue",
-    "local_smu+massmin_potential": "tab:green",
-    "local_smu+massmin_gradient": "tab:olive",
+    "local_nominal": "black", "local_smu": "tab:blue",
+    "local_smu+massmin_potential": "tab:green", "local_smu+massmin_gradient": "tab:olive",
+    # labels of the comparison (safemotion.compare)
+    "nominal": "black", "smu": "tab:blue", "smu+massmin": "tab:green",
+    "toppra+qp": "tab:orange", "ocp+qp": "tab:red",
 }
 CLASS_COLOURS = {"idle": "white", "nominal": "tab:green", "slowed": "gold", "unsafe": "tab:red"}
 
@@ -94,7 +95,7 @@ def plot_fig5(scenario: Any, logs: dict[str, Log], out: Path) -> Path:
     axes[0].legend(fontsize=7)
     for ax in axes[:4]:
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{scenario.name}: nominal | SMU | SMU + mass minimisation (checker values)")
+    fig.suptitle(f"{scenario.name}: {' | '.join(logs)} (checker values)")
     return _save(fig, out)
 
 
