@@ -67,7 +67,7 @@ def figures(comp: Any, out_dir: Path) -> list[Path]:
                 f"u = [{u[0]:.2f}, {u[1]:.2f}, {u[2]:.2f}]",
             )
         )
-    if leading == 1:
+    if leading == 1 and robot.joint_kind(0) == "prismatic":
         pair = {k: v for k, v in logs.items() if k in ("smu", "smu+massmin")}
         if pair:
             paths.append(plot_fig6(sc, pair, out_dir / "fig6.png"))
