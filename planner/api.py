@@ -90,7 +90,15 @@ def make_plan(
     else:
         raise PlannerError(f"unknown planning method {method!r}; valid: {', '.join(METHODS)}")
     solve = float(stats.get("solve_time_s", time.perf_counter() - t0))
-    meta = {**plan.meta, "method": method, "solve_time_s": solve, "control_margin": control_margin}
+    meta = {
+        **plan.meta,
+        "method": method,
+        "solve_time_s": solve,
+        "control_margin": control_margin,
+        "scenario_sha256": scenario.hash,
+        "planner_fingerprint": planner_fingerprint(),
+        "planner_stats": _jsonable(stats),
+    }
     return dataclasses.replace(plan, meta=meta), stats
 
 
