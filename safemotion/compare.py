@@ -116,7 +116,12 @@ def run_comparison(
             continue
         _say(quiet, f"[{c}] local scheme in MuJoCo")
         t0 = time.perf_counter()
-        log = run_local(scenario, c, "potential", progress=_progress(c, quiet))
+        try:
+            log = run_local(scenario, c, "potential", progress=_progress(c, quiet))
+        except (SafemotionError, ValueError) as e:  # e.g. more redundancy than the scheme has
+            comp.notes.append(f"{c} omitted: {e}")
+            _say(quiet, f"\r  {c}: not applicable: {e}")
+            continue
         _say(quiet, f"\r  {c}: done in {time.perf_counter() - t0:.1f} s")
         m = evaluate(scenario, log)
         m.update(_controller_timing(log))
