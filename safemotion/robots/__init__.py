@@ -44,6 +44,21 @@ from safemotion.robots.build import (
     urdf_model,
 )
 
+# the tool shaft and 2-DoF wrist of paper 2 (lengths m, masses kg, range rad, velocity rad/s,
+# acceleration rad/s², torque N m), shared by the trocar robots
+SHAFT_AND_WRIST: dict[str, float] = {
+    "shaft_length": 0.40,
+    "shaft_mass": 0.25,
+    "shaft_radius": 0.0025,
+    "l7": 0.009,
+    "wrist_link_mass": 0.01,
+    "jaw_mass": 0.005,
+    "wrist_range": 1.5708,
+    "wrist_velocity": 3.0,
+    "wrist_acceleration": 20.0,
+    "wrist_torque": 0.5,
+}
+
 DEFAULT_PARAMS: dict[str, dict[str, float]] = {
     "iiwa14": {"tool_mass": 0.9, "tool_length": 0.15, "tool_radius": 0.04},
     "panda": {},
@@ -58,30 +73,8 @@ DEFAULT_PARAMS: dict[str, dict[str, float]] = {
         "axis_force": 1000.0,
         "carriage_height": 0.0,
     },
-    "ur5_rcm": {
-        "shaft_length": 0.40,
-        "shaft_mass": 0.25,
-        "shaft_radius": 0.0025,
-        "l7": 0.009,
-        "wrist_link_mass": 0.01,
-        "jaw_mass": 0.005,
-        "wrist_range": 1.5708,
-        "wrist_velocity": 3.0,
-        "wrist_acceleration": 20.0,
-        "wrist_torque": 0.5,
-    },
-    "panda_rcm": {
-        "shaft_length": 0.40,
-        "shaft_mass": 0.25,
-        "shaft_radius": 0.0025,
-        "l7": 0.009,
-        "wrist_link_mass": 0.01,
-        "jaw_mass": 0.005,
-        "wrist_range": 1.5708,
-        "wrist_velocity": 3.0,
-        "wrist_acceleration": 20.0,
-        "wrist_torque": 0.5,
-    },
+    "ur5_rcm": dict(SHAFT_AND_WRIST),
+    "panda_rcm": dict(SHAFT_AND_WRIST),
 }
 
 IIWA_ACCEL = np.array([10.0, 10.0, 10.0, 10.0, 15.0, 15.0, 20.0])
