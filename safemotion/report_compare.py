@@ -37,6 +37,13 @@ def _num(x: Any, fmt: str = ".3f") -> str:
     return format(x, fmt)
 
 
+def cycle_cell(m: dict[str, Any]) -> str:
+    """Cycle time, or a plain statement that the run did not finish its task."""
+    if m.get("finished") is False:
+        return f"not finished ({_num(m.get('cycle_time_s'))} s reached)"
+    return _num(m.get("cycle_time_s"))
+
+
 def flatten(obj: Any, prefix: str = "") -> list[tuple[str, float]]:
     """Numeric leaves of a metrics dict as (dotted name, value); lists of segments by name."""
     out: list[tuple[str, float]] = []
@@ -157,7 +164,7 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
             _num((m.get("mean_reflected_mass_kg") or {}).get(p.name), ".2f") for p in sc.pois
         )
         lines.append(
-            f"| {label} | {_num(m.get('cycle_time_s'))} | {_num(m.get('ratio_to_lower_bound'))}"
+            f"| {label} | {cycle_cell(m)} | {_num(m.get('ratio_to_lower_bound'))}"
             f" | {m.get('unsafe_samples', '–')} | {_num(m.get('unsafe_time_s'))}"
             f" | {_num(m.get('max_speed_ratio'))} | {masses}"
             f" | {_num(rms * 1e3 if rms is not None else None)}"
