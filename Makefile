@@ -6,7 +6,9 @@ STAMP  := $(VENV)/.installed-stamp
 DEMO_SCENARIO := scenarios/pick_place_iiwa.yaml
 DEMO_OUT := results/pick_place_iiwa
 
-.PHONY: demo test bench lint venv clean
+SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
+
+.PHONY: demo results test bench lint venv clean
 
 venv: $(STAMP)
 
@@ -16,19 +18,20 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-# Until the comparison lands, the demo shows the kernel: the safety curves and the reflected
-# mass over the self-motion at the critical pick pose (paper 1, Fig. 1 and Fig. 2b).
+# The demo: every controller on the pick-and-place of paper 1, report in results/pick_place_iiwa/
 demo: $(STAMP)
-	$(VENV)/bin/safemotion check $(DEMO_SCENARIO)
-	$(VENV)/bin/safemotion curves --scenario $(DEMO_SCENARIO) --curve sphere_surrogate --curve iso_force:hand_fingers --out $(DEMO_OUT)/curves.png
-	$(VENV)/bin/safemotion massmap $(DEMO_SCENARIO) --waypoint 1 --out $(DEMO_OUT)/massmap_1.png
-	$(VENV)/bin/safemotion massmap $(DEMO_SCENARIO) --waypoint 2 --direction 0,0,-1 --out $(DEMO_OUT)/massmap_2.png
+	$(VENV)/bin/safemotion compare $(DEMO_SCENARIO)
+
+# Regenerate the committed reference outputs of every shipped scenario (report.md, metrics.json,
+# metrics.csv, figures; Logs and Plans are written too but not committed).
+results: $(STAMP)
+	@for f in $(SCENARIOS); do echo "== $$f"; $(VENV)/bin/safemotion compare $$f || exit 1; done
 
 test: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	$(PY) bench/bench_kernel.py
+	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check safemotion planner qpctrl tests bench

@@ -1,0 +1,58 @@
+"""The committed reference results cannot silently go stale.
+
+For every shipped scenario, ``results/<scenario>/metrics.json`` must exist, follow its schema,
+name the scenario file's current sha256 (edit a scenario and this fails until
+``make results`` is run), and list all five controllers. For the demo scenario, a fresh run of
+the nominal controller (a few seconds of simulation) must reproduce the committed numbers.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import jsonschema
+import pytest
+
+from safemotion.compare import CONTROLLERS
+from safemotion.metrics import evaluate
+from safemotion.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
+
+
+def _committed(name: str) -> dict:
+    path = ROOT / "results" / name / "metrics.json"
+    assert path.is_file(), f"{path} missing: run `make results`"
+    return json.loads(path.read_text())
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_committed_results_match_the_scenario(path: Path) -> None:
+    data = _committed(path.stem)
+    schema = json.loads(
+        resources.files("safemotion.data").joinpath("comparison.schema.json").read_text()
+    )
+    jsonschema.validate(data, schema)
+    assert data["scenario_hash"] == load_scenario(path).hash, (
+        f"{path.name} changed since results/{path.stem} was written: run `make results`"
+    )
+    for label in CONTROLLERS:  # each controller was run, or the report says why not
+        assert label in data["controllers"] or any(
+            note.startswith(f"{label} omitted") for note in data["notes"]), label
+    assert (ROOT / "results" / path.stem / "report.md").is_file()
+
+
+def test_fresh_nominal_run_reproduces_committed_metrics() -> None:
+    from qpctrl.local import run_local
+
+    sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
+    fresh = evaluate(sc, run_local(sc, "nominal"))
+    committed = _committed("pick_place_iiwa")["controllers"]["nominal"]
+    assert fresh["cycle_time_s"] == pytest.approx(committed["cycle_time_s"], abs=2e-3)
+    assert fresh["unsafe_samples"] == pytest.approx(committed["unsafe_samples"], rel=0.02, abs=5)
+    assert fresh["max_speed_ratio"] == pytest.approx(committed["max_speed_ratio"], rel=1e-3)
+    for poi, m in fresh["mean_reflected_mass_kg"].items():
+        assert m == pytest.approx(committed["mean_reflected_mass_kg"][poi], rel=1e-3)
