@@ -27,11 +27,16 @@ from safemotion.io import atomic_path  # noqa: E402
 from safemotion.metrics import CLASSES, series  # noqa: E402
 
 COLOURS = {
-    "local_nominal": "black", "local_smu": "tab:blue",
-    "local_smu+massmin_potential": "tab:green", "local_smu+massmin_gradient": "tab:olive",
+    "local_nominal": "black",
+    "local_smu": "tab:blue",
+    "local_smu+massmin_potential": "tab:green",
+    "local_smu+massmin_gradient": "tab:olive",
     # labels of the comparison (safemotion.compare)
-    "nominal": "black", "smu": "tab:blue", "smu+massmin": "tab:green",
-    "toppra+qp": "tab:orange", "ocp+qp": "tab:red",
+    "nominal": "black",
+    "smu": "tab:blue",
+    "smu+massmin": "tab:green",
+    "toppra+qp": "tab:orange",
+    "ocp+qp": "tab:red",
 }
 CLASS_COLOURS = {"idle": "white", "nominal": "tab:green", "slowed": "gold", "unsafe": "tab:red"}
 

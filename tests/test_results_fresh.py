@@ -41,7 +41,8 @@ def test_committed_results_match_the_scenario(path: Path) -> None:
     )
     for label in CONTROLLERS:  # each controller was run, or the report says why not
         assert label in data["controllers"] or any(
-            note.startswith(f"{label} omitted") for note in data["notes"]), label
+            note.startswith(f"{label} omitted") for note in data["notes"]
+        ), label
     assert (ROOT / "results" / path.stem / "report.md").is_file()
 
 
