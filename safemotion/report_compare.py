@@ -106,6 +106,28 @@ def plot_speed_and_mass(comp: Comparison, out_dir: Path) -> list[Path]:
     return paths
 
 
+def plot_rcm(comp: Comparison, out_dir: Path) -> Path:
+    """Lateral RCM error [mm] and the body wall's force [N] over time, all controllers."""
+    sc = comp.scenario
+    k = float(sc.trocar.lateral_stiffness)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for label, run in comp.runs.items():
+        s = series(sc, run.artifact)
+        if s.rcm_lateral_error is None:
+            continue
+        c = COLOURS.get(label)
+        a1.plot(s.t, s.rcm_lateral_error * 1e3, color=c, lw=1.2, label=label)
+        a2.plot(s.t, k * s.rcm_lateral_error, color=c, lw=1.2, label=label)
+    a1.set_ylabel("lateral RCM error [mm]")
+    a2.set_ylabel(f"trocar force [N]\n(body wall {k:g} N/m)")
+    a2.set_xlabel("time [s]")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    a1.set_title(f"{sc.name}: distance of the shaft line from the trocar, and its force")
+    return _save(fig, out_dir / "rcm_error_force.png")
+
+
 def plot_cycle_times(comp: Comparison, out_dir: Path) -> Path:
     """Bar chart: cycle time per controller, unsafe ones hatched, lower bound as a line."""
     labels = list(comp.runs)

@@ -36,7 +36,7 @@ def figures(comp: Any, out_dir: Path) -> list[Path]:
     """Every figure of the report (files in ``out_dir``)."""
     from qpctrl.local_figures import plot_fig5, plot_fig6
     from safemotion.report import plot_self_motion
-    from safemotion.report_compare import plot_cycle_times, plot_speed_and_mass
+    from safemotion.report_compare import plot_cycle_times, plot_rcm, plot_speed_and_mass
     from safemotion.selfmotion import trace_self_motion
 
     sc = comp.scenario
@@ -44,6 +44,8 @@ def figures(comp: Any, out_dir: Path) -> list[Path]:
     paths = [plot_cycle_times(comp, out_dir)]
     paths.append(plot_fig5(sc, logs, out_dir / "fig5.png"))
     paths += plot_speed_and_mass(comp, out_dir)
+    if sc.trocar is not None:
+        paths.append(plot_rcm(comp, out_dir))
     robot = sc.robot
     leading = robot.n - 7
     if leading in (0, 1) and (leading == 0 or robot.joint_kind(0) == "prismatic"):
