@@ -18,9 +18,10 @@ Joint order is by name (``RobotModel.joint_names``) on both sides.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -241,14 +242,20 @@ def run_closed_loop(
     computed from the measured state where it reports none (the checker recomputes them
     independently in any case).
     """
-    # the garbage collector's passes over the growing log lists cost milliseconds every few
-    # dozen steps: a real-time loop runs with it off (re-enabled on exit)
-    gc_was_enabled = gc.isenabled()
+    with _gc_paused():
+        return _loop(robot, sim, controller, q0, t_max, pois, with_armature, settle, meta, progress)
+
+
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """The garbage collector's passes over the growing log lists cost milliseconds every few
+    dozen steps: a real-time loop runs with it off (restored on exit)."""
+    was_enabled = gc.isenabled()
     gc.disable()
     try:
-        return _loop(robot, sim, controller, q0, t_max, pois, with_armature, settle, meta, progress)
+        yield
     finally:
-        if gc_was_enabled:
+        if was_enabled:
             gc.enable()
 
 

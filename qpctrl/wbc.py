@@ -54,7 +54,7 @@ from qpctrl.sim import StepOutput
 from safemotion.artifacts import Plan, Segment
 from safemotion.model import LWA, RobotModel
 from safemotion.reflected_mass import ReflectedMass
-from safemotion.safety import EXPOSURE_TOL, POI
+from safemotion.safety import POI
 
 BIG = 1e20  # "no bound" for the QP (not inf)
 
@@ -203,7 +203,7 @@ class QPTrackingController:
                     }
                 )
                 tau, status = self.safe_stop(q, qd, problem)
-        self._prev = (qd.copy(), self.M.copy(), data_nle_copy(self.data), tau.copy())
+        self._prev = (qd.copy(), self.M.copy(), np.array(self.data.nle), tau.copy())
         self._bookkeeping(t, q)
         done = (
             self.stopped
@@ -315,7 +315,10 @@ class QPTrackingController:
                     factored = True
                 f = u @ Jp
                 m_u = 1.0 / float(f @ pin.cholesky.solve(model, data, f))
-            v_safe = self._safe_speed(i, m_u, data.oMf[row.fid].rotation, u)
+            # a grazing face (motion nearly perpendicular to it) counts as exposed: the
+            # checker's rule flips with the sign of a tiny velocity component, so the
+            # controller is stricter by ``gains.grazing_cos`` (as the planner's exposure table)
+            v_safe = row.poi.safe_speed(m_u, data.oMf[row.fid].rotation, u, g_.grazing_cos)
             info[row.poi.name] = {"v": v, "m_u": m_u, "v_safe": v_safe}
             if v_safe < math.inf:
                 # uᵀ (v + (Jp q̈ + J̇p q̇) dt) ≤ margin · v_safe
@@ -338,23 +341,9 @@ class QPTrackingController:
             norm = math.sqrt(corr @ corr)
             if norm > g_.rcm_max_correction:
                 corr *= g_.rcm_max_correction / norm
-            b = corr - self.rcm.jdot_qdot(q, qd)
+            b = corr - self.rcm.jdot_qdot_from_data(data)
             self.last_rcm_error = e_rcm
         return QPProblem(H=H, g=grad, A=A, b=b, C=C, l=lo, u=up, lb=lb, ub=ub), info
-
-    def _safe_speed(self, i: int, m_u: float, R: np.ndarray, u: np.ndarray) -> float:
-        """POI.safe_speed for a unit direction u: the same exposure rule, without the
-        general-purpose checks (this runs every step)."""
-        u_local = R.T @ u
-        best = math.inf
-        # a grazing face (motion nearly perpendicular to it) counts as exposed: the checker's
-        # rule flips with the sign of a tiny velocity component, so the controller is
-        # stricter by ``gains.grazing_cos`` (as the planner's exposure table)
-        threshold = EXPOSURE_TOL - self.gains.grazing_cos
-        for axis, curve in self._faces[i]:
-            if axis is None or float(axis @ u_local) > threshold:
-                best = min(best, float(curve(m_u)))
-        return best
 
     def _joint_bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Acceleration bounds from position, velocity and acceleration limits (viable).
@@ -451,8 +440,3 @@ class QPTrackingController:
             )
             self._seg_t0 = t
             self._seg += 1
-
-
-def data_nle_copy(data: pin.Data) -> np.ndarray:
-    """The model's bias forces of the last step (copied: pinocchio reuses its buffers)."""
-    return np.array(data.nle)

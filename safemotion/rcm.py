@@ -249,6 +249,13 @@ class RcmConstraint:
         qd = np.asarray(qd, dtype=float)
         pin.forwardKinematics(model, data, q, qd, np.zeros(self.robot.n))
         pin.updateFramePlacements(model, data)
+        return self.jdot_qdot_from_data(data)
+
+    def jdot_qdot_from_data(self, data: pin.Data) -> np.ndarray:
+        """As :meth:`jdot_qdot`, from a ``data`` on which the caller already ran the kinematics
+        at (q, q̇, q̈ = 0) and ``updateFramePlacements`` (e.g. ``computeAllTerms``: control
+        loops)."""
+        model = self.robot.model
         oMf = data.oMf[self.fid]
         o, R = oMf.translation, oMf.rotation
         vel = pin.getFrameVelocity(model, data, self.fid, LWA)

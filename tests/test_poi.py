@@ -158,3 +158,17 @@ def test_poi_from_spec() -> None:
         POI.from_spec({"name": "x", "frame": "f", "faces": [{"axis": [0, 0, 1]}]})
     with pytest.raises(CurveError, match="unknown key"):
         POI.from_spec({"name": "x", "frame": "f", "faces": [], "colour": 1})
+
+
+def test_grazing_tolerance_only_adds_exposure() -> None:
+    """A controller's grazing tolerance counts a face perpendicular to the motion as exposed;
+    with tolerance 0 the rule is the checker's."""
+    from safemotion.safety import POI, Face, curve_from_spec
+
+    curve = curve_from_spec({"type": "energy", "E_max_J": 0.2, "m_H_kg": 40.0})
+    poi = POI("tip", "tcp", [Face([0.0, 0.0, 1.0], curve)])
+    R = np.eye(3)
+    sideways = np.array([1.0, 0.0, -1e-3])  # almost perpendicular, slightly away from +z
+    assert poi.safe_speed(5.0, R, sideways) == float("inf")
+    assert poi.safe_speed(5.0, R, sideways, grazing_cos=0.05) == pytest.approx(curve(5.0))
+    assert poi.safe_speed(5.0, R, -sideways, grazing_cos=0.05) == pytest.approx(curve(5.0))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from plans import joint_plan
 
-from qpctrl.qp import FALLBACK, SOLVED, solve_reference
+from qpctrl.qp import FALLBACK, SOLVED, SOLVED_BY_BACKUP, solve_reference
 from qpctrl.sim import ForcePulse, SimOptions, Simulator, run_closed_loop
 from qpctrl.wbc import QPTrackingController
 from safemotion.artifacts import Log, Plan
@@ -112,3 +112,24 @@ def test_infeasible_constraints_lead_to_a_checked_safe_stop(scenario: Scenario) 
     assert np.all(np.abs(log.tau) <= sc.robot.limits.tau_max * (1 + 1e-6))
     assert np.abs(log.qd[-1]).max() < 1e-3  # stopped
     assert evaluate(sc, log)["unsafe_samples"] == 0
+
+
+def test_trocar_equality_pulls_the_shaft_onto_the_trocar() -> None:
+    """rcm_ur5: a plan holding a trocar-consistent pose, started 2 mm off the trocar: the QP's
+    hard RCM equality brings the lateral error below 0.1 mm without a QP failure."""
+    from safemotion.rcm import RcmConstraint, rcm_ik
+
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "rcm_ur5.yaml")
+    robot = sc.robot
+    rcm = RcmConstraint.from_trocar(robot, sc.trocar)
+    first = sc.sequence[0]
+    q = rcm_ik(robot, rcm, sc.waypoints[first], sc.task_frame, sc.waypoint_configuration(first))
+    plan = joint_plan(robot, [q, q], [first, first], [0.6])
+    ctrl = QPTrackingController(robot, plan, sc.task_frame, sc.pois, sc.waypoints, trocar=sc.trocar)
+    q0 = q.copy()
+    q0[0] += 0.004  # shoulder pan: moves the shaft sideways at the trocar
+    assert np.linalg.norm(rcm.error(q0)) > 1e-3
+    log = run_closed_loop(robot, Simulator(robot, sc.task_frame), ctrl, q0, 0.6, sc.pois)
+    assert np.all((log.qp_status == SOLVED) | (log.qp_status == SOLVED_BY_BACKUP))
+    errors = np.array([np.linalg.norm(rcm.error(x)) for x in log.q])
+    assert errors[-1] < 1e-4 and errors[-100:].max() < 1e-4

@@ -220,7 +220,9 @@ class POI:
         cos = u_local @ self._axes.T  # (T, F)
         return (cos > EXPOSURE_TOL) | self._omni[None, :] | ~moving[:, None]
 
-    def safe_speed(self, m_u: float, R_world_frame: ArrayLike, v_world: ArrayLike) -> float:
+    def safe_speed(
+        self, m_u: float, R_world_frame: ArrayLike, v_world: ArrayLike, grazing_cos: float = 0.0
+    ) -> float:
         """Safe speed of the POI for a motion.
 
         Args:
@@ -228,6 +230,8 @@ class POI:
             R_world_frame: Orientation of the POI frame in the world [(3, 3)].
             v_world: Velocity of the POI in the world [(3,)] [m/s]; only its direction is
                 used (below ``ZERO_SPEED_THRESHOLD`` every face counts as exposed).
+            grazing_cos: Also count a face as exposed when the motion is within this cosine of
+                perpendicular to it (0: the checker's rule; a controller may be stricter).
 
         Returns:
             ``min`` over exposed faces of ``face.curve(m_u)`` [m/s]; ``inf`` if none is
@@ -244,7 +248,11 @@ class POI:
         best = math.inf
         for face in self._faces:
             axis = face.axis
-            if u_local is None or axis is None or float(axis @ u_local) > EXPOSURE_TOL:
+            if (
+                u_local is None
+                or axis is None
+                or float(axis @ u_local) > (EXPOSURE_TOL - grazing_cos)
+            ):
                 best = min(best, float(face.curve(m)))
         return best
 
