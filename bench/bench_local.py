@@ -1,11 +1,19 @@
-"""Benchmark: one control step of the local scheme (paper 1) -- SMU + attractive-potential
-mass minimisation with the goal search (iteration cap per cycle), impedance controller
-included -- for the 7-DOF iiwa14 and the 8-DOF iiwa14 on a linear axis.
+"""Benchmark: one control step of the local scheme (paper 1) as it runs in the closed loop --
+model update, SMU, reference, impedance law, null-space torque with the goal search
+(attractive-potential variant, iteration cap per cycle), torque clipping -- for the 7-DOF
+iiwa14 (``pick_place_iiwa``) and the 8-DOF iiwa14 on a linear axis (``linear_axis_iiwa``).
 
-The step is timed in the middle of the critical downward segment (7 DOF) / of the sideways
-motion (8 DOF), with the goal search running (not yet terminated) and re-started every 200
-calls so that the searching iterations, not only the cheap tracking ones, are timed.
-Target (issue 3): median <= 150 us, p99 <= 500 us.
+What is timed: ``LocalController.step`` inside :func:`qpctrl.local.run_local` (MuJoCo closed
+loop, the loop's own per-step timer ``Log.controller_step_us``, garbage collector paused as in
+the loop) over every control step of the whole scenario: goal-search restarts at each new
+segment, the searching cycles after them and the tracking cycles in between all count as
+often as they occur. The simulation step is not timed.
+
+The closed loop is deterministic (checked: every run gives the same torques), so step k does
+the same computation in every run; ``median_us``/``p99_us`` are the statistics of each step's
+minimum over ``REPEATS`` runs, which removes the preemptions by other processes on a shared
+machine but keeps every deterministic cost (restarts, searching cycles). ``raw_*`` pool all
+runs' samples unfiltered. Target (issue 3): median <= 150 us, p99 <= 500 us.
 """
 
 from __future__ import annotations
@@ -16,49 +24,65 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import report, save, time_calls  # noqa: E402
+from common import report, save  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+REPEATS = 3
 
 
-def step_timer(scenario_file: str, advance: float) -> tuple[object, int]:
-    from qpctrl.local import LocalController, LocalOptions
+def closed_loop_steps(scenario_file: str, repeats: int = REPEATS) -> tuple[np.ndarray, int]:
+    """Per-step controller times [µs] of ``repeats`` closed-loop runs (repeats, T − 1), and n."""
+    from qpctrl.local import run_local
     from safemotion.scenario import load_scenario
 
     sc = load_scenario(ROOT / "scenarios" / scenario_file)
-    ctrl = LocalController(sc, LocalOptions.for_controller("smu+massmin", "potential"))
-    q = sc.waypoint_configuration(sc.sequence[0])
-    qd = np.zeros(sc.robot.n)
-    ctrl.reset(0.0, q, qd)
-    # advance the reference into the segment (the controller's state, robot held at q)
-    t = 0.0
-    for _ in range(int(advance / 1e-3)):
-        ctrl.step(t, q, qd)
-        t += 1e-3
-    calls = [0]
+    runs, tau0 = [], None
+    for _ in range(repeats):
+        log = run_local(sc, "smu+massmin", "potential")
+        assert log.controller_step_us is not None
+        if tau0 is None:
+            tau0 = log.tau
+        elif not np.array_equal(log.tau, tau0):
+            raise RuntimeError("closed loop not deterministic: per-step minimum not valid")
+        runs.append(np.asarray(log.controller_step_us[1:]))  # the first step warms up
+    return np.array(runs), sc.robot.n
 
-    def one() -> None:
-        calls[0] += 1
-        if calls[0] % 200 == 0 and ctrl.mm is not None:
-            ctrl.mm.restart(q, ctrl.ref.direction, ctrl._pose(q))
-        ctrl.step(t, q, qd)
 
-    return one, sc.robot.n
+def stats(us: np.ndarray) -> dict[str, float]:
+    """median, p95, p99, mean, min, max [µs] and the number of samples."""
+    return {
+        "median_us": float(np.median(us)),
+        "p95_us": float(np.percentile(us, 95)),
+        "p99_us": float(np.percentile(us, 99)),
+        "mean_us": float(us.mean()),
+        "min_us": float(us.min()),
+        "max_us": float(us.max()),
+        "repeats": int(us.size),
+    }
 
 
 def main() -> None:
     results = {}
-    for name, file, adv in (
-        ("local_step_7dof_iiwa14", "pick_place_iiwa.yaml", 0.3),
-        ("local_step_8dof_linear_axis", "linear_axis_iiwa.yaml", 0.5),
+    for name, file in (
+        ("local_step_7dof_iiwa14", "pick_place_iiwa.yaml"),
+        ("local_step_8dof_linear_axis", "linear_axis_iiwa.yaml"),
     ):
-        fn, n = step_timer(file, adv)
-        stats = time_calls(fn, repeats=3000, warmup=200)
-        stats["target_median_us"] = 150.0
-        stats["target_p99_us"] = 500.0
-        stats["n_joints"] = n
-        report(f"{name} (SMU + potential + goal search)", stats, target_us=150.0)
-        results[name] = stats
+        runs, n = closed_loop_steps(file)
+        best = stats(runs.min(axis=0))
+        raw = stats(runs.ravel())
+        st: dict[str, object] = dict(best)
+        st.update({f"raw_{k}": v for k, v in raw.items() if k != "repeats"})
+        st.update(
+            scenario=file,
+            runs=REPEATS,
+            target_median_us=150.0,
+            target_p99_us=500.0,
+            n_joints=n,
+            met=best["median_us"] <= 150.0 and best["p99_us"] <= 500.0,
+        )
+        report(f"{name} (closed loop, per-step min)", best, target_us=150.0)
+        report(f"{name} (closed loop, raw)", raw)
+        results[name] = st
     print(f"saved {save('local', results)}")
 
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 from safemotion.model import LWA, RobotModel
 
@@ -61,29 +62,57 @@ class ImpedanceGains:
 
 @dataclass
 class TaskTerms:
-    """Quantities of one step that the null-space schemes reuse.
+    """Model quantities of one step (q, q̇ only), shared by the control law, the SMU and the
+    null-space schemes.
 
     Attributes:
-        J: task Jacobian (6, n); M: mass matrix (n, n); Minv: M⁻¹ (n, n);
-        Lam: Λ (6, 6); position: task-frame position (3,); rotation: (3, 3);
-        velocity: task twist J q̇ (6,); pose_error: e (6,).
+        J: task Jacobian (6, n); Minv: M⁻¹ (n, n); M (property): mass matrix (n, n);
+        position: task-frame position (3,) [m]; rotation: (3, 3);
+        velocity: task twist J q̇ (6,); dJqd: J̇ q̇ (6,) (classical); nle: C q̇ + g (n,);
+        chol: upper Cholesky factor of Λ⁻¹ = J M⁻¹ Jᵀ (+ damping) (6, 6), or None where it
+            failed (then ``_Lam`` holds Λ); pose_error: e (6,) of the last control law.
     """
 
     J: np.ndarray
-    M: np.ndarray
+    M_upper: np.ndarray  # pinocchio's crba: upper triangle of M
     Minv: np.ndarray
-    Lam: np.ndarray
     position: np.ndarray
     rotation: np.ndarray
     velocity: np.ndarray
-    pose_error: np.ndarray
-    _LJMinv: np.ndarray | None = field(default=None, repr=False)
+    dJqd: np.ndarray
+    nle: np.ndarray
+    chol: np.ndarray | None
+    pose_error: np.ndarray | None = None
+    _Lam: np.ndarray | None = field(default=None, repr=False)
+    _M: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def M(self) -> np.ndarray:
+        """M (n, n), symmetric (filled on first use)."""
+        if self._M is None:
+            U = self.M_upper
+            self._M = np.triu(U) + np.triu(U, 1).T
+        return self._M
+
+    def lam(self, x: np.ndarray) -> np.ndarray:
+        """Λ x for x (6,) or (6, k) (a triangular solve with :attr:`chol`)."""
+        if self.chol is None:
+            assert self._Lam is not None
+            return self._Lam @ x
+        return dpotrs(self.chol, x)[0]
+
+    @property
+    def Lam(self) -> np.ndarray:
+        """Λ (6, 6) [kg, kg m²] (computed on first use)."""
+        if self._Lam is None:
+            Lam = self.lam(np.eye(6))
+            self._Lam = 0.5 * (Lam + Lam.T)
+        return self._Lam
 
     def project(self, tau0: np.ndarray) -> np.ndarray:
         """Nᵀ τ0 = τ0 − Jᵀ Λ J M⁻¹ τ0 (n,)."""
-        if self._LJMinv is None:
-            self._LJMinv = self.Lam @ (self.J @ self.Minv)
-        return tau0 - self.J.T @ (self._LJMinv @ tau0)
+        J = self.J
+        return tau0 - J.T @ self.lam(J @ (self.Minv @ tau0))
 
 
 class CartesianImpedance:
@@ -108,10 +137,45 @@ class CartesianImpedance:
         self.D = 2.0 * g.zeta * omega
         self._zero = np.zeros(robot.n)
         self._eye6 = np.eye(6) * g.singular_damping
-        self._lower = np.tril_indices(robot.n, -1)
 
     def __repr__(self) -> str:
         return f"CartesianImpedance({self.robot.name!r}, frame={self.frame!r}, {self.gains})"
+
+    def update(self, q: np.ndarray, qd: np.ndarray) -> TaskTerms:
+        """The model terms at (q, q̇) (one pinocchio pass each: M and its Cholesky factor
+        (M⁻¹), C q̇ + g, J, J̇ q̇)."""
+        model, data, fid = self.model, self.data, self.fid
+        M_upper = pin.crba(model, data, q).copy()  # upper triangle filled
+        pin.cholesky.decompose(model, data)  # of data.M, just computed
+        Minv = pin.cholesky.computeMinv(model, data)  # full, symmetric (a new array)
+        nle = pin.nonLinearEffects(model, data, q, qd).copy()
+        J = pin.computeFrameJacobian(model, data, q, fid, LWA).copy()
+        pin.forwardKinematics(model, data, q, qd, self._zero)
+        pin.updateFramePlacement(model, data, fid)
+        dJqd = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
+        oMf = data.oMf[fid]
+        A = J @ Minv @ J.T + self._eye6
+        chol, info = dpotrf(A)
+        terms = TaskTerms(
+            J, M_upper, Minv, oMf.translation.copy(), oMf.rotation.copy(), J @ qd, dJqd, nle, chol
+        )
+        if info != 0:  # not positive definite in floating point: explicit inverse
+            terms.chol = None
+            Lam = np.linalg.pinv(A)
+            terms._Lam = 0.5 * (Lam + Lam.T)
+        return terms
+
+    def law(
+        self, terms: TaskTerms, pose_d: pin.SE3, twist_d: np.ndarray, accel_d: np.ndarray
+    ) -> np.ndarray:
+        """τ_prim (n,) for the desired pose, twist (6,) and acceleration (6,); sets
+        ``terms.pose_error``."""
+        e = np.empty(6)
+        e[:3] = pose_d.translation - terms.position
+        e[3:] = pin.log3(pose_d.rotation @ terms.rotation.T)
+        terms.pose_error = e
+        F = terms.lam(accel_d - terms.dJqd + self.K * e + self.D * (twist_d - terms.velocity))
+        return terms.J.T @ F + terms.nle
 
     def terms(
         self,
@@ -121,29 +185,11 @@ class CartesianImpedance:
         twist_d: np.ndarray,
         accel_d: np.ndarray,
     ) -> tuple[np.ndarray, TaskTerms]:
-        """τ_prim (n,) and the reusable terms of this step."""
-        model, data, fid = self.model, self.data, self.fid
-        il = self._lower
-        M = pin.crba(model, data, q).copy()  # upper triangle filled
-        M[il] = M.T[il]
-        nle = pin.nonLinearEffects(model, data, q, qd).copy()
-        Minv = pin.computeMinverse(model, data, q).copy()
-        Minv[il] = Minv.T[il]
-        J = pin.computeFrameJacobian(model, data, q, fid, LWA).copy()
-        pin.forwardKinematics(model, data, q, qd, self._zero)
-        pin.updateFramePlacement(model, data, fid)
-        dJqd = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
-        oMf = data.oMf[fid]
-        p, R = oMf.translation.copy(), oMf.rotation.copy()
-        e = np.concatenate((pose_d.translation - p, pin.log3(pose_d.rotation @ R.T)))
-        xd = J @ qd
-        A = J @ Minv @ J.T + self._eye6
-        Lam = np.linalg.inv(A)
-        Lam = 0.5 * (Lam + Lam.T)
-        F = Lam @ (accel_d - dJqd + self.K * e + self.D * (twist_d - xd))
-        tau = J.T @ F + nle
-        return tau, TaskTerms(J, M, Minv, Lam, p, R, xd, e)
+        """τ_prim (n,) and the reusable terms of this step (:meth:`update` + :meth:`law`)."""
+        terms = self.update(q, qd)
+        return self.law(terms, pose_d, twist_d, accel_d), terms
 
     def null_damping(self, qd: np.ndarray, M: np.ndarray) -> np.ndarray:
-        """Unprojected null-space damping torque −d_null diag(M) q̇ (n,)."""
+        """Unprojected null-space damping torque −d_null diag(M) q̇ (n,) (M: full or its
+        upper triangle)."""
         return -self.gains.d_null * np.diag(M) * qd

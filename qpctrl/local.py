@@ -166,18 +166,21 @@ class LocalController:
         return pin.SE3(self._data.oMf[fid])
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
+        """One control period: model update at (q, q̇) (pinocchio once, shared by the SMU,
+        the impedance law and the null-space projector), SMU, reference, τ_prim, null-space
+        torque (goal search), torque clipping."""
         ref = self.ref
+        terms = self.imp.update(q, qd)
         new_segment = ref.index != self._last_segment and not ref.done
         if new_segment:
             self._last_segment = ref.index
             if self.mm is not None:
-                self.mm.restart(q, ref.direction, self._pose(q))
+                self.mm.restart(q, ref.direction, pin.SE3(terms.rotation, terms.position))
         sd_law = ref.law_speed()
-        i = min(ref.index, len(ref.lines) - 1)
-        twist_law = np.concatenate((ref._dir[i] * sd_law, ref._rate[i] * sd_law))
-        smu = self.smu.scale(q, twist_law, sd_law, new_segment)
+        twist_law = ref.xi[min(ref.index, len(ref.lines) - 1)] * sd_law
+        smu = self.smu.scale(q, twist_law, sd_law, new_segment, terms.J, terms.rotation)
         rs = ref.step(t, smu.sigma)
-        tau, terms = self.imp.terms(q, qd, rs.pose, rs.twist, rs.accel)
+        tau = self.imp.law(terms, rs.pose, rs.twist, rs.accel)
         values: dict[str, float] = {
             "sigma": smu.sigma,
             "s": rs.s,
@@ -198,11 +201,10 @@ class LocalController:
             if self.mm.search is not None:
                 values["search_iterations"] = float(self.mm.search.state.iterations)
         else:
-            tau_ns = terms.project(self.imp.null_damping(qd, terms.M))
+            tau_ns = terms.project(self.imp.null_damping(qd, terms.M_upper))
         tau = tau + tau_ns
-        saturated = float(np.abs(tau).max() > self.tau_max_min) and bool(
-            (np.abs(tau) > self.tau_max).any()
-        )
+        abs_tau = np.abs(tau)
+        saturated = bool(abs_tau.max() > self.tau_max_min) and bool((abs_tau > self.tau_max).any())
         if saturated:
             tau = np.clip(tau, -self.tau_max, self.tau_max)
         values["tau_saturated"] = float(saturated)
@@ -253,6 +255,7 @@ def run_local(
             "max_iter": opts.search.max_iter,
             "margin": np.asarray(opts.search.margin).tolist(),
             "dq_max": opts.search.dq_max,
+            "period": opts.search.period,
         },
         "k_potential": np.asarray(opts.k_potential).tolist(),
         "d_potential": np.asarray(opts.d_potential).tolist(),

@@ -35,10 +35,10 @@ compared (eq. 14): a mass that rises means a minimum was passed. Conservative bo
 The search is incremental: at most ``max_iter`` iterations per control cycle; between cycles
 it keeps its state, and the current goal is drift-corrected to the task pose of the new cycle
 (the end effector moves while the search runs). After termination the goal *tracks* the
-minimum as the pose moves: each cycle probes one step (alternating the direction after a
-failed probe) and moves if the mass drops without a bound being violated further; a goal that
-the moving pose carried outside the bounds steps back inside first. The search is restarted
-(from the current q) when the direction u changes to a new segment.
+minimum as the pose moves: each probe (see "Update rate") tries one step (alternating the
+direction after a failed probe) and moves if the mass drops without a bound being violated
+further; a goal that the moving pose carried outside the bounds steps back inside first. The
+search is restarted (from the current q) when the direction u changes to a new segment.
 
 Two redundant DOF (sec. V) -- :class:`GoalSearch2D`
 --------------------------------------------------
@@ -50,6 +50,24 @@ parametrised by (q_x, q3) as in Fig. 6. Iterative gradient descent on it:
 mass halves the step (down to ``step_min``: the local minimum is found); a step that violates
 the conservative bounds further keeps only the admissible one of its two components (or
 stops at the bound).
+
+Update rate
+-----------
+While the 1-D search is searching (after a restart, until one of the five cases terminates
+it) it runs every control cycle with the paper's iteration cap, as before. Once it tracks its
+minimum, and throughout the 2-D descent, the goal is updated every ``SearchConfig.period``-th
+cycle only (default 3, i.e. 333 Hz in the 1 kHz loop); in between, :meth:`torque` holds q*
+and its mass, and a 1-D tracking update makes the probes of the held cycles (up to
+``period``, stopping when both directions fail), so the tracker's speed is unchanged.
+Reason: one update (1-D tracking: a drift correction and probes; 2-D: mass, gradient and
+null-space pair at the iterate plus a probe) costs about as much as the rest of the control
+step, and the robot cannot use a faster goal: the null-space motion toward q* is saturated at
+``v_fraction · v_max`` (0.5 · 1.0-2.6 rad/s) and its spring's bandwidth is √k_potential ≈
+8 rad/s, far below 333 Hz; the held goal lags the moving task pose by ≤ 3 ms (≤ 0.9 mm at
+0.29 m/s), an offset that the null-space projector keeps out of the task. On the shipped
+scenarios the checker's results stay the same (no unsafe sample, equal segment durations,
+mean m_u within 0.2 %); from period 4 on the upward, non-binding panda segments settle in
+another local minimum (mean m_u +9 % there), hence 3.
 
 Decisions: u is the POI's current direction of motion (measured velocity above
 ``u_speed`` [m/s]; at rest the direction of the current or next line, i.e. the minimisation is
@@ -64,6 +82,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv, dpotrf, dpotrs
 
 from safemotion.exceptions import SingularityError
 from safemotion.model import LWA, RobotModel
@@ -90,6 +109,9 @@ class SearchConfig:
         flat: relative mass change below which two iterates count as equal [-]: the
             iterates carry a second-order pose drift (corrected one step later) whose effect
             on m_u is of this order, so smaller differences say nothing about the slope.
+        period: control cycles per goal update once the 1-D search tracks its minimum and
+            in the 2-D descent [-] (1: every cycle); in between, q* is held (module
+            docstring, "Update rate").
     """
 
     step: float = 0.01
@@ -100,18 +122,27 @@ class SearchConfig:
     step_min: float = 0.002
     max_total: int = 5000
     flat: float = 1e-5
+    period: int = 3
 
 
 @dataclass
 class _Eval:
+    """An iterate: q (n,), m_u [kg], bound violation, kernel w (n,), drift correction (n,),
+    q3 [rad] and the pseudo-inverse J⁺ = Jᵀ (J Jᵀ)⁻¹ (n, 6) of its task Jacobian."""
+
     q: np.ndarray
     m: float
     viol: float
     w: np.ndarray
     corr: np.ndarray
     q3: float
-    J: np.ndarray | None = None
-    Ainv: np.ndarray | None = None
+    Jpinv: np.ndarray | None = None
+
+
+def _unit3(u: np.ndarray) -> np.ndarray:
+    """u (3,) normalised (no checks: the callers pass non-zero directions)."""
+    u = np.asarray(u, float)
+    return u / math.sqrt(float(u @ u))
 
 
 @dataclass
@@ -152,6 +183,9 @@ class _Evaluator:
                 if robot.joint_kind(k) == "prismatic":
                     margin[k] = 2.0 * float(cfg.margin)
         self.zero = np.zeros(robot.n)
+        self._target: pin.SE3 | None = None  # cached translation / rotation of the target
+        self._tp = np.zeros(3)
+        self._tR = np.eye(3)
         self.set_bounds(robot.limits.q_min + margin, robot.limits.q_max - margin)
 
     def set_bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -168,26 +202,27 @@ class _Evaluator:
         return float(x[x > 0].sum())
 
     def pose_error(self, target: pin.SE3) -> np.ndarray:
-        """e_x of the frame placement last computed (data.oMf) w.r.t. ``target``."""
+        """e_x (6,) of the frame placement last computed (data.oMf) w.r.t. ``target`` (its
+        translation and rotation are cached per object: do not modify a target in place)."""
+        if target is not self._target:  # the reference kept in _target prevents id reuse
+            self._target, self._tp, self._tR = target, target.translation, target.rotation
         oMf = self.data.oMf[self.fid]
-        return np.concatenate(
-            (target.translation - oMf.translation, pin.log3(target.rotation @ oMf.rotation.T))
-        )
+        e = np.empty(6)
+        e[:3] = self._tp - oMf.translation
+        e[3:] = pin.log3(self._tR @ oMf.rotation.T)
+        return e
 
     def mass_at(self, q: np.ndarray, u: np.ndarray) -> float:
         Jv = pin.computeFrameJacobian(self.model, self.data, q, self.poi_fid, LWA)[:3]
         return self.mass(q, Jv, u)
 
     def jac_pose(self, q: np.ndarray, target: pin.SE3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Task Jacobian J (6, n) (a new array), pose error e (6,) and the POI's Jv (3, n)."""
         model, data = self.model, self.data
         J = pin.computeFrameJacobian(model, data, q, self.fid, LWA)  # also sets oMf[fid]
-        oMf = data.oMf[self.fid]
-        e = np.concatenate(
-            (target.translation - oMf.translation, pin.log3(target.rotation @ oMf.rotation.T))
-        )
+        e = self.pose_error(target)
         if self.poi_fid == self.fid:
             return J, e, J[:3]
-        J = J.copy()
         return J, e, pin.computeFrameJacobian(model, data, q, self.poi_fid, LWA)[:3]
 
     def mass(self, q: np.ndarray, Jv: np.ndarray, u: np.ndarray) -> float:
@@ -236,35 +271,40 @@ class GoalSearch:
 
     # -------------------------------------------------------------------- evaluation
     def _evaluate(self, q: np.ndarray, target: pin.SE3) -> _Eval:
-        J, e, Jv = self.ev.jac_pose(q, target)
+        return self._finish(q, *self._probe(q), target)
+
+    def _probe(self, q: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """Task Jacobian (6, n), m_u [kg] and bound violation at q (the cheap part of an
+        evaluation; :meth:`_finish` completes it while ev.data still holds q's kinematics)."""
+        ev = self.ev
+        J = pin.computeFrameJacobian(ev.model, ev.data, q, ev.fid, LWA)  # sets oMf[fid]
+        if ev.poi_fid == ev.fid:
+            Jv = J[:3]
+        else:
+            Jv = pin.computeFrameJacobian(ev.model, ev.data, q, ev.poi_fid, LWA)[:3]
+        return J, ev.mass(q, Jv, self.u), ev.violation(q)
+
+    def _finish(
+        self, q: np.ndarray, J: np.ndarray, m: float, viol: float, target: pin.SE3
+    ) -> _Eval:
+        """Kernel vector, drift correction and J⁺ at the q just probed."""
+        e = self.ev.pose_error(target)
         w_prev = self.cur.w if self.cur is not None else None
-        J = J.copy()
-        w, corr, Ainv = _kernel_and_correction(J, e, self.coordinate, self._others, w_prev)
-        m = self.ev.mass(q, Jv, self.u)
-        return _Eval(
-            q, m, self.ev.violation(q), w, self.cfg.gain * corr, float(q[self.coordinate]), J, Ainv
-        )
+        w, corr, Jpinv = _kernel_and_correction(J, e, self.coordinate, self._others, w_prev)
+        return _Eval(q, m, viol, w, self.cfg.gain * corr, float(q[self.coordinate]), Jpinv)
 
     def _retarget(self, ev: _Eval, target: pin.SE3) -> _Eval:
         """Move an iterate onto the self-motion of a new task pose (one drift-correction step
-        with its stored J, (J Jᵀ)⁻¹) and re-evaluate its mass there; w is kept (it changes
-        little over one control period) and recomputed by the next step."""
+        with its stored J⁺) and re-evaluate its mass there; w is kept (it changes little over
+        one control period) and recomputed by the next step."""
         q = ev.q + ev.corr
         pin.framesForwardKinematics(self.ev.model, self.ev.data, q)
         e = self.ev.pose_error(target)
-        assert ev.J is not None and ev.Ainv is not None
-        q = q + self.cfg.gain * (ev.J.T @ (ev.Ainv @ e))
+        assert ev.Jpinv is not None
+        q = q + self.cfg.gain * (ev.Jpinv @ e)
         m = self.ev.mass_at(q, self.u)
-        return _Eval(
-            q,
-            m,
-            self.ev.violation(q),
-            ev.w,
-            np.zeros_like(q),
-            float(q[self.coordinate]),
-            ev.J,
-            ev.Ainv,
-        )
+        zero = self.ev.zero  # never written to
+        return _Eval(q, m, self.ev.violation(q), ev.w, zero, float(q[self.coordinate]), ev.Jpinv)
 
     def _step_from(self, ev: _Eval, d: float, target: pin.SE3) -> _Eval:
         return self._evaluate(ev.q + d * self.cfg.step * ev.w + ev.corr, target)
@@ -277,7 +317,7 @@ class GoalSearch:
     # ------------------------------------------------------------------------ public
     def restart(self, q: np.ndarray, u: np.ndarray, target: pin.SE3) -> None:
         """Start a new search from the current configuration q (n,) for direction u (3,)."""
-        self.u = np.asarray(u, float) / np.linalg.norm(u)
+        self.u = _unit3(u)
         st = self.state = SearchState()
         ev = self._evaluate(np.asarray(q, float).copy(), target)
         st.iterations += 1
@@ -310,9 +350,14 @@ class GoalSearch:
         self._set_goal(goal)
 
     def iterate(
-        self, target: pin.SE3, u: np.ndarray | None = None, max_iter: int | None = None
+        self,
+        target: pin.SE3,
+        u: np.ndarray | None = None,
+        max_iter: int | None = None,
+        track_probes: int = 1,
     ) -> np.ndarray:
-        """Run up to ``max_iter`` iterations toward the goal for the task pose ``target``.
+        """Run up to ``max_iter`` iterations toward the goal for the task pose ``target``;
+        once terminated, up to ``track_probes`` tracking probes instead.
 
         Returns:
             the current goal q* (n,).
@@ -320,13 +365,13 @@ class GoalSearch:
         if self.cur is None:
             raise RuntimeError("GoalSearch.iterate before restart")
         if u is not None:
-            self.u = np.asarray(u, float) / np.linalg.norm(u)
+            self.u = _unit3(u)
         budget = self.cfg.max_iter if max_iter is None else max_iter
         st = self.state
         # drift-correct the current iterate to this cycle's pose (cheap: no new kernel)
         self.cur = self._retarget(self.cur, target)
         if st.mode == TRACK:
-            self._track(target, budget)
+            self._track(target, track_probes if budget > 0 else 0)
             return self.goal  # type: ignore[return-value]
         while budget > 0 and not st.terminated:
             budget -= 1
@@ -336,31 +381,38 @@ class GoalSearch:
                 self._terminate(self.cur, None)
         return self.goal  # type: ignore[return-value]
 
-    def _track(self, target: pin.SE3, budget: int) -> None:
-        """After termination: one probe step per cycle in the last direction; move if the
-        mass drops without violating the bounds further, else probe the other way next
-        cycle (the goal follows the minimum as the task pose moves)."""
-        cur = self.cur
-        assert cur is not None
-        self._set_goal(cur)
-        if budget <= 0:
-            return
-        self.state.iterations += 1
-        if cur.viol > 0:
-            # the moving task pose carried the goal outside the conservative bounds: step
-            # back inside along the self-motion, whatever the mass does (as in case 3)
-            gv = (cur.q > self.ev.hi).astype(float) - (cur.q < self.ev.lo).astype(float)
-            d_in = -1.0 if float(gv @ cur.w) > 0 else 1.0
-            self.cur = self._step_from(cur, d_in, target)
-            self._set_goal(self.cur)
-            return
-        d = self.state.d
-        nxt = self._step_from(cur, d, target)
-        if nxt.m < cur.m and nxt.viol <= cur.viol + 1e-12:
-            self.cur = nxt
-            self._set_goal(nxt)
-        else:
-            self.state.d = -d
+    def _track(self, target: pin.SE3, probes: int) -> None:
+        """After termination: up to ``probes`` probe steps in the last direction; move if the
+        mass drops without violating the bounds further, else probe the other way next (the
+        goal follows the minimum as the task pose moves); stops early when both directions
+        fail."""
+        assert self.cur is not None
+        self._set_goal(self.cur)
+        failed = 0
+        for _ in range(probes):
+            cur = self.cur
+            self.state.iterations += 1
+            if cur.viol > 0:
+                # the moving task pose carried the goal outside the conservative bounds: step
+                # back inside along the self-motion, whatever the mass does (as in case 3)
+                gv = (cur.q > self.ev.hi).astype(float) - (cur.q < self.ev.lo).astype(float)
+                d_in = -1.0 if float(gv @ cur.w) > 0 else 1.0
+                self.cur = self._step_from(cur, d_in, target)
+                self._set_goal(self.cur)
+                continue
+            d = self.state.d
+            # the probe is mostly rejected: complete its evaluation only on acceptance
+            q = cur.q + d * self.cfg.step * cur.w + cur.corr
+            J, m, viol = self._probe(q)
+            if m < cur.m and viol <= cur.viol + 1e-12:
+                self.cur = self._finish(q, J, m, viol, target)
+                self._set_goal(self.cur)
+                failed = 0
+            else:
+                self.state.d = -d
+                failed += 1
+                if failed == 2:
+                    return
 
     def _one(self, target: pin.SE3) -> None:
         st, cur = self.state, self.cur
@@ -426,10 +478,29 @@ class GoalSearch:
             return
 
 
+@dataclass
+class _Point2D:
+    """A 2-D search iterate's evaluation: m_u [kg], drift correction (n,), bound violation;
+    with ``full``: ∇m_u (n,) and the null-space pair w, w⊥ (n,) (None otherwise)."""
+
+    m: float
+    corr: np.ndarray
+    viol: float
+    g: np.ndarray | None = None
+    w: np.ndarray | None = None
+    wp: np.ndarray | None = None
+
+
 class GoalSearch2D:
     """Iterative gradient descent on the 2-D self-motion manifold of an 8-DOF robot (sec. V).
 
     Args: as :class:`GoalSearch`; ``axis`` is the index of the linear axis.
+
+    Each cycle evaluates the current iterate (mass, gradient, w, w⊥, drift correction) and
+    tries up to ``max_iter − 1`` steps; the gradient and the pair of an accepted iterate are
+    computed only where a further step of the same cycle uses them (the next cycle
+    re-evaluates the iterate at its new task pose anyway), which saves one gradient and one
+    null-space pair per cycle with the default ``max_iter = 2`` and changes no result.
     """
 
     def __init__(
@@ -444,6 +515,9 @@ class GoalSearch2D:
         self.cfg = cfg or SearchConfig(step=0.01)
         self.ev = _Evaluator(robot, task_frame, poi_frame, rm, self.cfg)
         self.robot, self.rm, self.axis = robot, rm, axis
+        arm = [k for k in range(robot.n) if k != axis]
+        self._coordinate = arm[2]  # the arm's q3: parametrises the arm's self-motion
+        self._others = np.array([k for k in arm if k != self._coordinate])
         self.q: np.ndarray | None = None
         self.goal: np.ndarray | None = None
         self.goal_mass = math.nan
@@ -455,20 +529,24 @@ class GoalSearch2D:
         return f"GoalSearch2D({self.robot.name!r}, step={self.cfg.step}, h={self.h:.3g})"
 
     def restart(self, q: np.ndarray, u: np.ndarray, target: pin.SE3) -> None:
-        self.u = np.asarray(u, float) / np.linalg.norm(u)
+        self.u = _unit3(u)
         self.q = np.asarray(q, float).copy()
         self.h = self.cfg.step
         self.state = SearchState()
         self.goal, self.goal_mass = self.q.copy(), math.nan
 
     def _eval(
-        self, q: np.ndarray, target: pin.SE3
-    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-        J, e, _ = self.ev.jac_pose(q, target)
-        w, w_perp, corr = _pair_and_correction(J, e, self.axis)
-        corr = self.cfg.gain * corr
+        self, q: np.ndarray, target: pin.SE3, full: bool, viol: float | None = None
+    ) -> _Point2D:
+        """Evaluate q (n,) at the task pose ``target``; ``full``: with gradient and pair."""
+        J, e, Jv = self.ev.jac_pose(q, target)
+        viol = self.ev.violation(q) if viol is None else viol
+        if not full:
+            corr = self.cfg.gain * _correction(J, e)
+            return _Point2D(self.ev.mass(q, Jv, self.u), corr, viol)
+        w, w_perp, corr = _pair_and_correction(J, e, self.axis, self._coordinate, self._others)
         m, g = self.rm.mass_and_gradient_unchecked(q, self.ev.poi_fid, self.u)
-        return m, g, w, w_perp, corr, self.ev.violation(q)
+        return _Point2D(m, self.cfg.gain * corr, viol, g, w, w_perp)
 
     def iterate(
         self, target: pin.SE3, u: np.ndarray | None = None, max_iter: int | None = None
@@ -476,14 +554,18 @@ class GoalSearch2D:
         if self.q is None:
             raise RuntimeError("GoalSearch2D.iterate before restart")
         if u is not None:
-            self.u = np.asarray(u, float) / np.linalg.norm(u)
+            self.u = _unit3(u)
         budget = self.cfg.max_iter if max_iter is None else max_iter
         q = self.q
-        m, g, w, wp, corr, viol = self._eval(q, target)
-        self.goal, self.goal_mass = q.copy(), m
-        for _ in range(budget - 1):
+        # invariant: p is a full evaluation whenever another iteration follows
+        p = self._eval(q, target, full=budget > 1)
+        self.goal, self.goal_mass = q.copy(), p.m
+        for k in range(budget - 1):
+            more = k < budget - 2  # another iteration follows this one
             self.state.iterations += 1
-            if viol > 0:
+            g, w, wp = p.g, p.w, p.wp
+            assert g is not None and w is not None and wp is not None
+            if p.viol > 0:
                 # the task pose moved the goal outside the conservative bounds: step back
                 # inside along the null-space direction that reduces the violation (case 3
                 # of Fig. 3 in two dimensions), whatever the mass does
@@ -493,28 +575,26 @@ class GoalSearch2D:
                 if nv > 1e-12:
                     if 3 not in self.state.cases:
                         self.state.cases.append(3)
-                    q = q - self.cfg.step * (a * w + b * wp) / nv + corr
-                    m, g, w, wp, corr, viol = self._eval(q, target)
+                    q = q - self.cfg.step * (a * w + b * wp) / nv + p.corr
+                    p = self._eval(q, target, more)
                     continue
             gw, gp = float(g @ w), float(g @ wp)
             norm = math.hypot(gw, gp)
             if norm < 1e-12:
                 break
-            cand = []
-            full = -(gw * w + gp * wp) / norm
-            cand.append(full)
-            cand.append(-math.copysign(1.0, gw) * w)
-            cand.append(-math.copysign(1.0, gp) * wp)
-            moved = False
+            cand = (
+                -(gw * w + gp * wp) / norm,
+                -math.copysign(1.0, gw) * w,
+                -math.copysign(1.0, gp) * wp,
+            )
             for dirn in cand:
-                q_try = q + self.h * dirn + corr
+                q_try = q + self.h * dirn + p.corr
                 v_try = self.ev.violation(q_try)
-                if v_try > viol + 1e-12:
+                if v_try > p.viol + 1e-12:
                     continue
-                m2, g2, w2, wp2, c2, v2 = self._eval(q_try, target)
-                if m2 < m:
-                    q, m, g, w, wp, corr, viol = q_try, m2, g2, w2, wp2, c2, v2
-                    moved = True
+                p_try = self._eval(q_try, target, more, v_try)
+                if p_try.m < p.m:
+                    q, p = q_try, p_try
                     self.h = min(self.h * 1.5, self.cfg.step)
                 else:
                     self.h = max(self.h * 0.5, self.cfg.step_min)
@@ -522,10 +602,8 @@ class GoalSearch2D:
             else:
                 if 2 not in self.state.cases:
                     self.state.cases.append(2)
-            if not moved:
-                continue
-        self.q = q + corr
-        self.goal, self.goal_mass = q + corr, m
+        self.q = q + p.corr
+        self.goal, self.goal_mass = q + p.corr, p.m
         return self.goal
 
 
@@ -536,53 +614,94 @@ def _kernel_and_correction(
     others: np.ndarray,
     w_prev: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit kernel vector w of a 6×7 J with w[coordinate] > 0, J⁺ e and (J Jᵀ)⁻¹.
+    """Unit kernel vector w of a 6×7 J with w[coordinate] > 0, J⁺ e and J⁺ = Jᵀ (J Jᵀ)⁻¹ (7, 6).
 
-    Fast paths instead of an SVD (numpy's LAPACK wrappers cost ~6-15 µs per call, pinocchio's
-    kinematics ~1 µs): with the previous iterate's kernel vector, one 6×6 solve gives both,
-    w = (I − J⁺J) w_prev and J⁺ e = Jᵀ (J Jᵀ)⁻¹ e; without it, w = [−J_o⁻¹ J_c; 1] normalised
-    (J_c the coordinate's column, J_o the others: q3 parametrises the self-motion, so J_o is
-    regular wherever the paper's parametrisation holds). Falls back to the SVD where these
-    are ill-conditioned.
+    Fast paths instead of an SVD (numpy's LAPACK wrappers cost ~6-15 µs per call, scipy's raw
+    LAPACK ~1 µs, pinocchio's kinematics ~1 µs): J⁺ from a Cholesky factor of J Jᵀ; with the
+    previous iterate's kernel vector, w = (I − J⁺J) w_prev; without it, w = [−J_o⁻¹ J_c; 1]
+    normalised (J_c the coordinate's column, J_o the others: q3 parametrises the self-motion,
+    so J_o is regular wherever the paper's parametrisation holds). Falls back to the SVD where
+    these are ill-conditioned.
     """
-    JT = J.T
-    try:
-        Ainv = np.linalg.inv(J @ JT)
-    except np.linalg.LinAlgError:
-        Ainv = None
-    if w_prev is not None and Ainv is not None:
-        w = w_prev - JT @ (Ainv @ (J @ w_prev))
+    Jpinv = _pinv(J)
+    if w_prev is not None and Jpinv is not None:
+        w = w_prev - Jpinv @ (J @ w_prev)
         nw = math.sqrt(float(w @ w))
         if nw > 0.5 and w[coordinate] > 0:
-            return w / nw, JT @ (Ainv @ e), Ainv
-    Jo = J[:, others]
-    try:
-        x = np.linalg.solve(Jo, -J[:, coordinate])
-        ok = bool(np.all(np.isfinite(x))) and float(x @ x) < 1e8
-    except np.linalg.LinAlgError:
-        ok = False
-    if ok:
-        w = np.empty(J.shape[1])
-        w[others] = x
-        w[coordinate] = 1.0
-        w /= math.sqrt(float(w @ w))
-        if Ainv is not None:
-            return w, JT @ (Ainv @ e), Ainv
+            return w / nw, Jpinv @ e, Jpinv
+    if Jpinv is not None:
+        x = _solve6(J[:, others], J[:, coordinate])
+        if x is not None:
+            w = np.empty(J.shape[1])
+            w[others] = -x
+            w[coordinate] = 1.0
+            w /= math.sqrt(float(w @ w))
+            return w, Jpinv @ e, Jpinv
     U, s, Vt = np.linalg.svd(J)
     if s[-1] < 1e-9 * s[0]:
         raise SingularityError("goal search: task Jacobian is singular")
     w = Vt[-1]
     if w[coordinate] < 0:
         w = -w
-    Ainv = (U / s**2) @ U.T
-    return w, Vt[:6].T @ ((U.T @ e) / s), Ainv
+    Jpinv = Vt[:6].T @ (U.T / s[:, None])
+    return w, Jpinv @ e, Jpinv
+
+
+def _pinv(J: np.ndarray) -> np.ndarray | None:
+    """J⁺ = Jᵀ (J Jᵀ)⁻¹ (n, 6) of a 6×n J via a Cholesky factor; None if J Jᵀ is not PD."""
+    c, info = dpotrf(J @ J.T)
+    if info != 0:
+        return None
+    return dpotrs(c, J)[0].T
+
+
+def _solve6(A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """A⁻¹ b (6,) for a 6×6 A; None where A is singular or the solution is huge."""
+    x, info = dgesv(A, b)[2:]
+    if info != 0 or not math.isfinite(float(x @ x)) or float(x @ x) >= 1e8:
+        return None
+    return x
+
+
+def _correction(J: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """J⁺ e (n,) for a 6×n J (Cholesky of J Jᵀ; SVD where that fails)."""
+    c, info = dpotrf(J @ J.T)
+    if info == 0:
+        return J.T @ dpotrs(c, e)[0]
+    U, s, Vt = np.linalg.svd(J)
+    if s[-1] < 1e-9 * s[0]:
+        raise SingularityError("goal search: task Jacobian is singular")
+    return Vt[:6].T @ ((U.T @ e) / s)
 
 
 def _pair_and_correction(
-    J: np.ndarray, e: np.ndarray, axis: int
+    J: np.ndarray, e: np.ndarray, axis: int, coordinate: int, others: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """w, w⊥ of eq. 16 (as :func:`safemotion.selfmotion.null_space_pair`) and J⁺ e, from one
-    SVD of the 6×8 J."""
+    """w, w⊥ of eq. 16 (as :func:`safemotion.selfmotion.null_space_pair`, w up to its sign,
+    which the 2-D search does not use) and J⁺ e for the 6×8 J.
+
+    ker(J) is spanned by w (the arm's kernel vector, axis at rest: w = [0; −J_o⁻¹ J_c; 1]
+    normalised, J_o the columns other than the axis and q3) and w⊥, the part of
+    (I − J⁺J) e_axis orthogonal to w (the unit vector of ker(J) ⊥ w, w⊥[axis] > 0): the same
+    pair as from the SVD (eq. 16), from one Cholesky and one 6×6 LU (~4× cheaper). Falls back
+    to the SVD where these are ill-conditioned.
+    """
+    Jpinv = _pinv(J)
+    x = _solve6(J[:, others], J[:, coordinate]) if Jpinv is not None else None
+    if Jpinv is not None and x is not None:
+        w = np.zeros(J.shape[1])
+        w[others] = -x
+        w[coordinate] = 1.0
+        w /= math.sqrt(float(w @ w))
+        w_perp = -(Jpinv @ J[:, axis])
+        w_perp[axis] += 1.0
+        w_perp -= float(w_perp @ w) * w
+        nwp = math.sqrt(float(w_perp @ w_perp))
+        if nwp > 1e-6:
+            w_perp /= nwp
+            if w_perp[axis] < 0:
+                w_perp = -w_perp
+            return w, w_perp, Jpinv @ e
     U, s, Vt = np.linalg.svd(J)
     if s[-1] < 1e-9 * s[0]:
         raise SingularityError("goal search: task Jacobian is singular")
@@ -653,6 +772,7 @@ class MassMinimizer:
         self.K: np.ndarray | None = None
         self.v_lim = None if v_fraction is None else v_fraction * robot.limits.v_max
         self.D = self.D_grad = np.zeros(robot.n)
+        self._cap: np.ndarray | None = None  # D · v_lim, the clip of the spring [N m | N]
         redundancy = robot.n - 6
         self.search: GoalSearch | GoalSearch2D | None = None
         if variant == "potential":
@@ -663,6 +783,9 @@ class MassMinimizer:
             else:
                 raise ValueError(f"goal search needs 1 or 2 redundant DOF, robot has {redundancy}")
         self.m_u = math.nan
+        self.period = max(1, int((search or SearchConfig()).period))
+        self._since_update = self.period  # cycles since the last goal-search update
+        self._goal: np.ndarray | None = None
 
     def __repr__(self) -> str:
         return f"MassMinimizer({self.robot.name!r}, variant={self.variant!r}, {self.search!r})"
@@ -672,12 +795,14 @@ class MassMinimizer:
             self._scale(q)
         if self.search is not None:
             self.search.restart(q, u, target)
+        self._since_update = self.period  # update at the next cycle
 
     def _scale(self, q: np.ndarray) -> None:
         m = np.diag(self.robot.mass_matrix(q))
         self.K = self.k_rate * m
         self.D = self.d_rate * m
         self.D_grad = self.dg_rate * m
+        self._cap = None if self.v_lim is None else self.D * self.v_lim
 
     def torque(
         self,
@@ -707,12 +832,21 @@ class MassMinimizer:
             push = _saturate(project(-self.k_gradient * g), self.D_grad, self.v_lim)
             return push - project(self.D_grad * qd)
         assert self.search is not None
-        goal = self.search.iterate(target, u)
-        self.m_u = self.search.goal_mass
+        goal = self._goal
+        search = self.search
+        searching = isinstance(search, GoalSearch) and not search.state.terminated
+        if goal is None or searching or self._since_update >= self.period:
+            if isinstance(search, GoalSearch):  # tracking: the probes of the held cycles too
+                goal = self._goal = search.iterate(target, u, track_probes=self.period)
+            else:
+                goal = self._goal = search.iterate(target, u)
+            self.m_u = search.goal_mass
+            self._since_update = 0
+        self._since_update += 1
         pull = self.K * (goal - q)
-        if self.v_lim is not None:
-            cap = self.D * self.v_lim
-            pull = np.clip(pull, -cap, cap)
+        cap = self._cap
+        if cap is not None:
+            pull = np.minimum(np.maximum(pull, -cap), cap)
         return project(pull - self.D * qd)
 
 

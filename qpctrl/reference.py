@@ -84,6 +84,9 @@ class CartesianReference:
         self._p0 = [line.start.translation.copy() for line in self.lines]
         self._R0 = [line.start.rotation.copy() for line in self.lines]
         self._rv = [line.rotation_vector for line in self.lines]
+        self._turns = [bool(rv.any()) for rv in self._rv]
+        #: per line: the unit twist [direction; angular rate per metre] (6,): ξ = xi · ṡ
+        self.xi = [np.concatenate((d, w)) for d, w in zip(self._dir, self._rate, strict=True)]
         self._len = [line.length for line in self.lines]
         # time-law constants (cruise speed, ramp time, duration): TimeLaw recomputes them on
         # every call, which costs ~10 µs per step in the 1 kHz loop
@@ -147,8 +150,7 @@ class CartesianReference:
         """Line i's pose at arc length s (= :meth:`Line.pose`, with cached line data)."""
         L = self._len[i]
         lam = min(max(s / L, 0.0), 1.0) if L > 0 else 0.0
-        rv = self._rv[i]
-        R = self._R0[i] if not rv.any() else self._R0[i] @ pin.exp3(lam * rv)
+        R = self._R0[i] @ pin.exp3(lam * self._rv[i]) if self._turns[i] else self._R0[i]
         return pin.SE3(R, self._p0[i] + (lam * L) * self._dir[i])
 
     def step(self, t: float, sigma: float = 1.0) -> ReferenceState:
@@ -156,7 +158,7 @@ class CartesianReference:
 
         The reference returned is the one to track during this control period.
         """
-        sigma = float(np.clip(sigma, 0.0, 1.0))
+        sigma = min(max(float(sigma), 0.0), 1.0)
         if self.dwell_until is not None and t >= self.dwell_until - 1e-12:
             self.dwell_until = None
             self.t_start = t
@@ -175,11 +177,18 @@ class CartesianReference:
         self.sigma_prev = sigma
         sd = sigma * sd_law
         sdd = sigma * sigma * sdd_law + sigma_dot * sd_law
-        d, w = self._dir[self.index], self._rate[self.index]
-        twist = np.concatenate((d * sd, w * sd))
-        accel = np.concatenate((d * sdd, w * sdd))
+        xi = self.xi[self.index]
         state = ReferenceState(
-            self._pose(self.index, s), twist, accel, d, self.index, s, sd, sigma, sd_law, True
+            self._pose(self.index, s),
+            xi * sd,
+            xi * sdd,
+            self._dir[self.index],
+            self.index,
+            s,
+            sd,
+            sigma,
+            sd_law,
+            True,
         )
         if self.tau >= T - 1e-12:
             a, b = self.pairs[self.index]

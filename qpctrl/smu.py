@@ -89,27 +89,45 @@ class SafeMotionUnit:
         self.sdot_prev = 0.0
 
     def scale(
-        self, q: np.ndarray, twist_law: np.ndarray, sdot_law: float, new_segment: bool = False
+        self,
+        q: np.ndarray,
+        twist_law: np.ndarray,
+        sdot_law: float,
+        new_segment: bool = False,
+        task_jacobian: np.ndarray | None = None,
+        task_rotation: np.ndarray | None = None,
     ) -> SmuOutput:
-        """σ for the next step given the reference twist at full rate ``twist_law`` (6,)."""
+        """σ for the next step given the reference twist at full rate ``twist_law`` (6,).
+
+        ``task_jacobian`` (6, n) and ``task_rotation`` (3, 3): the task frame's at q, if the
+        caller has them (the controller's model update); computed here otherwise.
+        """
         if new_segment:
             self.sdot_prev = 0.0
         info: dict[str, dict[str, object]] = {}
         sigma = 1.0
         binding = False
-        speed_law = float(np.linalg.norm(twist_law[:3]))
+        v_law = twist_law[:3]
+        speed_law = math.sqrt(float(v_law @ v_law))
         if speed_law > 1e-9:
             model, data = self.model, self.data
             qd_ref = None
             for poi, fid in zip(self.pois, self.poi_fids, strict=True):
-                J = pin.computeFrameJacobian(model, data, q, fid, LWA)  # sets oMf[fid]
                 if fid == self.task_fid:
-                    v = twist_law[:3].copy()
+                    v = v_law.copy()
+                    if task_jacobian is not None and task_rotation is not None:
+                        J, R = task_jacobian, task_rotation
+                    else:
+                        J = pin.computeFrameJacobian(model, data, q, fid, LWA)  # sets oMf
+                        R = data.oMf[fid].rotation
                 else:
                     if qd_ref is None:
-                        Jt = pin.computeFrameJacobian(model, data, q, self.task_fid, LWA)
+                        Jt = task_jacobian
+                        if Jt is None:
+                            Jt = pin.computeFrameJacobian(model, data, q, self.task_fid, LWA)
                         qd_ref = np.linalg.lstsq(Jt, twist_law, rcond=None)[0]
-                        J = pin.computeFrameJacobian(model, data, q, fid, LWA)
+                    J = pin.computeFrameJacobian(model, data, q, fid, LWA)
+                    R = data.oMf[fid].rotation
                     v = J[:3] @ qd_ref
                 sp = math.sqrt(float(v @ v))
                 if sp < 1e-9:
@@ -118,7 +136,6 @@ class SafeMotionUnit:
                 f = (v / sp) @ J[:3]
                 y = pin.aba(self.rm.model, self.rm.data, q, self.rm._zero, f)
                 m_u = 1.0 / float(f @ y)
-                R = data.oMf[fid].rotation
                 vs = poi.safe_speed(m_u, R, v)
                 info[poi.name] = {"v": v, "m_u": m_u, "v_safe": vs}
                 if math.isfinite(vs):

@@ -124,11 +124,11 @@ class ReflectedMass:
         # origin p fixed; the motion of p adds ω × ∂p/∂q = ω × Jv, i.e. (u × ω)ᵀ Jv.
         pin.computeForwardKinematicsDerivatives(model, data, q, y, zero)
         dv_dq = pin.getFrameVelocityDerivatives(model, data, fid, LWA)[0]
-        dA = dot(u, dv_dq[:3])
-        dA += dot(dot(pin.skew(u), dot(J[3:], y)), Jv)
-        dA *= 2.0
-        dA += dot(f, dy_dq)
-        return m, (-m * m) * dA
+        o0, o1, o2 = dot(J[3:], y).tolist()  # ω of the frame for q̇ = y
+        u0, u1, u2 = u.tolist()
+        uxo = np.array((u1 * o2 - u2 * o1, u2 * o0 - u0 * o2, u0 * o1 - u1 * o0))
+        dA = dot(u, dv_dq[:3]) + dot(uxo, Jv)
+        return m, (-m * m) * (dA + dA + dot(f, dy_dq))
 
     def _fid(self, frame: str) -> int:
         fid = self._frame_ids.get(frame)

@@ -188,3 +188,41 @@ def test_near_the_maximum_friction_is_what_stalls_the_gradient_scheme(landscape)
     m_fric = rm.mass(_hold_with(robot, rm, "gradient", q0, 1.5, friction=True), "tcp", U)
     assert m0 - m_free > 0.2  # descends toward the minimum without friction
     assert m0 - m_fric < 0.05  # stalls with friction
+
+
+def test_fast_null_space_pair_and_pseudo_inverse_match_the_svd() -> None:
+    """The SVD-free w, w⊥ (eq. 16) and J⁺ of the goal searches equal the SVD reference."""
+    from qpctrl.massmin import _kernel_and_correction, _pair_and_correction
+    from safemotion.robots import load_robot
+    from safemotion.selfmotion import null_space_pair
+
+    rng = np.random.default_rng(3)
+    robot = load_robot("iiwa14_linear_axis")
+    for _ in range(5):
+        J = robot.frame_jacobian(robot.random_configuration(rng, 0.3), robot.tcp_frame)
+        e = rng.normal(size=6)
+        w, wp, corr = _pair_and_correction(J, e, 0, 3, np.array([1, 2, 4, 5, 6, 7]))
+        w_ref, wp_ref = null_space_pair(J, 0)
+        assert np.allclose(w, w_ref) or np.allclose(w, -w_ref)  # the search ignores w's sign
+        assert np.allclose(wp, wp_ref)
+        assert np.allclose(corr, np.linalg.pinv(J) @ e)
+    arm = load_robot("iiwa14")
+    J = arm.frame_jacobian(arm.q_home + 0.2, arm.tcp_frame)
+    w, corr, Jpinv = _kernel_and_correction(J, e, 2, np.array([0, 1, 3, 4, 5, 6]))
+    assert np.allclose(J @ w, 0.0, atol=1e-12) and w[2] > 0
+    assert np.allclose(Jpinv, np.linalg.pinv(J)) and np.allclose(corr, Jpinv @ e)
+
+
+def test_task_terms_lambda_and_projector_match_the_explicit_formulas(landscape) -> None:
+    robot, _, sm, _ = landscape
+    imp = CartesianImpedance(robot, "tcp")
+    q, qd = sm.q[40], np.linspace(-0.3, 0.3, robot.n)
+    terms = imp.update(q, qd)
+    M = robot.mass_matrix(q)
+    J = robot.frame_jacobian(q, "tcp")
+    Lam = np.linalg.inv(J @ np.linalg.solve(M, J.T))
+    assert np.allclose(terms.M, M) and np.allclose(terms.Minv @ M, np.eye(robot.n))
+    assert np.allclose(terms.Lam, Lam, rtol=1e-6)
+    tau0 = np.linspace(1.0, -1.0, robot.n)
+    N_T = np.eye(robot.n) - J.T @ Lam @ J @ np.linalg.inv(M)
+    assert np.allclose(terms.project(tau0), N_T @ tau0, atol=1e-8)
