@@ -13,6 +13,7 @@ recomputes the constraint violation independently, and :class:`QPSolution.ok` re
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,14 +85,16 @@ class QPProblem:
 
     def residuals(self, x: np.ndarray) -> float:
         """Largest constraint violation of x (independent of any solver); inf if x is not
-        finite."""
-        r = max((self.lb - x).max(), (x - self.ub).max(), 0.0)
+        finite. (Maxima over ``tolist()``: a numpy reduction costs ~1 µs on these sizes.)"""
+        if not math.isfinite(float(x @ x)):
+            return math.inf
+        r = max(max((self.lb - x).tolist()), max((x - self.ub).tolist()), 0.0)
         if self.b.size:
-            r = max(r, np.abs(self.A @ x - self.b).max())
+            r = max(r, max(np.abs(self.A @ x - self.b).tolist()))
         if self.l.size:
             Cx = self.C @ x
-            r = max(r, (self.l - Cx).max(), (Cx - self.u).max())
-        return float(r) if np.isfinite(r) else float("inf")
+            r = max(r, max((self.l - Cx).tolist()), max((Cx - self.u).tolist()))
+        return r if math.isfinite(r) else math.inf
 
     def copy(self) -> QPProblem:
         return QPProblem(
@@ -113,9 +116,14 @@ class QPSolution:
 
 
 class ProxQPSolver:
-    """proxsuite dense QP for fixed dimensions, updated and warm-started every step."""
+    """proxsuite dense QP for fixed dimensions, updated and warm-started every step.
 
-    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float = 1e-9, max_iter: int = 200):
+    ``eps_abs`` = 1e-8 (primal, dual and duality-gap residuals): warm-started control QPs
+    converge in ~2 iterations and agree with daqp to ~5e-9; 1e-9 costs one more iteration
+    (~5 µs of the ~20 µs solve) for digits that the 1e-6 cross-check does not see.
+    """
+
+    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float = 1e-8, max_iter: int = 200):
         self.dims = (n, n_eq, n_in)
         self.eps_abs, self.max_iter = eps_abs, max_iter
         self.qp = self._new_qp()
@@ -142,42 +150,39 @@ class ProxQPSolver:
         return f"ProxQPSolver(n, n_eq, n_in = {self.dims})"
 
     def solve(self, p: QPProblem) -> QPSolution:
-        A = p.A if p.b.size else None
-        b = p.b if p.b.size else None
-        C = p.C if p.l.size else None
-        l = p.l if p.l.size else None
-        u = p.u if p.l.size else None
+        A, b = (p.A, p.b) if p.b.size else (None, None)
+        C, l, u = (p.C, p.l, p.u) if p.l.size else (None, None, None)
+        qp = self.qp
         if not self._initialised:
-            self.qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
-            self.qp.solve()
+            qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
+            qp.solve()
             # warm start only once a previous result exists: asking for it before the first
             # solve crashes proxsuite 0.8 (segmentation fault)
-            self.qp.settings.initial_guess = (
+            qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
             self._initialised = True
         else:
-            self.qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, update_preconditioner=False)
-            self.qp.solve()
-        status = _PROX_STATUS.get(self.qp.results.info.status, NOT_RUN)
+            qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, update_preconditioner=False)
+            qp.solve()
+        info = qp.results.info
+        status = _PROX_STATUS.get(info.status, NOT_RUN)
         if status != SOLVED:
             # a warm start from a different active set can stall (seen as max_iter at the
             # step where a safe-speed row becomes active): retry once from scratch
             # with a new solver object (re-``init`` keeps the adapted penalty parameters and
             # can stall the same way)
             self.cold_restarts += 1
-            self.qp = self._new_qp()
-            self.qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
-            self.qp.solve()
-            self.qp.settings.initial_guess = (
+            self.qp = qp = self._new_qp()
+            qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
+            qp.solve()
+            qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
-            status = _PROX_STATUS.get(self.qp.results.info.status, NOT_RUN)
-        res = self.qp.results
-        x = np.array(res.x)
-        return QPSolution(
-            x=x, status=status, iterations=int(res.info.iter), residual=p.residuals(x)
-        )
+            info = qp.results.info
+            status = _PROX_STATUS.get(info.status, NOT_RUN)
+        x = np.array(qp.results.x)
+        return QPSolution(x=x, status=status, iterations=info.iter, residual=p.residuals(x))
 
 
 def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:

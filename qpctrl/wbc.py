@@ -54,14 +54,15 @@ from qpctrl.sim import StepOutput
 from safemotion.artifacts import Plan, Segment
 from safemotion.model import LWA, RobotModel
 from safemotion.reflected_mass import ReflectedMass
-from safemotion.safety import POI
+from safemotion.safety import EXPOSURE_TOL, POI
 
 BIG = 1e20  # "no bound" for the QP (not inf)
 
 
 @dataclass
 class WBCGains:
-    """Gains and weights of the QP controller (SI units)."""
+    """Gains and weights of the QP controller (SI units), read once when the controller is
+    built (its reference tables and constant QP parts include them)."""
 
     kp_ee: float = 900.0  # 1/s²
     kd_ee: float = 60.0  # 1/s
@@ -88,15 +89,41 @@ class WBCGains:
     observer_time_constant: float = 0.002  # s, disturbance-torque observer (0: off)
     observer_limit: float = 0.3  # fraction of tau_max the observer may compensate
     recovery_deceleration: float = 5.0  # m/s², POI deceleration asked for above the limit
+    # the mass task's gradient ∇m_u is recomputed every this many steps (10: 100 Hz, against
+    # a null-space posture loop of ~3 Hz) and held in between; the safety rows use this
+    # step's m_u at every step. On pick_place_iiwa (w_mass = 1) 10 instead of 1 changes the
+    # mean reflected mass by 0.04 % and neither the cycle time nor the tracking error.
+    mass_gradient_period: int = 10
     grazing_cos: float = 0.05  # faces within ~3° of perpendicular to the motion: exposed
     safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the
     # linearisation: direction and reflected mass change within the step)
 
 
-@dataclass
 class _PoiRow:
-    poi: POI
-    fid: int
+    """A POI of the controller: its frame index and its faces in arrays, for
+    :meth:`safe_speed` (the rule of ``safemotion.safety.POI.safe_speed``, without its input
+    checks and with the face axes stacked once; a test checks that both agree)."""
+
+    def __init__(self, poi: POI, data: pin.Data, fid: int):
+        self.poi, self.fid = poi, fid
+        self.oMf = data.oMf[fid]  # a reference into data: the placement of the last update
+        # (3, F) face axes in the POI frame, zero columns for omnidirectional faces
+        self.axes_t = np.array([np.zeros(3) if f.axis is None else f.axis for f in poi.faces]).T
+        self.omni = [f.omnidirectional for f in poi.faces]
+        self.curves = [f.curve for f in poi.faces]
+
+    def safe_speed(self, m_u: float, R: np.ndarray, u: np.ndarray, grazing_cos: float) -> float:
+        """Safe speed [m/s] for reflected mass m_u [kg], frame rotation R (3, 3) and unit
+        direction of motion u (3,) (world): min of ``curve(m_u)`` over the exposed faces
+        (cos(u, R a) > EXPOSURE_TOL − grazing_cos, or omnidirectional); inf if none."""
+        threshold = EXPOSURE_TOL - grazing_cos
+        best = math.inf
+        for cos, omni, curve in zip(
+            (u @ R @ self.axes_t).tolist(), self.omni, self.curves, strict=True
+        ):
+            if omni or cos > threshold:
+                best = min(best, float(curve(m_u)))
+        return best
 
 
 @dataclass
@@ -126,38 +153,63 @@ class QPTrackingController:
     name: str = "qp"
 
     def __post_init__(self) -> None:
-        r = self.robot
+        r, g_ = self.robot, self.gains
         self.model = r.model
         self.data = self.model.createData()
         self.ref_data = self.model.createData()
         self.fid = r.frame_id(self.task_frame)
-        self.rows = [_PoiRow(p, r.frame_id(p.frame)) for p in self.pois]
+        # placements in ``data`` (pinocchio returns references: they follow every update)
+        self._oMf = self.data.oMf[self.fid]
+        self.rows = [_PoiRow(p, self.data, r.frame_id(p.frame)) for p in self.pois]
         self.rm = ReflectedMass(r, self.with_armature)
-        n = r.n
+        n = self._n = r.n
         self.rcm = None
         if self.trocar is not None:
             from safemotion.rcm import RcmConstraint
 
             self.rcm = RcmConstraint.from_trocar(r, self.trocar)
-        self.solver = ProxQPSolver(n, 0 if self.rcm is None else 2, n + len(self.pois))
+        n_eq, m_in = (0 if self.rcm is None else 2), n + len(self.pois)
+        self.solver = ProxQPSolver(n, n_eq, m_in)
         self.segments: list[Segment] = []
         self.events: list[dict[str, Any]] = []
         self.qp_status_names = dict(STATUS_NAMES)
         self.recorded: list[QPProblem] = []  # filled when record_qps is set
         self.record_qps = False
         self.backup_solves = 0
-        self.lim = r.limits
-        self._eye = np.eye(n)
-        self._v_over_dt = self.lim.v_max / self.dt
-        self._a_ctrl = self.gains.acceleration_scale * self.lim.a_max
-        self._tau_tol = self.lim.tau_max * (1 + 1e-6)
+        self.lim = lim = r.limits
+        self._tau_tol = lim.tau_max * (1 + 1e-6)
+        self._tau_max, self._neg_tau_max = lim.tau_max, -lim.tau_max
+        # the QP of the step, written in place by ``build`` (copy it to keep one)
+        self._qp = QPProblem(
+            H=np.zeros((n, n)),
+            g=np.zeros(n),
+            A=np.zeros((n_eq, n)),
+            b=np.zeros(n_eq),
+            C=np.zeros((m_in, n)),
+            l=np.full(m_in, -BIG),
+            u=np.full(m_in, BIG),
+            lb=np.zeros(n),
+            ub=np.zeros(n),
+        )
+        self._diag = (g_.w_joint + g_.w_posture) * np.eye(n)  # tasks 2 and 4 on H
+        self._mass_diag = g_.w_mass * np.eye(n)  # task 3 on H, per POI
+        # task 1 as one product: −w_ee a_des = K z + (tabulated −w_ee (a_ref + Kd v_ref)) with
+        # z = [e, ∫e, J q̇, J̇ q̇] (24,) and K = −w_ee [Kp I, Ki I, −Kd I, −I] (6, 24)
+        I6 = np.eye(6)
+        self._K_ee = -g_.w_ee * np.hstack((g_.kp_ee * I6, g_.ki_ee * I6, -g_.kd_ee * I6, -I6))
+        self._z_ee = np.zeros(24)
+        self._i_clamp = np.full(6, g_.i_clamp)
+        self._s = np.zeros(2 * n)  # the state [q, q̇]
+        self._state_map, self._state_offset = self._state_terms()
+        self._x_lo, self._x_hi = self._bound_clips()
+        self._obs_alpha = self.dt / (g_.observer_time_constant + self.dt)
+        self._obs_lim = g_.observer_limit * lim.tau_max
+        # the fast reflected-mass gradient shares this step's M (no armature in it)
+        self._fast_mass = not self.with_armature and not np.any(self.model.armature)
         self._tabulate_reference()
-        m_in = n + len(self.pois)
-        self._lo0 = np.full(m_in, -BIG)
-        self._up0 = np.full(m_in, BIG)
-        self._C0 = np.zeros((m_in, n))
-        self._A0, self._b0 = np.zeros((0, n)), np.zeros(0)
-        self._faces = [[(f.axis, f.curve) for f in p.faces] for p in self.pois]
+        self._qd_prev, self._M_prev, self._c_prev = np.zeros(n), np.zeros((n, n)), np.zeros(n)
+        self.h = np.zeros(n)
+        self._zero = np.zeros(n)
 
     # ------------------------------------------------------------------ protocol
     def reset(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
@@ -167,9 +219,11 @@ class QPTrackingController:
         self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
         self.segments = []
         self.events = []
-        self._e_int = np.zeros(6)
-        self.d_hat = np.zeros(self.robot.n)
-        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._z_ee[:] = 0.0  # the pose error integral ∫e is z[6:12]
+        self.d_hat = np.zeros(self._n)
+        self._has_prev = False  # the observer needs one applied torque
+        self._mass_cache: dict[int, np.ndarray] = {}  # frame id -> held ∇m_u
+        self._k_step = 0  # builds since reset
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
         if not self.stopped:
@@ -203,17 +257,16 @@ class QPTrackingController:
                     }
                 )
                 tau, status = self.safe_stop(q, qd, problem)
-        self._prev = (qd.copy(), self.M.copy(), np.array(self.data.nle), tau.copy())
+        # for the observer of the next step: q̇, M/dt and h − τ of this one
+        self._qd_prev[:] = qd
+        np.multiply(self.M, 1.0 / self.dt, out=self._M_prev)
+        np.subtract(self.data.nle, tau, out=self._c_prev)
+        self._has_prev = True
         self._bookkeeping(t, q)
-        done = (
-            self.stopped
-            and float(np.abs(qd).max()) < 1e-3
-            or (
-                not self.stopped
-                and t >= self.plan.t[-1]
-                and len(self.segments) == len(self.plan.segments)
-            )
-        )
+        if self.stopped:
+            done = float(np.abs(qd).max()) < 1e-3
+        else:
+            done = t >= self._t_end and len(self.segments) == len(self.plan.segments)
         return StepOutput(
             tau=tau, done=bool(done), qp_status=status, poi=poi_info, values={"t_ref": self.t_ref}
         )
@@ -221,8 +274,9 @@ class QPTrackingController:
     def _tabulate_reference(self) -> None:
         """Sample the plan on the control grid once: joint reference and the task frame's
         reference pose, twist and classical acceleration (world), exact at the grid times
-        under the plan's interpolation. Each step then only indexes these tables."""
-        plan, model = self.plan, self.model
+        under the plan's interpolation, and the parts of the QP that depend on the reference
+        only (the gains are read here, once). Each step then only indexes these tables."""
+        plan, model, g_ = self.plan, self.model, self.gains
         t = np.arange(0.0, plan.t[-1] + 0.5 * self.dt, self.dt)
         q, qd, qdd = plan.sample(t)
         data = model.createData()
@@ -238,8 +292,12 @@ class QPTrackingController:
             a[k] = pin.getFrameClassicalAcceleration(model, data, self.fid, LWA).vector
         qdd[-1] = 0.0
         a[-1] = 0.0
-        self._ref = (q, qd, qdd, p, R, v, a)
+        self._ref_p, self._ref_R, self._ref_v = p, R, v
+        self._ref_a = -g_.w_ee * (a + g_.kd_ee * v)  # task 1's reference part (``build``)
+        # task 2's gradient without its state terms: −w (q̈_ref + Kp q_ref + Kd q̇_ref)
+        self._ref_joint = -g_.w_joint * (qdd + g_.kp_joint * q + g_.kd_joint * qd)
         self._ref_len = K
+        self._t_end = float(plan.t[-1])
 
     def _ref_index(self, t: float) -> int:
         return min(int(round(t / self.dt)), self._ref_len - 1)
@@ -247,78 +305,97 @@ class QPTrackingController:
     def reference_pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Task-frame reference position (3,) and rotation (3, 3) at time t."""
         k = self._ref_index(t)
-        return self._ref[3][k], self._ref[4][k]
+        return self._ref_p[k], self._ref_R[k]
 
     # ---------------------------------------------------------------------- QP
     def build(
         self, q: np.ndarray, qd: np.ndarray, k: int
     ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
-        """The QP of this step at reference index k (module docstring), and what the
-        controller believes per POI (velocity, reflected mass, safe speed)."""
-        g_, model, data, dt = self.gains, self.model, self.data, self.dt
-        n = self.robot.n
-        q_ref, qd_ref, qdd_ref, p_ref, R_ref, v_ref, a_ref = (x[k] for x in self._ref)
+        """The QP of this step at reference index k (module docstring), written in place into
+        the controller's one QPProblem, and what the controller believes per POI (velocity,
+        reflected mass, safe speed). One pinocchio pass (computeAllTerms) serves every task."""
+        g_, model, data, dt, n, qp = self.gains, self.model, self.data, self.dt, self._n, self._qp
         pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacements(model, data)
-        self.M = data.M
+        self.M = M = data.M
         self._observe(qd)
         # h: the model's bias forces minus the estimated disturbance torque (observer below)
-        self.h = data.nle - self.d_hat
-        # 1. end-effector pose task: J q̈ = a_ref + Kp e + Kd (v_ref - J q̇) - J̇ q̇
+        h = np.subtract(data.nle, self.d_hat, out=self.h)
+        # 1. end-effector pose task: J q̈ = a_ref + Kp e + Ki ∫e + Kd (v_ref - J q̇) - J̇ q̇
         J = pin.getFrameJacobian(model, data, self.fid, LWA)
-        oMf = data.oMf[self.fid]
-        e = np.concatenate((p_ref - oMf.translation, pin.log3(R_ref @ oMf.rotation.T)))
-        a_des = a_ref - pin.getFrameClassicalAcceleration(model, data, self.fid, LWA).vector
-        a_des += g_.kp_ee * e
+        oMf = self._oMf
+        z = self._z_ee
+        e, e_int = z[:6], z[6:12]
+        np.subtract(self._ref_p[k], oMf.translation, out=e[:3])
+        e[3:] = pin.log3(self._ref_R[k] @ oMf.rotation.T)
         if not self.stopped:
-            self._e_int += e * dt
-            np.minimum(self._e_int, g_.i_clamp, out=self._e_int)
-            np.maximum(self._e_int, -g_.i_clamp, out=self._e_int)
-        a_des += g_.ki_ee * self._e_int
-        a_des += g_.kd_ee * (v_ref - J @ qd)
-        Jt = g_.w_ee * J.T
-        H = Jt @ J
-        grad = -(Jt @ a_des)
-        # 2. joint tracking and 4. posture damping
-        H.flat[:: n + 1] += g_.w_joint + g_.w_posture
-        grad -= g_.w_joint * (qdd_ref + g_.kp_joint * (q_ref - q) + g_.kd_joint * (qd_ref - qd))
-        grad += (g_.w_posture * g_.kd_posture) * qd
+            e_int += e * dt
+            np.minimum(e_int, self._i_clamp, out=e_int)
+            np.maximum(e_int, -self._i_clamp, out=e_int)
+        np.dot(J, qd, out=z[12:18])
+        z[18:] = pin.getFrameClassicalAcceleration(model, data, self.fid, LWA).vector
+        a_w = self._K_ee @ z
+        a_w += self._ref_a[k]  # −w_ee a_des
+        H, grad = qp.H, qp.g
+        np.dot(J.T, J, out=H)
+        H *= g_.w_ee
+        H += self._diag
+        np.dot(a_w, J, out=grad)
+        # 2. joint tracking and 4. posture damping; the state terms of the joint bounds
+        s_ = self._s
+        s_[:n] = q
+        s_[n:] = qd
+        terms = self._state_map @ s_
+        terms += self._state_offset
+        grad += terms[:n]
+        grad += self._ref_joint[k]
+        self._joint_bounds(terms[n:], qp.lb, qp.ub)
         # hard rows: torque limits, then one safe-speed row per POI
-        C, lo, up = self._C0.copy(), self._lo0.copy(), self._up0.copy()
-        C[:n] = self.M
-        lo[:n] = -self.lim.tau_max - self.h
-        up[:n] = self.lim.tau_max - self.h
+        C, lo, up = qp.C, qp.l, qp.u
+        C[:n] = M
+        np.subtract(self._neg_tau_max, h, out=lo[:n])
+        np.subtract(self._tau_max, h, out=up[:n])
         info: dict[str, dict[str, Any]] = {}
         factored = False
         for i, row in enumerate(self.rows):
-            Jp = pin.getFrameJacobian(model, data, row.fid, LWA)[:3]
-            v = Jp @ qd
+            J_poi = pin.getFrameJacobian(model, data, row.fid, LWA)
+            Jp = J_poi[:3]
+            v = pin.getFrameVelocity(model, data, row.fid, LWA).linear  # Jp q̇
             speed = math.sqrt(v @ v)
             if speed > 1e-6:
                 u = v / speed
             else:  # at rest: the planned direction of motion (of the task frame)
-                vr = v_ref[:3]
+                vr = self._ref_v[k, :3]
                 nr = math.sqrt(vr @ vr)
                 if nr <= 1e-9:
                     info[row.poi.name] = {"v": v, "m_u": np.nan, "v_safe": np.inf}
+                    C[n + i] = 0.0
+                    up[n + i] = BIG
                     continue
                 u = vr / nr
-            if g_.w_mass > 0:  # 3. reflected-mass task
-                m_u, dm = self.rm.mass_and_gradient_unchecked(q, row.fid, u)
-                H.flat[:: n + 1] += g_.w_mass
-                grad += (g_.w_mass * g_.k_mass) * dm
-            elif self.with_armature:
-                m_u = self.rm.mass_unchecked(q, row.fid, u)
-            else:  # m_u = 1 / (fᵀ M⁻¹ f), f = Jvᵀ u, with this step's M (Cholesky, once)
+            f = np.dot(u, Jp)
+            if self._fast_mass:
+                # m_u = 1 / (fᵀ M⁻¹ f), f = Jvᵀ u, with this step's M (Cholesky, once)
                 if not factored:
                     pin.cholesky.decompose(model, data)
                     factored = True
-                f = u @ Jp
-                m_u = 1.0 / float(f @ pin.cholesky.solve(model, data, f))
+                y = pin.cholesky.solve(model, data, f)
+                m_u = 1.0 / float(f @ y)
+                if g_.w_mass > 0:  # 3. reflected-mass task
+                    H += self._mass_diag
+                    grad += (g_.w_mass * g_.k_mass) * self._mass_gradient(
+                        q, row.fid, u, J_poi, y, m_u
+                    )
+            elif g_.w_mass > 0:  # 3. with armature: the kernel's gradient
+                m_u, dm = self.rm.mass_and_gradient_unchecked(q, row.fid, u)
+                H += self._mass_diag
+                grad += (g_.w_mass * g_.k_mass) * dm
+            else:
+                m_u = self.rm.mass_unchecked(q, row.fid, u)
             # a grazing face (motion nearly perpendicular to it) counts as exposed: the
             # checker's rule flips with the sign of a tiny velocity component, so the
             # controller is stricter by ``gains.grazing_cos`` (as the planner's exposure table)
-            v_safe = row.poi.safe_speed(m_u, data.oMf[row.fid].rotation, u, g_.grazing_cos)
+            v_safe = row.safe_speed(m_u, row.oMf.rotation, u, g_.grazing_cos)
             info[row.poi.name] = {"v": v, "m_u": m_u, "v_safe": v_safe}
             if v_safe < math.inf:
                 # uᵀ (v + (Jp q̈ + J̇p q̇) dt) ≤ margin · v_safe
@@ -326,40 +403,98 @@ class QPTrackingController:
                 # when a disturbance has already pushed the POI above the limit, ask for the
                 # recovery deceleration instead of the impossible return within one step
                 target = max(g_.safety_margin * v_safe, speed - g_.recovery_deceleration * dt)
-                C[n + i] = dt * (u @ Jp)
-                up[n + i] = target - speed - dt * (u @ dJp)
-        lb, ub = self._joint_bounds(q, qd)
-        A, b = self._A0, self._b0
+                np.multiply(f, dt, out=C[n + i])
+                up[n + i] = target - speed - dt * float(u @ dJp)
+            else:  # no exposed face: no limit
+                C[n + i] = 0.0
+                up[n + i] = BIG
         if self.rcm is not None:
             # trocar: with e the lateral error and ė = −J_rcm q̇ (safemotion.rcm), ask
             # ë = −Kp e − Kd ė, i.e. J_rcm q̈ = Kp e + Kd ė − J̇_rcm q̇ (hard equality)
             e_rcm, _, J_rcm = self.rcm.terms_from_data(data)
-            A = J_rcm
+            qp.A[:] = J_rcm
             # the correction is saturated (``rcm_max_correction``) so that a plan that starts
             # off the trocar is pulled onto it, not made infeasible by one huge demand
             corr = g_.kp_rcm * e_rcm - g_.kd_rcm * (J_rcm @ qd)
             norm = math.sqrt(corr @ corr)
             if norm > g_.rcm_max_correction:
                 corr *= g_.rcm_max_correction / norm
-            b = corr - self.rcm.jdot_qdot_from_data(data)
+            np.subtract(corr, self.rcm.jdot_qdot_from_data(data), out=qp.b)
             self.last_rcm_error = e_rcm
-        return QPProblem(H=H, g=grad, A=A, b=b, C=C, l=lo, u=up, lb=lb, ub=ub), info
+        self._k_step += 1
+        return qp, info
 
-    def _joint_bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Acceleration bounds from position, velocity and acceleration limits (viable).
+    def _mass_gradient(
+        self, q: np.ndarray, fid: int, u: np.ndarray, J: np.ndarray, y: np.ndarray, m_u: float
+    ) -> np.ndarray:
+        """∇_q m_u (n,) [kg/rad or kg/m] of frame ``fid`` in unit direction u (3,), without
+        armature: the analytic gradient of safemotion.reflected_mass from this step's frame
+        Jacobian J (6, n), y = M⁻¹ Jvᵀ u (n,) and m_u, with one RNEA-derivative pass
+        (yᵀ ∂M/∂q y) and one kinematic-derivative pass (uᵀ ∂Jv/∂q y) on the zero-gravity
+        model. Recomputed every ``gains.mass_gradient_period`` steps, held in between."""
+        cached = self._mass_cache.get(fid)
+        if cached is not None and self._k_step % self.gains.mass_gradient_period:
+            return cached
+        rm_model, rm_data, zero = self.rm.model, self.rm.data, self._zero
+        dtau_dq = pin.computeRNEADerivatives(rm_model, rm_data, q, zero, y)[0]
+        pin.computeForwardKinematicsDerivatives(rm_model, rm_data, q, y, zero)
+        dv_dq = pin.getFrameVelocityDerivatives(rm_model, rm_data, fid, LWA)[0]
+        # uᵀ ∂(Jv y)/∂q plus the frame origin's own motion, (u × ω)ᵀ Jv (kernel docstring)
+        dA = u @ dv_dq[:3]
+        dA += (pin.skew(u) @ (J[3:] @ y)) @ J[:3]
+        dA *= 2.0
+        dA -= y @ dtau_dq
+        grad = dA * (-m_u * m_u)
+        self._mass_cache[fid] = grad
+        return grad
+
+    def _state_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """The parts of the QP linear in the state s = [q, q̇] (2n,): ``terms = L s + o``
+        (5n,) holds the gradient of tasks 2 and 4 without the reference (n,), then the four
+        rows X (4, n) of the joint bounds (``_joint_bounds``). Returns L (5n, 2n), o (5n,)."""
+        g_, lim, n = self.gains, self.lim, self._n
+        T = g_.viability_horizon
+        k = 2.0 / T**2
+        I, Z = np.eye(n), np.zeros((n, n))
+        c_q = g_.w_joint * g_.kp_joint
+        c_qd = g_.w_joint * g_.kd_joint + g_.w_posture * g_.kd_posture
+        L = np.block(
+            [
+                [c_q * I, c_qd * I],
+                [Z, -I / self.dt],
+                [-k * I, -k * T * I],
+                [Z, -I / self.dt],
+                [-k * I, -k * T * I],
+            ]
+        )
+        vdt = lim.v_max / self.dt
+        o = np.concatenate((np.zeros(n), vdt, k * lim.q_max, -vdt, k * lim.q_min))
+        return L, o
+
+    def _bound_clips(self) -> tuple[np.ndarray, np.ndarray]:
+        """Clips (4n,) of the joint-bound rows X: the acceleration limit a = scale · a_max
+        caps the velocity row from above and keeps the position row ≥ −a (viability); the
+        mirror for the lower bound."""
+        a = self.gains.acceleration_scale * self.lim.a_max
+        big = np.full(self._n, BIG)
+        return np.concatenate((-big, -a, -a, -big)), np.concatenate((a, big, big, a))
+
+    def _joint_bounds(self, X: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> None:
+        """Acceleration bounds lb, ub (n,) [rad/s²], written in place, from position,
+        velocity and acceleration limits (viable).
 
         Position: q + q̇ T + ½ q̈ T² stays within the limits over the horizon T, but never asks
-        for more deceleration than a_max (viability: the bound stays satisfiable).
+        for more deceleration than a_max (viability: the bound stays satisfiable). X (4n,) are
+        the rows [v_max/dt − q̇/dt, k (q_max − q − q̇ T), −v_max/dt − q̇/dt, k (q_min − q − q̇ T)]
+        with k = 2/T² (``_state_terms``), overwritten:
+        ub = min(a, velocity row, max(position row, −a)), lb the mirror, then ub ≥ lb.
         """
-        a, vdt, T = self._a_ctrl, self._v_over_dt, self.gains.viability_horizon
-        qd_dt = qd / self.dt
-        k = 2.0 / T**2
-        qdT = qd * T
-        ub = np.minimum(a, vdt - qd_dt)
-        np.minimum(ub, np.maximum(k * (self.lim.q_max - q - qdT), -a), out=ub)
-        lb = np.maximum(-a, -vdt - qd_dt)
-        np.maximum(lb, np.minimum(k * (self.lim.q_min - q - qdT), a), out=lb)
-        return lb, np.maximum(ub, lb)  # keep the box non-empty
+        np.minimum(X, self._x_hi, out=X)
+        np.maximum(X, self._x_lo, out=X)
+        n = self._n
+        np.minimum(X[:n], X[n : 2 * n], out=ub)
+        np.maximum(X[2 * n : 3 * n], X[3 * n :], out=lb)
+        np.maximum(ub, lb, out=ub)  # keep the box non-empty
 
     def _observe(self, qd: np.ndarray) -> None:
         """Disturbance-torque observer (first order): the rigid-body model predicts
@@ -369,19 +504,22 @@ class QPTrackingController:
         ``gains.observer_time_constant``), clipped to ``observer_limit`` × τ_max, and
         compensated through h. Without it, friction on the light wrist joints (1 % of τ_max
         is several rad/s² there) defeats acceleration-level feedback."""
-        g_ = self.gains
-        if self._prev is None or g_.observer_time_constant <= 0:
+        if not self._has_prev or self.gains.observer_time_constant <= 0:
             return
-        qd_prev, M_prev, h_prev, tau_prev = self._prev
-        residual = M_prev @ ((qd - qd_prev) / self.dt) + h_prev - tau_prev
-        alpha = self.dt / (g_.observer_time_constant + self.dt)
-        self.d_hat += alpha * (residual - self.d_hat)
-        lim = g_.observer_limit * self.lim.tau_max
-        np.clip(self.d_hat, -lim, lim, out=self.d_hat)
+        # residual = M_prev (q̇ − q̇_prev) / dt + h_prev − τ_prev (step stores M/dt, h − τ)
+        residual = self._M_prev @ (qd - self._qd_prev)
+        residual += self._c_prev
+        residual -= self.d_hat
+        residual *= self._obs_alpha
+        d_hat = self.d_hat
+        d_hat += residual
+        np.minimum(d_hat, self._obs_lim, out=d_hat)
+        np.maximum(d_hat, -self._obs_lim, out=d_hat)
 
     def _tau(self, sol: QPSolution) -> np.ndarray | None:
         """τ = M q̈ + h, or None when it is not finite or exceeds the torque limits."""
-        tau = self.M @ sol.x + self.h
+        tau = self.M @ sol.x
+        tau += self.h
         if not (np.abs(tau) <= self._tau_tol).all():  # also False for NaN
             return None
         return tau

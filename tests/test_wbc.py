@@ -133,3 +133,81 @@ def test_trocar_equality_pulls_the_shaft_onto_the_trocar() -> None:
     assert np.all((log.qp_status == SOLVED) | (log.qp_status == SOLVED_BY_BACKUP))
     errors = np.array([np.linalg.norm(rcm.error(x)) for x in log.q])
     assert errors[-1] < 1e-4 and errors[-100:].max() < 1e-4
+
+
+def test_fast_safe_speed_matches_the_kernel() -> None:
+    """The controller's stacked-axes safe speed is POI.safe_speed for unit directions."""
+    import pinocchio as pin
+
+    from qpctrl.wbc import _PoiRow
+    from safemotion.safety import POI, Face, curve_from_spec
+    from safemotion.scenario import load_scenario as load
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    pois = [p for f in ("pick_place_iiwa", "rcm_panda") for p in load(root / f"{f}.yaml").pois]
+    curve = curve_from_spec({"type": "energy", "E_max_J": 0.375, "m_H_kg": 2.0})
+    pois.append(POI("multi", "tcp", [Face([1, 0, 0], curve), Face(None, curve), pois[0].faces[0]]))
+    sc = load(SCENARIO)
+    data = sc.robot.model.createData()
+    rng = np.random.default_rng(3)
+    for poi in pois:
+        row = _PoiRow(poi, data, 0)
+        for _ in range(300):
+            R = pin.exp3(rng.normal(size=3))
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            m = rng.uniform(0.3, 20.0)
+            for grazing in (0.0, 0.05):
+                expected = poi.safe_speed(m, R, u, grazing)
+                assert row.safe_speed(m, R, u, grazing) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["iiwa14", "iiwa14_linear_axis", "panda_rcm"])
+def test_fast_mass_gradient_matches_the_kernel(name: str) -> None:
+    """The controller's ∇m_u from its own pinocchio pass equals the kernel's gradient."""
+    import pinocchio as pin
+
+    from safemotion.model import LWA
+    from safemotion.reflected_mass import ReflectedMass
+    from safemotion.robots import load_robot
+
+    robot = load_robot(name)
+    q0 = robot.q_home
+    plan = joint_plan(robot, [q0, q0], ["a", "a"], [0.1])
+    ctrl = QPTrackingController(robot, plan, robot.tcp_frame, [], {"a": pin.SE3.Identity()})
+    ctrl.reset(0.0, q0, np.zeros(robot.n))
+    rm, fid = ReflectedMass(robot), robot.frame_id(robot.tcp_frame)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = np.clip(q0 + 0.3 * rng.normal(size=robot.n), robot.limits.q_min, robot.limits.q_max)
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        pin.computeAllTerms(ctrl.model, ctrl.data, q, rng.normal(size=robot.n))
+        pin.updateFramePlacements(ctrl.model, ctrl.data)
+        J = pin.getFrameJacobian(ctrl.model, ctrl.data, fid, LWA)
+        f = u @ J[:3]
+        pin.cholesky.decompose(ctrl.model, ctrl.data)
+        y = pin.cholesky.solve(ctrl.model, ctrl.data, f)
+        m = 1.0 / float(f @ y)
+        ctrl._mass_cache.clear()
+        grad = ctrl._mass_gradient(q, fid, u, J, y, m)
+        m_ref, grad_ref = rm.mass_and_gradient_unchecked(q, fid, u)
+        assert m == pytest.approx(m_ref, rel=1e-10)
+        np.testing.assert_allclose(grad, grad_ref, rtol=1e-8, atol=1e-10 * np.abs(grad_ref).max())
+
+
+def test_mass_task_tracks_safely(scenario: Scenario) -> None:
+    """With the reflected-mass task on (gradient held for ``mass_gradient_period`` steps)
+    the plan is still tracked within a millimetre, safely, every QP solved by proxsuite."""
+    from qpctrl.wbc import WBCGains
+
+    plan = _plan(scenario, 3.0)
+    sc = scenario
+    ctrl = QPTrackingController(
+        sc.robot, plan, sc.task_frame, sc.pois, sc.waypoints, gains=WBCGains(w_mass=1.0)
+    )
+    sim = Simulator(sc.robot, sc.task_frame)
+    log = run_closed_loop(sc.robot, sim, ctrl, plan.q[0], plan.t[-1] + 2.0, sc.pois, settle=0.05)
+    assert evaluate(sc, log)["unsafe_samples"] == 0
+    assert np.sqrt(np.mean(_ee_error(sc, log, ctrl) ** 2)) <= 1e-3
+    assert np.all(log.qp_status == SOLVED)
