@@ -121,6 +121,8 @@ class OcpOptions:
         direction_cone: Half-angle [rad] of the cone around the line direction that holds the
             task frame's velocity (``path: line``; module docstring).
         jit: Compile the NLP's functions with the C compiler (CasADi JIT).
+        compiled: Hessian of the Lagrangian from compiled per-point Hessians
+            (:mod:`planner.compiled`; off in ``lock_path`` mode and with ``jit``).
     """
 
     nodes_per_segment: int = 20
@@ -145,6 +147,7 @@ class OcpOptions:
     hessian: str = "exact"
     ipopt_options: tuple[tuple[str, Any], ...] = ()
     direction_cone: float = 0.02
+    compiled: bool = True
 
     @classmethod
     def from_scenario(cls, scenario: Any, **overrides: Any) -> OcpOptions:
@@ -366,6 +369,23 @@ class TaskOcp:
         mid_in = [q, v, ref, *ys] if use else [q, v, ref]
         mid_out = [cone] + (safety if use else []) + rcm_out
         self.f_mid = ca.Function("mid", mid_in, mid_out) if mid_out else None
+        # the same as functions of the point's own decision variables z (compiled Hessians)
+        yz = ys if use else []
+        self._node_rows = np.cumsum([0] + [int(o.numel()) for o in node_out])
+        self.f_node_z = ca.Function(
+            "node_z", [ca.vertcat(q, v, a_in, a_out, *yz), ref], [ca.vertcat(*node_out)]
+        )
+        self.f_mid_z = None
+        if mid_out:
+            self._mid_rows = np.cumsum([0] + [int(o.numel()) for o in mid_out])
+            T_seg, c = ca.SX.sym("T"), ca.SX.sym("c")  # c: fraction of the segment (c_i / N)
+            ch = c * T_seg
+            a_phys = a_in * amax
+            mid_at = ca.Function("mid_at", mid_in, [ca.vertcat(*mid_out)])
+            args = [q + ch * v + 0.5 * ch**2 * a_phys, v + ch * a_phys, ref, *yz]
+            self.f_mid_z = ca.Function(
+                "mid_z", [ca.vertcat(q, v, a_in, T_seg, *yz), ca.vertcat(ref, c)], [mid_at(*args)]
+            )
 
     # ----------------------------------------------------------------------- the NLP
     def _node_references(self) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -432,11 +452,20 @@ class TaskOcp:
         ubg: list[FloatArray] = []
         self.groups: list[tuple[str, int, int]] = []
         count = [0]
+        rest: list[tuple[int, Any]] = []  # groups not from a point function: (start, expr)
+        srcs: list[tuple[str, FloatArray, list[int], int]] = []
 
-        def add(name: str, expr: Any, lo: Any, hi: Any) -> None:
+        def add(
+            name: str, expr: Any, lo: Any, hi: Any, src: tuple[str, Any, Any] | None = None
+        ) -> None:
+            """Append a constraint group; ``src``: (point kind, its output rows, its points)."""
             e = ca.vec(expr)
             m = e.shape[0]
             g.append(e)
+            if src is None:
+                rest.append((count[0], e))
+            else:
+                srcs.append((src[0], np.asarray(src[1], int), list(src[2]), count[0]))
             lbg.append(
                 np.broadcast_to(
                     np.asarray(lo, float).reshape(-1, order="F")
@@ -475,16 +504,37 @@ class TaskOcp:
         t_lo_in[:, 0], t_hi_in[:, 0] = -np.inf, np.inf
         t_lo_out, t_hi_out = t_lo.copy(), t_hi.copy()
         t_lo_out[:, -1], t_hi_out[:, -1] = -np.inf, np.inf
-        add("torque limits", outs[0], t_lo_in, t_hi_in)
-        add("torque limits", outs[1], t_lo_out, t_hi_out)
+        nr = self._node_rows
+        allk = list(range(K))
+
+        def node(o: int, rows: Any = None, cols: Any = None) -> tuple[str, Any, Any]:
+            """Source of a node-output slice: output o's rows (default all), points (all)."""
+            r = np.arange(nr[o + 1] - nr[o]) if rows is None else np.asarray(rows)
+            return ("node", nr[o] + r, allk if cols is None else cols)
+
+        add("torque limits", outs[0], t_lo_in, t_hi_in, node(0))
+        add("torque limits", outs[1], t_lo_out, t_hi_out, node(1))
         wp = np.isfinite(pose_lo[0]) & (pose_lo[0] == pose_hi[0])
         pose = outs[2]
-        add("waypoint pose", pose[:, np.flatnonzero(wp).tolist()], pose_lo[:, wp], pose_hi[:, wp])
+        wpk = np.flatnonzero(wp).tolist()
+        add("waypoint pose", pose[:, wpk], pose_lo[:, wp], pose_hi[:, wp], node(2, None, wpk))
         inner = np.flatnonzero(~wp).tolist()
         if sc.spec.task.path == "line":
-            add("straight-line tube", pose[:3, inner], pose_lo[:3, ~wp], pose_hi[:3, ~wp])
+            add(
+                "straight-line tube",
+                pose[:3, inner],
+                pose_lo[:3, ~wp],
+                pose_hi[:3, ~wp],
+                node(2, range(3), inner),
+            )
         if sc.spec.task.orientation == "hold":
-            add("orientation hold", pose[3:, inner], pose_lo[3:, ~wp], pose_hi[3:, ~wp])
+            add(
+                "orientation hold",
+                pose[3:, inner],
+                pose_lo[3:, ~wp],
+                pose_hi[3:, ~wp],
+                node(2, range(3, 6), inner),
+            )
 
         # position limits at interval midpoints (nodes: bounds on x)
         if opt.midpoints:
@@ -518,43 +568,50 @@ class TaskOcp:
         if Mmid:
             ref_int = np.tile(ref[:, 1:], (1, len(fr)))  # an interval's end node carries its line
             mid_outs = self.f_mid.map(Mmid)(Qm, Vm, ca.DM(ref_int), *Ym)
+        allm = list(range(Mmid))
+
+        def mid(o: int, rows: Any = None) -> tuple[str, Any, Any]:
+            mr = self._mid_rows
+            r = np.arange(mr[o + 1] - mr[o]) if rows is None else np.asarray(rows)
+            return ("mid", mr[o] + r, allm)
+
         if sc.spec.task.path == "line":
             cone_ok = np.ones(K, bool)
             cone_ok[self._rest_nodes()] = False
-            add(
-                "direction of motion (cone)",
-                outs[3][:, np.flatnonzero(cone_ok).tolist()],
-                -np.inf,
-                0.0,
-            )
+            ck = np.flatnonzero(cone_ok).tolist()
+            add("direction of motion (cone)", outs[3][:, ck], -np.inf, 0.0, node(3, None, ck))
             if mid_outs is not None:
-                add("direction of motion (cone)", mid_outs[0], -np.inf, 0.0)
+                add("direction of motion (cone)", mid_outs[0], -np.inf, 0.0, mid(0))
         # trocar: zero lateral RCM error at every node and check point, depth bounds at nodes
         if self._trocar is not None:
             tr = self._trocar
             rcm = outs[-1]
-            add("RCM lateral error", rcm[:2, :], 0, 0)
-            add("insertion depth", rcm[2, :], tr.depth_min, tr.depth_max)
+            last = len(nr) - 2
+            add("RCM lateral error", rcm[:2, :], 0, 0, node(last, range(2)))
+            add("insertion depth", rcm[2, :], tr.depth_min, tr.depth_max, node(last, [2]))
             if mid_outs is not None:
                 # between the nodes: within half the checker's 0.01 mm (equalities at three
                 # check points per interval would over-determine the accelerations)
                 tol = 5e-6
-                add("RCM lateral error", mid_outs[-1][:2, :], -tol, tol)
+                lastm = len(self._mid_rows) - 2
+                add("RCM lateral error", mid_outs[-1][:2, :], -tol, tol, mid(lastm, range(2)))
         # safety
         if use_safety:
             rest_nodes = self._rest_nodes()
             for j, poi in enumerate(sc.pois):
                 F = len(poi.faces)
                 lo_r, hi_r, lo_d, hi_d = self._safety_bounds(j, F, rest_nodes)
-                eq, res, dots = outs[4 + 3 * j : 7 + 3 * j]
-                add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0)
-                add(f"safety ({poi.name})", res, lo_r[0], hi_r[0])
-                add(f"exposure prediction ({poi.name})", dots, lo_d[0], hi_d[0])
+                o = 4 + 3 * j
+                eq, res, dots = outs[o : o + 3]
+                add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0, node(o))
+                add(f"safety ({poi.name})", res, lo_r[0], hi_r[0], node(o + 1))
+                add(f"exposure prediction ({poi.name})", dots, lo_d[0], hi_d[0], node(o + 2))
                 if mid_outs is not None:
-                    eq, res, dots = mid_outs[1 + 3 * j : 4 + 3 * j]
-                    add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0)
-                    add(f"safety ({poi.name})", res, lo_r[1], hi_r[1])
-                    add(f"exposure prediction ({poi.name})", dots, lo_d[1], hi_d[1])
+                    o = 1 + 3 * j
+                    eq, res, dots = mid_outs[o : o + 3]
+                    add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0, mid(o))
+                    add(f"safety ({poi.name})", res, lo_r[1], hi_r[1], mid(o + 1))
+                    add(f"exposure prediction ({poi.name})", dots, lo_d[1], hi_d[1], mid(o + 2))
 
         # bounds on x
         vmax = np.tile(lim.v_max, K).reshape(K, n).T.copy()
@@ -598,6 +655,9 @@ class TaskOcp:
             "print_level": 5 if opt.verbose else 0,
             "mu_strategy": "adaptive",
             "linear_solver": "mumps",
+            # AMF ordering: the KKT factorisation took 40 % less time than MUMPS' automatic
+            # choice on the pick-and-place cycle (N = 20: 17.6 s vs 28-40 s in 290-357 iters)
+            "mumps_pivot_order": 2,
             "nlp_scaling_method": "gradient-based",
             "bound_relax_factor": 1e-10,
             "hessian_approximation": opt.hessian,
@@ -610,6 +670,12 @@ class TaskOcp:
             "error_on_fail": False,
             "expand": opt.expand,
         }
+        self._compiled = (
+            opt.compiled and opt.hessian == "exact" and opt.lock_path is None and not opt.jit
+        )
+        if self._compiled:
+            hess, jac = self._compiled_derivatives(x, cost, rest, srcs, fr)
+            solver_opts["hess_lag"], solver_opts["jac_g"] = hess, jac
         if opt.jit:
             solver_opts.update(
                 {
@@ -620,6 +686,94 @@ class TaskOcp:
             )
         self.solver = ca.nlpsol("ocp", "ipopt", nlp, solver_opts)
         self.g_fun = ca.Function("g", [x], [self.g])
+
+    def _compiled_derivatives(
+        self,
+        x: Any,
+        cost: Any,
+        rest: list[tuple[int, Any]],
+        srcs: list[tuple[str, FloatArray, list[int], int]],
+        fr: list[float],
+    ) -> tuple[ca.Function, ca.Function]:
+        """IPOPT's ``nlp_hess_l`` and ``nlp_jac_g`` from compiled per-point derivatives.
+
+        The point functions' part is scattered from compiled per-point Jacobians and Hessians
+        (:mod:`planner.compiled`); the rest (cost, dynamics, midpoint positions: low-degree
+        polynomials) is differentiated as SX.
+        """
+        from planner.compiled import PointKind, points_hessian, points_jacobian
+
+        n, N, S, K, nx = self.n, self.N, self.S, self.K, self._nx
+        ng = self.g.shape[0]
+        P = len(self.sc.pois) if self._use_safety else 0
+        Mmid = S * N * len(fr)
+        offV, offA = n * K, 2 * n * K
+        offT = offA + n * S * N
+        offYn = offT + S
+        offYm = offYn + P * n * K
+        j = np.arange(n)
+        # node k: z = (q_k, v_k, a_{k-1}, a_k, y_k...) ; a_{-1} = a_{K-1} = 0 (index nx)
+        zn = []
+        for k in range(K):
+            a_in = offA + (k - 1) * n + j if k > 0 else np.full(n, nx)
+            a_out = offA + k * n + j if k < K - 1 else np.full(n, nx)
+            ys = [offYn + (p * K + k) * n + j for p in range(P)]
+            zn.append(np.concatenate([k * n + j, offV + k * n + j, a_in, a_out, *ys]))
+        ref, _, _ = self._node_references()
+        lam = {
+            "node": np.full((int(self._node_rows[-1]), K), -1),
+            "mid": np.full((int(self._mid_rows[-1]), Mmid), -1) if Mmid else None,
+        }
+        for kind, rows, cols, start in srcs:
+            idx = start + np.arange(len(rows) * len(cols)).reshape(len(cols), len(rows))
+            lam[kind][np.ix_(rows, cols)] = idx.T
+        kinds = [PointKind(self.f_node_z, np.array(zn).T, ref, lam["node"])]
+        if Mmid and self.f_mid_z is not None:
+            zm, pm = [], []
+            seg = np.repeat(np.arange(S), N)
+            for ci, c in enumerate(fr):
+                for i in range(S * N):
+                    m = ci * S * N + i
+                    ys = [offYm + (p * Mmid + m) * n + j for p in range(P)]
+                    zm.append(
+                        np.concatenate(
+                            [i * n + j, offV + i * n + j, offA + i * n + j, [offT + seg[i]], *ys]
+                        )
+                    )
+                    pm.append(np.concatenate([ref[:, i + 1], [c / N]]))
+            kinds.append(PointKind(self.f_mid_z, np.array(zm).T, np.array(pm).T, lam["mid"]))
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", ng)
+        l_rest = lam_f * cost
+        for start, e in rest:
+            l_rest = l_rest + ca.dot(lam_g[start : start + e.shape[0]], e)
+        f_rest = ca.Function("l_rest", [x, lam_f, lam_g], [l_rest]).expand()
+        xs, lfs, lgs = ca.SX.sym("x", nx), ca.SX.sym("lf"), ca.SX.sym("lg", ng)
+        h_rest = ca.Function(
+            "h_rest", [xs, lfs, lgs], [ca.triu(ca.hessian(f_rest(xs, lfs, lgs), xs)[0])]
+        )
+        H = h_rest(x, lam_f, lam_g) + points_hessian(kinds, x, lam_g, nx, f"ocp{n}")
+        p = ca.MX.sym("p", 0, 1)
+        hess = ca.Function(
+            "nlp_hess_l",
+            [x, p, lam_f, lam_g],
+            [ca.triu(H)],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        )
+        # rows of g outside the point functions: an SX Jacobian, placed by a selection matrix
+        r_rows = [start + np.arange(e.shape[0]) for start, e in rest]
+        rr = np.concatenate(r_rows) if r_rows else np.zeros(0, int)
+        place = ca.DM(ca.Sparsity.triplet(ng, len(rr), rr.tolist(), list(range(len(rr)))), 1.0)
+        g_rest = ca.Function("g_rest", [x], [ca.vertcat(*[e for _, e in rest])]).expand()
+        gs = g_rest(xs)
+        j_rest = ca.Function("j_rest", [xs], [place @ gs, place @ ca.jacobian(gs, xs)])
+        g_p, J_p = points_jacobian(kinds, x, nx, ng, f"ocp{n}")
+        g_r, J_r = j_rest(x)
+        jac = ca.Function(
+            "nlp_jac_g", [x, p], [ca.densify(g_p + g_r), J_p + J_r], ["x", "p"], ["g", "jac_g_x"]
+        )
+        return hess, jac
 
     def _fractions(self) -> list[float]:
         """Fractions of an interval where the safety is checked between the nodes."""

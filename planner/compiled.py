@@ -1,0 +1,211 @@
+"""Hessian of the Lagrangian from compiled per-point Hessians (scatter-added into the NLP's).
+
+The OCP's nonlinear constraints are a few point functions ``F(z, p)`` evaluated at many points
+(every node, every check point): ``z`` gathers the point's decision variables from ``x``, ``p``
+is constant per point. Their contribution to the Hessian of the Lagrangian is
+``Σ_k S_kᵀ ∇²_z (λ_kᵀ F)(z_k, p_k) S_k``. Each point's ``∇²_z (λᵀ F)`` is a small dense SX
+expression: it is generated as C, compiled once with the machine's C compiler (cached by the
+hash of its source), mapped over the points and scatter-added into the sparse upper triangle
+by one constant sparse matrix product. Measured on the pick-and-place cycle: this replaces the
+expanded SX Hessian of the whole NLP (evaluated by CasADi's virtual machine) and its build.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from safemotion.exceptions import PlannerError
+
+__all__ = ["PointKind", "compile_function", "points_hessian"]
+
+
+@dataclasses.dataclass
+class PointKind:
+    """One point function and where its points read ``x`` and ``λ``.
+
+    Attributes:
+        f: SX function ``(z (nz,), p (np,)) -> (m,)``.
+        z_index: (nz, P) indices into ``x`` of every point's ``z``; ``nx`` reads a constant 0.
+        p_value: (np, P) parameters of every point.
+        lam_index: (m, P) indices into ``λ_g`` of every output row; -1: the row is not a
+            constraint of the NLP (multiplier 0).
+    """
+
+    f: ca.Function
+    z_index: np.ndarray
+    p_value: np.ndarray
+    lam_index: np.ndarray
+
+
+def _cache_dir() -> str:
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    d = os.path.join(root, "safemotion", "jit")
+    try:
+        os.makedirs(d, exist_ok=True)
+        return d
+    except OSError:  # read-only home: a temporary directory
+        d = os.path.join(tempfile.gettempdir(), "safemotion_jit")
+        os.makedirs(d, exist_ok=True)
+        return d
+
+
+def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> ca.Function:
+    """``f`` as C compiled by the system's compiler (``$CC``, else ``cc``), cached by source hash.
+
+    Raises:
+        PlannerError: No C compiler, or the compilation failed.
+    """
+    name = f.name()
+    with tempfile.TemporaryDirectory() as tmp:
+        src = os.path.join(tmp, name + ".c")
+        cg = ca.CodeGenerator(name + ".c", {"with_header": False})
+        cg.add(f)
+        cg.generate(tmp + os.sep)
+        with open(src, "rb") as fh:
+            digest = hashlib.sha256(fh.read() + " ".join(flags).encode()).hexdigest()[:20]
+        lib = os.path.join(_cache_dir(), f"{name}_{digest}.so")
+        if not os.path.exists(lib):
+            cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+            if cc is None:
+                raise PlannerError("no C compiler found (set CC): the OCP compiles its derivatives")
+            part = lib + f".{os.getpid()}.tmp"
+            proc = subprocess.run(
+                [cc, *flags, "-shared", "-fPIC", src, "-o", part, "-lm"],
+                capture_output=True,
+                text=True,
+            )
+            if proc.returncode != 0:
+                raise PlannerError(f"compiling {name} failed: {proc.stderr[-2000:]}")
+            os.replace(part, lib)  # atomic: concurrent builders never load half a library
+    return ca.external(name, lib)
+
+
+def _local_hessian(kind: PointKind, name: str) -> tuple[ca.Function, ca.Sparsity]:
+    """SX ``(z, p, λ) -> nonzeros of ∇²_z (λᵀ F)`` and the local sparsity."""
+    f = kind.f
+    z = ca.SX.sym("z", f.size1_in(0))
+    p = ca.SX.sym("p", f.size1_in(1))
+    lam = ca.SX.sym("lam", f.size1_out(0))
+    H = ca.hessian(ca.dot(lam, f(z, p)), z)[0]
+    return ca.Function(name, [z, p, lam], [_nonzeros(H)]), H.sparsity()
+
+
+def _local_jacobian(kind: PointKind, name: str) -> tuple[ca.Function, ca.Sparsity]:
+    """SX ``(z, p) -> (F, nonzeros of ∂F/∂z)`` and the local sparsity of ∂F/∂z."""
+    f = kind.f
+    z = ca.SX.sym("z", f.size1_in(0))
+    p = ca.SX.sym("p", f.size1_in(1))
+    F = f(z, p)
+    J = ca.jacobian(F, z)
+    return ca.Function(name, [z, p], [F, _nonzeros(J)]), J.sparsity()
+
+
+def _nonzeros(A: Any) -> Any:
+    return ca.vertcat(*A.nonzeros()) if A.nnz() else ca.SX(0, 1)
+
+
+def _scatter(shape: tuple[int, int], rows: Any, cols: Any, srcs: Any, values: Any) -> Any:
+    """Sparse MX of ``shape`` whose entry (rows[i], cols[i]) sums ``values[srcs[i]]``."""
+    r, c, s = (np.concatenate(a) if len(a) else np.zeros(0, int) for a in (rows, cols, srcs))
+    nrow = shape[0]
+    lin = c * nrow + r  # column-major linear index: sorted unique = the CCS nonzero order
+    uniq = np.unique(lin)
+    sp = ca.Sparsity.triplet(nrow, shape[1], (uniq % nrow).tolist(), (uniq // nrow).tolist())
+    dest = np.searchsorted(uniq, lin)
+    scatter = ca.DM(ca.Sparsity.triplet(sp.nnz(), values.shape[0], dest.tolist(), s.tolist()), 1.0)
+    return ca.MX(sp, ca.mtimes(scatter, values))
+
+
+def _gather(xe: Any, index: np.ndarray) -> Any:
+    """MX (rows, P) of ``xe[index]`` for an integer (rows, P) index."""
+    return ca.reshape(xe[np.asarray(index, int).reshape(-1, order="F").tolist()], *index.shape)
+
+
+def points_hessian(kinds: list[PointKind], x: Any, lam_g: Any, nx: int, name: str = "pts") -> Any:
+    """Upper triangle (nx, nx) of ``Σ_points S_kᵀ ∇²(λ_kᵀ F) S_k`` as an MX of ``x``, ``λ_g``.
+
+    Args:
+        kinds: The point functions.
+        x: MX (nx,) decision variables; lam_g: MX (ng,) constraint multipliers.
+        nx: Number of decision variables.
+        name: Prefix of the compiled functions.
+    """
+    xe = ca.vertcat(x, ca.MX.zeros(1, 1))
+    ng = lam_g.shape[0]
+    le = ca.vertcat(lam_g, ca.MX.zeros(1, 1))
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    srcs: list[np.ndarray] = []
+    vals: list[Any] = []
+    offset = 0
+    for i, kind in enumerate(kinds):
+        hfun, sp = _local_hessian(kind, f"{name}_hess{i}")
+        if sp.nnz() == 0:
+            continue
+        P = kind.z_index.shape[1]
+        zi = np.asarray(kind.z_index, int)
+        L = _gather(le, np.where(kind.lam_index < 0, ng, kind.lam_index))
+        out = compile_function(hfun).map(P, "serial")(_gather(xe, zi), ca.DM(kind.p_value), L)
+        vals.append(ca.vec(out))
+        a, b = (np.asarray(t) for t in sp.get_triplet())
+        for k in range(P):
+            ga, gb = zi[a, k], zi[b, k]
+            idx = np.flatnonzero((ga < nx) & (gb < nx) & ((ga < gb) | (a == b)))
+            rows.append(ga[idx])
+            cols.append(gb[idx])
+            srcs.append(offset + k * sp.nnz() + idx)
+        offset += P * sp.nnz()
+    if not vals:
+        return ca.MX(nx, nx)
+    return _scatter((nx, nx), rows, cols, srcs, ca.vertcat(*vals))
+
+
+def points_jacobian(
+    kinds: list[PointKind], x: Any, nx: int, ng: int, name: str = "pts"
+) -> tuple[Any, Any]:
+    """The point functions' rows of ``g`` (sparse (ng, 1)) and of ``∂g/∂x`` (sparse (ng, nx)).
+
+    Rows of ``g`` are the point outputs with ``lam_index >= 0`` (each row from one point).
+    """
+    xe = ca.vertcat(x, ca.MX.zeros(1, 1))
+    g_rows: list[np.ndarray] = []
+    g_srcs: list[np.ndarray] = []
+    j_rows: list[np.ndarray] = []
+    j_cols: list[np.ndarray] = []
+    j_srcs: list[np.ndarray] = []
+    g_vals: list[Any] = []
+    j_vals: list[Any] = []
+    g_off = j_off = 0
+    for i, kind in enumerate(kinds):
+        jfun, sp = _local_jacobian(kind, f"{name}_jac{i}")
+        P = kind.z_index.shape[1]
+        zi = np.asarray(kind.z_index, int)
+        li = np.asarray(kind.lam_index, int)
+        m = li.shape[0]
+        F, J = compile_function(jfun).map(P, "serial")(_gather(xe, zi), ca.DM(kind.p_value))
+        g_vals.append(ca.vec(F))
+        j_vals.append(ca.vec(J))
+        a, b = (np.asarray(t) for t in sp.get_triplet())
+        for k in range(P):
+            used = np.flatnonzero(li[:, k] >= 0)
+            g_rows.append(li[used, k])
+            g_srcs.append(g_off + k * m + used)
+            gr, gc = li[a, k], zi[b, k]
+            idx = np.flatnonzero((gr >= 0) & (gc < nx))
+            j_rows.append(gr[idx])
+            j_cols.append(gc[idx])
+            j_srcs.append(j_off + k * sp.nnz() + idx)
+        g_off += P * m
+        j_off += P * sp.nnz()
+    g = _scatter((ng, 1), g_rows, [np.zeros_like(r) for r in g_rows], g_srcs, ca.vertcat(*g_vals))
+    J = _scatter((ng, nx), j_rows, j_cols, j_srcs, ca.vertcat(*j_vals))
+    return g, J
