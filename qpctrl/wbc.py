@@ -54,7 +54,7 @@ from qpctrl.sim import StepOutput
 from safemotion.artifacts import Plan, Segment
 from safemotion.model import LWA, RobotModel
 from safemotion.reflected_mass import ReflectedMass
-from safemotion.safety import EXPOSURE_TOL, POI
+from safemotion.safety import POI
 
 BIG = 1e20  # "no bound" for the QP (not inf)
 
@@ -100,30 +100,11 @@ class WBCGains:
 
 
 class _PoiRow:
-    """A POI of the controller: its frame index and its faces in arrays, for
-    :meth:`safe_speed` (the rule of ``safemotion.safety.POI.safe_speed``, without its input
-    checks and with the face axes stacked once; a test checks that both agree)."""
+    """A POI of the controller and the index of its frame."""
 
     def __init__(self, poi: POI, data: pin.Data, fid: int):
         self.poi, self.fid = poi, fid
         self.oMf = data.oMf[fid]  # a reference into data: the placement of the last update
-        # (3, F) face axes in the POI frame, zero columns for omnidirectional faces
-        self.axes_t = np.array([np.zeros(3) if f.axis is None else f.axis for f in poi.faces]).T
-        self.omni = [f.omnidirectional for f in poi.faces]
-        self.curves = [f.curve for f in poi.faces]
-
-    def safe_speed(self, m_u: float, R: np.ndarray, u: np.ndarray, grazing_cos: float) -> float:
-        """Safe speed [m/s] for reflected mass m_u [kg], frame rotation R (3, 3) and unit
-        direction of motion u (3,) (world): min of ``curve(m_u)`` over the exposed faces
-        (cos(u, R a) > EXPOSURE_TOL − grazing_cos, or omnidirectional); inf if none."""
-        threshold = EXPOSURE_TOL - grazing_cos
-        best = math.inf
-        for cos, omni, curve in zip(
-            (u @ R @ self.axes_t).tolist(), self.omni, self.curves, strict=True
-        ):
-            if omni or cos > threshold:
-                best = min(best, float(curve(m_u)))
-        return best
 
 
 @dataclass
@@ -395,7 +376,7 @@ class QPTrackingController:
             # a grazing face (motion nearly perpendicular to it) counts as exposed: the
             # checker's rule flips with the sign of a tiny velocity component, so the
             # controller is stricter by ``gains.grazing_cos`` (as the planner's exposure table)
-            v_safe = row.safe_speed(m_u, row.oMf.rotation, u, g_.grazing_cos)
+            v_safe = row.poi.safe_speed_along(m_u, row.oMf.rotation, u, g_.grazing_cos)
             info[row.poi.name] = {"v": v, "m_u": m_u, "v_safe": v_safe}
             if v_safe < math.inf:
                 # uᵀ (v + (Jp q̈ + J̇p q̇) dt) ≤ margin · v_safe

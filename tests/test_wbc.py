@@ -135,11 +135,11 @@ def test_trocar_equality_pulls_the_shaft_onto_the_trocar() -> None:
     assert errors[-1] < 1e-4 and errors[-100:].max() < 1e-4
 
 
-def test_fast_safe_speed_matches_the_kernel() -> None:
-    """The controller's stacked-axes safe speed is POI.safe_speed for unit directions."""
+def test_controller_safe_speed_is_the_checkers() -> None:
+    """POI.safe_speed_along (the controller's per-step path) equals the checker's vectorised
+    POI.safe_speed_series at grazing_cos 0, and is stricter (never larger) at 0.05."""
     import pinocchio as pin
 
-    from qpctrl.wbc import _PoiRow
     from safemotion.safety import POI, Face, curve_from_spec
     from safemotion.scenario import load_scenario as load
 
@@ -147,19 +147,16 @@ def test_fast_safe_speed_matches_the_kernel() -> None:
     pois = [p for f in ("pick_place_iiwa", "rcm_panda") for p in load(root / f"{f}.yaml").pois]
     curve = curve_from_spec({"type": "energy", "E_max_J": 0.375, "m_H_kg": 2.0})
     pois.append(POI("multi", "tcp", [Face([1, 0, 0], curve), Face(None, curve), pois[0].faces[0]]))
-    sc = load(SCENARIO)
-    data = sc.robot.model.createData()
     rng = np.random.default_rng(3)
     for poi in pois:
-        row = _PoiRow(poi, data, 0)
-        for _ in range(300):
-            R = pin.exp3(rng.normal(size=3))
-            u = rng.normal(size=3)
-            u /= np.linalg.norm(u)
-            m = rng.uniform(0.3, 20.0)
-            for grazing in (0.0, 0.05):
-                expected = poi.safe_speed(m, R, u, grazing)
-                assert row.safe_speed(m, R, u, grazing) == pytest.approx(expected, rel=1e-12)
+        R = np.array([pin.exp3(rng.normal(size=3)) for _ in range(300)])
+        u = rng.normal(size=(300, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        m = rng.uniform(0.3, 20.0, size=300)
+        series = poi.safe_speed_series(m, R, 0.4 * u)
+        for k in range(300):
+            assert poi.safe_speed_along(m[k], R[k], u[k]) == pytest.approx(series[k], rel=1e-12)
+            assert poi.safe_speed_along(m[k], R[k], u[k], 0.05) <= series[k]
 
 
 @pytest.mark.parametrize("name", ["iiwa14", "iiwa14_linear_axis", "panda_rcm"])

@@ -148,6 +148,7 @@ class POI:
         self._axes = np.array(
             [np.zeros(3) if f.axis is None else f.axis for f in faces], dtype=float
         )
+        self._omni = [f.axis is None for f in faces]
         self._omni = np.array([f.omnidirectional for f in faces], dtype=bool)
 
     @property
@@ -237,23 +238,27 @@ class POI:
             ``min`` over exposed faces of ``face.curve(m_u)`` [m/s]; ``inf`` if none is
             exposed.
         """
-        # scalar path of the same exposure rule as _exposed_series (it runs every control
-        # step): a face is exposed when cos(angle(R a, u)) = a · (Rᵀ u) > EXPOSURE_TOL
         v = np.asarray(v_world, dtype=float)
         speed = math.sqrt(float(v @ v))
-        u_local = None
-        if speed >= ZERO_SPEED_THRESHOLD:
-            u_local = (np.asarray(R_world_frame, dtype=float).T @ v) / speed
-        m = float(m_u)
+        if speed < ZERO_SPEED_THRESHOLD:
+            return min(float(face.curve(float(m_u))) for face in self._faces)
+        return self.safe_speed_along(
+            float(m_u), np.asarray(R_world_frame, float), v / speed, grazing_cos
+        )
+
+    def safe_speed_along(
+        self, m_u: float, R_world_frame: np.ndarray, u_world: np.ndarray, grazing_cos: float = 0.0
+    ) -> float:
+        """:meth:`safe_speed` for a unit direction of motion ``u_world`` (3,), without input
+        checks: the scalar path of the exposure rule of ``_exposed_series``, run every control
+        step (a face is exposed when ``cos(angle(R a, u)) = a · (Rᵀ u) > EXPOSURE_TOL −
+        grazing_cos``; omnidirectional faces always are)."""
+        threshold = EXPOSURE_TOL - grazing_cos
         best = math.inf
-        for face in self._faces:
-            axis = face.axis
-            if (
-                u_local is None
-                or axis is None
-                or float(axis @ u_local) > (EXPOSURE_TOL - grazing_cos)
-            ):
-                best = min(best, float(face.curve(m)))
+        cosines = (self._axes @ (R_world_frame.T @ u_world)).tolist()
+        for cos, omni, face in zip(cosines, self._omni, self._faces, strict=True):
+            if omni or cos > threshold:
+                best = min(best, float(face.curve(m_u)))
         return best
 
     def safe_speed_series(
