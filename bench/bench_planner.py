@@ -2,7 +2,9 @@
 
     .venv/bin/python bench/bench_planner.py [--quick]
 
-* vs N: ``pick_place_iiwa`` (whole cycle, nominal start) at N in (10, 20, 40) (``--quick``:
+* whole cycle: ``plan_ocp`` of ``pick_place_iiwa`` and ``pick_place_panda`` as the CLI runs
+  it (build, guesses, the scenario's multistart in parallel workers): the issue's 60 s target;
+* vs N: ``pick_place_iiwa`` (whole cycle, nominal start) at N in (20, 40, 80) (``--quick``:
   (8, 12));
 * vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a
   9-joint robot when the catalogue has one, at N = 10.
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import copy
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -28,13 +31,14 @@ from common import save  # noqa: E402
 
 from planner.guesses import guesses  # noqa: E402
 from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
+from planner.solve import plan_ocp  # noqa: E402
 from safemotion.scenario import load_scenario, load_scenario_dict  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(sc, N: int) -> dict:
-    opt = OcpOptions.from_scenario(sc, nodes_per_segment=N, max_iter=1000)
+    opt = OcpOptions.from_scenario(sc, nodes_per_segment=N, max_iter=3000)
     ocp = TaskOcp(sc, opt)
     g = guesses(sc, ocp.exposure, N, 1)[0]
     res = ocp.solve(ocp.pack(g.q, g.durations))
@@ -62,7 +66,24 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
-    Ns = (8, 12) if args.quick else (10, 20, 40)
+    Ns = (8, 12) if args.quick else (20, 40, 80)
+    whole = []
+    for name in () if args.quick else ("pick_place_iiwa", "pick_place_panda"):
+        t0 = time.perf_counter()
+        _, st = plan_ocp(load_scenario(ROOT / "scenarios" / f"{name}.yaml"))
+        whole.append(
+            {
+                "scenario": name,
+                "wall_s": time.perf_counter() - t0,
+                "solve_time_s": st["solve_time_s"],
+                "build_time_s": st["build_time_s"],
+                "T_s": st["T_s"],
+                "best_guess": st["best_guess"],
+                "starts": st["starts"],
+                "target_s": 60.0,
+            }
+        )
+        print(f"{name}: whole cycle {whole[-1]['wall_s']:.1f} s, T = {st['T_s']:.3f} s", flush=True)
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     vs_n = []
     for N in Ns:
@@ -100,6 +121,7 @@ def main() -> None:
             flush=True,
         )
     out = {
+        "whole_cycle": whole,
         "vs_N": vs_n,
         "growth_exponent_N": exponent([r["N"] for r in vs_n], [r["per_iteration_s"] for r in vs_n]),
         "vs_dof": vs_dof,

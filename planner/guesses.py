@@ -11,6 +11,18 @@ Null-space branches (the first paper's self-motion, Fig. 2b):
 Between the waypoints the guess follows the line: IK at each node, seeded by the previous node
 and pulled toward the interpolation of the two end configurations, so that it stays on the
 chosen branch. Times come from the nominal time law (``path.TimeLaw``).
+
+Trocar scenarios (``scenario.trocar``): IK without the trocar gives a shaft that misses it by
+centimetres, a guess the OCP's RCM equalities then have to repair. There every node of the
+whole cycle is solved by :func:`safemotion.rcm.rcm_ik` (task pose *and* zero lateral error),
+in sequence order, each node warm-started from the previous one, so the guess is one
+continuous trocar-consistent path (:func:`trocar_cycle`). The null space left by the trocar
+and the task (one DOF for ``ur5_rcm``: the parallel-axis wrist; two for ``panda_rcm``: elbow
+and wrist) is chosen by a posture: ``nominal`` pulls toward ``q_home`` with the wrist balanced
+(``q7 = q8``, where the robot has the paper's wrist joints); ``min_mass`` pulls toward, at every
+waypoint that touches an exposed segment, the configuration of least reflected mass (first
+POI, segment direction) reached by projected-gradient descent on that self-motion
+(:func:`trocar_min_mass`), interpolated along the lines.
 """
 
 from __future__ import annotations
@@ -24,9 +36,19 @@ import pinocchio as pin
 from safemotion.exceptions import SafemotionError
 from safemotion.ik import solve_ik
 from safemotion.path import TimeLaw, task_lines
+from safemotion.rcm import RcmConstraint, rcm_ik
+from safemotion.reflected_mass import ReflectedMass
 from safemotion.selfmotion import trace_self_motion
 
-__all__ = ["Guess", "branch_configurations", "guesses", "line_path"]
+__all__ = [
+    "Guess",
+    "branch_configurations",
+    "guesses",
+    "line_path",
+    "rcm_of",
+    "trocar_cycle",
+    "trocar_min_mass",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +151,236 @@ def _ik(robot: Any, target: pin.SE3, q: np.ndarray, frame: str, posture: np.ndar
     return q  # a guess only: the OCP starts from the previous node here
 
 
+# ------------------------------------------------------------------------------------------
+# Trocar scenarios (module docstring)
+# ------------------------------------------------------------------------------------------
+
+NULL_STEP = 0.05
+"""Largest null-space step [rad] toward the posture per node of a trocar path."""
+
+PULL_LENGTH = 0.01
+"""Task-path length [m] over which a trocar path relaxes toward its posture: a node ``ds``
+further takes the fraction ``min(1, ds / PULL_LENGTH)`` of the null-space step, so the joint
+path's derivative dq/ds stays bounded however dense the nodes (toppra's 0.5 mm knots: a fixed
+step per node made q''(s) large and the retimed path broke the acceleration limits)."""
+
+
+def rcm_of(scenario: Any) -> RcmConstraint | None:
+    """The scenario's trocar constraint, or None."""
+    tr = getattr(scenario, "trocar", None)
+    return None if tr is None else RcmConstraint.from_trocar(scenario.robot, tr)
+
+
+def _wrist_joints(robot: Any) -> tuple[int, int] | None:
+    """Indices of the paper's parallel-axis wrist joints (q7, q8), if the robot has them."""
+    names = list(robot.joint_names)
+    if "wrist_q7" in names and "wrist_q8" in names:
+        return names.index("wrist_q7"), names.index("wrist_q8")
+    return None
+
+
+def _null_projector(robot: Any, rcm: RcmConstraint, q: np.ndarray, frame: str) -> np.ndarray:
+    """Projector (n, n) onto the self-motion of the stacked [J_rcm; J_task] at q."""
+    J = np.vstack([rcm.jacobian(q), robot.frame_jacobian(q, frame)])
+    return np.eye(robot.n) - np.linalg.pinv(J, rcond=1e-6) @ J
+
+
+def _pull(q: np.ndarray, posture: np.ndarray, balance: tuple[int, int] | None) -> np.ndarray:
+    """Posture pull (n,); with ``balance`` the wrist pair is pulled toward q7 = q8 instead."""
+    pull = posture - q
+    if balance is not None:
+        i7, i8 = balance
+        d = 0.5 * (q[i7] - q[i8])
+        pull[i7], pull[i8] = -d, d
+    return pull
+
+
+def _rcm_node(
+    scenario: Any,
+    rcm: RcmConstraint,
+    target: pin.SE3,
+    q_prev: np.ndarray,
+    posture: np.ndarray,
+    balance: tuple[int, int] | None,
+    gain: float = 1.0,
+) -> np.ndarray:
+    """One node: a bounded null-space step (``gain`` of the pull) toward ``posture``, then IK
+    through the trocar.
+
+    Raises:
+        RcmError: the pose is not reachable through the trocar (from either seed).
+    """
+    robot, frame = scenario.robot, scenario.task_frame
+    lo, hi = robot.limits.q_min, robot.limits.q_max
+    step = gain * _null_projector(robot, rcm, q_prev, frame) @ _pull(q_prev, posture, balance)
+    nrm = float(np.linalg.norm(step))
+    if nrm > NULL_STEP:
+        step *= NULL_STEP / nrm
+    seeds = [np.clip(q_prev + step, lo, hi), q_prev]
+    err: SafemotionError | None = None
+    for seed in seeds:
+        try:
+            return rcm_ik(
+                robot, rcm, target, frame, seed, posture, posture_gain=0.05, wrist_balance=balance
+            )
+        except SafemotionError as exc:
+            err = exc
+    assert err is not None
+    raise err
+
+
+def trocar_cycle(
+    scenario: Any,
+    N: int | list[int],
+    rcm: RcmConstraint,
+    postures: dict[str, np.ndarray] | None = None,
+    timed: bool = False,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The whole cycle through the trocar: (K, n) node configurations and waypoint ones.
+
+    Nodes: N per segment (an int, or one count per segment) at equal arc length, or
+    (``timed``) at the progress of the nominal time law (``path.TimeLaw``) at N equal time
+    steps. The OCP's guesses use equal arc length: its orientation reference at node k is the
+    slerp at k / N, which the timed nodes miss on the rotating segments (0.045 rad). Orientation
+    slerped. Every node is solved by
+    :func:`safemotion.rcm.rcm_ik`, warm-started from the previous node. ``postures``: a
+    configuration per waypoint name, interpolated along each line as the null-space posture
+    (no wrist balance); None: ``q_home`` with the wrist balanced (the nominal branch).
+
+    Returns:
+        ``(q, waypoint_q)``: q (S N + 1, n) with e(q_k) = 0 and the task pose at every node;
+        waypoint_q the configuration at each waypoint's first visit.
+
+    Raises:
+        RcmError: a node not reachable through the trocar within the joint limits and the
+            insertion range (the message names it).
+    """
+    robot = scenario.robot
+    lines = task_lines(scenario)
+    balance = _wrist_joints(robot) if postures is None else None
+    home = np.asarray(scenario.q_home, float)
+
+    def posture(i: int, lam: float) -> np.ndarray:
+        if postures is None:
+            return home
+        a, b = scenario.segments[i]
+        return (1 - lam) * postures[a] + lam * postures[b]
+
+    first = scenario.segments[0][0]
+    seed = home if postures is None else postures[first]
+    q = rcm_ik(
+        robot,
+        rcm,
+        scenario.waypoints[first],
+        scenario.task_frame,
+        seed,
+        posture(0, 0.0),
+        wrist_balance=balance,
+    )
+    for _ in range(100):  # settle the first node on its posture (full null-space steps)
+        q_new = _rcm_node(scenario, rcm, scenario.waypoints[first], q, posture(0, 0.0), balance)
+        done = float(np.max(np.abs(q_new - q))) < 1e-7
+        q = q_new
+        if done:
+            break
+    rows = [q.copy()]
+    wq = {first: q.copy()}
+    counts = [N] * len(lines) if isinstance(N, int) else list(N)
+    for i, line in enumerate(lines):
+        law = TimeLaw(line.length, scenario.nominal_speed, scenario.nominal_acceleration)
+        Ni = counts[i]
+        lam_prev = 0.0
+        for m in range(1, Ni + 1):
+            lam = m / Ni
+            if timed and line.length > 0:
+                lam = law.at(lam * law.duration)[0] / line.length
+            end = m == Ni
+            X = scenario.waypoints[scenario.segments[i][1]] if end else line.pose(lam * line.length)
+            try:
+                gain = min(1.0, (lam - lam_prev) * line.length / PULL_LENGTH)
+                q = _rcm_node(scenario, rcm, X, q, posture(i, lam), balance, gain)
+                lam_prev = lam
+            except SafemotionError as exc:
+                name = scenario.segment_names()[i]
+                raise type(exc)(f"trocar path, segment {name} at {lam:.2f}: {exc}") from None
+            rows.append(q.copy())
+        wq.setdefault(scenario.segments[i][1], q.copy())
+    return np.array(rows), wq
+
+
+def trocar_min_mass(
+    scenario: Any,
+    rcm: RcmConstraint,
+    exposure: list[list[list[str]]],
+    wq: dict[str, np.ndarray],
+    max_iter: int = 60,
+    radius: float = 0.3,
+) -> dict[str, np.ndarray]:
+    """Per waypoint: the least reflected mass on its trocar self-motion (module docstring).
+
+    Projected-gradient descent of m_u (first POI, direction of the first exposed segment at
+    the waypoint) in the null space of [J_rcm; J_task], each trial put back on the pose and
+    the trocar by :func:`rcm_ik`; waypoints without an exposed segment keep ``wq``. The descent
+    stays within ``radius`` [rad] (max norm) of ``wq``: on the trocar robots the global minimum
+    sits at the wrist's extremes and flips sides with the direction of motion (q7 from -1.4 to
+    +1.3 rad between c0 and c6 of ``rcm_ur5``), which would make a discontinuous guess.
+    """
+    robot, frame = scenario.robot, scenario.task_frame
+    lo, hi = robot.limits.q_min, robot.limits.q_max
+    if not scenario.pois:
+        return dict(wq)
+    poi_frame = scenario.pois[0].frame
+    rm = ReflectedMass(robot, with_armature=bool(scenario.with_armature))
+    out: dict[str, np.ndarray] = {}
+    for name, q0 in wq.items():
+        u = _critical_direction(scenario, name, exposure)
+        if u is None:
+            out[name] = q0.copy()
+            continue
+        target = scenario.waypoints[name]
+        q = q0.copy()
+        m, g = rm.mass_and_gradient(q, poi_frame, u)
+        step = 0.1
+        for _ in range(max_iter):
+            d = -_null_projector(robot, rcm, q, frame) @ g
+            nd = float(np.linalg.norm(d))
+            if nd < 1e-9 or step < 1e-3:
+                break
+            trial = np.clip(q + step * d / nd, lo, hi)
+            try:
+                trial = rcm_ik(robot, rcm, target, frame, trial, trial, posture_gain=0.0)
+            except SafemotionError:
+                step *= 0.5
+                continue
+            if float(np.max(np.abs(trial - q0))) > radius:
+                step *= 0.5
+                continue
+            mt, gt = rm.mass_and_gradient(trial, poi_frame, u)
+            if mt < m - 1e-6:
+                q, m, g = trial, mt, gt
+                step *= 1.5
+            else:
+                step *= 0.5
+        out[name] = q
+    return out
+
+
+def _trocar_guesses(
+    scenario: Any, exposure: list[list[list[str]]], N: int, count: int, rcm: RcmConstraint
+) -> list[Guess]:
+    """Trocar-consistent guesses: ``nominal`` and (count >= 2) ``min_mass`` (module doc)."""
+    durations = nominal_durations(scenario)
+    q, wq = trocar_cycle(scenario, N, rcm)
+    out = [Guess("nominal", q, durations, wq)]
+    if count >= 2:
+        mins = trocar_min_mass(scenario, rcm, exposure, wq)
+        moved = max(float(np.linalg.norm(mins[w] - wq[w])) for w in wq)
+        if moved > 1e-3:
+            qm, wqm = trocar_cycle(scenario, N, rcm, postures=mins)
+            out.append(Guess("min_mass", qm, durations, wqm))
+    return out
+
+
 def nominal_durations(scenario: Any) -> np.ndarray:
     return np.array(
         [
@@ -151,6 +403,9 @@ def guess_from_waypoints(scenario: Any, name: str, wq: dict[str, np.ndarray], N:
 
 def guesses(scenario: Any, exposure: list[list[list[str]]], N: int, count: int) -> list[Guess]:
     """Up to ``count`` distinct guesses: nominal, min_mass, min_mass_1, ... (module doc)."""
+    rcm = rcm_of(scenario)
+    if rcm is not None:
+        return _trocar_guesses(scenario, exposure, N, count, rcm)
     nominal = {w: scenario.waypoint_configuration(w) for w in dict.fromkeys(scenario.sequence)}
     out = [guess_from_waypoints(scenario, "nominal", nominal, N)]
     rank = 0

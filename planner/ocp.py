@@ -587,7 +587,12 @@ class TaskOcp:
             tr = self._trocar
             rcm = outs[-1]
             last = len(nr) - 2
-            add("RCM lateral error", rcm[:2, :], 0, 0, node(last, range(2)))
+            # at the waypoints the pose equalities already fix the shaft: [J_rcm; J_task] has
+            # rank n - 1 there on both trocar robots, so an RCM equality on top is redundant
+            # (IPOPT's multipliers diverged); a band of half the checker's 0.01 mm instead
+            eqk = [k for k in range(K) if k not in set(wpk)]
+            add("RCM lateral error", rcm[:2, eqk], 0, 0, node(last, range(2), eqk))
+            add("RCM lateral error", rcm[:2, wpk], -5e-6, 5e-6, node(last, range(2), wpk))
             add("insertion depth", rcm[2, :], tr.depth_min, tr.depth_max, node(last, [2]))
             if mid_outs is not None:
                 # between the nodes: within half the checker's 0.01 mm (equalities at three
@@ -833,11 +838,22 @@ class TaskOcp:
 
         Velocities and accelerations are finite differences of q on the guess' time grid
         (consistent with the dynamics up to O(h)); the lifted y solve M y = Jvᵀ v numerically.
+        A segment whose finite-difference velocities exceed the joint limits is slowed down
+        until they are at 90 % of them: a guess that moves a branch change (elbow flip) in the
+        nominal time started IPOPT at a safety residual of 4e5 and cost it 587 iterations.
         """
         n, N, S, K = self.n, self.N, self.S, self.K
-        h = np.repeat(np.asarray(durations, float) / N, N)
-        t = np.concatenate([[0.0], np.cumsum(h)])
-        qd = np.gradient(q, t, axis=0)
+        durations = np.asarray(durations, float).copy()
+        v_max = self.robot.limits.v_max
+        for _ in range(3):
+            h = np.repeat(durations / N, N)
+            t = np.concatenate([[0.0], np.cumsum(h)])
+            qd = np.gradient(q, t, axis=0)
+            ratio = np.max(np.abs(qd) / v_max, axis=1)  # (K,)
+            seg = np.array([ratio[i * N : (i + 1) * N + 1].max() for i in range(S)])
+            if np.all(seg <= 1.0):
+                break
+            durations *= np.maximum(seg / 0.9, 1.0)
         for k in self._rest_nodes():
             qd[k] = 0.0
         qdd = np.diff(qd, axis=0) / h[:, None]

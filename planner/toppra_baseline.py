@@ -3,7 +3,10 @@
 The path: inverse kinematics along each Cartesian line with the null space held nominally
 (waypoints by IK nearest the home posture, nodes seeded by their predecessor and pulled toward
 the interpolation of the end configurations: :func:`planner.guesses.line_path`), as a cubic
-spline ``q(s)`` over the arc length s of the line. Each segment is retimed rest to rest with
+spline ``q(s)`` over the arc length s of the line. With a trocar the IK is the trocar's
+(:func:`safemotion.rcm.rcm_ik` at knots every 0.5 mm, each warm-started from the previous:
+:func:`nominal_paths`), so the shaft passes through the trocar along the whole path. Each
+segment is retimed rest to rest with
 
 * joint velocity and acceleration limits,
 * joint torque limits (pinocchio RNEA; with ``torque_margin``),
@@ -29,7 +32,7 @@ import toppra as ta
 import toppra.algorithm as algo
 import toppra.constraint as constraint
 
-from planner.guesses import line_path
+from planner.guesses import line_path, rcm_of, trocar_cycle
 from planner.ocp import exposure_table
 from planner.solve import segments_of
 from safemotion.artifacts import Plan, standard_meta
@@ -41,8 +44,30 @@ __all__ = ["nominal_paths", "plan_toppra"]
 ta.setup_logging("WARNING")
 
 
+TROCAR_SPACING = 5e-4
+"""Largest task-space spacing [m] of the knots of a trocar path: the cubic spline between
+knots leaves the trocar manifold by O(spacing⁴); at 0.5 mm the 1 ms samples of ``rcm_ur5``
+stay far below the checker's 0.01 mm."""
+
+
 def nominal_paths(scenario: Any, samples: int = 20) -> list[np.ndarray]:
-    """Nominal joint path per segment: (samples + 1, n) configurations at equal arc length."""
+    """Nominal joint path per segment: (M_i + 1, n) configurations at equal arc length.
+
+    Without a trocar M_i = ``samples`` (IK per node, :func:`planner.guesses.line_path`). With
+    a trocar the path of every segment is :func:`planner.guesses.trocar_cycle`: IK through the
+    trocar at every knot, warm-started from the previous one (the whole cycle is one
+    continuous path; null space: home posture, wrist balanced), with
+    ``M_i = max(samples, ceil(L_i / TROCAR_SPACING))`` knots.
+    """
+    rcm = rcm_of(scenario)
+    if rcm is not None:
+        counts = [
+            max(samples, int(np.ceil(scenario.segment_length(i) / TROCAR_SPACING)))
+            for i in range(len(scenario.segments))
+        ]
+        q, _ = trocar_cycle(scenario, counts, rcm)
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        return [q[starts[i] : starts[i + 1] + 1] for i in range(len(counts))]
     wq = {w: scenario.waypoint_configuration(w) for w in dict.fromkeys(scenario.sequence)}
     return [
         line_path(scenario, i, wq[a], wq[b], samples) for i, (a, b) in enumerate(scenario.segments)

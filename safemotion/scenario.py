@@ -144,7 +144,9 @@ The entry point in a body wall that a tool shaft must pass through (remote centr
 
 ``planner`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~
-``nodes_per_segment`` (20), ``max_iter`` (3000) and ``multistart`` (3) are integers > 0;
+``nodes_per_segment`` (20), ``max_iter`` (3000) and ``multistart`` (2: the nominal branch and
+the global reflected-mass minimum, one start per core; a third, the next local minimum, cost
+560 IPOPT iterations on pick_place_iiwa for the same cycle time) are integers > 0;
 ``solver``: one of :data:`PLANNER_SOLVERS` (``ipopt``); ``between_nodes``: one of
 :data:`BETWEEN_NODES`: ``check`` (default: the safety constraint is enforced at the nodes
 and the plan is checked on the dense grid, violations are reported) or ``refine`` (where
@@ -513,7 +515,7 @@ class PlannerSpec(_Spec):
     nodes_per_segment: PositiveInt = 20
     solver: Literal[PLANNER_SOLVERS] = "ipopt"  # type: ignore[valid-type]
     max_iter: PositiveInt = 3000
-    multistart: PositiveInt = 3
+    multistart: PositiveInt = 2  # see the module docstring
     between_nodes: Literal[BETWEEN_NODES] = "check"  # type: ignore[valid-type]
     #: Radius [m] of the straight-line tube around each segment's line (path: line).
     tube_radius: NonNegativeNumber = 1e-3

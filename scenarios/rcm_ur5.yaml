@@ -83,7 +83,12 @@ simulation:
     stiffness: 500.0             # N/m
     damping: 5.0                 # N s/m
 
-# The OCP with the trocar equality does not converge yet from the IK guesses (they ignore the
-# trocar): a small problem and an iteration cap, so that the comparison reports the failure in
-# minutes, not hours.
-planner: {max_iter: 150, nodes_per_segment: 4, multistart: 1}
+# OCP sizing for the trocar (issue 5). nodes_per_segment 8: the joint path between nodes must
+# stay within 5 um of the trocar; a chord of the trocar-consistent path leaves it by 0.43 mm
+# (N = 4), 0.12 mm (8), 0.06 mm (12) on the 7-8 cm entry/retraction lines, so N = 4 leaves
+# IPOPT a large repair; 8 keeps the NLP at ~140 nodes. max_iter 3000: the guess moves at the
+# nominal 0.02 m/s (moving time 18.7 s), the optimum is ~4-5 s away from it and IPOPT was still
+# descending at 1000 iterations (4.8 s, near-feasible) with the waypoint-node LICQ fix. The
+# guesses are trocar-consistent (planner.guesses.trocar_cycle). multistart 1: the tool tip
+# reflects 0.04-0.1 kg and toppra reaches only half its safe speed: no low-mass branch pays.
+planner: {max_iter: 3000, nodes_per_segment: 8, multistart: 1}
