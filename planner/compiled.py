@@ -13,19 +13,14 @@ expanded SX Hessian of the whole NLP (evaluated by CasADi's virtual machine) and
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from safemotion.exceptions import PlannerError
+from safemotion.codegen import compile_function
 
-__all__ = ["PointKind", "compile_function", "points_hessian"]
+__all__ = ["PointKind", "points_hessian", "points_jacobian"]
 
 
 @dataclasses.dataclass
@@ -44,49 +39,6 @@ class PointKind:
     z_index: np.ndarray
     p_value: np.ndarray
     lam_index: np.ndarray
-
-
-def _cache_dir() -> str:
-    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    d = os.path.join(root, "safemotion", "jit")
-    try:
-        os.makedirs(d, exist_ok=True)
-        return d
-    except OSError:  # read-only home: a temporary directory
-        d = os.path.join(tempfile.gettempdir(), "safemotion_jit")
-        os.makedirs(d, exist_ok=True)
-        return d
-
-
-def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> ca.Function:
-    """``f`` as C compiled by the system's compiler (``$CC``, else ``cc``), cached by source hash.
-
-    Raises:
-        PlannerError: No C compiler, or the compilation failed.
-    """
-    name = f.name()
-    with tempfile.TemporaryDirectory() as tmp:
-        src = os.path.join(tmp, name + ".c")
-        cg = ca.CodeGenerator(name + ".c", {"with_header": False})
-        cg.add(f)
-        cg.generate(tmp + os.sep)
-        with open(src, "rb") as fh:
-            digest = hashlib.sha256(fh.read() + " ".join(flags).encode()).hexdigest()[:20]
-        lib = os.path.join(_cache_dir(), f"{name}_{digest}.so")
-        if not os.path.exists(lib):
-            cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-            if cc is None:
-                raise PlannerError("no C compiler found (set CC): the OCP compiles its derivatives")
-            part = lib + f".{os.getpid()}.tmp"
-            proc = subprocess.run(
-                [cc, *flags, "-shared", "-fPIC", src, "-o", part, "-lm"],
-                capture_output=True,
-                text=True,
-            )
-            if proc.returncode != 0:
-                raise PlannerError(f"compiling {name} failed: {proc.stderr[-2000:]}")
-            os.replace(part, lib)  # atomic: concurrent builders never load half a library
-    return ca.external(name, lib)
 
 
 def _local_hessian(kind: PointKind, name: str) -> tuple[ca.Function, ca.Sparsity]:
