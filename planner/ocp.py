@@ -64,15 +64,21 @@ no limit is active; at the default 1e-3 s it changes the time by well under 1 %)
 
 Implementation and where the time goes (``bench/bench_planner.py``): every per-point quantity
 is one SX ``casadi.Function`` (node: torques, pose, safety, RCM; check point: safety, RCM)
-mapped over the points, the NLP is assembled on MX from these few calls and *expanded* to SX
-(``expand=True``) so that IPOPT's exact Hessian of the Lagrangian is evaluated on the SX
-virtual machine with its full sparsity. Measured on the pick-and-place cycle at N = 10: the
-unexpanded MX graph spent 0.33 s per Hessian (the issue's 0.4 s), the expanded one 0.07 s.
-``M y`` is computed by RNEA(q, 0, y) without gravity instead of the twin's mass matrix (its
-second derivatives were the largest part of the Hessian). JIT code generation of the expanded
-problem was tried and rejected: the generated C source of the N = 10 cycle was 900 MB; of the
-unexpanded one compiled in 150 s for a 2x faster Hessian. Several starts are solved in forked
-worker processes (one per core) that inherit the built NLP.
+mapped over the points; the NLP's ``f`` and ``g`` are assembled on MX from these few calls and
+expanded to SX. IPOPT's two expensive callbacks, the constraint Jacobian and the Hessian of the
+Lagrangian, are not CasADi's automatic ones: each point function is written as a function of
+its own decision variables ``z`` (``f_node_z``, ``f_mid_z``), its dense Jacobian and its
+Hessian ``∇²_z (λᵀ F)`` are generated as C, compiled once (``safemotion.codegen``, cached)
+and scatter-added into the NLP's sparse matrices (:mod:`planner.compiled`); the remaining
+rows (dynamics, midpoint positions, locked path) and the cost are differentiated as SX.
+Measured on the pick-and-place cycle at N = 20, one start: the expanded SX Hessian took
+0.14 s per evaluation in CasADi's virtual machine (175 s of a 690 s multistart), the compiled
+one 0.01-0.02 s; the Jacobian 48 ms -> 5 ms; with MUMPS' AMF ordering the start solves in
+~25 s instead of ~110 s (290 iterations), and IPOPT's own linear algebra is now the largest
+part. JIT code generation of the whole expanded problem was rejected earlier: its C source
+was 900 MB at N = 10. ``M y`` is computed by RNEA(q, 0, y) without gravity instead of the
+twin's mass matrix (its second derivatives were the largest part of the Hessian). Several
+starts are solved in forked worker processes (one per core) that inherit the built NLP.
 """
 
 from __future__ import annotations
@@ -122,7 +128,7 @@ class OcpOptions:
             task frame's velocity (``path: line``; module docstring).
         jit: Compile the NLP's functions with the C compiler (CasADi JIT).
         compiled: Hessian of the Lagrangian from compiled per-point Hessians
-            (:mod:`planner.compiled`; off in ``lock_path`` mode and with ``jit``).
+            (:mod:`planner.compiled`; off with ``jit``).
     """
 
     nodes_per_segment: int = 20
@@ -675,9 +681,7 @@ class TaskOcp:
             "error_on_fail": False,
             "expand": opt.expand,
         }
-        self._compiled = (
-            opt.compiled and opt.hessian == "exact" and opt.lock_path is None and not opt.jit
-        )
+        self._compiled = opt.compiled and opt.hessian == "exact" and not opt.jit
         if self._compiled:
             hess, jac = self._compiled_derivatives(x, cost, rest, srcs, fr)
             solver_opts["hess_lag"], solver_opts["jac_g"] = hess, jac
