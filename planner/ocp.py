@@ -573,7 +573,8 @@ class TaskOcp:
         mid_outs = None
         if Mmid:
             ref_int = np.tile(ref[:, 1:], (1, len(fr)))  # an interval's end node carries its line
-            mid_outs = self.f_mid.map(Mmid)(Qm, Vm, ca.DM(ref_int), *Ym)
+            # call(): a list also when f_mid has a single output (no safety, no trocar)
+            mid_outs = self.f_mid.map(Mmid).call([Qm, Vm, ca.DM(ref_int), *Ym])
         allm = list(range(Mmid))
 
         def mid(o: int, rows: Any = None) -> tuple[str, Any, Any]:

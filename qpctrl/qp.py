@@ -150,6 +150,16 @@ class ProxQPSolver:
         return f"ProxQPSolver(n, n_eq, n_in = {self.dims})"
 
     def solve(self, p: QPProblem) -> QPSolution:
+        status = self.solve_status(p)
+        x = np.array(self.qp.results.x)
+        return QPSolution(
+            x=x, status=status, iterations=self.qp.results.info.iter, residual=p.residuals(x)
+        )
+
+    def solve_status(self, p: QPProblem) -> int:
+        """Update and solve; the status code, with the solution left in ``self.qp.results.x``
+        (a view of fixed address until a cold restart replaces ``self.qp``). The caller
+        checks the solution (:meth:`solve` does, with :meth:`QPProblem.residuals`)."""
         A, b = (p.A, p.b) if p.b.size else (None, None)
         C, l, u = (p.C, p.l, p.u) if p.l.size else (None, None, None)
         qp = self.qp
@@ -165,8 +175,7 @@ class ProxQPSolver:
         else:
             qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, update_preconditioner=False)
             qp.solve()
-        info = qp.results.info
-        status = _PROX_STATUS.get(info.status, NOT_RUN)
+        status = _PROX_STATUS.get(qp.results.info.status, NOT_RUN)
         if status != SOLVED:
             # a warm start from a different active set can stall (seen as max_iter at the
             # step where a safe-speed row becomes active): retry once from scratch
@@ -179,10 +188,8 @@ class ProxQPSolver:
             qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
-            info = qp.results.info
-            status = _PROX_STATUS.get(info.status, NOT_RUN)
-        x = np.array(qp.results.x)
-        return QPSolution(x=x, status=status, iterations=info.iter, residual=p.residuals(x))
+            status = _PROX_STATUS.get(qp.results.info.status, NOT_RUN)
+        return status
 
 
 def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:

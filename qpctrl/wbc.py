@@ -27,6 +27,12 @@ make it infeasible, so the hard constraints are; the controller then brakes (saf
 q̈ = −q̇ / T_stop within the torque limits and the safety rows, or, if even that fails,
 τ = g(q) − D q̇ saturated at the torque limits; the reference is frozen and an event logged.
 No unchecked torque is ever applied: every τ is checked finite and within its limits.
+
+Implementation: one pinocchio pass (computeAllTerms) per step; the arithmetic after it (the QP,
+the observer, the POI beliefs) and the check of the solution (residuals, τ) are compiled C
+generated from CasADi (``qpctrl.wbc_compiled``) reading pinocchio's data and the controller's
+buffers in place (~50 µs a step instead of ~145 µs in numpy); :meth:`build_reference` is the
+numpy reference they are tested against, and the path used with armature in the model.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ import pinocchio as pin
 
 from qpctrl.qp import (
     FALLBACK,
+    FEASIBILITY_TOL,
     NOT_RUN,
     SOLVED,
     SOLVED_BY_BACKUP,
@@ -132,6 +139,9 @@ class QPTrackingController:
     arrive_tol: float = 1e-3
     trocar: Any = None  # a scenario Trocar: hard RCM equality (safemotion.rcm)
     name: str = "qp"
+    # the QP build and solution check as compiled C (qpctrl.wbc_compiled; same QP as
+    # ``build_reference`` to rounding); without armature only, else the numpy reference
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         r, g_ = self.robot, self.gains
@@ -150,6 +160,7 @@ class QPTrackingController:
 
             self.rcm = RcmConstraint.from_trocar(r, self.trocar)
         n_eq, m_in = (0 if self.rcm is None else 2), n + len(self.pois)
+        self._n_eq = n_eq
         self.solver = ProxQPSolver(n, n_eq, m_in)
         self.segments: list[Segment] = []
         self.events: list[dict[str, Any]] = []
@@ -164,9 +175,9 @@ class QPTrackingController:
         self._qp = QPProblem(
             H=np.zeros((n, n)),
             g=np.zeros(n),
-            A=np.zeros((n_eq, n)),
+            A=np.zeros((n_eq, n), order="F"),
             b=np.zeros(n_eq),
-            C=np.zeros((m_in, n)),
+            C=np.zeros((m_in, n), order="F"),  # column-major: proxsuite and the C code
             l=np.full(m_in, -BIG),
             u=np.full(m_in, BIG),
             lb=np.zeros(n),
@@ -179,6 +190,15 @@ class QPTrackingController:
         I6 = np.eye(6)
         self._K_ee = -g_.w_ee * np.hstack((g_.kp_ee * I6, g_.ki_ee * I6, -g_.kd_ee * I6, -I6))
         self._z_ee = np.zeros(24)
+        # the controller's memory: state = [d̂ (n), ∫e (6)]; the observer's record of the
+        # last step prev = [q̇ (n), M/dt (n, n; column-major), h − τ (n)]
+        self._state = np.zeros(n + 6)
+        self.d_hat = self._state[:n]
+        self._prev = np.zeros(2 * n + n * n)
+        self._qd_prev = self._prev[:n]
+        self._M_prev = self._prev[n : n + n * n].reshape((n, n), order="F")
+        self._c_prev = self._prev[n + n * n :]
+        self._flags = np.zeros(2)  # [observer on, integrate]
         self._i_clamp = np.full(6, g_.i_clamp)
         self._s = np.zeros(2 * n)  # the state [q, q̇]
         self._state_map, self._state_offset = self._state_terms()
@@ -188,9 +208,12 @@ class QPTrackingController:
         # the fast reflected-mass gradient shares this step's M (no armature in it)
         self._fast_mass = not self.with_armature and not np.any(self.model.armature)
         self._tabulate_reference()
-        self._qd_prev, self._M_prev, self._c_prev = np.zeros(n), np.zeros((n, n)), np.zeros(n)
         self.h = np.zeros(n)
         self._zero = np.zeros(n)
+        self.M = self.data.M  # a view of fixed address (pinocchio writes it in place)
+        self._cbuild: Any = None
+        if self.compiled and self._fast_mass:
+            self._bind_compiled()
 
     # ------------------------------------------------------------------ protocol
     def reset(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
@@ -200,8 +223,8 @@ class QPTrackingController:
         self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
         self.segments = []
         self.events = []
-        self._z_ee[:] = 0.0  # the pose error integral ∫e is z[6:12]
-        self.d_hat = np.zeros(self._n)
+        self._z_ee[:] = 0.0
+        self._state[:] = 0.0  # d̂ and ∫e
         self._has_prev = False  # the observer needs one applied torque
         self._mass_cache: dict[int, np.ndarray] = {}  # frame id -> held ∇m_u
         self._k_step = 0  # builds since reset
@@ -214,11 +237,16 @@ class QPTrackingController:
             self.recorded.append(problem.copy())
         status: int
         tau: np.ndarray | None
+        recorded = False  # the observer's record of the step written (by the check)
         if self.stopped:
             tau, status = self.safe_stop(q, qd, problem)
         else:
-            sol = self.solver.solve(problem)
-            tau = self._tau(sol)
+            if self._cbuild is not None:
+                sol, tau = self._solve_checked(problem)
+                recorded = tau is not None
+            else:
+                sol = self.solver.solve(problem)
+                tau = self._tau(sol)
             status = sol.status
             if not sol.ok or tau is None:
                 # relaxation order, fixed: proxsuite warm start -> proxsuite from scratch
@@ -238,10 +266,10 @@ class QPTrackingController:
                     }
                 )
                 tau, status = self.safe_stop(q, qd, problem)
-        # for the observer of the next step: q̇, M/dt and h − τ of this one
-        self._qd_prev[:] = qd
-        np.multiply(self.M, 1.0 / self.dt, out=self._M_prev)
-        np.subtract(self.data.nle, tau, out=self._c_prev)
+        if not recorded:  # for the observer of the next step: q̇, M/dt and h − τ of this one
+            self._qd_prev[:] = qd
+            np.multiply(self.M, 1.0 / self.dt, out=self._M_prev)
+            np.subtract(self.data.nle, tau, out=self._c_prev)
         self._has_prev = True
         self._bookkeeping(t, q)
         if self.stopped:
@@ -279,6 +307,14 @@ class QPTrackingController:
         self._ref_joint = -g_.w_joint * (qdd + g_.kp_joint * q + g_.kd_joint * qd)
         self._ref_len = K
         self._t_end = float(plan.t[-1])
+        # one row per grid time for the compiled build: [p (3), R (3, 3) column-major,
+        # task 1's reference part (6), task 2's (n), v_ref linear (3)]
+        self._ref_width = 21 + self._n
+        self._ref_table = np.ascontiguousarray(
+            np.hstack(
+                (p, R.transpose(0, 2, 1).reshape(K, 9), self._ref_a, self._ref_joint, v[:, :3])
+            )
+        )
 
     def _ref_index(self, t: float) -> int:
         return min(int(round(t / self.dt)), self._ref_len - 1)
@@ -294,11 +330,21 @@ class QPTrackingController:
     ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
         """The QP of this step at reference index k (module docstring), written in place into
         the controller's one QPProblem, and what the controller believes per POI (velocity,
-        reflected mass, safe speed). One pinocchio pass (computeAllTerms) serves every task."""
+        reflected mass, safe speed). One pinocchio pass (computeAllTerms) serves every task;
+        the arithmetic after it is compiled C (``_build_compiled``) where available, else
+        :meth:`build_reference`. Both update the observer and the pose-error integral."""
+        if self._cbuild is not None:
+            return self._build_compiled(q, qd, k)
+        return self.build_reference(q, qd, k)
+
+    def build_reference(
+        self, q: np.ndarray, qd: np.ndarray, k: int
+    ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
+        """:meth:`build` in numpy and pinocchio: the reference of the compiled build."""
         g_, model, data, dt, n, qp = self.gains, self.model, self.data, self.dt, self._n, self._qp
         pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacements(model, data)
-        self.M = M = data.M
+        M = data.M
         self._observe(qd)
         # h: the model's bias forces minus the estimated disturbance torque (observer below)
         h = np.subtract(data.nle, self.d_hat, out=self.h)
@@ -306,13 +352,14 @@ class QPTrackingController:
         J = pin.getFrameJacobian(model, data, self.fid, LWA)
         oMf = self._oMf
         z = self._z_ee
-        e, e_int = z[:6], z[6:12]
+        e, e_int = z[:6], self._state[n:]
         np.subtract(self._ref_p[k], oMf.translation, out=e[:3])
         e[3:] = pin.log3(self._ref_R[k] @ oMf.rotation.T)
         if not self.stopped:
             e_int += e * dt
             np.minimum(e_int, self._i_clamp, out=e_int)
             np.maximum(e_int, -self._i_clamp, out=e_int)
+        z[6:12] = e_int
         np.dot(J, qd, out=z[12:18])
         z[18:] = pin.getFrameClassicalAcceleration(model, data, self.fid, LWA).vector
         a_w = self._K_ee @ z
@@ -390,6 +437,14 @@ class QPTrackingController:
                 C[n + i] = 0.0
                 up[n + i] = BIG
         if self.rcm is not None:
+            self._rcm_rows(qd)
+        self._k_step += 1
+        return qp, info
+
+    def _rcm_rows(self, qd: np.ndarray) -> None:
+        """The trocar equality A q̈ = b, written in place, from this step's pinocchio pass."""
+        g_, data, qp = self.gains, self.data, self._qp
+        if self.rcm is not None:
             # trocar: with e the lateral error and ė = −J_rcm q̇ (safemotion.rcm), ask
             # ë = −Kp e − Kd ė, i.e. J_rcm q̈ = Kp e + Kd ė − J̇_rcm q̇ (hard equality)
             e_rcm, _, J_rcm = self.rcm.terms_from_data(data)
@@ -402,8 +457,130 @@ class QPTrackingController:
                 corr *= g_.rcm_max_correction / norm
             np.subtract(corr, self.rcm.jdot_qdot_from_data(data), out=qp.b)
             self.last_rcm_error = e_rcm
+
+    # ------------------------------------------------------------- compiled path
+    def _bind_compiled(self) -> None:
+        """Compile (cached) and bind the build and check functions to the controller's
+        buffers and pinocchio's data (views of fixed addresses)."""
+        from qpctrl.wbc_compiled import POI_INFO, compile_controller
+
+        n, data, qp = self._n, self.data, self._qp
+        build, check = compile_controller(self)
+        oMf = data.oMf[self.fid]
+        for name, a in (
+            ("M", data.M),
+            ("nle", data.nle),
+            ("J", data.J),
+            ("dJ", data.dJ),
+            ("p", oMf.translation),
+            ("R", oMf.rotation),
+            ("s", self._s),
+            ("ref", self._ref_table[0]),
+            ("state", self._state),
+            ("prev", self._prev),
+            ("flags", self._flags),
+        ):
+            build.bind_in(name, a)
+        for i, row in enumerate(self.rows):
+            build.bind_in(f"p{i}", data.oMf[row.fid].translation)
+            build.bind_in(f"R{i}", data.oMf[row.fid].rotation)
+        self._state_out = np.zeros(n + 6)
+        self._info = np.zeros((len(self.rows), POI_INFO + n))
+        self._J_pois = [np.zeros((6, n), order="F") for _ in self.rows]
+        for name, a in (
+            ("H", qp.H),
+            ("g", qp.g),
+            ("lb", qp.lb),
+            ("ub", qp.ub),
+            ("C", qp.C),
+            ("l", qp.l),
+            ("u", qp.u),
+            ("h", self.h),
+            ("state_out", self._state_out),
+            ("info", self._info.reshape(-1)),
+        ):
+            build.bind_out(name, a)
+        for i, J in enumerate(self._J_pois):
+            build.bind_out(f"J{i}", J)
+        self._ref_arg = build.index_in["ref"]
+        self._ref_base = build.address("ref")
+        self._ref_stride = self._ref_table.strides[0]
+        self._check_out = np.zeros(2)
+        self._tau_buf = np.zeros(n)
+        for name, a in (
+            ("M", data.M),
+            ("h", self.h),
+            ("lb", qp.lb),
+            ("ub", qp.ub),
+            ("C", qp.C),
+            ("l", qp.l),
+            ("u", qp.u),
+            ("A", qp.A),
+            ("b", qp.b),
+            ("s", self._s),
+            ("nle", data.nle),
+        ):
+            check.bind_in(name, a)
+        check.bind_out("r", self._check_out)
+        check.bind_out("tau", self._tau_buf)
+        check.bind_out("prev", self._prev)
+        self._cbuild, self._ccheck = build, check
+        self._check_qp: Any = None  # the proxsuite object whose results.x ``check`` reads
+        self._mass_scale = self.gains.w_mass * self.gains.k_mass
+
+    def _build_compiled(
+        self, q: np.ndarray, qd: np.ndarray, k: int
+    ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
+        """:meth:`build` with the arithmetic in compiled C (``qpctrl.wbc_compiled``)."""
+        model, data, n = self.model, self.data, self._n
+        pin.computeAllTerms(model, data, q, qd)
+        pin.updateFramePlacements(model, data)
+        s_ = self._s
+        s_[:n] = q
+        s_[n:] = qd
+        build = self._cbuild
+        build.arg[self._ref_arg] = self._ref_base + k * self._ref_stride
+        flags = self._flags
+        flags[0] = self._has_prev and self.gains.observer_time_constant > 0
+        flags[1] = not self.stopped
+        build()
+        self._state[:] = self._state_out
+        info: dict[str, dict[str, Any]] = {}
+        if self.rows:
+            qp = self._qp
+            for i, row in enumerate(self.rows):
+                b = self._info[i]
+                m_u, v_safe, active = b[3:6].tolist()
+                if not active:
+                    info[row.poi.name] = {"v": b[:3].copy(), "m_u": np.nan, "v_safe": np.inf}
+                    continue
+                info[row.poi.name] = {"v": b[:3].copy(), "m_u": m_u, "v_safe": v_safe}
+                if self._mass_scale > 0:  # 3. reflected-mass task (H: in the C code)
+                    grad = self._mass_gradient(q, row.fid, b[7:10], self._J_pois[i], b[10:], m_u)
+                    qp.g += self._mass_scale * grad
+        if self.rcm is not None:
+            self._rcm_rows(qd)
         self._k_step += 1
-        return qp, info
+        return self._qp, info
+
+    def _solve_checked(self, problem: QPProblem) -> tuple[QPSolution, np.ndarray | None]:
+        """Solve with proxsuite and check the solution in compiled C (the residuals of
+        :meth:`QPProblem.residuals`, τ = M q̈ + h finite and within its limits); (solution,
+        τ) or (solution, None) when either check fails. The check also records the step
+        for the observer."""
+        solver = self.solver
+        status = solver.solve_status(problem)
+        if solver.qp is not self._check_qp:  # first solve or a cold restart: a new result
+            self._check_qp = solver.qp
+            self._check_x = solver.qp.results.x
+            self._ccheck.bind_in("x", self._check_x)
+        self._ccheck()
+        r, tau_ok = self._check_out.tolist()
+        sol = QPSolution(x=self._check_x, status=status, iterations=0, residual=r)
+        if status != SOLVED or r > FEASIBILITY_TOL or not tau_ok:
+            sol.x = np.array(self._check_x)
+            return sol, None
+        return sol, self._tau_buf.copy()
 
     def _mass_gradient(
         self, q: np.ndarray, fid: int, u: np.ndarray, J: np.ndarray, y: np.ndarray, m_u: float

@@ -18,7 +18,7 @@ import casadi as ca
 
 from safemotion.exceptions import SafemotionError
 
-__all__ = ["compile_function"]
+__all__ = ["compile_function", "compile_library"]
 
 
 def _cache_dir() -> str:
@@ -33,17 +33,19 @@ def _cache_dir() -> str:
         return d
 
 
-def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> ca.Function:
-    """``f`` as C compiled by the system's compiler (``$CC``, else ``cc``), cached by source hash.
+def compile_library(functions: list[ca.Function], flags: tuple[str, ...] = ("-O1",)) -> str:
+    """Path of a shared library with the C of ``functions`` compiled by the system's compiler
+    (``$CC``, else ``cc``), cached by the hash of the source and the flags.
 
     Raises:
         SafemotionError: No C compiler, or the compilation failed.
     """
-    name = f.name()
+    name = "_".join(f.name() for f in functions)
     with tempfile.TemporaryDirectory() as tmp:
         src = os.path.join(tmp, name + ".c")
         cg = ca.CodeGenerator(name + ".c", {"with_header": False})
-        cg.add(f)
+        for f in functions:
+            cg.add(f)
         cg.generate(tmp + os.sep)
         with open(src, "rb") as fh:
             digest = hashlib.sha256(fh.read() + " ".join(flags).encode()).hexdigest()[:20]
@@ -63,4 +65,9 @@ def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> ca.Fu
             if proc.returncode != 0:
                 raise SafemotionError(f"compiling {name} failed: {proc.stderr[-2000:]}")
             os.replace(part, lib)  # atomic: concurrent builders never load half a library
-    return ca.external(name, lib)
+    return lib
+
+
+def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> ca.Function:
+    """``f`` compiled (:func:`compile_library`) and loaded as a CasADi external function."""
+    return ca.external(f.name(), compile_library([f], flags))

@@ -208,3 +208,109 @@ def test_mass_task_tracks_safely(scenario: Scenario) -> None:
     assert evaluate(sc, log)["unsafe_samples"] == 0
     assert np.sqrt(np.mean(_ee_error(sc, log, ctrl) ** 2)) <= 1e-3
     assert np.all(log.qp_status == SOLVED)
+
+
+_QP_FIELDS = ("H", "g", "A", "b", "C", "l", "u", "lb", "ub")
+
+
+class _Twin(QPTrackingController):
+    """Builds every QP twice from the same memory: :meth:`build_reference` (numpy) and the
+    compiled build; records both (every ``every``-th step) and the compiled one is used."""
+
+    every = 50
+
+    def build(self, q, qd, k):  # type: ignore[no-untyped-def]
+        memory = (self._state.copy(), self._prev.copy(), self._k_step, dict(self._mass_cache))
+        ref, ref_info = self.build_reference(q, qd, k)
+        ref, ref_state, ref_z = ref.copy(), self._state.copy(), self._z_ee.copy()
+        self._state[:], self._prev[:], self._k_step, self._mass_cache = memory
+        p, info = super().build(q, qd, k)
+        if self._k_step % self.every == 1:
+            self.pairs.append((p.copy(), ref, info, ref_info, self._state.copy(), ref_state, ref_z))
+        return p, info
+
+
+@pytest.mark.parametrize(
+    ("name", "w_mass"),
+    [
+        ("pick_place_iiwa", 0.0),
+        ("pick_place_iiwa", 1.0),
+        ("linear_axis_iiwa", 1.0),
+        ("rcm_panda", 0.0),
+    ],
+)
+def test_compiled_build_equals_the_reference(name: str, w_mass: float) -> None:
+    """On the states of a closed loop (trocar equality on rcm_panda, mass task on/off), the
+    compiled QP equals the numpy reference's to 1e-10 (relative to each array's largest entry;
+    for g relative to w_ee·kp_ee: g holds the pose error times ~1e6, so this is the pose error
+    to ~1e-16 m), and so do the POI beliefs and the controller's memory; proxsuite agrees with
+    daqp and quadprog to 1e-6 on the compiled QPs."""
+    from qpctrl.wbc import WBCGains
+
+    sc = load_scenario(SCENARIO.parent / f"{name}.yaml")
+    a, b = sc.sequence[0], sc.sequence[1]
+    q1 = sc.waypoint_configuration(a)
+    q2 = sc.waypoint_configuration(b, q1)
+    plan = joint_plan(sc.robot, [q1, q2], [a, b], [0.8])
+    ctrl = _Twin(
+        sc.robot,
+        plan,
+        sc.task_frame,
+        sc.pois,
+        sc.waypoints,
+        gains=WBCGains(w_mass=w_mass),
+        trocar=sc.trocar,
+    )
+    assert ctrl._cbuild is not None
+    ctrl.pairs = []
+    sim = Simulator(sc.robot, sc.task_frame)
+    log = run_closed_loop(sc.robot, sim, ctrl, plan.q[0], plan.t[-1] + 0.2, sc.pois)
+    assert np.all(log.qp_status == SOLVED)
+    assert len(ctrl.pairs) >= 15
+    g_scale = ctrl.gains.w_ee * ctrl.gains.kp_ee
+    for p, ref, info, ref_info, state, ref_state, _ in ctrl.pairs:
+        for f in _QP_FIELDS:
+            new, old = getattr(p, f), getattr(ref, f)
+            scale = g_scale if f == "g" else max(1.0, float(np.abs(old).max(initial=0.0)))
+            np.testing.assert_allclose(new, old, rtol=0, atol=1e-10 * scale, err_msg=f)
+        np.testing.assert_allclose(state, ref_state, rtol=0, atol=1e-12)
+        assert info.keys() == ref_info.keys()
+        for poi, d in info.items():
+            for key in ("v", "m_u", "v_safe"):
+                np.testing.assert_allclose(d[key], ref_info[poi][key], rtol=1e-10, atol=1e-14)
+    for p, *_ in ctrl.pairs[::3]:
+        x_prox = ctrl.solver.solve(p).x
+        for backend in ("daqp", "quadprog"):
+            np.testing.assert_allclose(solve_reference(p, backend), x_prox, atol=1e-6)
+
+
+def test_compiled_check_equals_the_residuals_and_torque_check(scenario: Scenario) -> None:
+    """The compiled check of a solution gives QPProblem.residuals (inf for a non-finite x)
+    and the torque check of ``_tau`` (τ = M q̈ + h within the limits)."""
+    from qpctrl.qp import QPSolution
+
+    sc = scenario
+    plan = _plan(sc, 3.0)
+    ctrl = QPTrackingController(sc.robot, plan, sc.task_frame, sc.pois, sc.waypoints)
+    assert ctrl._cbuild is not None
+    ctrl.reset(0.0, plan.q[0], plan.qd[0])
+    rng = np.random.default_rng(2)
+    x = np.zeros(sc.robot.n)
+    ctrl._ccheck.bind_in("x", x)
+    ctrl._check_qp = None  # rebind to the solver at the next solve
+    seen = set()
+    for k in range(0, 2000, 100):
+        q, qd = plan.q[k] + 1e-3 * rng.normal(size=sc.robot.n), plan.qd[k]
+        p, _ = ctrl.build(q, qd, k)
+        for scale in (0.0, 1.0, 30.0, 3000.0, np.nan):
+            x[:] = ctrl.solver.solve(p).x + scale * rng.normal(size=x.size)
+            ctrl._ccheck()
+            r, ok = ctrl._check_out
+            expected = p.residuals(x)
+            assert r == pytest.approx(expected, rel=1e-12, abs=1e-13) or r == expected == np.inf
+            tau = ctrl._tau(QPSolution(x, SOLVED, 0, r))
+            assert bool(ok) == (tau is not None)
+            seen.add((bool(ok), r <= 1e-6))
+            if tau is not None:
+                np.testing.assert_allclose(ctrl._tau_buf, tau, rtol=1e-12, atol=1e-9)
+    assert seen == {(True, True), (True, False), (False, False)}

@@ -148,7 +148,6 @@ class POI:
         self._axes = np.array(
             [np.zeros(3) if f.axis is None else f.axis for f in faces], dtype=float
         )
-        self._omni = [f.axis is None for f in faces]
         self._omni = np.array([f.omnidirectional for f in faces], dtype=bool)
 
     @property
@@ -256,7 +255,7 @@ class POI:
         threshold = EXPOSURE_TOL - grazing_cos
         best = math.inf
         cosines = (self._axes @ (R_world_frame.T @ u_world)).tolist()
-        for cos, omni, face in zip(cosines, self._omni, self._faces, strict=True):
+        for cos, omni, face in zip(cosines, self._omni.tolist(), self._faces, strict=True):
             if omni or cos > threshold:
                 best = min(best, float(face.curve(m_u)))
         return best
