@@ -59,12 +59,21 @@ def cached_plan(
 
 
 def with_control_margin(scenario: Any, margin: float = CONTROL_MARGIN) -> Any:
-    """A copy of ``scenario`` whose robot has its v_max and a_max scaled by (1 − margin)."""
+    """A copy of ``scenario`` planned with ``margin`` left to the tracking controller under
+    every limit the controller holds as a hard constraint: v_max and a_max scaled by
+    (1 − margin), and the safety curves too (the planner's speed margin m becomes
+    1 − (1 − m)(1 − margin)). Without the last, a plan at 0.98 of the safe speed left the QP
+    controller 1.5 % of headroom: on pick_place_iiwa its safe-speed row bound while it caught
+    up a lag in the sideways return 3→1, which then took 1.44 s instead of the planned 0.81 s.
+    """
     robot = scenario.robot
     lim = robot.limits.replace(
         v_max=(1 - margin) * robot.limits.v_max, a_max=(1 - margin) * robot.limits.a_max
     )
-    return dataclasses.replace(scenario, robot=dataclasses.replace(robot, limits=lim))
+    p = scenario.spec.planner
+    planner = p.model_copy(update={"safety_margin": 1 - (1 - p.safety_margin) * (1 - margin)})
+    spec = scenario.spec.model_copy(update={"planner": planner})
+    return dataclasses.replace(scenario, robot=dataclasses.replace(robot, limits=lim), spec=spec)
 
 
 def make_plan(
