@@ -50,7 +50,12 @@ def test_toppra_path_respects_trocar(ur5):
     plan, stats = plan_toppra(ur5)
     assert stats["status"] == "ok"
     dt = np.diff(plan.t)
-    assert dt.max() <= 1e-3 + 1e-9  # the plan's knots are the 1 ms grid
+    # the plan's knots are the 1 ms grid, but for the dwell at rest between the segments
+    gap = np.flatnonzero(dt > 1e-3 + 1e-9)
+    assert len(gap) == len(plan.segments) - 1
+    np.testing.assert_allclose(dt[gap], ur5.spec.task.dwell)
+    assert np.all(plan.qd[gap] == 0.0)
+    np.testing.assert_allclose(plan.q[gap], plan.q[gap + 1], atol=1e-9)
     lateral = np.array([np.linalg.norm(rcm.error(q)) for q in plan.q])
     assert lateral.max() < 1e-5, lateral.max()
     # it still reaches the waypoints
