@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import report, save  # noqa: E402
+from common import report, save, stats  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 3
@@ -46,19 +46,6 @@ def closed_loop_steps(scenario_file: str, repeats: int = REPEATS) -> tuple[np.nd
             raise RuntimeError("closed loop not deterministic: per-step minimum not valid")
         runs.append(np.asarray(log.controller_step_us[1:]))  # the first step warms up
     return np.array(runs), sc.robot.n
-
-
-def stats(us: np.ndarray) -> dict[str, float]:
-    """median, p95, p99, mean, min, max [µs] and the number of samples."""
-    return {
-        "median_us": float(np.median(us)),
-        "p95_us": float(np.percentile(us, 95)),
-        "p99_us": float(np.percentile(us, 99)),
-        "mean_us": float(us.mean()),
-        "min_us": float(us.min()),
-        "max_us": float(us.max()),
-        "repeats": int(us.size),
-    }
 
 
 def main() -> None:

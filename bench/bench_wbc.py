@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from common import save
+from common import save, stats
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from plans import joint_plan  # noqa: E402
@@ -94,11 +94,7 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     wall = np.concatenate([r["wall_us"] for r in runs])
     cpu = np.concatenate([r["cpu_us"] for r in runs])
     return {
-        "median_us": float(np.median(wall)),
-        "p95_us": float(np.percentile(wall, 95)),
-        "p99_us": float(np.percentile(wall, 99)),
-        "max_us": float(wall.max()),
-        "mean_us": float(wall.mean()),
+        **stats(wall),
         "run_medians_us": [float(np.median(r["wall_us"])) for r in runs],
         "first_step_us": [float(r["wall_us"][0]) for r in runs],
         "cpu_median_us": float(np.median(cpu)),

@@ -24,13 +24,19 @@ def time_calls(fn: Callable[[], Any], repeats: int, warmup: int = 50) -> dict[st
         t0 = time.perf_counter_ns()
         fn()
         samples[i] = (time.perf_counter_ns() - t0) / 1e3
+    return stats(samples)
+
+
+def stats(us: np.ndarray) -> dict[str, float]:
+    """median, p95, p99, mean, min, max [µs] of samples ``us`` and their number."""
     return {
-        "median_us": float(np.median(samples)),
-        "p95_us": float(np.percentile(samples, 95)),
-        "p99_us": float(np.percentile(samples, 99)),
-        "mean_us": float(samples.mean()),
-        "min_us": float(samples.min()),
-        "repeats": repeats,
+        "median_us": float(np.median(us)),
+        "p95_us": float(np.percentile(us, 95)),
+        "p99_us": float(np.percentile(us, 99)),
+        "mean_us": float(us.mean()),
+        "min_us": float(us.min()),
+        "max_us": float(us.max()),
+        "repeats": int(us.size),
     }
 
 
