@@ -111,11 +111,16 @@ def make_plan(
     return dataclasses.replace(plan, meta=meta), stats
 
 
-def lower_bound(scenario: Any, nosafety_T: float | None = None) -> dict[str, Any]:
-    """The cycle-time lower bound: ``{"lower_bound_s": ..., ...}`` (planner.lower_bound)."""
+def lower_bound(
+    scenario: Any, nosafety_T: float | None = None, control_margin: float = CONTROL_MARGIN
+) -> dict[str, Any]:
+    """The cycle-time lower bound of plans made with ``control_margin`` (as :func:`make_plan`
+    makes them): ``{"lower_bound_s": ..., ...}`` (planner.lower_bound)."""
     from planner.lower_bound import lower_bound as bound
 
-    return bound(scenario, nosafety_T=nosafety_T)
+    if control_margin:
+        scenario = with_control_margin(scenario, control_margin)
+    return bound(scenario, nosafety_T=nosafety_T, verbose=False)
 
 
 def _jsonable(stats: dict[str, Any]) -> dict[str, Any]:

@@ -1,13 +1,14 @@
-"""Hessian of the Lagrangian from compiled per-point Hessians (scatter-added into the NLP's).
+"""Constraint Jacobian and Hessian of the Lagrangian from compiled per-point derivatives.
 
 The OCP's nonlinear constraints are a few point functions ``F(z, p)`` evaluated at many points
 (every node, every check point): ``z`` gathers the point's decision variables from ``x``, ``p``
 is constant per point. Their contribution to the Hessian of the Lagrangian is
-``Σ_k S_kᵀ ∇²_z (λ_kᵀ F)(z_k, p_k) S_k``. Each point's ``∇²_z (λᵀ F)`` is a small dense SX
+``Σ_k S_kᵀ ∇²_z (λ_kᵀ F)(z_k, p_k) S_k`` and to the constraint Jacobian the rows
+``∂F/∂z (z_k, p_k) S_k``. Each point's ``∇²_z (λᵀ F)`` and ``∂F/∂z`` is a small dense SX
 expression: it is generated as C, compiled once with the machine's C compiler (cached by the
 hash of its source), mapped over the points and scatter-added into the sparse upper triangle
 by one constant sparse matrix product. Measured on the pick-and-place cycle: this replaces the
-expanded SX Hessian of the whole NLP (evaluated by CasADi's virtual machine) and its build.
+expanded SX derivatives of the whole NLP (evaluated by CasADi's virtual machine) and its build.
 """
 
 from __future__ import annotations

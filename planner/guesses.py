@@ -38,7 +38,7 @@ from safemotion.ik import solve_ik
 from safemotion.path import TimeLaw, task_lines
 from safemotion.rcm import RcmConstraint, rcm_ik
 from safemotion.reflected_mass import ReflectedMass
-from safemotion.selfmotion import trace_self_motion
+from safemotion.selfmotion import trace_self_motion, wrap_into_limits
 
 __all__ = [
     "Guess",
@@ -104,9 +104,10 @@ def branch_configurations(
                 out[name] = q_nom
                 continue
             k = int(reach[np.argmin(sm.m_u[reach])])
-            out[name] = sm.q[k].copy()
+            out[name] = wrap_into_limits(robot, sm.q[k])
             continue
-        out[name] = mins[min(rank, len(mins) - 1)].q.copy()
+        # the trace is continuous in q: a reachable extremum may lie 2π off the limit range
+        out[name] = wrap_into_limits(robot, mins[min(rank, len(mins) - 1)].q)
     return out
 
 

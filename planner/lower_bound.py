@@ -17,7 +17,18 @@
     lower bound of the safe optimum when IPOPT finds the global optimum of the relaxed problem
     (it is local: we solve it from the same starts and keep the best).
 
-``lower_bound_s = max(a, b)``.
+(c) The separated bound (when the robot rests at every waypoint): every segment alone, as a
+    one-segment problem (:meth:`Scenario.segment_scenario`) from rest to rest between the same
+    waypoints, with the same limits and path constraints, without safety, its configuration
+    at both ends free on the self-motion. The restriction of any feasible cycle to segment i
+    is feasible for that problem (the cycle only adds the coupling: the configuration shared
+    with the neighbouring segments), so its duration is at least the segment's optimum b_i;
+    it is also at least a_i. Hence ``T >= Σ_i max(a_i, b_i) + dwell``. Same caveat as (b):
+    b_i is IPOPT's best of the scenario's starts, a local optimum. This bound is the one that
+    counts where different limits bind on different segments (the curve while approaching the
+    table, the joint limits while moving up or sideways), which (a) and (b) each miss.
+
+``lower_bound_s = max(a, b, c)``.
 """
 
 from __future__ import annotations
@@ -86,20 +97,48 @@ def kinematic_bound(scenario: Any, samples: int = 7, step: float = 0.02) -> dict
     return {"segments_s": out, "total_s": float(sum(out)), "v_safe_max_m_s": vmax_series}
 
 
-def lower_bound(scenario: Any, nosafety_T: float | None = None, **kw: Any) -> dict[str, Any]:
-    """``{"a_s", "b_s", "lower_bound_s", ...}``: max of bound (a) and the no-safety optimum."""
+def separated_bound(
+    scenario: Any, a_segments: list[float], **kw: Any
+) -> dict[str, Any] | None:
+    """Bound (c) (module docstring): per segment the one-segment no-safety optimum b_i and
+    ``max(a_i, b_i)`` [s]; None when the robot does not rest at the waypoints (then a segment
+    alone is not a relaxation of the cycle). ``kw``: :func:`planner.solve.plan_ocp` options."""
+    from planner.solve import plan_ocp
+
+    if not scenario.spec.task.rest_at_waypoints:
+        return None
+    b = [
+        float(plan_ocp(scenario.segment_scenario(i), safety=False, **kw)[1]["T_s"])
+        for i in range(len(scenario.segments))
+    ]
+    per = [max(ai, bi) for ai, bi in zip(a_segments, b, strict=True)]
+    dwell = float(scenario.spec.task.dwell) * (len(scenario.segments) - 1)
+    return {"b_segments_s": b, "segments_s": per, "total_s": float(sum(per) + dwell)}
+
+
+def lower_bound(
+    scenario: Any, nosafety_T: float | None = None, separated: bool = True, **kw: Any
+) -> dict[str, Any]:
+    """``{"a_kinematic_s", "b_nosafety_s", "c_separated_s", "lower_bound_s", ...}``: the
+    largest of bounds (a), (b) and (c) (module docstring); (c) only with ``separated``.
+    ``kw``: :func:`planner.solve.plan_ocp` options of the no-safety solves."""
+    from planner.solve import plan_ocp
+
     t0 = time.perf_counter()
     a = kinematic_bound(scenario)
     if nosafety_T is None:
-        from planner.solve import plan_ocp
-
         _, st = plan_ocp(scenario, safety=False, **kw)
         nosafety_T = float(st["T_s"])
+    c = separated_bound(scenario, a["segments_s"], **kw) if separated else None
+    c_total = c["total_s"] if c else 0.0
     return {
         "a_kinematic_s": a["total_s"],
         "a_segments_s": a["segments_s"],
         "a_v_safe_max_m_s": a["v_safe_max_m_s"],
         "b_nosafety_s": float(nosafety_T),
-        "lower_bound_s": max(a["total_s"], float(nosafety_T)),
+        "c_separated_s": c_total if c else None,
+        "c_segments_s": c["segments_s"] if c else None,
+        "b_segments_s": c["b_segments_s"] if c else None,
+        "lower_bound_s": max(a["total_s"], float(nosafety_T), c_total),
         "time_s": time.perf_counter() - t0,
     }

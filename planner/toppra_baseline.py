@@ -127,7 +127,9 @@ def plan_toppra(
     for i, qs in enumerate(paths):
         L = scenario.segment_length(i)
         s_knots = np.linspace(0.0, L, qs.shape[0])
-        path = ta.SplineInterpolator(s_knots, qs, bc_type="clamped")
+        # not-a-knot, not "clamped": clamped forces q'(0) = q'(L) = 0, a path that bends away
+        # from the IK samples near the ends and was 3-8 % slower (bench/crosscheck_locked.py)
+        path = ta.SplineInterpolator(s_knots, qs, bc_type="not-a-knot")
         ss = np.linspace(0.0, L, gridpoints + 1)
         cap = _speed_cap(scenario, path, ss, i, exposure, margin)
         vm, am = (1 - tmarg) * lim.v_max, (1 - tmarg) * lim.a_max  # grid-point-only limits

@@ -182,9 +182,15 @@ def run_comparison(
         T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
         bound = lower_bound(scenario, nosafety_T=T_free)
         comp.lower_bound_s = float(bound["lower_bound_s"])
+        c = bound["c_separated_s"]
         comp.notes.append(
             f"lower bound = max(kinematic safety bound {bound['a_kinematic_s']:.3f} s, "
-            f"no-safety optimum {bound['b_nosafety_s']:.3f} s)"
+            f"no-safety optimum {bound['b_nosafety_s']:.3f} s"
+            + (f", segments separated {c:.3f} s" if c is not None else "")
+            + "); separated: per segment the larger of the kinematic bound and the segment's"
+            " own no-safety optimum, "
+            + ", ".join(f"{x:.3f}" for x in bound["c_segments_s"] or [])
+            + " s (planner/lower_bound.py)"
         )
     except SafemotionError as e:
         comp.notes.append(f"lower bound not available: {e}")

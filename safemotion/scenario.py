@@ -210,7 +210,7 @@ import re
 import types
 import typing
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -704,6 +704,17 @@ class Scenario:
             f"Scenario({self.name!r}, robot={self.robot.name!r}, "
             f"sequence={'-'.join(self.sequence)}, pois={[p.name for p in self.pois]}, "
             f"v_nominal={self.nominal_speed:g} m/s, source={str(self.path or '<dict>')!r})"
+        )
+
+    def segment_scenario(self, i: int) -> Scenario:
+        """The one-segment scenario of segment ``i`` (sequence ``[a, b]``; everything else,
+        waypoints, robot, POIs, limits, planner settings, the same; ``hash`` "": not a file)."""
+        a, b = self.segments[i]
+        task = self.spec.task.model_copy(update={"sequence": [a, b]})
+        spec = self.spec.model_copy(update={"task": task})
+        return replace(
+            self, name=f"{self.name}[{a}->{b}]", hash="", spec=spec, sequence=[a, b],
+            segments=[(a, b)],
         )
 
     def segment_names(self) -> list[str]:

@@ -83,6 +83,18 @@ def within_limits(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     return ok
 
 
+def wrap_into_limits(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Copy of q (n,) with each revolute angle shifted by the multiple of 2π that puts it within
+    its limits, where one exists (the self-motion trace is continuous and leaves [-π, π])."""
+    out = np.array(q, dtype=float)
+    for k in range(robot.n):
+        lo = robot.limits.q_min[k]
+        if robot.joint_kind(k) == "revolute" and not lo <= out[k] <= robot.limits.q_max[k]:
+            x = lo + np.mod(out[k] - lo, 2 * np.pi)
+            out[k] = x if x <= robot.limits.q_max[k] else out[k]
+    return out
+
+
 def pose_error(robot: RobotModel, q: np.ndarray, frame: str, target: pin.SE3) -> np.ndarray:
     """6-vector [position error; rotation error] in world axes (target minus current)."""
     p, R = robot.frame_pose(q, frame)

@@ -68,21 +68,27 @@ def test_ocp_deterministic(small, solved):
     np.testing.assert_array_equal(plan1.qdd, plan2.qdd)
 
 
-def test_ocp_beats_or_matches_toppra(small, solved):
-    plan, _ = solved
-    tplan, tst = plan_toppra(small)
-    assert plan.duration <= 1.02 * tst["T_s"]
+def test_ocp_beats_toppra(small):
+    """With the null space free the OCP is faster than toppra on the nominal path (measured:
+    0.461 s vs 0.487 s at N = 16). Not at N = 6: the coarse grid's between-node checks then
+    cost more (0.510 s) than the null space gains."""
+    plan, _ = plan_ocp(small, nodes_per_segment=16)
+    _, tst = plan_toppra(small)
+    assert plan.duration < tst["T_s"]
 
 
 def test_locked_null_space_reproduces_toppra(small):
-    """The OCP restricted to toppra's joint path finds toppra's time within 2 %."""
-    paths = tuple(nominal_paths(small, 30))
-    _, tst = plan_toppra(small, samples=30)
+    """The OCP restricted to toppra's joint path finds toppra's time within 2 % (measured
+    0.4915 s vs 0.4869 s). The locked formulation is fragile on this short segment: with 20 IK
+    samples and N = 16 IPOPT stopped in Error_In_Step_Computation, with N = 24 at a worse
+    point (0.84 s), N = 40 agreed to 1e-4 in 48 s (bench/crosscheck_locked.py, README)."""
+    paths = tuple(nominal_paths(small, 10))
+    _, tst = plan_toppra(small, samples=10)
     opt = OcpOptions.from_scenario(
-        small, nodes_per_segment=16, lock_path=paths, tube_radius=0.0, orientation_tolerance=0.0
+        small, nodes_per_segment=24, lock_path=paths, tube_radius=0.0, orientation_tolerance=0.0
     )
     ocp = TaskOcp(small, opt)
-    q0 = np.vstack([paths[0][np.round(np.linspace(0, 30, 17)).astype(int)]])
+    q0 = paths[0][np.round(np.linspace(0, 10, 25)).astype(int)]
     res = ocp.solve(ocp.pack(q0, np.array([tst["T_s"]])))
     assert res.success, res.status
     assert abs(res.total_time - tst["T_s"]) <= 0.02 * tst["T_s"], (res.total_time, tst["T_s"])
