@@ -13,9 +13,9 @@ Whole cycle by segments: with the null space locked, every waypoint configuratio
 (progress 0 or 1 fixes the locked joint, the task pose the other six) and the robot rests
 there, so the whole-cycle problem separates exactly into one independent problem per segment;
 its optimum is the sum of theirs. Each segment is therefore solved alone (a one-segment
-scenario with the same waypoints). The whole-cycle NLP with the lock did not converge in 3000
-iterations (the lock is degenerate where the progress is clamped at the rest nodes); the
-separated problems are small and well posed.
+scenario with the same waypoints, ``Scenario.segment_scenario``). The whole-cycle NLP with
+the lock did not converge in 3000 iterations (likely: the lock is degenerate where the
+progress is clamped at the rest nodes); the separated problems are small.
 
 Differences that remain: toppra's grid (``samples``) and its spline between the samples, the
 OCP's N nodes and its regularisation. Saved as JSON (``bench/out/crosscheck_locked.json``).
@@ -24,29 +24,19 @@ OCP's N nodes and its regularisation. Saved as JSON (``bench/out/crosscheck_lock
 from __future__ import annotations
 
 import argparse
-import copy
 import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import save  # noqa: E402
 
 from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
 from planner.toppra_baseline import nominal_paths, plan_toppra  # noqa: E402
-from safemotion.scenario import load_scenario, load_scenario_dict  # noqa: E402
+from safemotion.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def segment_scenario(data: dict, a: str, b: str, name: str):  # type: ignore[no-untyped-def]
-    """The scenario with sequence ``[a, b]`` (same waypoints, robot, POIs, limits)."""
-    d = copy.deepcopy(data)
-    d["task"]["sequence"] = [a, b]
-    d["task"]["dwell"] = 0.0
-    return load_scenario_dict(d, name)
 
 
 def locked_segment(sc, nodes: int, samples: int) -> dict:  # type: ignore[no-untyped-def]
@@ -77,10 +67,9 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=20, help="IK samples per segment (toppra's)")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
-    data = yaml.safe_load(Path(args.scenario).read_text())
     segments = []
     for i, (a, b) in enumerate(sc.segments):
-        r = locked_segment(segment_scenario(data, a, b, f"{sc.name}_{a}{b}"), args.nodes, args.samples)
+        r = locked_segment(sc.segment_scenario(i), args.nodes, args.samples)
         segments.append({"segment": f"{a}->{b}", **r})
         print(
             f"  {a}->{b}: toppra {r['T_toppra_s']:.4f} s, OCP locked {r['T_ocp_locked_s']:.4f} s "

@@ -97,9 +97,7 @@ def kinematic_bound(scenario: Any, samples: int = 7, step: float = 0.02) -> dict
     return {"segments_s": out, "total_s": float(sum(out)), "v_safe_max_m_s": vmax_series}
 
 
-def separated_bound(
-    scenario: Any, a_segments: list[float], **kw: Any
-) -> dict[str, Any] | None:
+def separated_bound(scenario: Any, a_segments: list[float], **kw: Any) -> dict[str, Any] | None:
     """Bound (c) (module docstring): per segment the one-segment no-safety optimum b_i and
     ``max(a_i, b_i)`` [s]; None when the robot does not rest at the waypoints (then a segment
     alone is not a relaxation of the cycle). ``kw``: :func:`planner.solve.plan_ocp` options."""

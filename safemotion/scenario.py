@@ -713,7 +713,11 @@ class Scenario:
         task = self.spec.task.model_copy(update={"sequence": [a, b]})
         spec = self.spec.model_copy(update={"task": task})
         return replace(
-            self, name=f"{self.name}[{a}->{b}]", hash="", spec=spec, sequence=[a, b],
+            self,
+            name=f"{self.name}[{a}->{b}]",
+            hash="",
+            spec=spec,
+            sequence=[a, b],
             segments=[(a, b)],
         )
 
