@@ -48,7 +48,9 @@ def cached_plan(
         plan = load_artifact(path)
     except ArtifactError:
         return None
-    m = plan.meta if isinstance(plan, Plan) else {}
+    if not isinstance(plan, Plan):
+        return None
+    m = plan.meta
     ok = (
         m.get("method") == method
         and m.get("scenario_sha256") == scenario.hash

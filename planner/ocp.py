@@ -158,7 +158,7 @@ class OcpOptions:
     @classmethod
     def from_scenario(cls, scenario: Any, **overrides: Any) -> OcpOptions:
         p = scenario.spec.planner
-        base = {
+        base: dict[str, Any] = {
             "nodes_per_segment": int(p.nodes_per_segment),
             "max_iter": int(p.max_iter),
             "safety_margin": float(p.safety_margin),
@@ -570,8 +570,9 @@ class TaskOcp:
                     lam = ca.fmin(ca.fmax(lam, 0), 1)
                     add("locked null space", Q[j, k] - interp(lam), 0, 0)
 
-        mid_outs = None
+        mid_outs: list[Any] | None = None
         if Mmid:
+            assert self.f_mid is not None and Qm is not None and Vm is not None
             ref_int = np.tile(ref[:, 1:], (1, len(fr)))  # an interval's end node carries its line
             # call(): a list also when f_mid has a single output (no safety, no trocar)
             mid_outs = self.f_mid.map(Mmid).call([Qm, Vm, ca.DM(ref_int), *Ym])
@@ -730,13 +731,13 @@ class TaskOcp:
             ys = [offYn + (p * K + k) * n + j for p in range(P)]
             zn.append(np.concatenate([k * n + j, offV + k * n + j, a_in, a_out, *ys]))
         ref, _, _ = self._node_references()
-        lam = {
+        lam: dict[str, Any] = {
             "node": np.full((int(self._node_rows[-1]), K), -1),
             "mid": np.full((int(self._mid_rows[-1]), Mmid), -1) if Mmid else None,
         }
         for kind, rows, cols, start in srcs:
             idx = start + np.arange(len(rows) * len(cols)).reshape(len(cols), len(rows))
-            lam[kind][np.ix_(rows, cols)] = idx.T
+            lam[kind][np.ix_(np.asarray(rows, dtype=int), np.asarray(cols, dtype=int))] = idx.T
         kinds = [PointKind(self.f_node_z, np.array(zn).T, ref, lam["node"])]
         if Mmid and self.f_mid_z is not None:
             zm, pm = [], []
@@ -881,7 +882,7 @@ class TaskOcp:
             Yn, Ym = [], []
             for poi in self.sc.pois:
                 Yn.append(self._y(q, qd, poi.frame))
-                if fr:
+                if qm is not None and vm is not None:
                     Ym.append(self._y(qm, vm, poi.frame))
             vals += Yn + Ym
         out = [np.asarray(v, float).reshape(-1, order="F") for v in vals]

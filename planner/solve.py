@@ -26,11 +26,13 @@ from safemotion.exceptions import PlannerError
 __all__ = ["plan_from_result", "plan_ocp", "segments_of"]
 
 
-def segments_of(scenario: Any, durations: np.ndarray) -> list[Segment]:
-    """Plan segments from the segment durations (S,) [s]."""
-    t = np.concatenate([[0.0], np.cumsum(durations)])
+def segments_of(scenario: Any, durations: np.ndarray, dwell: float = 0.0) -> list[Segment]:
+    """Plan segments from the moving durations (S,) [s], the robot resting ``dwell`` [s] at
+    every intermediate waypoint (a segment keeps its moving time only)."""
+    d = np.asarray(durations, float)
+    t0 = np.concatenate([[0.0], np.cumsum(d)[:-1]]) + dwell * np.arange(len(d))
     return [
-        Segment.between(a, b, float(t[i]), float(t[i + 1]))
+        Segment.between(a, b, float(t0[i]), float(t0[i] + d[i]))
         for i, (a, b) in enumerate(scenario.segments)
     ]
 
@@ -38,15 +40,13 @@ def segments_of(scenario: Any, durations: np.ndarray) -> list[Segment]:
 def _with_dwell(scenario: Any, res: OcpResult) -> tuple[np.ndarray, ...]:
     """Knots with the scenario's dwell inserted at every intermediate waypoint (at rest).
 
-    Returns (t, q, qd, qdd, segment start times, segment end times).
+    Returns (t, q, qd, qdd).
     """
     dwell = float(scenario.spec.task.dwell)
     S = len(res.durations)
     N = (res.t.shape[0] - 1) // S
-    seg_t0 = np.concatenate([[0.0], np.cumsum(res.durations)[:-1]])
-    seg_t1 = np.cumsum(res.durations)
     if dwell <= 0 or S < 2:
-        return res.t, res.q, res.qd, res.qdd, seg_t0, seg_t1
+        return res.t, res.q, res.qd, res.qdd
     tt, qq, vv, aa = [], [], [], []
     shift = 0.0
     for k in range(res.t.shape[0]):
@@ -60,9 +60,7 @@ def _with_dwell(scenario: Any, res: OcpResult) -> tuple[np.ndarray, ...]:
             qq.append(res.q[k])
             vv.append(res.qd[k])
         aa.append(res.qdd[k])
-    seg_t0 = seg_t0 + dwell * np.arange(S)
-    seg_t1 = seg_t1 + dwell * np.arange(S)
-    return np.array(tt), np.array(qq), np.array(vv), np.array(aa), seg_t0, seg_t1
+    return np.array(tt), np.array(qq), np.array(vv), np.array(aa)
 
 
 def plan_from_result(scenario: Any, res: OcpResult, method: str, meta: dict[str, Any]) -> Plan:
@@ -72,14 +70,11 @@ def plan_from_result(scenario: Any, res: OcpResult, method: str, meta: dict[str,
     segments keep their moving time only).
     """
     robot = scenario.robot
-    t, q, qd, qdd, t0s, t1s = _with_dwell(scenario, res)
+    t, q, qd, qdd = _with_dwell(scenario, res)
     tau = np.array([robot.inverse_dynamics(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
     if scenario.with_armature:
         tau = tau + qdd * robot.armature[None, :]
-    segments = [
-        Segment.between(a, b, float(t0s[i]), float(t1s[i]))
-        for i, (a, b) in enumerate(scenario.segments)
-    ]
+    segments = segments_of(scenario, res.durations, float(scenario.spec.task.dwell))
     return Plan(
         t=t,
         q=q,

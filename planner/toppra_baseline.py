@@ -34,7 +34,8 @@ import toppra.constraint as constraint
 
 from planner.guesses import line_path, rcm_of, trocar_cycle
 from planner.ocp import exposure_table
-from safemotion.artifacts import Plan, Segment, standard_meta
+from planner.solve import segments_of
+from safemotion.artifacts import Plan, standard_meta
 from safemotion.exceptions import PlannerError
 from safemotion.reflected_mass import ReflectedMass
 
@@ -117,7 +118,6 @@ def plan_toppra(
     paths = nominal_paths(scenario, samples)
     pieces_t, pieces_q, pieces_qd, pieces_qdd, durations = [], [], [], [], []
     dwell = float(scenario.spec.task.dwell)  # at rest at every intermediate waypoint, as the OCP
-    starts: list[float] = []
     armature = robot.armature if scenario.with_armature else np.zeros(robot.n)
 
     def inv_dyn(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
@@ -163,7 +163,6 @@ def plan_toppra(
         tt = np.arange(0.0, T, 1e-3)
         tt = np.append(tt, T)
         off = float(sum(durations[:-1])) + dwell * i
-        starts.append(off)
         # the first knot repeats the previous segment's last one (same rest configuration):
         # dropped without a dwell, kept with one (the robot holds still in between)
         sl = slice(1, None) if i > 0 and dwell <= 0 else slice(None)
@@ -198,10 +197,7 @@ def plan_toppra(
         qdd=qdd,
         tau=tau,
         joint_names=list(robot.joint_names),
-        segments=[
-            Segment.between(a, b, starts[i], starts[i] + durations[i])
-            for i, (a, b) in enumerate(scenario.segments)
-        ],
+        segments=segments_of(scenario, np.array(durations), dwell),
         interpolation="linear",
         meta=standard_meta(
             scenario=scenario.name,
