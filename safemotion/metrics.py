@@ -526,6 +526,17 @@ def _limit_block(
     return out
 
 
+def _utilisation(
+    values: FloatArray | None, limit: FloatArray, sel: NDArray[np.bool_], names: list[str]
+) -> dict[str, Any] | None:
+    """Largest ``|value| / limit`` over the selected samples and the joint where it occurs."""
+    if values is None or not sel.any():
+        return None
+    u = np.nan_to_num(np.abs(values[sel]) / np.asarray(limit, float)[None, :], nan=0.0)
+    k, j = np.unravel_index(int(np.argmax(u)), u.shape)
+    return {"max": float(u[k, j]), "joint": names[int(j)]}
+
+
 def _q_at(artifact: Plan | Log, robot: RobotModel, times: FloatArray) -> FloatArray:
     """Joint positions (len(times), n) in robot order at exact times."""
     idx = _column_order(artifact.joint_names, robot, type(artifact).__name__)
@@ -666,6 +677,8 @@ def metrics_from_series(scenario: Any, artifact: Plan | Log, s: CheckSeries) -> 
         }
         mean_mass[ps.name] = mean
 
+    lim = robot.limits
+    names = s.joint_names
     seg_out = []
     for seg in segments:
         last = seg.t1 >= max(x.t1 for x in segments)
@@ -683,6 +696,13 @@ def metrics_from_series(scenario: Any, artifact: Plan | Log, s: CheckSeries) -> 
                 "unsafe_samples": int((s.unsafe & sel).sum()),
                 "max_speed_ratio": _f(seg_ratio),
                 "mean_reflected_mass_kg": {ps.name: _stats(ps.m_u[sel])[0] for ps in s.pois},
+                # which limits are active where: largest value / limit over the segment
+                "utilisation": {
+                    "safety": _f(seg_ratio),
+                    "velocity": _utilisation(s.qd, lim.v_max, sel, names),
+                    "acceleration": _utilisation(s.qdd, lim.a_max, sel, names),
+                    "torque": _utilisation(s.tau, lim.tau_max, sel, names),
+                },
             }
         )
 
@@ -694,8 +714,6 @@ def metrics_from_series(scenario: Any, artifact: Plan | Log, s: CheckSeries) -> 
         for c, name in enumerate(CLASSES)
     }
 
-    lim = robot.limits
-    names = s.joint_names
     limits = {
         "position": _limit_block(s.q, lim.q_min, lim.q_max, names, t),
         "velocity": _limit_block(s.qd, -lim.v_max, lim.v_max, names, t),
@@ -829,11 +847,20 @@ def format_metrics(metrics: dict[str, Any]) -> str:
                 f"{_num(p['max_reflected_mass_kg'], '.2f'):>8}"
             )
     if m["segments"]:
-        lines.append(f"  {'segment':<16}{'time':>9}{'ratio':>8}{'unsafe':>8}")
+        lines.append(
+            f"  {'segment':<16}{'time':>9}{'ratio':>8}{'unsafe':>8}"
+            f"  max |q̇|/v_max  |q̈|/a_max  |τ|/τ_max"
+        )
         for seg in m["segments"]:
+            u = seg["utilisation"]
+            cells = [
+                f"{u[k]['max']:.2f} {u[k]['joint']}" if u.get(k) else "-"
+                for k in ("velocity", "acceleration", "torque")
+            ]
             lines.append(
                 f"  {seg['name']:<16}{seg['duration_s']:>9.3f}"
                 f"{_num(seg['max_speed_ratio'], '.3f', 'inf'):>8}{seg['unsafe_samples']:>8d}"
+                f"  {cells[0]:<14} {cells[1]:<11} {cells[2]}"
             )
     parts = []
     for kind, b in m["limit_violations"].items():

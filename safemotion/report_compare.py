@@ -162,6 +162,45 @@ def write_report(comp: Comparison, out_dir: Path, figures: list[Path]) -> dict[s
     return paths
 
 
+def _utilisation_table(data: dict[str, Any], seg_names: list[str]) -> list[str]:
+    """Which limits are active where: per plan and segment, the largest value / limit of the
+    safety ratio (S), joint velocity (v), acceleration (a) and torque (τ), the largest bold."""
+    rows = []
+    for label, m in data["controllers"].items():
+        if not label.startswith("plan:"):
+            continue
+        by_name = {s["name"]: s.get("utilisation") or {} for s in m.get("segments", [])}
+        cells = []
+        for n in seg_names:
+            u = by_name.get(n, {})
+            vals = {"S": u.get("safety")}
+            vals.update(
+                {
+                    k[0]: (u.get(key) or {}).get("max")
+                    for k, key in (("v", "velocity"), ("a", "acceleration"), ("τ", "torque"))
+                }
+            )
+            top = max((v for v in vals.values() if v is not None), default=None)
+            cells.append(
+                " ".join(
+                    (f"**{k} {v:.2f}**" if v == top else f"{k} {v:.2f}")
+                    for k, v in vals.items()
+                    if v is not None
+                )
+            )
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    if not rows:
+        return []
+    return [
+        "",
+        "## Active limits (largest value / limit per segment; S: ‖v‖/v_safe)",
+        "",
+        "| plan | " + " | ".join(seg_names) + " |",
+        "|" + "---|" * (1 + len(seg_names)),
+        *rows,
+    ]
+
+
 def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_dir: Path) -> str:
     sc = comp.scenario
     lb = data["lower_bound_s"]
@@ -205,6 +244,7 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
         by_name = {s["name"]: s for s in m.get("segments", [])}
         cells = [_num(by_name.get(n, {}).get("duration_s")) for n in seg_names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += _utilisation_table(data, seg_names)
     if sc.trocar is not None:
         lines += [
             "",

@@ -303,6 +303,23 @@ def test_velocity_violation_names_the_joint() -> None:
     assert m["limit_violations"]["position"]["samples"] == 0
 
 
+def test_segment_utilisation_names_the_active_limit() -> None:
+    """Which limits are active where: joint 7's bang-bang peak 3 rad/s and 10 rad/s² over
+    its limits (exact values of the closed-form motion)."""
+    j = NAMES.index("joint7")
+    d = np.zeros(7)
+    d[j] = 0.9
+    plan = bang_bang(Q0, d, 0.6)
+    m = evaluate(scenario_for(plan), plan)
+    (seg,) = m["segments"]
+    u = seg["utilisation"]
+    assert u["velocity"]["joint"] == "joint7"
+    assert u["velocity"]["max"] == pytest.approx(3.0 / ROBOT.limits.v_max[j], rel=1e-6)
+    assert u["acceleration"]["joint"] == "joint7"
+    assert u["acceleration"]["max"] == pytest.approx(10.0 / ROBOT.limits.a_max[j], rel=1e-6)
+    assert u["safety"] == seg["max_speed_ratio"]
+
+
 def test_torque_is_recomputed_not_taken_from_the_plan() -> None:
     g = ROBOT.gravity(Q0)
     # The plan claims an absurd torque: ignored, the recomputed one is within limits.
