@@ -4,8 +4,8 @@
 
 * whole cycle: ``plan_ocp`` of ``pick_place_iiwa`` and ``pick_place_panda`` as the CLI runs
   it (build, guesses, the scenario's multistart in parallel workers): the issue's 60 s target;
-* vs N: ``pick_place_iiwa`` (whole cycle, nominal start) at N in (10, 20, 40) (``--quick``:
-  (8, 12));
+* vs N: ``pick_place_iiwa`` (whole cycle, nominal start) at N in (10, 20, 40, 80)
+  (``--nodes``; ``--quick``: (8, 12));
 * vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a
   9-joint robot when the catalogue has one, at N = 10.
 
@@ -65,8 +65,9 @@ def exponent(xs: list[float], ys: list[float]) -> float | None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--nodes", type=int, nargs="+", default=[10, 20, 40, 80])
     args = ap.parse_args()
-    Ns = (8, 12) if args.quick else (10, 20, 40)
+    Ns = (8, 12) if args.quick else tuple(args.nodes)
     whole = []
     for name in () if args.quick else ("pick_place_iiwa", "pick_place_panda"):
         t0 = time.perf_counter()
