@@ -3,6 +3,8 @@
 Null-space branches (the first paper's self-motion, Fig. 2b):
 
 * ``nominal``: every waypoint by IK nearest the home posture (``Scenario.waypoint_configuration``);
+  the first start is this path at toppra's timing (``toppra``: :func:`toppra_guess`), the
+  nominal time law only where toppra fails;
 * ``min_mass``: at every waypoint that starts or ends a segment whose faces are exposed, the
   global minimum of the reflected mass (in that segment's direction of motion, at the POI)
   over the self-motion within the joint limits; other waypoints nominal;
@@ -47,6 +49,7 @@ __all__ = [
     "line_path",
     "rcm_of",
     "trocar_cycle",
+    "toppra_guess",
     "trocar_min_mass",
 ]
 
@@ -241,9 +244,7 @@ def trocar_cycle(
 
     Nodes: N per segment (an int, or one count per segment) at equal arc length, or
     (``timed``) at the progress of the nominal time law (``path.TimeLaw``) at N equal time
-    steps. The OCP's guesses use equal arc length: its orientation reference at node k is the
-    slerp at k / N, which the timed nodes miss on the rotating segments (0.045 rad). Orientation
-    slerped. Every node is solved by
+    steps. Orientation slerped by the progress (as the OCP's reference). Every node is solved by
     :func:`safemotion.rcm.rcm_ik`, warm-started from the previous node. ``postures``: a
     configuration per waypoint name, interpolated along each line as the null-space posture
     (no wrist balance); None: ``q_home`` with the wrist balanced (the nominal branch).
@@ -402,13 +403,38 @@ def guess_from_waypoints(scenario: Any, name: str, wq: dict[str, np.ndarray], N:
     return Guess(name, np.vstack(rows), nominal_durations(scenario), wq)
 
 
+def toppra_guess(scenario: Any, N: int) -> Guess | None:
+    """The nominal path at toppra's timing: the baseline's plan sampled at N equal time steps
+    per segment (None when toppra finds no retiming). Same branch as ``nominal``, but IPOPT
+    starts at the baseline's time and feasible up to the discretisation: on pick_place_iiwa
+    292 instead of 379 iterations to the same optimum."""
+    from planner.toppra_baseline import plan_toppra
+    from safemotion.exceptions import PlannerError
+
+    try:
+        plan, stats = plan_toppra(scenario)
+    except PlannerError:
+        return None
+    rows: list[np.ndarray] = []
+    wq: dict[str, np.ndarray] = {}
+    for i, seg in enumerate(plan.segments):
+        q = plan.sample(seg.t0 + np.arange(N + 1) * seg.duration / N)[0]
+        wq.setdefault(seg.start, q[0].copy())
+        wq.setdefault(seg.end, q[-1].copy())
+        rows.append(q if i == 0 else q[1:])
+    return Guess("toppra", np.vstack(rows), np.asarray(stats["durations_s"], float), wq)
+
+
 def guesses(scenario: Any, exposure: list[list[list[str]]], N: int, count: int) -> list[Guess]:
-    """Up to ``count`` distinct guesses: nominal, min_mass, min_mass_1, ... (module doc)."""
+    """Up to ``count`` distinct guesses: toppra (else nominal), min_mass, min_mass_1, ...
+    (module doc)."""
+    first = toppra_guess(scenario, N)
     rcm = rcm_of(scenario)
     if rcm is not None:
-        return _trocar_guesses(scenario, exposure, N, count, rcm)
+        out = _trocar_guesses(scenario, exposure, N, count, rcm)
+        return ([first] + out[1:]) if first is not None else out
     nominal = {w: scenario.waypoint_configuration(w) for w in dict.fromkeys(scenario.sequence)}
-    out = [guess_from_waypoints(scenario, "nominal", nominal, N)]
+    out = [first or guess_from_waypoints(scenario, "nominal", nominal, N)]
     rank = 0
     seen = [np.concatenate(list(nominal.values()))]
     while len(out) < count and rank < 4:

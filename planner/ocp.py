@@ -25,8 +25,12 @@ Constraints
 * waypoint poses at the segment ends (equalities: position and orientation);
 * ``path: line``: the task frame stays within ``tube_radius`` of the segment's line and its
   progress within [0, L] at every node; ``orientation: hold``: within
-  ``orientation_tolerance`` of the held orientation (the error is the sine-vector
-  ``½ vee(R_refᵀ R − Rᵀ R_ref)``);
+  ``orientation_tolerance`` of the line's orientation at the frame's own progress s,
+  ``R_ref(s) = R_start exp(s/L · log(R_startᵀ R_end))`` (held where both ends agree; the
+  error is the sine-vector ``½ vee(R_refᵀ R − Rᵀ R_ref)``). A reference tied to the node
+  index instead (slerp at k/N) made the rotation uniform in time between two rests, a law
+  toppra's path (which rotates with the progress) broke by 0.11 rad on rcm_ur5: the two
+  planners did not follow the same path constraint;
 * ``path: line``: the task frame's velocity stays in a cone of half-angle
   ``direction_cone`` (0.02 rad) around the line direction, at the nodes and check points.
   Without it the optimiser zig-zags inside the tube so that the *direction of motion* at the
@@ -211,6 +215,11 @@ class OcpResult:
         return sorted(bad, key=lambda kv: -kv[1])
 
 
+REF_ROWS = 25
+"""Rows of a node's line reference: start p0 (3), basis e1, e2 (3 + 3), direction d (3),
+vec(R_start) (9), rotation axis a (3, start frame) and rate κ [rad/m] (1)."""
+
+
 def _orientation_error(R: Any, R_ref: Any) -> Any:
     """Sine-vector ½ vee(R_refᵀ R − Rᵀ R_ref) (3,) [-] (≈ rotation vector for small errors)."""
     E = R_ref.T @ R
@@ -308,11 +317,17 @@ class TaskOcp:
         lim = self.robot.limits
         q, v, a_in, a_out = (ca.SX.sym(s, n) for s in ("q", "v", "a_in", "a_out"))
         ys = [ca.SX.sym(f"y{j}", n) for j in range(len(sc.pois))]
-        ref = ca.SX.sym("ref", 21)  # p0, e1, e2, d, vec(R_ref)
+        ref = ca.SX.sym("ref", REF_ROWS)  # p0, e1, e2, d, vec(R_start), axis, rad per metre
         p0, e1, e2, dvec = ref[0:3], ref[3:6], ref[6:9], ref[9:12]
-        Rref = ca.reshape(ref[12:21], 3, 3)
         p, R = twin.frame_pose_expr(q, sc.task_frame)
         dp = p - p0
+        # reference orientation at the frame's own progress along the line (as the line's
+        # pose(s)): R_start exp(φ [a]x), φ = κ d·(p − p0), by Rodrigues (smooth at κ = 0)
+        A = ca.skew(ref[21:24])
+        phi = ref[24] * ca.dot(dvec, dp)
+        Rref = ca.reshape(ref[12:21], 3, 3) @ (
+            ca.DM.eye(3) + ca.sin(phi) * A + (1 - ca.cos(phi)) * (A @ A)
+        )
         pose_out = ca.vertcat(
             ca.dot(e1, dp), ca.dot(e2, dp), ca.dot(dvec, dp), _orientation_error(R, Rref)
         )
@@ -395,25 +410,33 @@ class TaskOcp:
 
     # ----------------------------------------------------------------------- the NLP
     def _node_references(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Per node: reference (21, K) and pose bounds (6, K) lo/hi (module docstring)."""
+        """Per node: reference (REF_ROWS, K) and pose bounds (6, K) lo/hi (module docstring)."""
         N, K, sc, opt = self.N, self.K, self.sc, self.opt
-        ref = np.zeros((21, K))
+        ref = np.zeros((REF_ROWS, K))
         lo = np.full((6, K), -np.inf)
         hi = np.full((6, K), np.inf)
         for i, line in enumerate(self.lines):
             d = line.direction
             e1, e2 = _perp_basis(d)
-            held = np.allclose(line.start.rotation, line.end.rotation, atol=1e-9)
+            rv = np.asarray(line.rotation_vector, float)  # start frame, over the whole line
+            theta = float(np.linalg.norm(rv))
+            axis = rv / theta if theta > 1e-12 else np.zeros(3)
+            kappa = theta / line.length if line.length > 0 else 0.0  # rad per metre
+            col = np.concatenate(
+                [
+                    line.start.translation,
+                    e1,
+                    e2,
+                    d,
+                    np.asarray(line.start.rotation).reshape(-1, order="F"),
+                    axis,
+                    [kappa],
+                ]
+            )
             for k in range(i * N, (i + 1) * N + 1):
-                lam = (k - i * N) / N
                 if k == i * N and i > 0:
                     continue  # the previous segment's end node (same waypoint)
-                Rk = line.start.rotation if held else line.pose(lam * line.length).rotation
-                if k == (i + 1) * N or k == 0:
-                    Rk = (line.end if k > 0 else line.start).rotation
-                ref[:, k] = np.concatenate(
-                    [line.start.translation, e1, e2, d, np.asarray(Rk).reshape(-1, order="F")]
-                )
+                ref[:, k] = col
                 if k == 0 or k == (i + 1) * N:
                     prog = 0.0 if k == 0 else line.length
                     lo[:, k] = hi[:, k] = [0, 0, prog, 0, 0, 0]
@@ -644,9 +667,11 @@ class TaskOcp:
             np.ones(n * S * N),
             np.full(S, 60.0),
         ]
+        # the lifted y = M⁻¹ Jvᵀ Jv v are fixed by their equalities: unbounded (a box of ±1e3
+        # capped the speed of the light trocar wrists, whose y reach 3e3 at toppra's speed)
         for y in [*Yn, *Ym]:
-            lb.append(np.full(y.numel(), -1e3))
-            ub.append(np.full(y.numel(), 1e3))
+            lb.append(np.full(y.numel(), -np.inf))
+            ub.append(np.full(y.numel(), np.inf))
         self.lbx, self.ubx = np.concatenate(lb), np.concatenate(ub)
 
         dA = A[:, 1:] - A[:, :-1]

@@ -29,7 +29,7 @@ def test_guess_is_trocar_consistent(name):
     rcm = rcm_of(sc)
     N = 5
     gs = guesses(sc, exposure_table(sc), N, 2)
-    assert [g.name for g in gs][0] == "nominal"
+    assert [g.name for g in gs][0] == "toppra"  # the nominal path at toppra's timing
     for g in gs:
         assert g.q.shape == (len(sc.segments) * N + 1, sc.robot.n)
         lateral = np.array([np.linalg.norm(rcm.error(q)) for q in g.q])
