@@ -79,10 +79,15 @@ def with_control_margin(scenario: Any, margin: float = CONTROL_MARGIN) -> Any:
 
 
 def make_plan(
-    scenario: Any, method: str, quiet: bool = False, control_margin: float = CONTROL_MARGIN
+    scenario: Any,
+    method: str,
+    quiet: bool = False,
+    control_margin: float = CONTROL_MARGIN,
+    start_from: Plan | None = None,
 ) -> tuple[Plan, dict[str, Any]]:
     """Plan ``scenario`` with ``method`` (``ocp``, ``toppra`` or ``nosafety``), leaving
-    ``control_margin`` of the velocity and acceleration limits to the tracking controller.
+    ``control_margin`` of the velocity and acceleration limits to the tracking controller;
+    ``start_from``: a plan of the same task as one more OCP start (:func:`planner.solve.plan_ocp`).
 
     Returns:
         The Plan (``meta["method"]``, ``meta["solve_time_s"]``, ``meta["control_margin"]``
@@ -93,7 +98,9 @@ def make_plan(
     if method in ("ocp", "nosafety"):
         from planner.solve import plan_ocp
 
-        plan, stats = plan_ocp(scenario, safety=method == "ocp", verbose=not quiet)
+        plan, stats = plan_ocp(
+            scenario, safety=method == "ocp", verbose=not quiet, start_from=start_from
+        )
     elif method == "toppra":
         from planner.toppra_baseline import plan_toppra
 

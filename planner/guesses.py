@@ -45,6 +45,7 @@ from safemotion.selfmotion import trace_self_motion, wrap_into_limits
 __all__ = [
     "Guess",
     "branch_configurations",
+    "guess_from_plan",
     "guesses",
     "line_path",
     "rcm_of",
@@ -412,9 +413,15 @@ def toppra_guess(scenario: Any, N: int) -> Guess | None:
     from safemotion.exceptions import PlannerError
 
     try:
-        plan, stats = plan_toppra(scenario)
+        plan, _ = plan_toppra(scenario)
     except PlannerError:
         return None
+    return guess_from_plan(plan, N, "toppra")
+
+
+def guess_from_plan(plan: Any, N: int, name: str) -> Guess:
+    """A Plan of the same task sampled at N equal time steps per segment (its moving
+    segments: a dwell between them is skipped)."""
     rows: list[np.ndarray] = []
     wq: dict[str, np.ndarray] = {}
     for i, seg in enumerate(plan.segments):
@@ -422,7 +429,8 @@ def toppra_guess(scenario: Any, N: int) -> Guess | None:
         wq.setdefault(seg.start, q[0].copy())
         wq.setdefault(seg.end, q[-1].copy())
         rows.append(q if i == 0 else q[1:])
-    return Guess("toppra", np.vstack(rows), np.asarray(stats["durations_s"], float), wq)
+    durations = np.array([seg.duration for seg in plan.segments])
+    return Guess(name, np.vstack(rows), durations, wq)
 
 
 def guesses(scenario: Any, exposure: list[list[list[str]]], N: int, count: int) -> list[Guess]:

@@ -40,7 +40,7 @@ import numpy as np
 
 from planner.guesses import line_path
 from planner.ocp import exposure_table
-from safemotion.exceptions import SafemotionError
+from safemotion.exceptions import PlannerError, SafemotionError
 from safemotion.selfmotion import trace_self_motion
 
 __all__ = ["kinematic_bound", "lower_bound"]
@@ -105,13 +105,22 @@ def separated_bound(scenario: Any, a_segments: list[float], **kw: Any) -> dict[s
 
     if not scenario.spec.task.rest_at_waypoints:
         return None
-    b = [
-        float(plan_ocp(scenario.segment_scenario(i), safety=False, **kw)[1]["T_s"])
-        for i in range(len(scenario.segments))
-    ]
+    b: list[float] = []
+    failed: list[str] = []
+    for i, name in enumerate(scenario.segment_names()):
+        try:
+            b.append(float(plan_ocp(scenario.segment_scenario(i), safety=False, **kw)[1]["T_s"]))
+        except PlannerError:  # no converged start: b_i = 0 keeps the bound valid (weaker)
+            b.append(0.0)
+            failed.append(name)
     per = [max(ai, bi) for ai, bi in zip(a_segments, b, strict=True)]
     dwell = float(scenario.spec.task.dwell) * (len(scenario.segments) - 1)
-    return {"b_segments_s": b, "segments_s": per, "total_s": float(sum(per) + dwell)}
+    return {
+        "b_segments_s": b,
+        "segments_s": per,
+        "total_s": float(sum(per) + dwell),
+        "failed_segments": failed,
+    }
 
 
 def lower_bound(
@@ -137,6 +146,7 @@ def lower_bound(
         "c_separated_s": c_total if c else None,
         "c_segments_s": c["segments_s"] if c else None,
         "b_segments_s": c["b_segments_s"] if c else None,
+        "c_failed_segments": c["failed_segments"] if c else None,
         "lower_bound_s": max(a["total_s"], float(nosafety_T), c_total),
         "time_s": time.perf_counter() - t0,
     }

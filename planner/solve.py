@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.guesses import guesses
+from planner.guesses import guess_from_plan, guesses
 from planner.ocp import OcpOptions, OcpResult, TaskOcp, raise_infeasible
 from safemotion.artifacts import Plan, Segment, standard_meta
 from safemotion.exceptions import PlannerError
@@ -152,6 +152,7 @@ def plan_ocp(
     multistart: int | None = None,
     verbose: bool = False,
     parallel: bool = True,
+    start_from: Plan | None = None,
     **overrides: Any,
 ) -> tuple[Plan, dict[str, Any]]:
     """Solve the scenario's OCP from several starts and return the best Plan and statistics.
@@ -164,6 +165,8 @@ def plan_ocp(
         verbose: IPOPT progress on stderr.
         parallel: Solve the starts in forked worker processes (one per core) when there are
             several starts and cores; results do not depend on it.
+        start_from: A plan of the same task used as one more start (``from_plan``): the
+            no-safety optimum is started from the safe one too, which is feasible for it.
         **overrides: Further :class:`OcpOptions` fields.
 
     Returns:
@@ -189,6 +192,8 @@ def plan_ocp(
             f"waypoint pose (a waypoint is out of reach)",
             [("waypoint pose", float("inf"))],
         ) from None
+    if start_from is not None:
+        starts.append(guess_from_plan(start_from, opt.nodes_per_segment, "from_plan"))
     x0s = [ocp.pack(g.q, g.durations) for g in starts]
     results = _solve_all(ocp, x0s, parallel)
     runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]

@@ -129,7 +129,7 @@ def run_comparison(
         comp.runs[c] = Run(c, log, m)
     from planner.api import cached_plan, lower_bound, make_plan
 
-    def plan_for(method: str) -> Plan:
+    def plan_for(method: str, start_from: Plan | None = None) -> Plan:
         """Offline plans are artifacts: reuse the one in ``plan_dir`` when the same planner
         code made it for this exact scenario file, else solve (and say which)."""
         cached = (
@@ -144,7 +144,7 @@ def run_comparison(
             )
             _say(quiet, f"  {method}: reusing the up-to-date plan in {plan_dir}")
             return cached
-        plan, _ = make_plan(scenario, method, quiet=True)
+        plan, _ = make_plan(scenario, method, quiet=True, start_from=start_from)
         return plan
 
     for label, method in PLANNED:
@@ -177,7 +177,9 @@ def run_comparison(
         return comp
     _say(quiet, "[lower bound] kinematic safety bound and the no-safety optimum")
     try:
-        nosafety = plan_for("nosafety")
+        # the safe plan is feasible for the relaxed problem: one more start for it
+        ocp_plan = comp.plans["ocp"].artifact
+        nosafety = plan_for("nosafety", start_from=ocp_plan if isinstance(ocp_plan, Plan) else None)
         comp.plans["nosafety"] = Run("plan:nosafety", nosafety, evaluate(scenario, nosafety))
         T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
         bound = lower_bound(scenario, nosafety_T=T_free)
@@ -191,6 +193,12 @@ def run_comparison(
             " own no-safety optimum, "
             + ", ".join(f"{x:.3f}" for x in bound["c_segments_s"] or [])
             + " s (planner/lower_bound.py)"
+            + (
+                f"; segments without a converged no-safety solve (counted as 0 s): "
+                f"{', '.join(bound['c_failed_segments'])}"
+                if bound.get("c_failed_segments")
+                else ""
+            )
         )
     except SafemotionError as e:
         comp.notes.append(f"lower bound not available: {e}")
