@@ -162,9 +162,15 @@ def write_report(comp: Comparison, out_dir: Path, figures: list[Path]) -> dict[s
     return paths
 
 
+ACTIVE = 0.92
+"""Utilisation from which a limit counts as active in the report (below every plan's own
+limit, 0.931, by less than the margins' spread)."""
+
+
 def _utilisation_table(data: dict[str, Any], seg_names: list[str]) -> list[str]:
     """Which limits are active where: per plan and segment, the largest value / limit of the
-    safety ratio (S), joint velocity (v), acceleration (a) and torque (τ), the largest bold."""
+    safety ratio (S), joint velocity (v), acceleration (a) and torque (τ); bold from
+    ``ACTIVE`` on (every plan's own limit lies above it)."""
     rows = []
     for label, m in data["controllers"].items():
         if not label.startswith("plan:"):
@@ -180,10 +186,9 @@ def _utilisation_table(data: dict[str, Any], seg_names: list[str]) -> list[str]:
                     for k, key in (("v", "velocity"), ("a", "acceleration"), ("τ", "torque"))
                 }
             )
-            top = max((v for v in vals.values() if v is not None), default=None)
             cells.append(
                 " ".join(
-                    (f"**{k} {v:.2f}**" if v == top else f"{k} {v:.2f}")
+                    (f"**{k} {v:.2f}**" if v >= ACTIVE else f"{k} {v:.2f}")
                     for k, v in vals.items()
                     if v is not None
                 )
@@ -194,6 +199,10 @@ def _utilisation_table(data: dict[str, Any], seg_names: list[str]) -> list[str]:
     return [
         "",
         "## Active limits (largest value / limit per segment; S: ‖v‖/v_safe)",
+        "",
+        f"Bold: {ACTIVE:g} or more, i.e. at the limit the plan was made with (safety "
+        "0.98 · 0.95 = 0.931; velocity and acceleration 0.95 for the OCP, 0.931 for toppra, "
+        "which keeps its torque margin on them between its grid points; torque 0.98).",
         "",
         "| plan | " + " | ".join(seg_names) + " |",
         "|" + "---|" * (1 + len(seg_names)),

@@ -94,6 +94,25 @@ def test_locked_null_space_reproduces_toppra(small):
     assert abs(res.total_time - tst["T_s"]) <= 0.02 * tst["T_s"], (res.total_time, tst["T_s"])
 
 
+def test_separated_bound_lies_below_the_optimum():
+    """Bound (c) on a two-segment cycle (down, up): at least (a) per segment, and below the
+    safe optimum of the whole cycle (it relaxes only the coupling of the segments)."""
+    from planner.lower_bound import kinematic_bound, separated_bound
+
+    sc = load_scenario_dict(_small(task__sequence=[1, 2, 1]), "small2")
+    assert [sub.segments for sub in map(sc.segment_scenario, range(2))] == [
+        [("1", "2")],
+        [("2", "1")],
+    ]
+    a = kinematic_bound(sc)
+    c = separated_bound(sc, a["segments_s"])
+    assert c is not None and not c["failed_segments"]
+    assert all(ci >= ai for ci, ai in zip(c["segments_s"], a["segments_s"], strict=True))
+    assert c["b_segments_s"][1] > 0.0  # moving up: no curve, the joint limits bind
+    _, st = plan_ocp(sc)
+    assert c["total_s"] <= st["T_s"] + 1e-6, (c, st["T_s"])
+
+
 @pytest.mark.parametrize(
     ("changes", "group"),
     [

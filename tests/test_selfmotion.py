@@ -100,3 +100,21 @@ def test_trace_refuses_wrong_redundancy() -> None:
     robot = load_robot("iiwa14_linear_axis")
     with pytest.raises(Exception, match="7 free joints"):
         trace_self_motion(robot, robot.q_home, np.array([0, 0, 1.0]))
+
+
+def test_wrap_into_limits_keeps_the_pose() -> None:
+    """A continuous self-motion trace leaves [-π, π]: the wrapped configuration is within the
+    limits and has the same forward kinematics (the Panda's min-mass start had q3 = 4.53)."""
+    from safemotion.selfmotion import within_limits, wrap_into_limits
+
+    panda = load_robot("panda")
+    q = np.array([0.74, 1.76, 4.53, -1.79, -4.56, 1.35, -0.23])
+    assert np.any(q > panda.limits.q_max)  # outside the raw range, inside modulo 2π
+    assert within_limits(panda, q).item()
+    w = wrap_into_limits(panda, q)
+    assert np.all(w >= panda.limits.q_min) and np.all(w <= panda.limits.q_max)
+    np.testing.assert_allclose(w[[2, 4]], q[[2, 4]] + np.array([-2, 2]) * np.pi)
+    p0, R0 = panda.frame_pose(q, panda.tcp_frame)
+    p1, R1 = panda.frame_pose(w, panda.tcp_frame)
+    np.testing.assert_allclose(p0, p1, atol=1e-12)
+    np.testing.assert_allclose(R0, R1, atol=1e-12)
