@@ -18,7 +18,8 @@ the lock did not converge in 3000 iterations (likely: the lock is degenerate whe
 progress is clamped at the rest nodes); the separated problems are small.
 
 Differences that remain: toppra's grid (``samples``) and its spline between the samples, the
-OCP's N nodes and its regularisation. Saved as JSON (``bench/out/crosscheck_locked.json``).
+OCP's N nodes and its regularisation. Saved as JSON
+(``bench/out/crosscheck_locked_<scenario>.json``).
 """
 
 from __future__ import annotations
@@ -91,7 +92,7 @@ def main() -> None:
         "segments": segments,
     }
     print(f"{sc.name}: toppra {T_t:.3f} s, OCP locked {T_o:.3f} s (ratio {ratio:.4f})")
-    print(f"saved {save('crosscheck_locked', out)}")
+    print(f"saved {save(f'crosscheck_locked_{sc.name}', out)}")
 
 
 if __name__ == "__main__":
