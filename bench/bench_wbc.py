@@ -1,5 +1,6 @@
 """QP whole-body controller benchmark: the time of one control step for 7, 8 and 9 DOF, with
-and without the reflected-mass task, measured inside the closed loop on a tracked plan.
+and without the reflected-mass task, and on the trocar scenarios (RCM equality), measured
+inside the closed loop on a tracked plan.
 
     .venv/bin/python bench/bench_wbc.py [--runs R]        (or: make bench)
 
@@ -43,6 +44,7 @@ from safemotion.safety import POI, Face, curve_from_spec  # noqa: E402
 
 CURVE = {"type": "energy_geometry", "body": "unconstrained_upper_arm_torso", "geometry": "edge"}
 ROBOTS = ("iiwa14", "iiwa14_linear_axis", "panda_rcm")
+TROCAR_SCENARIOS = ("rcm_ur5", "rcm_panda")  # their toppra plans, the RCM rows in the QP
 TARGET_MEDIAN_US, TARGET_P99_US = 100.0, 300.0
 PREEMPTED_US = 50.0  # wall − CPU time of a step above this: the process was descheduled
 
@@ -87,6 +89,31 @@ def run(name: str, mass_weight: float) -> dict[str, Any]:
         "gc_paused_in_loop": not ctrl.gc_enabled_in_loop,
         "n_joints": robot.n,
         "mass_gradient_period": gains.mass_gradient_period,
+    }
+
+
+def run_trocar(scenario_file: Path) -> dict[str, Any]:
+    """One closed-loop run of a trocar scenario (hard RCM equality) on its toppra plan."""
+    from planner.toppra_baseline import plan_toppra
+    from safemotion.scenario import load_scenario
+
+    sc = load_scenario(scenario_file)
+    plan, _ = plan_toppra(sc)
+    ctrl = _TimedController(sc.robot, plan, sc.task_frame, sc.pois, sc.waypoints, trocar=sc.trocar)
+    sim = Simulator(sc.robot, sc.task_frame)
+    wall = time.perf_counter()
+    log = run_closed_loop(sc.robot, sim, ctrl, plan.q[0], plan.t[-1] + 0.5, sc.pois)
+    wall = time.perf_counter() - wall
+    assert log.controller_step_us is not None and log.qp_status is not None
+    return {
+        "wall_us": np.asarray(log.controller_step_us),
+        "cpu_us": np.asarray(ctrl.cpu_us),
+        "realtime_factor": float(log.duration / wall),
+        "qp_solved_fraction": float(np.mean(log.qp_status == 0)),
+        "qp_cold_restarts": ctrl.solver.cold_restarts,
+        "gc_paused_in_loop": not ctrl.gc_enabled_in_loop,
+        "n_joints": sc.robot.n,
+        "mass_gradient_period": ctrl.gains.mass_gradient_period,
     }
 
 
@@ -136,6 +163,18 @@ def main() -> None:
                 f"{r['preempted_steps']} preempted)",
                 flush=True,
             )
+    for name in TROCAR_SCENARIOS:
+        key = f"{name} (trocar equality)"
+        root = Path(__file__).resolve().parents[1] / "scenarios"
+        r = summarise([run_trocar(root / f"{name}.yaml") for _ in range(args.runs)])
+        results[key] = r
+        print(
+            f"{key:<44} n={r['n_joints']}  median {r['median_us']:6.1f} us  "
+            f"p99 {r['p99_us']:6.1f} us  max {r['max_us']:7.1f} us  "
+            f"(cpu: median {r['cpu_median_us']:6.1f}, p99 {r['cpu_p99_us']:6.1f}; "
+            f"{r['preempted_steps']} preempted)",
+            flush=True,
+        )
     results["conditions"] = {
         "runs_per_case": args.runs,
         "load_average_start": load_start,  # 1, 5, 15 min; this machine has os.cpu_count() cores

@@ -456,7 +456,6 @@ class QPTrackingController:
             if norm > g_.rcm_max_correction:
                 corr *= g_.rcm_max_correction / norm
             np.subtract(corr, self.rcm.jdot_qdot_from_data(data), out=qp.b)
-            self.last_rcm_error = e_rcm
 
     # ------------------------------------------------------------- compiled path
     def _bind_compiled(self) -> None:
@@ -484,6 +483,11 @@ class QPTrackingController:
         for i, row in enumerate(self.rows):
             build.bind_in(f"p{i}", data.oMf[row.fid].translation)
             build.bind_in(f"R{i}", data.oMf[row.fid].rotation)
+        if self.rcm is not None:
+            build.bind_in("p_rcm", data.oMf[self.rcm.fid].translation)
+            build.bind_in("R_rcm", data.oMf[self.rcm.fid].rotation)
+            build.bind_out("A", qp.A)
+            build.bind_out("b", qp.b)
         self._state_out = np.zeros(n + 6)
         self._info = np.zeros((len(self.rows), POI_INFO + n))
         self._J_pois = [np.zeros((6, n), order="F") for _ in self.rows]
@@ -558,9 +562,7 @@ class QPTrackingController:
                 if self._mass_scale > 0:  # 3. reflected-mass task (H: in the C code)
                     grad = self._mass_gradient(q, row.fid, b[7:10], self._J_pois[i], b[10:], m_u)
                     qp.g += self._mass_scale * grad
-        if self.rcm is not None:
-            self._rcm_rows(qd)
-        self._k_step += 1
+        self._k_step += 1  # the trocar rows A, b: in the C code
         return self._qp, info
 
     def _solve_checked(self, problem: QPProblem) -> tuple[QPSolution, np.ndarray | None]:

@@ -15,7 +15,8 @@ code; the shared library is cached by the hash of its source):
 * ``wbc_build``: observer update, the pose error (log3 of the rotation error), the integral,
   the frame Jacobians and drift accelerations (from the world joint Jacobians and their time
   variation), the QP's H, g, bounds, torque rows and one safe-speed row per POI (reflected
-  mass by a Cholesky solve of M, exposure, the POI's safety curves), h = nle − d̂;
+  mass by a Cholesky solve of M, exposure, the POI's safety curves), h = nle − d̂, and on
+  trocar scenarios the RCM equality rows;
 * ``wbc_check``: the independent residual check of a solution and τ = M q̈ + h with its
   limit check, and the observer's memory of the step.
 
@@ -259,6 +260,7 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
         up.append(ca.if_else(limited, target - speed - dt * ca.dot(u, acc_p[:3]), BIG))
         info.append(ca.vertcat(v, m_u, v_safe, active, speed, u, y))
         J_out.append(Jp_full)
+    rcm_in, rcm_out = _trocar_rows(ctrl, Jw, dJw, qd)
     if g_.w_mass > 0 and ctrl._fast_mass:
         for active in mass_active:
             H = H + ca.if_else(active, g_.w_mass, 0.0) * SX.eye(n)
@@ -272,6 +274,10 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
     outputs += J_out
     out_names = ["H", "g", "lb", "ub", "C", "l", "u", "h", "state_out", "info"]
     out_names += [f"J{i}" for i in range(n_poi)]
+    inputs += list(rcm_in.values())
+    names += list(rcm_in)
+    outputs += list(rcm_out.values())
+    out_names += list(rcm_out)
     build = ca.Function("wbc_build", inputs, outputs, names, out_names)
     # the check of a solution x
     x = SX.sym("x", n)
@@ -299,6 +305,33 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
         ["r", "tau", "prev"],
     )
     return build, check
+
+
+def _trocar_rows(
+    ctrl: QPTrackingController, Jw: ca.SX, dJw: ca.SX, qd: ca.SX
+) -> tuple[dict[str, ca.SX], dict[str, ca.SX]]:
+    """The trocar equality A q̈ = b (``QPTrackingController._rcm_rows``, the numpy reference):
+    inputs ``p_rcm``, ``R_rcm`` (the shaft frame's placement), outputs ``A``, ``b``; none
+    without a trocar."""
+    rc = ctrl.rcm
+    if rc is None:
+        return {}, {}
+    from safemotion.rcm import _lateral_terms
+
+    g_ = ctrl.gains
+    p_s, R_s = ca.SX.sym("p_rcm", 3), ca.SX.sym("R_rcm", 3, 3)
+    J_s, acc_s = _frame_terms(Jw, dJw, qd, p_s, _support_mask(ctrl.model, rc.fid))
+    p_t, B = ca.DM(rc.position), ca.DM(rc.B)
+    e, _, J_r = _lateral_terms(p_s, R_s, J_s[:3, :], J_s[3:, :], p_t, B, ca.DM(rc.axis), _skew)
+    corr = g_.kp_rcm * e - g_.kd_rcm * (J_r @ qd)
+    norm = ca.sqrt(ca.dot(corr, corr))
+    corr = corr * ca.if_else(norm > g_.rcm_max_correction, g_.rcm_max_correction / norm, 1.0)
+    # J̇_rcm q̇ (RcmConstraint.jdot_qdot_from_data): Bᵀ Rᵀ (a_o + α × r − ω × (v_o + w))
+    r = p_t - p_s
+    v_o, w_ = J_s[:3, :] @ qd, J_s[3:, :] @ qd
+    w = v_o + _cross(w_, r)
+    jdot = B.T @ (R_s.T @ (acc_s[:3] + _cross(acc_s[3:], r) - _cross(w_, v_o + w)))
+    return {"p_rcm": p_s, "R_rcm": R_s}, {"A": J_r, "b": corr - jdot}
 
 
 def _exposure_tol() -> float:
