@@ -123,12 +123,10 @@ def separated_bound(scenario: Any, a_segments: list[float], **kw: Any) -> dict[s
     }
 
 
-def lower_bound(
-    scenario: Any, nosafety_T: float | None = None, separated: bool = True, **kw: Any
-) -> dict[str, Any]:
+def lower_bound(scenario: Any, nosafety_T: float | None = None, **kw: Any) -> dict[str, Any]:
     """``{"a_kinematic_s", "b_nosafety_s", "c_separated_s", "lower_bound_s", ...}``: the
-    largest of bounds (a), (b) and (c) (module docstring); (c) only with ``separated``.
-    ``kw``: :func:`planner.solve.plan_ocp` options of the no-safety solves."""
+    largest of bounds (a), (b) and (c) (module docstring). ``kw``:
+    :func:`planner.solve.plan_ocp` options of the no-safety solves."""
     from planner.solve import plan_ocp
 
     t0 = time.perf_counter()
@@ -136,7 +134,7 @@ def lower_bound(
     if nosafety_T is None:
         _, st = plan_ocp(scenario, safety=False, **kw)
         nosafety_T = float(st["T_s"])
-    c = separated_bound(scenario, a["segments_s"], **kw) if separated else None
+    c = separated_bound(scenario, a["segments_s"], **kw)
     c_total = c["total_s"] if c else 0.0
     return {
         "a_kinematic_s": a["total_s"],
