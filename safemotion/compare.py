@@ -175,7 +175,7 @@ def run_comparison(
     if "ocp+qp" not in comp.runs:
         comp.notes.append("no OCP plan: no lower bound computed (it needs the OCP)")
         return comp
-    _say(quiet, "[lower bound] kinematic safety bound and the no-safety optimum")
+    _say(quiet, "[lower bound] kinematic safety bound, no-safety optimum, segments separated")
     try:
         # the safe plan is feasible for the relaxed problem: one more start for it
         ocp_plan = comp.plans["ocp"].artifact
@@ -184,25 +184,29 @@ def run_comparison(
         T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
         bound = lower_bound(scenario, nosafety_T=T_free)
         comp.lower_bound_s = float(bound["lower_bound_s"])
-        c = bound["c_separated_s"]
-        comp.notes.append(
-            f"lower bound = max(kinematic safety bound {bound['a_kinematic_s']:.3f} s, "
-            f"no-safety optimum {bound['b_nosafety_s']:.3f} s"
-            + (f", segments separated {c:.3f} s" if c is not None else "")
-            + "); separated: per segment the larger of the kinematic bound and the segment's"
-            " own no-safety optimum, "
-            + ", ".join(f"{x:.3f}" for x in bound["c_segments_s"] or [])
-            + " s (planner/lower_bound.py)"
-            + (
-                f"; segments without a converged no-safety solve (counted as 0 s): "
-                f"{', '.join(bound['c_failed_segments'])}"
-                if bound.get("c_failed_segments")
-                else ""
-            )
-        )
+        comp.notes.append(_bound_note(bound))
     except SafemotionError as e:
         comp.notes.append(f"lower bound not available: {e}")
     return comp
+
+
+def _bound_note(bound: dict[str, Any]) -> str:
+    """The report's line on the lower bound: its three parts (planner/lower_bound.py)."""
+    parts = [
+        f"kinematic safety bound {bound['a_kinematic_s']:.3f} s",
+        f"no-safety optimum {bound['b_nosafety_s']:.3f} s",
+    ]
+    if bound["c_separated_s"] is not None:
+        per = ", ".join(f"{x:.3f}" for x in bound["c_segments_s"])
+        parts.append(
+            f"segments separated {bound['c_separated_s']:.3f} s (per segment the larger of the "
+            f"kinematic bound and the segment's own no-safety optimum: {per} s)"
+        )
+    note = f"lower bound = max({'; '.join(parts)}) (planner/lower_bound.py)"
+    if bound.get("c_failed_segments"):
+        failed = ", ".join(bound["c_failed_segments"])
+        note += f"; segments without a converged no-safety solve (counted as 0 s): {failed}"
+    return note
 
 
 def _controller_timing(log: Log) -> dict[str, Any]:
