@@ -78,18 +78,7 @@ def run(name: str, mass_weight: float) -> dict[str, Any]:
     sim = Simulator(robot, robot.tcp_frame)
     wall = time.perf_counter()
     log = run_closed_loop(robot, sim, ctrl, q0, plan.t[-1] + 0.5, [poi], settle=0.05)
-    wall = time.perf_counter() - wall
-    assert log.controller_step_us is not None and log.qp_status is not None
-    return {
-        "wall_us": np.asarray(log.controller_step_us),
-        "cpu_us": np.asarray(ctrl.cpu_us),
-        "realtime_factor": float(log.duration / wall),
-        "qp_solved_fraction": float(np.mean(log.qp_status == 0)),
-        "qp_cold_restarts": ctrl.solver.cold_restarts,
-        "gc_paused_in_loop": not ctrl.gc_enabled_in_loop,
-        "n_joints": robot.n,
-        "mass_gradient_period": gains.mass_gradient_period,
-    }
+    return _record(log, ctrl, time.perf_counter() - wall)
 
 
 def run_trocar(scenario_file: Path) -> dict[str, Any]:
@@ -103,7 +92,11 @@ def run_trocar(scenario_file: Path) -> dict[str, Any]:
     sim = Simulator(sc.robot, sc.task_frame)
     wall = time.perf_counter()
     log = run_closed_loop(sc.robot, sim, ctrl, plan.q[0], plan.t[-1] + 0.5, sc.pois)
-    wall = time.perf_counter() - wall
+    return _record(log, ctrl, time.perf_counter() - wall)
+
+
+def _record(log: Any, ctrl: _TimedController, wall: float) -> dict[str, Any]:
+    """One run's per-step wall and CPU times [µs] and bookkeeping (``wall``: loop time [s])."""
     assert log.controller_step_us is not None and log.qp_status is not None
     return {
         "wall_us": np.asarray(log.controller_step_us),
@@ -112,9 +105,19 @@ def run_trocar(scenario_file: Path) -> dict[str, Any]:
         "qp_solved_fraction": float(np.mean(log.qp_status == 0)),
         "qp_cold_restarts": ctrl.solver.cold_restarts,
         "gc_paused_in_loop": not ctrl.gc_enabled_in_loop,
-        "n_joints": sc.robot.n,
+        "n_joints": ctrl.robot.n,
         "mass_gradient_period": ctrl.gains.mass_gradient_period,
     }
+
+
+def _report(key: str, r: dict[str, Any]) -> None:
+    print(
+        f"{key:<44} n={r['n_joints']}  median {r['median_us']:6.1f} us  "
+        f"p99 {r['p99_us']:6.1f} us  max {r['max_us']:7.1f} us  "
+        f"(cpu: median {r['cpu_median_us']:6.1f}, p99 {r['cpu_p99_us']:6.1f}; "
+        f"{r['preempted_steps']} preempted)",
+        flush=True,
+    )
 
 
 def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -156,25 +159,13 @@ def main() -> None:
             key = f"{name} ({'with' if w else 'without'} mass task)"
             r = summarise([run(name, w) for _ in range(args.runs)])
             results[key] = r
-            print(
-                f"{key:<44} n={r['n_joints']}  median {r['median_us']:6.1f} us  "
-                f"p99 {r['p99_us']:6.1f} us  max {r['max_us']:7.1f} us  "
-                f"(cpu: median {r['cpu_median_us']:6.1f}, p99 {r['cpu_p99_us']:6.1f}; "
-                f"{r['preempted_steps']} preempted)",
-                flush=True,
-            )
+            _report(key, r)
     for name in TROCAR_SCENARIOS:
         key = f"{name} (trocar equality)"
         root = Path(__file__).resolve().parents[1] / "scenarios"
         r = summarise([run_trocar(root / f"{name}.yaml") for _ in range(args.runs)])
         results[key] = r
-        print(
-            f"{key:<44} n={r['n_joints']}  median {r['median_us']:6.1f} us  "
-            f"p99 {r['p99_us']:6.1f} us  max {r['max_us']:7.1f} us  "
-            f"(cpu: median {r['cpu_median_us']:6.1f}, p99 {r['cpu_p99_us']:6.1f}; "
-            f"{r['preempted_steps']} preempted)",
-            flush=True,
-        )
+        _report(key, r)
     results["conditions"] = {
         "runs_per_case": args.runs,
         "load_average_start": load_start,  # 1, 5, 15 min; this machine has os.cpu_count() cores
