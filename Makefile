@@ -34,8 +34,8 @@ bench: $(STAMP)
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check safemotion planner qpctrl tests bench
-	$(VENV)/bin/ruff format --check safemotion planner qpctrl tests bench
+	$(VENV)/bin/ruff check safemotion safemotion_app planner qpctrl tests bench
+	$(VENV)/bin/ruff format --check safemotion safemotion_app planner qpctrl tests bench
 	$(VENV)/bin/mypy
 
 clean:

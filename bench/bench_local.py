@@ -3,7 +3,7 @@ model update, SMU, reference, impedance law, null-space torque with the goal sea
 (attractive-potential variant, iteration cap per cycle), torque clipping -- for the 7-DOF
 iiwa14 (``pick_place_iiwa``) and the 8-DOF iiwa14 on a linear axis (``linear_axis_iiwa``).
 
-What is timed: ``LocalController.step`` inside :func:`qpctrl.local.run_local` (MuJoCo closed
+What is timed: ``LocalController.step`` inside :func:`qpctrl.local.scheme.run_local` (MuJoCo closed
 loop, the loop's own per-step timer ``Log.controller_step_us``, garbage collector paused as in
 the loop) over every control step of the whole scenario: goal-search restarts at each new
 segment, the searching cycles after them and the tracking cycles in between all count as
@@ -32,7 +32,7 @@ REPEATS = 3
 
 def closed_loop_steps(scenario_file: str, repeats: int = REPEATS) -> tuple[np.ndarray, int]:
     """Per-step controller times [µs] of ``repeats`` closed-loop runs (repeats, T − 1), and n."""
-    from qpctrl.local import run_local
+    from qpctrl.local.scheme import run_local
     from safemotion.scenario import load_scenario
 
     sc = load_scenario(ROOT / "scenarios" / scenario_file)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from common import report, save, time_calls
 
-from qpctrl.rcm_control import (
+from qpctrl.rcm.control import (
     RcmGains,
     RcmPath,
     make_controller,
@@ -38,7 +38,7 @@ def _controller_bench(path: Path, kind: str) -> tuple[dict[str, float], str]:
     ref = RcmPath(sc)
     tissue = None
     if sc.spec.simulation.tissue is not None:
-        from qpctrl.bodywall import TissueSurface
+        from qpctrl.sim.bodywall import TissueSurface
 
         t = sc.spec.simulation.tissue
         tissue = TissueSurface(t.point, t.normal, t.stiffness, t.damping, sc.task_frame)

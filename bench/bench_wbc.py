@@ -36,8 +36,8 @@ from common import save, stats
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from plans import joint_plan  # noqa: E402
 
-from qpctrl.sim import Simulator, StepOutput, run_closed_loop  # noqa: E402
-from qpctrl.wbc import QPTrackingController, WBCGains  # noqa: E402
+from qpctrl.sim.simulator import Simulator, StepOutput, run_closed_loop  # noqa: E402
+from qpctrl.wbc.controller import QPTrackingController, WBCGains  # noqa: E402
 from safemotion.model import RobotModel  # noqa: E402
 from safemotion.robots import load_robot  # noqa: E402
 from safemotion.safety import POI, Face, curve_from_spec  # noqa: E402

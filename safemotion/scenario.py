@@ -167,7 +167,7 @@ time in the planner's cost.
 (default ``proxqp``).
 
 ``rcm`` (all optional): gains of the RCM controllers of ``safemotion rcm``
-(:mod:`qpctrl.rcm_control`): ``ee_gain`` end-effector position/orientation loop [1/s]
+(:mod:`qpctrl.rcm.control`): ``ee_gain`` end-effector position/orientation loop [1/s]
 (default 20); ``rcm_gain`` lateral trocar-error loop [1/s] (100); ``joint_bandwidth`` of
 the computed-torque joint servo [rad/s] (60); ``wrist_balance_gain`` pull of the wrist
 self-motion toward q7 = q8 [1/s] (2); ``posture_gain`` null-space pull of a redundant arm

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from safemotion.cli import main
+from safemotion_app.cli import main
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
 

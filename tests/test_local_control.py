@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qpctrl.local import LocalController, LocalOptions, path_deviation, run_local
-from qpctrl.reference import CartesianReference
+from qpctrl.local.reference import CartesianReference
+from qpctrl.local.scheme import LocalController, LocalOptions, path_deviation, run_local
 from safemotion.metrics import evaluate
 from safemotion.path import TimeLaw
 from safemotion.scenario import load_scenario, load_scenario_dict
@@ -105,7 +105,7 @@ def test_three_controllers_on_a_short_task(short, tmp_path: Path) -> None:
 
 
 def test_command_writes_the_log_and_prints_json(tmp_path: Path, capsys) -> None:
-    from safemotion.cli import main
+    from safemotion_app.cli import main
 
     yaml_path = tmp_path / "tiny.yaml"
     import yaml

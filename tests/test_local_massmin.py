@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from qpctrl.impedance import CartesianImpedance
-from qpctrl.massmin import GoalSearch, MassMinimizer, SearchConfig
-from qpctrl.sim import SimOptions, Simulator
+from qpctrl.local.impedance import CartesianImpedance
+from qpctrl.local.massmin import GoalSearch, MassMinimizer, SearchConfig
+from qpctrl.sim.simulator import SimOptions, Simulator
 from safemotion.reflected_mass import ReflectedMass
 from safemotion.scenario import load_scenario
 from safemotion.selfmotion import trace_self_motion
@@ -192,7 +192,7 @@ def test_near_the_maximum_friction_is_what_stalls_the_gradient_scheme(landscape)
 
 def test_fast_null_space_pair_and_pseudo_inverse_match_the_svd() -> None:
     """The SVD-free w, w⊥ (eq. 16) and J⁺ of the goal searches equal the SVD reference."""
-    from qpctrl.massmin import _kernel_and_correction, _pair_and_correction
+    from qpctrl.local.massmin import _kernel_and_correction, _pair_and_correction
     from safemotion.robots import load_robot
     from safemotion.selfmotion import null_space_pair
 

@@ -19,13 +19,13 @@ from safemotion.metrics import (
     UNSAFE_TOL,
     CheckSeries,
     evaluate,
-    format_metrics,
     metrics_from_series,
     series,
 )
 from safemotion.model import RobotModel
 from safemotion.robots import load_robot
 from safemotion.safety import POI, Face, energy_limit
+from safemotion_app.summary import format_metrics
 
 ROBOT = load_robot("iiwa14")
 E_MAX, M_H = 0.02, 2.0  # sharp face: E_max [J], m_H [kg]

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import yaml
 
-from qpctrl.bodywall import BodyWall, TissueSurface
-from qpctrl.rcm_control import RcmPath, simulate
-from safemotion.cli import main
+from qpctrl.rcm.control import RcmPath, simulate
+from qpctrl.sim.bodywall import BodyWall, TissueSurface
 from safemotion.exceptions import RcmError
 from safemotion.metrics import evaluate
 from safemotion.scenario import load_scenario_dict
+from safemotion_app.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 UR5 = ROOT / "scenarios" / "rcm_ur5.yaml"
@@ -78,8 +78,8 @@ def test_hybrid_regulates_the_contact_force(runs: dict) -> None:
 
 
 def test_log_carries_rcm_error_and_force_series(runs: dict, tmp_path: Path) -> None:
-    from qpctrl.rcm_figures import plot_rcm_error, plot_rcm_path
     from safemotion.artifacts import Log
+    from safemotion_app.figures.rcm import plot_rcm_error, plot_rcm_path
 
     _, run = runs["impedance"]
     log = run.log
@@ -185,7 +185,7 @@ def test_cli_rcm_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
 
 
 def test_fast_time_law_equals_the_kernel_time_law() -> None:
-    from qpctrl.rcm_control import _FastLaw
+    from qpctrl.rcm.control import _FastLaw
     from safemotion.path import TimeLaw
 
     for L, v, a in ((0.0078, 0.02, 0.2), (0.3, 0.5, 2.0), (0.001, 0.5, 0.1)):

@@ -13,17 +13,17 @@ import numpy as np
 import pytest
 import yaml
 
-from safemotion.compare import Comparison, Run
 from safemotion.metrics import evaluate
-from safemotion.report_compare import plot_cycle_times, plot_speed_and_mass, write_report
 from safemotion.scenario import load_scenario_dict
+from safemotion_app.compare import Comparison, Run
+from safemotion_app.report import plot_cycle_times, plot_speed_and_mass, write_report
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
 
 
 @pytest.fixture(scope="module")
 def short_comparison() -> Comparison:
-    from qpctrl.local import run_local
+    from qpctrl.local.scheme import run_local
 
     spec = yaml.safe_load(SCENARIO.read_text())
     spec["name"] = "short_pick"

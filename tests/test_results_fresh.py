@@ -15,9 +15,9 @@ from pathlib import Path
 import jsonschema
 import pytest
 
-from safemotion.compare import CONTROLLERS
 from safemotion.metrics import evaluate
 from safemotion.scenario import load_scenario
+from safemotion_app.compare import CONTROLLERS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -47,7 +47,7 @@ def test_committed_results_match_the_scenario(path: Path) -> None:
 
 
 def test_fresh_nominal_run_reproduces_committed_metrics() -> None:
-    from qpctrl.local import run_local
+    from qpctrl.local.scheme import run_local
 
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     fresh = evaluate(sc, run_local(sc, "nominal"))

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from qpctrl.sim import ForcePulse, SimOptions, Simulator, StepOutput, run_closed_loop
+from qpctrl.sim.simulator import ForcePulse, SimOptions, Simulator, StepOutput, run_closed_loop
 from safemotion.artifacts import Segment
 from safemotion.model import RobotModel
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from plans import joint_plan
 
-from qpctrl.qp import FALLBACK, SOLVED, SOLVED_BY_BACKUP, solve_reference
-from qpctrl.sim import ForcePulse, SimOptions, Simulator, run_closed_loop
-from qpctrl.wbc import QPTrackingController
+from qpctrl.sim.simulator import ForcePulse, SimOptions, Simulator, run_closed_loop
+from qpctrl.wbc.controller import QPTrackingController
+from qpctrl.wbc.qp import FALLBACK, SOLVED, SOLVED_BY_BACKUP, solve_reference
 from safemotion.artifacts import Log, Plan
 from safemotion.metrics import evaluate
 from safemotion.scenario import Scenario, load_scenario
@@ -196,7 +196,7 @@ def test_fast_mass_gradient_matches_the_kernel(name: str) -> None:
 def test_mass_task_tracks_safely(scenario: Scenario) -> None:
     """With the reflected-mass task on (gradient held for ``mass_gradient_period`` steps)
     the plan is still tracked within a millimetre, safely, every QP solved by proxsuite."""
-    from qpctrl.wbc import WBCGains
+    from qpctrl.wbc.controller import WBCGains
 
     plan = _plan(scenario, 3.0)
     sc = scenario
@@ -245,7 +245,7 @@ def test_compiled_build_equals_the_reference(name: str, w_mass: float) -> None:
     for g relative to w_ee·kp_ee: g holds the pose error times ~1e6, so this is the pose error
     to ~1e-16 m), and so do the POI beliefs and the controller's memory; proxsuite agrees with
     daqp and quadprog to 1e-6 on the compiled QPs."""
-    from qpctrl.wbc import WBCGains
+    from qpctrl.wbc.controller import WBCGains
 
     sc = load_scenario(SCENARIO.parent / f"{name}.yaml")
     a, b = sc.sequence[0], sc.sequence[1]
@@ -287,7 +287,7 @@ def test_compiled_build_equals_the_reference(name: str, w_mass: float) -> None:
 def test_compiled_check_equals_the_residuals_and_torque_check(scenario: Scenario) -> None:
     """The compiled check of a solution gives QPProblem.residuals (inf for a non-finite x)
     and the torque check of ``_tau`` (τ = M q̈ + h within the limits)."""
-    from qpctrl.qp import QPSolution
+    from qpctrl.wbc.qp import QPSolution
 
     sc = scenario
     plan = _plan(sc, 3.0)

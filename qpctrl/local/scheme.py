@@ -5,9 +5,9 @@ Three controllers on the same Cartesian impedance controller and reference:
 * ``nominal``: τ = τ_prim + Nᵀ(−D_ns q̇) (impedance + gravity compensation + null-space
   damping), reference at full rate;
 * ``smu``: the same, with the Safe Motion Unit scaling the reference's rate
-  (:mod:`qpctrl.smu`);
+  (:mod:`qpctrl.local.smu`);
 * ``smu+massmin``: SMU and null-space reflected-mass minimisation
-  (:mod:`qpctrl.massmin`, variant ``potential`` (eq. 9-11, default) or ``gradient``
+  (:mod:`qpctrl.local.massmin`, variant ``potential`` (eq. 9-11, default) or ``gradient``
   (eq. 7-8)); the null-space damping is then the scheme's own damping term.
 
 The SMU and the minimisation are independent switches (:class:`LocalController` takes
@@ -30,10 +30,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from qpctrl.impedance import CartesianImpedance, ImpedanceGains
-from qpctrl.massmin import MassMinimizer, SearchConfig
-from qpctrl.reference import CartesianReference
-from qpctrl.sim import SimOptions, Simulator, StepOutput, run_closed_loop
+from qpctrl.local.impedance import CartesianImpedance, ImpedanceGains
+from qpctrl.local.massmin import MassMinimizer, SearchConfig
+from qpctrl.local.reference import CartesianReference
+from qpctrl.sim.simulator import SimOptions, Simulator, StepOutput, run_closed_loop
 from safemotion.artifacts import Log, Segment, standard_meta
 from safemotion.exceptions import SafemotionError, unknown_choice
 from safemotion.model import LWA
@@ -90,7 +90,7 @@ class LocalOptions:
 class LocalController:
     """Impedance controller + optional SMU + optional null-space mass minimisation.
 
-    Implements the :class:`qpctrl.sim.Controller` protocol.
+    Implements the :class:`qpctrl.sim.simulator.Controller` protocol.
 
     Args:
         scenario: the scenario (robot, POIs, task, nominal speed and acceleration).
@@ -100,7 +100,7 @@ class LocalController:
     qp_status_names: dict[int, str] = {}
 
     def __init__(self, scenario: Any, options: LocalOptions | None = None):
-        from qpctrl.smu import SafeMotionUnit
+        from qpctrl.local.smu import SafeMotionUnit
 
         self.scenario = scenario
         self.o = o = options or LocalOptions()
@@ -234,7 +234,7 @@ def run_local(
         controller: ``nominal``, ``smu`` or ``smu+massmin``.
         variant: ``potential`` or ``gradient`` (with ``smu+massmin``).
         progress: called with (t, t_max) every 0.5 s of simulated time.
-        sim_overrides: :class:`~qpctrl.sim.SimOptions` fields to override.
+        sim_overrides: :class:`~qpctrl.sim.simulator.SimOptions` fields to override.
         t_max: simulated time limit [s] (default: 4 × the nominal duration + 2 s).
         q0: start configuration (default: IK of the first waypoint).
         option_overrides: :class:`LocalOptions` fields.

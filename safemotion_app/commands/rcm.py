@@ -1,6 +1,6 @@
 """``safemotion rcm FILE --controller position|impedance|hybrid [--json] [--out DIR]``.
 
-Simulates one RCM controller (:mod:`qpctrl.rcm_control`) on a trocar scenario in MuJoCo,
+Simulates one RCM controller (:mod:`qpctrl.rcm.control`) on a trocar scenario in MuJoCo,
 writes the Log (``DIR/rcm_<controller>.npz``, default ``DIR = results/<scenario>``) and two
 figures (``rcm_<controller>_error.png``: lateral RCM error and trocar force over time;
 ``rcm_<controller>_path.png``: end-effector path vs reference), and prints the checker's
@@ -62,9 +62,10 @@ def _violations(summary: dict[str, Any]) -> list[str]:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from qpctrl.rcm_control import simulate
-    from safemotion.metrics import evaluate, format_metrics
+    from qpctrl.rcm.control import simulate
+    from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
+    from safemotion_app.summary import format_metrics
 
     sc = load_scenario(Path(args.file))
     quiet = bool(args.json)
@@ -80,7 +81,7 @@ def handle(args: argparse.Namespace) -> int:
     log_path = run.log.save(out_dir / f"rcm_{args.controller}.npz")
     figures: list[str] = []
     if not args.no_figures:
-        from qpctrl.rcm_figures import plot_rcm_error, plot_rcm_path
+        from safemotion_app.figures.rcm import plot_rcm_error, plot_rcm_path
 
         title = f"{sc.name}: {args.controller} control through the trocar"
         figures.append(

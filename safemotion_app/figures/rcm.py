@@ -6,7 +6,7 @@
 * :func:`plot_rcm_path`: end-effector path vs reference in the task plane (the vertical
   plane through the trocar, world x-z) and the tracking error over time.
 
-Both read the Log written by :func:`qpctrl.rcm_control.simulate` (``rcm_error``, series
+Both read the Log written by :func:`qpctrl.rcm.control.simulate` (``rcm_error``, series
 ``ee_*``, ``ref_*``, ``cmd_*``, ``trocar_force_n``, ``tissue_force_n``).
 """
 

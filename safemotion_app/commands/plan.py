@@ -44,8 +44,9 @@ def _default(x: Any) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from safemotion.metrics import evaluate, format_metrics
+    from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
+    from safemotion_app.summary import format_metrics
 
     sc = load_scenario(Path(args.file))
     verbose = not args.json

@@ -1,6 +1,6 @@
 """The patient in the simulation: a compliant body wall at the trocar and a tissue surface.
 
-Both are :data:`qpctrl.sim.ForceField` callables (``sim.force_fields.append(field)``) and
+Both are :data:`qpctrl.sim.simulator.ForceField` callables (``sim.force_fields.append(field)``) and
 both also evaluate from a robot configuration alone (pinocchio), so a Log can be re-judged
 without MuJoCo (:func:`wall_force_series`, :func:`tissue_force_series`).
 

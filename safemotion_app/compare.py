@@ -107,8 +107,8 @@ def run_comparison(
         plan_dir: where up-to-date plans may be reused from (``planner.api.cached_plan``).
         replan: solve every plan again even if an up-to-date one exists.
     """
-    from qpctrl.local import run_local
-    from safemotion.commands.track import run_tracking
+    from qpctrl.local.scheme import run_local
+    from qpctrl.wbc import run_tracking
 
     comp = Comparison(scenario)
     for c in LOCAL:

@@ -89,8 +89,8 @@ DEFAULT_CURVES = ("sphere_surrogate", "iso_force:hand_fingers", "iso_force:chest
 
 
 def cmd_curves(args: argparse.Namespace) -> int:
-    from safemotion.report import plot_curves
     from safemotion.safety import builtin_curve, curve_from_spec
+    from safemotion_app.figures.kernel import plot_curves
 
     curves = []
     if args.scenario:
@@ -149,9 +149,9 @@ def _parse_direction(text: str) -> np.ndarray:
 
 def cmd_massmap(args: argparse.Namespace) -> int:
     from safemotion.exceptions import unknown_choice
-    from safemotion.report import plot_mass_grid, plot_self_motion
     from safemotion.scenario import load_scenario
     from safemotion.selfmotion import mass_grid_linear_axis, trace_self_motion
+    from safemotion_app.figures.kernel import plot_mass_grid, plot_self_motion
 
     sc = load_scenario(Path(args.file))
     robot = sc.robot
@@ -282,10 +282,10 @@ def _register_plugins(sub: Any) -> None:
     import importlib
     import pkgutil
 
-    import safemotion.commands as commands
+    import safemotion_app.commands as commands
 
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
-        importlib.import_module(f"safemotion.commands.{info.name}").register(sub)
+        importlib.import_module(f"safemotion_app.commands.{info.name}").register(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,12 +1,12 @@
 """Null-space reflected-mass minimisation (paper 1, sec. III and V).
 
 Two torque schemes, both added to τ_prim through the dynamically consistent projector
-``Nᵀ = I − Jᵀ (J^{M+})ᵀ`` (:meth:`qpctrl.impedance.TaskTerms.project`):
+``Nᵀ = I − Jᵀ (J^{M+})ᵀ`` (:meth:`qpctrl.local.impedance.TaskTerms.project`):
 
 * **gradient** (eq. 7-8): ``τ0 = −k ∇m_u(q)``; the analytic gradient of
   :meth:`~safemotion.reflected_mass.ReflectedMass.mass_and_gradient_unchecked`. Near an
   extremum the gradient vanishes, and link-side friction holds the robot there (the paper's
-  observation; :mod:`qpctrl.sim` ``friction`` shows it).
+  observation; :mod:`qpctrl.sim.simulator` ``friction`` shows it).
 * **attractive potential** (eq. 9-11): ``τ0 = K (q* − q) − D q̇`` (``D`` is the optional
   damping term of sec. III-B), where ``q*`` is the goal configuration found by the goal
   search below.
@@ -813,7 +813,7 @@ class MassMinimizer:
         project: Callable[[np.ndarray], np.ndarray],
     ) -> np.ndarray:
         """Projected null-space torque Nᵀ τ0 (n,) for direction u (3,, unit) at the task pose
-        ``target``; ``project`` is Nᵀ (:meth:`qpctrl.impedance.TaskTerms.project`).
+        ``target``; ``project`` is Nᵀ (:meth:`qpctrl.local.impedance.TaskTerms.project`).
 
         Saturation (``v_fraction``), so that the null-space motion stays below that fraction
         of the joint velocity limits: the spring K (q* − q) is clipped per joint at

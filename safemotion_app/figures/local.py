@@ -31,7 +31,7 @@ COLOURS = {
     "local_smu": "tab:blue",
     "local_smu+massmin_potential": "tab:green",
     "local_smu+massmin_gradient": "tab:olive",
-    # labels of the comparison (safemotion.compare)
+    # labels of the comparison (safemotion_app.compare)
     "nominal": "black",
     "smu": "tab:blue",
     "smu+massmin": "tab:green",

@@ -30,7 +30,7 @@ No unchecked torque is ever applied: every τ is checked finite and within its l
 
 Implementation: one pinocchio pass (computeAllTerms) per step; the arithmetic after it (the QP,
 the observer, the POI beliefs) and the check of the solution (residuals, τ) are compiled C
-generated from CasADi (``qpctrl.wbc_compiled``) reading pinocchio's data and the controller's
+generated from CasADi (``qpctrl.wbc.compiled``) reading pinocchio's data and the controller's
 buffers in place (~50 µs a step instead of ~145 µs in numpy); :meth:`build_reference` is the
 numpy reference they are tested against, and the path used with armature in the model.
 """
@@ -44,7 +44,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from qpctrl.qp import (
+from qpctrl.sim.simulator import StepOutput
+from qpctrl.wbc.qp import (
     FALLBACK,
     FEASIBILITY_TOL,
     NOT_RUN,
@@ -57,7 +58,6 @@ from qpctrl.qp import (
     QPSolution,
     solve_reference,
 )
-from qpctrl.sim import StepOutput
 from safemotion.artifacts import Plan, Segment
 from safemotion.model import LWA, RobotModel
 from safemotion.reflected_mass import ReflectedMass
@@ -116,7 +116,7 @@ class _PoiRow:
 
 @dataclass
 class QPTrackingController:
-    """Tracks ``plan`` on ``robot``; implements the qpctrl.sim Controller protocol.
+    """Tracks ``plan`` on ``robot``; implements the qpctrl.sim.simulator Controller protocol.
 
     Args:
         robot: the controller's model.
@@ -139,7 +139,7 @@ class QPTrackingController:
     arrive_tol: float = 1e-3
     trocar: Any = None  # a scenario Trocar: hard RCM equality (safemotion.rcm)
     name: str = "qp"
-    # the QP build and solution check as compiled C (qpctrl.wbc_compiled; same QP as
+    # the QP build and solution check as compiled C (qpctrl.wbc.compiled; same QP as
     # ``build_reference`` to rounding); without armature only, else the numpy reference
     compiled: bool = True
 
@@ -461,7 +461,7 @@ class QPTrackingController:
     def _bind_compiled(self) -> None:
         """Compile (cached) and bind the build and check functions to the controller's
         buffers and pinocchio's data (views of fixed addresses)."""
-        from qpctrl.wbc_compiled import POI_INFO, compile_controller
+        from qpctrl.wbc.compiled import POI_INFO, compile_controller
 
         n, data, qp = self._n, self.data, self._qp
         build, check = compile_controller(self)
@@ -535,7 +535,7 @@ class QPTrackingController:
     def _build_compiled(
         self, q: np.ndarray, qd: np.ndarray, k: int
     ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
-        """:meth:`build` with the arithmetic in compiled C (``qpctrl.wbc_compiled``)."""
+        """:meth:`build` with the arithmetic in compiled C (``qpctrl.wbc.compiled``)."""
         model, data, n = self.model, self.data, self._n
         pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacements(model, data)

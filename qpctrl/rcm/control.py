@@ -38,7 +38,7 @@ Decisions (where the paper is silent):
   ``rcm_gain · e`` added to ``v_x^r, v_y^r`` (eq. 7: it moves the entry point and nothing
   else to first order).
 * Force sensing: an ideal distal force sensor at the end effector (the tissue force of the
-  previous simulation step, :class:`qpctrl.bodywall.TissueSurface`); it does not see the
+  previous simulation step, :class:`qpctrl.sim.bodywall.TissueSurface`); it does not see the
   body wall.
 * The wrist reference is clipped at the joint limits; every clipping is an event
   ``wrist_limit`` (and the tracking error shows it): never a silent wrong answer.
@@ -60,6 +60,7 @@ Decisions (where the paper is silent):
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -68,8 +69,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from qpctrl.sim import StepOutput
-from safemotion.artifacts import Segment
+from qpctrl.sim.simulator import StepOutput
+from safemotion.artifacts import Log, Segment
 from safemotion.exceptions import RcmError, unknown_choice
 from safemotion.model import RobotModel
 from safemotion.path import Line, TimeLaw
@@ -77,6 +78,7 @@ from safemotion.rcm import LOCAL, PaperRcm, RcmConstraint, RcmState, rcm_ik
 
 __all__ = [
     "CONTROLLERS",
+    "run",
     "WRIST_ARMATURE",
     "RcmController",
     "RcmGains",
@@ -651,16 +653,16 @@ def simulate(
     """Simulate ``kind`` (one of :data:`CONTROLLERS`) on ``scenario`` in MuJoCo.
 
     The robot starts at rest at the IK solution of the first waypoint; the body wall
-    (:class:`qpctrl.bodywall.BodyWall`) and, if the scenario has one, the tissue
-    (:class:`qpctrl.bodywall.TissueSurface`) act on it.
+    (:class:`qpctrl.sim.bodywall.BodyWall`) and, if the scenario has one, the tissue
+    (:class:`qpctrl.sim.bodywall.TissueSurface`) act on it.
 
     Raises:
         RcmError: no trocar, an unknown controller, or a waypoint that cannot be reached
             through the trocar (see :func:`waypoint_configurations`).
         ModelError: the robot is not built like ``ur5_rcm`` (shaft, wrist, ee).
     """
-    from qpctrl.bodywall import BodyWall, TissueSurface
-    from qpctrl.sim import SimOptions, Simulator, run_closed_loop
+    from qpctrl.sim.bodywall import BodyWall, TissueSurface
+    from qpctrl.sim.simulator import SimOptions, Simulator, run_closed_loop
 
     if kind not in CONTROLLERS:
         raise RcmError(unknown_choice("RCM controller", kind, list(CONTROLLERS)))
@@ -726,7 +728,7 @@ def _with_recomputed_series(
     the true joint states (pinocchio), not from what the controller believed."""
     import dataclasses
 
-    from qpctrl.bodywall import tissue_force_series, wall_force_series
+    from qpctrl.sim.bodywall import tissue_force_series, wall_force_series
 
     robot = scenario.robot
     e = np.array([rcm.error(qk) for qk in log.q])
@@ -756,7 +758,7 @@ def rcm_summary(
     samples (normal force > 0.2 N, ``|ṗ_dc| < 1 mm/s``). Hybrid: force error over the
     force-controlled samples after the first 0.3 s of each contact phase.
     """
-    from qpctrl.bodywall import tissue_force_series
+    from qpctrl.sim.bodywall import tissue_force_series
 
     robot = scenario.robot
     e = np.asarray(log.rcm_error)
@@ -829,3 +831,15 @@ def rcm_summary(
             "mean_force_n": float(Fn[settled].mean()) if settled.any() else None,
         }
     return out
+
+
+def run(
+    scenario: Any,
+    kind: str,
+    progress: Callable[[float, float], None] | None = None,
+    duration_margin: float | None = None,
+) -> Log:
+    """:func:`simulate`, returning the Log with the RCM numbers in ``meta["rcm_summary"]``."""
+    result = simulate(scenario, kind, progress, duration_margin)
+    meta = dict(result.log.meta, rcm_summary=result.summary)
+    return dataclasses.replace(result.log, meta=meta)

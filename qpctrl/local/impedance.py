@@ -28,7 +28,7 @@ so that, with the exact model, it produces no task-space acceleration. The nomin
 controller's τ0 is null-space damping −d_null diag(M) q̇.
 
 Everything is computed with the controller's model (link side, no friction, no armature): the
-simulated robot may differ (:mod:`qpctrl.sim`).
+simulated robot may differ (:mod:`qpctrl.sim.simulator`).
 """
 
 from __future__ import annotations

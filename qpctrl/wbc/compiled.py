@@ -37,7 +37,7 @@ from safemotion.codegen import compile_library
 from safemotion.exceptions import SafemotionError
 
 if TYPE_CHECKING:
-    from qpctrl.wbc import QPTrackingController
+    from qpctrl.wbc.controller import QPTrackingController
 
 BIG = 1e20
 _P = ctypes.c_void_p

@@ -49,9 +49,10 @@ def register(subparsers: Any) -> None:
 
 
 def cmd_local(args: argparse.Namespace) -> int:
-    from qpctrl.local import path_deviation, run_local, stderr_progress
-    from safemotion.metrics import format_metrics, metrics_from_series, series
+    from qpctrl.local.scheme import path_deviation, run_local, stderr_progress
+    from safemotion.metrics import metrics_from_series, series
     from safemotion.scenario import load_scenario
+    from safemotion_app.summary import format_metrics
 
     sc = load_scenario(Path(args.file))
     out_dir = Path(args.out) if args.out else Path("results") / sc.name
@@ -66,7 +67,7 @@ def cmd_local(args: argparse.Namespace) -> int:
     metrics["log"] = str(path)
     metrics["finished"] = bool(log.meta.get("finished"))
     if args.figures:
-        from qpctrl.local_figures import figures_for
+        from safemotion_app.figures.local import figures_for
 
         metrics["figures"] = [str(p) for p in figures_for(sc, out_dir)]
     if args.json:

@@ -1,5 +1,5 @@
 """``safemotion compare FILE [--json] [--out DIR] [--only LABEL ...]``: run every controller
-on one scenario (see :mod:`safemotion.compare`), check them all, and write the report into
+on one scenario (see :mod:`safemotion_app.compare`), check them all, and write the report into
 ``DIR`` (default ``results/<scenario>/``): ``report.md``, ``metrics.json``, ``metrics.csv``,
 the Logs and Plans, and the figures (Fig. 5 layout, speed vs safe speed and reflected mass per
 POI, cycle times, Fig. 2b at the first waypoint, Fig. 6 for the linear axis). Progress goes to
@@ -17,7 +17,7 @@ import numpy as np
 
 
 def register(subparsers: Any) -> None:
-    from safemotion.compare import CONTROLLERS
+    from safemotion_app.compare import CONTROLLERS
 
     s = subparsers.add_parser("compare", help="run and compare every controller on a scenario")
     s.add_argument("file", help="scenario YAML")
@@ -34,10 +34,10 @@ def register(subparsers: Any) -> None:
 
 def figures(comp: Any, out_dir: Path) -> list[Path]:
     """Every figure of the report (files in ``out_dir``)."""
-    from qpctrl.local_figures import plot_fig5, plot_fig6
-    from safemotion.report import plot_self_motion
-    from safemotion.report_compare import plot_cycle_times, plot_rcm, plot_speed_and_mass
     from safemotion.selfmotion import trace_self_motion
+    from safemotion_app.figures.kernel import plot_self_motion
+    from safemotion_app.figures.local import plot_fig5, plot_fig6
+    from safemotion_app.report import plot_cycle_times, plot_rcm, plot_speed_and_mass
 
     sc = comp.scenario
     logs = {label: run.artifact for label, run in comp.runs.items()}
@@ -77,9 +77,9 @@ def figures(comp: Any, out_dir: Path) -> list[Path]:
 
 
 def cmd_compare(args: Any) -> int:
-    from safemotion.compare import CONTROLLERS, run_comparison, save_artifacts
-    from safemotion.report_compare import write_report
     from safemotion.scenario import load_scenario
+    from safemotion_app.compare import CONTROLLERS, run_comparison, save_artifacts
+    from safemotion_app.report import write_report
 
     scenario = load_scenario(Path(args.file))
     out_dir = Path(args.out) if args.out else Path("results") / scenario.name

@@ -18,9 +18,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from safemotion.compare import Comparison  # noqa: E402
 from safemotion.io import atomic_path, atomic_write_text  # noqa: E402
 from safemotion.metrics import series  # noqa: E402
+from safemotion_app.compare import Comparison  # noqa: E402
 
 COLOURS = {
     "nominal": "black",

@@ -11,7 +11,7 @@ At every control step and for every POI:
    faces; ``inf`` if no face is exposed), the same definition the checker uses.
 
 The rate of the path parameter is ``σ = min(1, min_poi margin · v_safe / |v_nom|)``: the path
-is never bent, only traversed more slowly (:mod:`qpctrl.reference`). ``margin < 1`` (default
+is never bent, only traversed more slowly (:mod:`qpctrl.local.reference`). ``margin < 1`` (default
 0.97) is the SMU's conservative offset of the paper ("the (conservative) permissible speed"):
 it absorbs the tracking error of the impedance controller, whose actual speed lags and
 overshoots the reference slightly.

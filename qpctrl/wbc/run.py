@@ -1,0 +1,100 @@
+"""Run the QP whole-body controller on a Plan in MuJoCo at 1 kHz (:func:`run_tracking`)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from qpctrl.sim.simulator import SimOptions, Simulator, run_closed_loop
+from qpctrl.wbc.controller import QPTrackingController, WBCGains
+from qpctrl.wbc.qp import STATUS_NAMES
+from safemotion.artifacts import Log
+
+
+def tracking_error(robot: Any, frame: str, log: Any, plan: Any) -> np.ndarray:
+    """Task-frame position error [m] of each Log sample against the plan at the same time."""
+    q_plan = plan.sample(np.clip(log.t, plan.t[0], plan.t[-1]))[0]
+    return np.array(
+        [
+            np.linalg.norm(robot.frame_pose(a, frame)[0] - robot.frame_pose(b, frame)[0])
+            for a, b in zip(log.q, q_plan, strict=True)
+        ]
+    )
+
+
+def run_tracking(
+    scenario: Any, plan: Any, mass_weight: float = 0.0, progress: bool = False
+) -> tuple[Any, dict[str, Any]]:
+    """Simulate the QP controller on ``plan``; return the Log and the added metric keys."""
+    robot = scenario.robot
+    gains = WBCGains(w_mass=mass_weight)
+    ctrl = QPTrackingController(
+        robot,
+        plan,
+        scenario.task_frame,
+        scenario.pois,
+        scenario.waypoints,
+        gains=gains,
+        with_armature=scenario.with_armature,
+        trocar=scenario.trocar,
+    )
+    options = SimOptions.from_scenario(scenario)
+    sim = Simulator(robot, scenario.task_frame, options)
+    margin = float(getattr(scenario.spec.simulation, "duration_margin", 1.0))
+
+    def report(t: float, t_max: float) -> None:
+        print(f"\rsimulated {t:6.2f} / {t_max:.2f} s", end="", file=sys.stderr, flush=True)
+
+    wall = time.perf_counter()
+    log = run_closed_loop(
+        robot,
+        sim,
+        ctrl,
+        plan.q[0],
+        plan.t[-1] + margin,
+        scenario.pois,
+        with_armature=scenario.with_armature,
+        settle=0.05,
+        meta={
+            "scenario": scenario.name,
+            "scenario_hash": scenario.hash,
+            "plan": plan.meta.get("method", ""),
+        },
+        progress=report if progress else None,
+    )
+    wall = time.perf_counter() - wall
+    if progress:
+        print(file=sys.stderr)
+    us = log.controller_step_us
+    assert us is not None and log.qp_status is not None  # the QP controller logs both
+    statuses, counts = np.unique(log.qp_status, return_counts=True)
+    err = tracking_error(robot, scenario.task_frame, log, plan)
+    extra = {
+        "controller": "qp",
+        "controller_step_us": {
+            "median": float(np.median(us)),
+            "p95": float(np.percentile(us, 95)),
+            "p99": float(np.percentile(us, 99)),
+            "max": float(us.max()),
+        },
+        "qp_status_counts": {
+            STATUS_NAMES.get(int(s), str(s)): int(c) for s, c in zip(statuses, counts, strict=True)
+        },
+        "qp_cold_restarts": ctrl.solver.cold_restarts,
+        "tracking": {"rms_m": float(np.sqrt(np.mean(err**2))), "max_m": float(err.max())},
+        "plan_cycle_time_s": float(plan.segments[-1].t1 - plan.segments[0].t0)
+        if plan.segments
+        else float(plan.duration),
+        "events": log.events,
+        "realtime_factor": float(log.duration / wall) if wall > 0 else None,
+        "mass_task_weight": mass_weight,
+    }
+    return log, extra
+
+
+def run(scenario: Any, plan: Any, mass_weight: float = 0.0, progress: bool = False) -> Log:
+    """Track ``plan`` with the QP controller; the Log only (see :func:`run_tracking`)."""
+    return run_tracking(scenario, plan, mass_weight, progress)[0]

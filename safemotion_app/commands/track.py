@@ -1,0 +1,75 @@
+"""``safemotion track FILE --plan PATH [--mass-min W] [--json] [--out PATH]``: track a Plan
+with the QP whole-body controller in MuJoCo at 1 kHz, write the Log, print the checker's
+metrics plus the controller's own keys.
+
+Added keys: ``controller_step_us`` (``median``, ``p95``, ``p99``, ``max`` of the per-step
+controller time), ``qp_status_counts`` (status name -> steps), ``tracking`` (task-frame
+position error against the plan at the same time: ``rms_m``, ``max_m``), ``plan_cycle_time_s``,
+``cycle_time_ratio_to_plan``, ``events``, ``log``, ``realtime_factor`` (simulated / wall time).
+The Log goes to ``results/<scenario>/track_<plan stem>.npz`` unless ``--out`` is given.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    s = subparsers.add_parser("track", help="track a Plan with the QP controller in MuJoCo")
+    s.add_argument("file", help="scenario YAML")
+    s.add_argument("--plan", required=True, help="Plan file (.npz) written by `safemotion plan`")
+    s.add_argument(
+        "--mass-min",
+        type=float,
+        default=0.0,
+        metavar="W",
+        help="weight of the reflected-mass task (0: off)",
+    )
+    s.add_argument("--out", help="Log file (default results/<scenario>/track_<plan>.npz)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=cmd_track)
+
+
+def cmd_track(args: Any) -> int:
+    from qpctrl.wbc import run_tracking
+    from safemotion.artifacts import Plan
+    from safemotion.metrics import evaluate
+    from safemotion.scenario import load_scenario
+    from safemotion_app.summary import format_metrics
+
+    scenario = load_scenario(Path(args.file))
+    plan = Plan.load(args.plan)
+    if plan.joint_names != scenario.robot.joint_names:
+        from safemotion.exceptions import ArtifactError
+
+        raise ArtifactError(
+            f"{args.plan}: joints {plan.joint_names} do not match robot "
+            f"{scenario.robot.name} {scenario.robot.joint_names}"
+        )
+    log, extra = run_tracking(scenario, plan, args.mass_min, progress=not args.json)
+    out = (
+        Path(args.out)
+        if args.out
+        else (Path("results") / scenario.name / f"track_{Path(args.plan).stem}.npz")
+    )
+    path = log.save(out)
+    metrics = evaluate(scenario, log)
+    metrics.update(extra)
+    metrics["log"] = str(path)
+    cycle = metrics.get("cycle_time_s")
+    if cycle and extra["plan_cycle_time_s"]:
+        metrics["cycle_time_ratio_to_plan"] = cycle / extra["plan_cycle_time_s"]
+    if args.json:
+        print(json.dumps(metrics, indent=2, allow_nan=False, default=float))
+        return 0
+    print(format_metrics(metrics))
+    step = extra["controller_step_us"]
+    print(
+        f"controller step: median {step['median']:.0f} us, p99 {step['p99']:.0f} us; "
+        f"QP status {extra['qp_status_counts']}; tracking rms "
+        f"{extra['tracking']['rms_m'] * 1e3:.3f} mm, max {extra['tracking']['max_m'] * 1e3:.3f}"
+        f" mm; log {path}"
+    )
+    return 0
