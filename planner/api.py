@@ -1,8 +1,11 @@
-"""The planner's entry points for other packages (the comparison): one call per method.
+"""The planner's entry points for the application (``safemotion plan``, ``compare``): one
+call per method, so that both make the same Plan for the same scenario and options.
 
 ``make_plan(scenario, method)`` returns a :class:`~safemotion.artifacts.Plan` whose ``meta``
-carries ``method`` and ``solve_time_s``; ``lower_bound(scenario)`` returns the cycle-time
-lower bound [s] (:mod:`planner.lower_bound`) and the details.
+records ``method``, ``solve_time_s``, ``control_margin``, the ``planner_options`` it was made
+with, the scenario file's sha256 and the planner code's fingerprint; ``cached_plan`` reuses a
+Plan only when all of these match. ``lower_bound(scenario)`` returns the cycle-time lower
+bound [s] (:mod:`planner.lower_bound`) and the details, for plans made the same way.
 """
 
 from __future__ import annotations
@@ -15,14 +18,9 @@ from typing import Any
 
 from safemotion.artifacts import Plan
 from safemotion.exceptions import PlannerError
+from safemotion.scenario import Scenario
 
 METHODS = ("ocp", "toppra", "nosafety")
-
-CONTROL_MARGIN = 0.05
-"""Fraction of the joint velocity and acceleration limits that a plan made for tracking leaves
-to the controller: a time-optimal plan rides its limits, and a tracking controller needs
-headroom to correct errors (friction, rotor inertia and payload the model does not know).
-The plan is still checked against the full limits."""
 
 
 def planner_fingerprint() -> str:
@@ -34,11 +32,15 @@ def planner_fingerprint() -> str:
     return h.hexdigest()
 
 
-def cached_plan(
-    path: Path, scenario: Any, method: str, control_margin: float = CONTROL_MARGIN
-) -> Plan | None:
-    """The Plan at ``path`` if it was made by this planner code, with this method and margin,
-    for this exact scenario file (sha256); otherwise None (it must be solved again)."""
+def planner_options(scenario: Scenario) -> dict[str, Any]:
+    """The planner settings a Plan is made with (``scenario.spec.planner``, JSON)."""
+    return scenario.spec.planner.model_dump(mode="json")
+
+
+def cached_plan(path: Path, scenario: Scenario, method: str) -> Plan | None:
+    """The Plan at ``path`` if it was made by this planner code, with this method and these
+    planner options (margin included), for this exact scenario file (sha256); otherwise None
+    (it must be solved again)."""
     from safemotion.artifacts import load_artifact
     from safemotion.exceptions import ArtifactError
 
@@ -55,12 +57,12 @@ def cached_plan(
         m.get("method") == method
         and m.get("scenario_sha256") == scenario.hash
         and m.get("planner_fingerprint") == planner_fingerprint()
-        and m.get("control_margin") == control_margin
+        and m.get("planner_options") == planner_options(scenario)
     )
     return plan if ok else None
 
 
-def with_control_margin(scenario: Any, margin: float = CONTROL_MARGIN) -> Any:
+def with_control_margin(scenario: Scenario, margin: float) -> Scenario:
     """A copy of ``scenario`` planned with ``margin`` left to the tracking controller under
     every limit the controller holds as a hard constraint: v_max and a_max scaled by
     (1 − margin), and the safety curves too (the planner's speed margin m becomes
@@ -79,21 +81,26 @@ def with_control_margin(scenario: Any, margin: float = CONTROL_MARGIN) -> Any:
 
 
 def make_plan(
-    scenario: Any,
+    scenario: Scenario,
     method: str,
     quiet: bool = False,
-    control_margin: float = CONTROL_MARGIN,
     start_from: Plan | None = None,
 ) -> tuple[Plan, dict[str, Any]]:
     """Plan ``scenario`` with ``method`` (``ocp``, ``toppra`` or ``nosafety``), leaving
-    ``control_margin`` of the velocity and acceleration limits to the tracking controller;
-    ``start_from``: a plan of the same task as one more OCP start (:func:`planner.solve.plan_ocp`).
+    ``planner.control_margin`` of the velocity and acceleration limits to the tracking
+    controller; ``start_from``: a plan of the same task as one more OCP start
+    (:func:`planner.solve.plan_ocp`).
 
     Returns:
-        The Plan (``meta["method"]``, ``meta["solve_time_s"]``, ``meta["control_margin"]``
-        set) and the planner's stats.
+        The Plan (``meta``: ``method``, ``solve_time_s``, ``control_margin``,
+        ``planner_options``, ``scenario_sha256``, ``planner_fingerprint``, ``planner_stats``)
+        and the planner's stats.
     """
+    if method not in METHODS:
+        raise PlannerError(f"unknown planning method {method!r}; valid: {', '.join(METHODS)}")
     t0 = time.perf_counter()
+    options = planner_options(scenario)
+    control_margin = float(scenario.spec.planner.control_margin)
     scenario = with_control_margin(scenario, control_margin) if control_margin else scenario
     if method in ("ocp", "nosafety"):
         from planner.solve import plan_ocp
@@ -101,18 +108,17 @@ def make_plan(
         plan, stats = plan_ocp(
             scenario, safety=method == "ocp", verbose=not quiet, start_from=start_from
         )
-    elif method == "toppra":
+    else:
         from planner.toppra_baseline import plan_toppra
 
         plan, stats = plan_toppra(scenario)
-    else:
-        raise PlannerError(f"unknown planning method {method!r}; valid: {', '.join(METHODS)}")
     solve = float(stats.get("solve_time_s", time.perf_counter() - t0))
     meta = {
         **plan.meta,
         "method": method,
         "solve_time_s": solve,
         "control_margin": control_margin,
+        "planner_options": options,
         "scenario_sha256": scenario.hash,
         "planner_fingerprint": planner_fingerprint(),
         "planner_stats": _jsonable(stats),
@@ -121,15 +127,16 @@ def make_plan(
 
 
 def lower_bound(
-    scenario: Any, nosafety_T: float | None = None, control_margin: float = CONTROL_MARGIN
+    scenario: Scenario, nosafety_T: float | None = None, verbose: bool = False
 ) -> dict[str, Any]:
-    """The cycle-time lower bound of plans made with ``control_margin`` (as :func:`make_plan`
-    makes them): ``{"lower_bound_s": ..., ...}`` (planner.lower_bound)."""
+    """The cycle-time lower bound of plans made with ``planner.control_margin`` (as
+    :func:`make_plan` makes them): ``{"lower_bound_s": ..., ...}`` (planner.lower_bound)."""
     from planner.lower_bound import lower_bound as bound
 
+    control_margin = float(scenario.spec.planner.control_margin)
     if control_margin:
         scenario = with_control_margin(scenario, control_margin)
-    return bound(scenario, nosafety_T=nosafety_T, verbose=False)
+    return bound(scenario, nosafety_T=nosafety_T, verbose=verbose)
 
 
 def _jsonable(stats: dict[str, Any]) -> dict[str, Any]:

@@ -82,6 +82,7 @@ from safemotion.artifacts import Log, Plan, Segment
 from safemotion.exceptions import ArtifactError, SafemotionError
 from safemotion.model import LWA, RobotModel
 from safemotion.reflected_mass import ReflectedMass
+from safemotion.scenario import Scenario
 
 __all__ = [
     "CLASSES",
@@ -287,7 +288,7 @@ def _interp_columns(t_new: FloatArray, t: FloatArray, arr: FloatArray) -> FloatA
 # --------------------------------------------------------------------------------------
 
 
-def series(scenario: Any, artifact: Plan | Log, dt: float = 1e-3) -> CheckSeries:
+def series(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> CheckSeries:
     """Recompute every checked quantity of ``artifact`` on the dense grid.
 
     Args:
@@ -358,7 +359,7 @@ def series(scenario: Any, artifact: Plan | Log, dt: float = 1e-3) -> CheckSeries
     for name in [p.frame for p in pois] + [scenario.task_frame]:
         if name not in frames:
             frames.append(name)
-    trocar = getattr(scenario, "trocar", None)
+    trocar = scenario.trocar
     if trocar is not None and trocar.shaft_frame not in frames:
         frames.append(trocar.shaft_frame)
     fids = [robot.frame_id(f) for f in frames]
@@ -546,7 +547,7 @@ def _q_at(artifact: Plan | Log, robot: RobotModel, times: FloatArray) -> FloatAr
 
 
 def _waypoint_errors(
-    scenario: Any, artifact: Plan | Log, segments: list[Segment], notes: list[str]
+    scenario: Scenario, artifact: Plan | Log, segments: list[Segment], notes: list[str]
 ) -> list[dict[str, Any]]:
     """Task-frame pose error at the first segment's start and every segment's end."""
     if not segments:
@@ -634,7 +635,7 @@ def _claimed_vs_checked(
     return out
 
 
-def metrics_from_series(scenario: Any, artifact: Plan | Log, s: CheckSeries) -> dict[str, Any]:
+def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries) -> dict[str, Any]:
     """Summarise precomputed series (see :func:`evaluate` for the keys).
 
     Args:
@@ -725,7 +726,7 @@ def metrics_from_series(scenario: Any, artifact: Plan | Log, s: CheckSeries) -> 
     pos_err = [e["position_error_m"] for e in wp if e["position_error_m"] is not None]
     rot_err = [e["rotation_error_rad"] for e in wp if e["rotation_error_rad"] is not None]
 
-    trocar = getattr(scenario, "trocar", None)
+    trocar = scenario.trocar
     rcm_max = rcm_force = None
     if trocar is not None and s.rcm_lateral_error is not None:
         finite = s.rcm_lateral_error[np.isfinite(s.rcm_lateral_error)]
@@ -737,7 +738,7 @@ def metrics_from_series(scenario: Any, artifact: Plan | Log, s: CheckSeries) -> 
         notes.append("a POI moved while its safe speed was 0: max_speed_ratio is infinite (null)")
 
     return {
-        "scenario": str(getattr(scenario, "name", "")),
+        "scenario": scenario.name,
         "artifact": s.artifact,
         "samples": s.n_samples,
         "dt_s": float(s.dt),
@@ -767,7 +768,7 @@ def metrics_from_series(scenario: Any, artifact: Plan | Log, s: CheckSeries) -> 
     }
 
 
-def evaluate(scenario: Any, artifact: Plan | Log, dt: float = 1e-3) -> dict[str, Any]:
+def evaluate(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> dict[str, Any]:
     """Judge a Plan or Log on a dense grid from the robot model only.
 
     Args:

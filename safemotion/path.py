@@ -12,11 +12,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from safemotion.exceptions import SafemotionError
+
+if TYPE_CHECKING:
+    from safemotion.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -131,7 +135,7 @@ class TimeLaw:
         return s_ramp + vc * (t - ta), vc, 0.0
 
 
-def task_lines(scenario: object) -> list[Line]:
+def task_lines(scenario: Scenario) -> list[Line]:
     """The straight lines of a scenario's segments (``scenario.waypoints``/``segments``)."""
     wps = scenario.waypoints  # type: ignore[attr-defined]
     return [Line(wps[a], wps[b]) for a, b in scenario.segments]  # type: ignore[attr-defined]

@@ -159,11 +159,16 @@ line allowed at the planner's nodes (``path: line``); ``orientation_tolerance`` 
 interval midpoints so that the plan passes the dense check; ``torque_margin`` [-] (default
 0.02, in [0, 1)): likewise ``|tau| <= (1 - torque_margin) tau_max``; ``regularisation`` [s]
 (default 0.001): weight of the mean squared normalised joint acceleration added to the total
-time in the planner's cost.
+time in the planner's cost; ``control_margin`` [-] (default 0.05, in [0, 1)): the fraction
+of the velocity and acceleration limits and of the safe speed that a plan leaves to the
+tracking controller (a time-optimal plan rides its limits; the controller needs headroom to
+correct friction, rotor inertia and payload); plans are still checked against the full
+limits, and every Plan records the margin it was made with.
 
 ``controller`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
-``rate_hz``: QP rate [Hz], > 0 (default 1000); ``qp_solver``: one of :data:`QP_SOLVERS`
+``rate_hz``: control rate [Hz], > 0 (default 1000); every controller runs once per
+simulation step, so it must equal ``1 / simulation.dt``; ``qp_solver``: one of :data:`QP_SOLVERS`
 (default ``proxqp``).
 
 ``rcm`` (all optional): gains of the RCM controllers of ``safemotion rcm``
@@ -527,6 +532,9 @@ class PlannerSpec(_Spec):
     torque_margin: Annotated[Number, Field(ge=0, lt=1)] = 0.02
     #: Weight [s] of the acceleration regularisation added to the total time.
     regularisation: NonNegativeNumber = 1e-3
+    #: Fraction [-] of the velocity and acceleration limits (and of the safe speed) a plan
+    #: leaves to the tracking controller (planner.api.with_control_margin); 0: none.
+    control_margin: Annotated[Number, Field(ge=0, lt=1)] = 0.05
 
 
 class RcmControlSpec(_Spec):
@@ -720,6 +728,20 @@ class Scenario:
             sequence=[a, b],
             segments=[(a, b)],
         )
+
+    def with_planner(self, **overrides: Any) -> Scenario:
+        """A copy whose ``spec.planner`` has ``overrides`` (None values are ignored), validated
+        like the file: a bad value raises :class:`ScenarioError` naming ``planner.<field>``.
+        ``hash`` stays the file's; Plans record the planner options they were made with."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        if not given:
+            return self
+        try:
+            planner = PlannerSpec.model_validate({**self.spec.planner.model_dump(), **given})
+        except ValidationError as exc:
+            source = f"{self.path or '<dict>'} (command-line override)"
+            raise ScenarioError(_pydantic_problems(exc, source, prefix="planner")) from None
+        return replace(self, spec=self.spec.model_copy(update={"planner": planner}))
 
     def segment_names(self) -> list[str]:
         """Names of the segments, ``["1->2", "2->1", ...]``."""
@@ -920,11 +942,12 @@ def _describe(err: Mapping[str, Any]) -> tuple[str, str]:
     return got, _TYPE_EXPECTED[kind]
 
 
-def _pydantic_problems(exc: ValidationError, source: str) -> list[str]:
+def _pydantic_problems(exc: ValidationError, source: str, prefix: str = "") -> list[str]:
     out = []
     for err in exc.errors(include_url=False):
         what, expected = _describe(err)
-        out.append(_line(source, _path(err["loc"]), what, expected))
+        loc = (prefix, *err["loc"]) if prefix else err["loc"]
+        out.append(_line(source, _path(loc), what, expected))
     return out
 
 
@@ -1202,7 +1225,17 @@ class _Semantics:
 
     # ------------------------------------------------------------------- simulation
     def check_simulation(self) -> None:
-        pulse = self.spec.simulation.force_pulse
+        sim, rate = self.spec.simulation, self.spec.controller.rate_hz
+        # the controllers run once per simulation step (zero-order hold in between would
+        # be a second clock to document and test): the two numbers must agree
+        if abs(rate * sim.dt - 1.0) > 1e-9:
+            self.add(
+                "controller.rate_hz",
+                f"{rate:g} Hz with simulation.dt = {sim.dt:g} s (the controllers run once per "
+                "simulation step)",
+                f"rate_hz = 1 / simulation.dt = {1.0 / sim.dt:g} Hz",
+            )
+        pulse = sim.force_pulse
         if pulse is not None and pulse.frame is not None:
             self.has_frame("simulation.force_pulse.frame", pulse.frame)
 

@@ -27,6 +27,7 @@ from typing import Any
 from safemotion.artifacts import Log, Plan, software_versions
 from safemotion.exceptions import PlannerError, SafemotionError
 from safemotion.metrics import evaluate
+from safemotion.scenario import Scenario
 
 LOCAL = ("nominal", "smu", "smu+massmin")
 PLANNED = (("toppra+qp", "toppra"), ("ocp+qp", "ocp"))
@@ -45,7 +46,7 @@ class Run:
 
 @dataclass
 class Comparison:
-    scenario: Any
+    scenario: Scenario
     runs: dict[str, Run] = field(default_factory=dict)
     plans: dict[str, Run] = field(default_factory=dict)
     lower_bound_s: float | None = None
@@ -95,7 +96,7 @@ def _say(quiet: bool, text: str) -> None:
 
 
 def run_comparison(
-    scenario: Any,
+    scenario: Scenario,
     quiet: bool = False,
     controllers: tuple[str, ...] = CONTROLLERS,
     plan_dir: Path | None = None,

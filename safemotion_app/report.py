@@ -109,6 +109,8 @@ def plot_speed_and_mass(comp: Comparison, out_dir: Path) -> list[Path]:
 def plot_rcm(comp: Comparison, out_dir: Path) -> Path:
     """Lateral RCM error [mm] and the body wall's force [N] over time, all controllers."""
     sc = comp.scenario
+    if sc.trocar is None:
+        raise ValueError(f"scenario {sc.name!r} has no trocar: no RCM figure")
     k = float(sc.trocar.lateral_stiffness)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for label, run in comp.runs.items():

@@ -424,6 +424,16 @@ MALFORMED: list[tuple[str, Mutation, tuple[str, ...]]] = [
         _set("simulation", "force_pulse", value={"t": 1.0, "duration": -0.1, "force": [0, 0, 1]}),
         ("simulation.force_pulse.duration:", "> 0"),
     ),
+    (
+        "rate_not_simulation_rate",
+        _set("controller", "rate_hz", value=500),
+        ("controller.rate_hz:", "500 Hz", "simulation.dt", "1000 Hz"),
+    ),
+    (
+        "control_margin_of_one",
+        _set("planner", "control_margin", value=1.0),
+        ("planner.control_margin:", "< 1"),
+    ),
 ]
 
 

@@ -57,3 +57,20 @@ def test_force_pulse_pushes_the_tcp(iiwa: RobotModel) -> None:
     log = run_closed_loop(iiwa, sim, GravityHold(iiwa, kp=100.0, kd=10.0), q0, 1.0, pois=[])
     y = np.array([iiwa.frame_pose(q, "tcp")[0][1] for q in log.q])
     assert y.max() - y[0] > 1e-3  # pushed along +y
+
+
+def test_force_pulse_acts_on_its_frame(iiwa: RobotModel) -> None:
+    """The same pulse on link4 (the elbow) instead of the tcp moves the elbow more relative to
+    the tcp."""
+    q0 = iiwa.q_home + 0.1
+    share = {}
+    for frame in (None, "link4"):
+        pulse = ForcePulse(t=0.0, duration=0.05, force=np.array([0.0, 20.0, 0.0]), frame=frame)
+        sim = Simulator(iiwa, "tcp", SimOptions(force_pulse=pulse))
+        log = run_closed_loop(iiwa, sim, GravityHold(iiwa, t_end=0.05), q0, 0.1, pois=[])
+        d = {
+            f: iiwa.frame_pose(log.q[-1], f)[0] - iiwa.frame_pose(q0, f)[0]
+            for f in ("link4", "tcp")
+        }
+        share[frame] = np.linalg.norm(d["link4"]) / np.linalg.norm(d["tcp"])
+    assert share["link4"] > 2 * share[None]

@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from safemotion.artifacts import Segment
 from safemotion.path import Line, TimeLaw
+from safemotion.scenario import Scenario
 
 
 @dataclass
@@ -70,7 +71,7 @@ class CartesianReference:
         dt: control period [s].
     """
 
-    def __init__(self, scenario: object, dt: float = 1e-3):
+    def __init__(self, scenario: Scenario, dt: float = 1e-3):
         self.dt = float(dt)
         wps = scenario.waypoints  # type: ignore[attr-defined]
         self.pairs: list[tuple[str, str]] = list(scenario.segments)  # type: ignore[attr-defined]
@@ -93,8 +94,7 @@ class CartesianReference:
         self._law = [
             (law.length, law.cruise_speed, law.ramp_time, law.duration) for law in self.laws
         ]
-        spec = getattr(scenario, "spec", None)
-        self.dwell = float(getattr(getattr(spec, "task", None), "dwell", 0.0) or 0.0)
+        self.dwell = float(scenario.spec.task.dwell)
         self.reset(0.0)
 
     def __repr__(self) -> str:

@@ -38,6 +38,7 @@ from safemotion.artifacts import Log, Segment, standard_meta
 from safemotion.exceptions import SafemotionError, unknown_choice
 from safemotion.model import LWA
 from safemotion.reflected_mass import ReflectedMass
+from safemotion.scenario import Scenario
 
 CONTROLLERS = ("nominal", "smu", "smu+massmin")
 VARIANTS = ("potential", "gradient")
@@ -99,7 +100,7 @@ class LocalController:
 
     qp_status_names: dict[int, str] = {}
 
-    def __init__(self, scenario: Any, options: LocalOptions | None = None):
+    def __init__(self, scenario: Scenario, options: LocalOptions | None = None):
         from qpctrl.local.smu import SafeMotionUnit
 
         self.scenario = scenario
@@ -211,14 +212,14 @@ class LocalController:
         return StepOutput(tau=tau, done=ref.done, poi=smu.poi, values=values)
 
 
-def nominal_duration(scenario: Any) -> float:
+def nominal_duration(scenario: Scenario) -> float:
     """Duration of the reference at full rate [s] (segments plus dwell)."""
     ref = CartesianReference(scenario)
     return sum(law.duration for law in ref.laws) + ref.dwell * (len(ref.laws) - 1)
 
 
 def run_local(
-    scenario: Any,
+    scenario: Scenario,
     controller: str = "nominal",
     variant: str = "potential",
     progress: Callable[[float, float], None] | None = None,
@@ -239,9 +240,11 @@ def run_local(
         q0: start configuration (default: IK of the first waypoint).
         option_overrides: :class:`LocalOptions` fields.
     """
+    sim_opts = SimOptions.from_scenario(scenario, **(sim_overrides or {}))
+    # the controller runs once per simulation step (the scenario check ties rate_hz to dt)
+    option_overrides.setdefault("dt", sim_opts.dt)
     opts = LocalOptions.for_controller(controller, variant, **option_overrides)
     ctrl = LocalController(scenario, opts)
-    sim_opts = SimOptions.from_scenario(scenario, **(sim_overrides or {}))
     sim = Simulator(scenario.robot, scenario.task_frame, sim_opts)
     q_start = scenario.waypoint_configuration(scenario.sequence[0]) if q0 is None else q0
     t_lim = t_max if t_max is not None else 4.0 * nominal_duration(scenario) + 2.0
@@ -282,7 +285,9 @@ def stderr_progress(label: str) -> Callable[[float, float], None]:
     return report
 
 
-def path_deviation(scenario: Any, log: Log, positions: np.ndarray | None = None) -> dict[str, Any]:
+def path_deviation(
+    scenario: Scenario, log: Log, positions: np.ndarray | None = None
+) -> dict[str, Any]:
     """Largest distance [m] of the task frame from the line of its segment, per segment.
 
     Args:

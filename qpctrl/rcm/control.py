@@ -75,6 +75,7 @@ from safemotion.exceptions import RcmError, unknown_choice
 from safemotion.model import RobotModel
 from safemotion.path import Line, TimeLaw
 from safemotion.rcm import LOCAL, PaperRcm, RcmConstraint, RcmState, rcm_ik
+from safemotion.scenario import Scenario
 
 __all__ = [
     "CONTROLLERS",
@@ -182,7 +183,7 @@ class RcmPath:
     Segments of the Log span the motion of each line (``t0``..``t1``, dwell excluded).
     """
 
-    def __init__(self, scenario: Any) -> None:
+    def __init__(self, scenario: Scenario) -> None:
         task = scenario.spec.task
         self.lines = [
             Line(scenario.waypoints[a], scenario.waypoints[b]) for a, b in scenario.segments
@@ -601,7 +602,7 @@ class RcmRun:
 
 
 def waypoint_configurations(
-    scenario: Any, rcm: RcmConstraint, paper: PaperRcm
+    scenario: Scenario, rcm: RcmConstraint, paper: PaperRcm
 ) -> dict[str, np.ndarray]:
     """IK through the trocar of every waypoint, in sequence order (each seeded by the last).
 
@@ -645,7 +646,7 @@ def waypoint_configurations(
 
 
 def simulate(
-    scenario: Any,
+    scenario: Scenario,
     kind: str,
     progress: Callable[[float, float], None] | None = None,
     duration_margin: float | None = None,
@@ -683,13 +684,19 @@ def simulate(
     wall.damping = float(getattr(tspec, "lateral_damping", 0.0))
     sim.force_fields.append(wall)
     tissue = None
-    tis = getattr(scenario.spec.simulation, "tissue", None)
+    tis = scenario.spec.simulation.tissue
     if tis is not None:
         frame = tis.frame or scenario.task_frame
         robot.frame_id(frame)
-        tissue = TissueSurface(tis.point, tis.normal, tis.stiffness, tis.damping, frame)
+        tissue = TissueSurface(
+            np.asarray(tis.point, float),
+            np.asarray(tis.normal, float),
+            tis.stiffness,
+            tis.damping,
+            frame,
+        )
         sim.force_fields.append(tissue)
-    gains = RcmGains.from_spec(getattr(scenario.spec.controller, "rcm", None))
+    gains = RcmGains.from_spec(scenario.spec.controller.rcm)
 
     def sensor() -> np.ndarray:
         return np.zeros(3) if tissue is None else tissue.last_force
@@ -721,7 +728,7 @@ def simulate(
 
 
 def _with_recomputed_series(
-    scenario: Any, log: Any, rcm: RcmConstraint, wall: Any, tissue: Any
+    scenario: Scenario, log: Any, rcm: RcmConstraint, wall: Any, tissue: Any
 ) -> Any:
     """The Log with ``rcm_error`` (T, 2) and the series ``ee_x/y/z`` [m],
     ``trocar_force_n`` [N] (on the patient) and ``tissue_force_n`` [N], all recomputed from
@@ -745,7 +752,7 @@ def _with_recomputed_series(
 
 
 def rcm_summary(
-    scenario: Any, log: Any, kind: str, gains: RcmGains, wall: Any, tissue: Any
+    scenario: Scenario, log: Any, kind: str, gains: RcmGains, wall: Any, tissue: Any
 ) -> dict[str, Any]:
     """The RCM numbers of a run (JSON): lateral error, trocar force, tracking, step time,
     and per controller the measured contact stiffness (impedance) or force error (hybrid).
@@ -834,7 +841,7 @@ def rcm_summary(
 
 
 def run(
-    scenario: Any,
+    scenario: Scenario,
     kind: str,
     progress: Callable[[float, float], None] | None = None,
     duration_margin: float | None = None,

@@ -9,7 +9,8 @@ The simulated robot is generated from the same description as the controller's m
   has none. (Paper 1: link-side friction makes the gradient scheme stall near extrema.)
 * ``armature``: the robot's rotor inertia in the simulation only.
 * ``payload_kg``: a point mass at the task frame that the controller does not know.
-* ``force_pulse``: an external force [N, world] on the task frame for a time window.
+* ``force_pulse``: an external force [N, world] on a frame (default: the task frame) for a
+  time window.
 * ``joint_noise_std``: Gaussian noise on measured joint positions [rad or m] (velocities are
   read noise-free: the simulated encoder is differentiated and filtered by the drive).
 
@@ -33,6 +34,7 @@ from safemotion.mj import dof_indices
 from safemotion.model import RobotModel
 from safemotion.reflected_mass import ReflectedMass
 from safemotion.safety import POI
+from safemotion.scenario import Scenario
 
 COULOMB_FRACTION = 0.01  # of tau_max [N m]
 VISCOUS_FRACTION = 0.005  # of tau_max, per rad/s [N m s/rad]
@@ -40,11 +42,13 @@ VISCOUS_FRACTION = 0.005  # of tau_max, per rad/s [N m s/rad]
 
 @dataclass(frozen=True)
 class ForcePulse:
-    """External force on the task frame: ``force`` [N, world] during [t, t + duration) [s]."""
+    """External force ``force`` [N, world] during [t, t + duration) [s] at the origin of
+    ``frame`` (None: the simulator's task frame)."""
 
     t: float
     duration: float
     force: np.ndarray
+    frame: str | None = None
 
 
 @dataclass
@@ -61,19 +65,22 @@ class SimOptions:
     extra_worldbody: str = ""
 
     @classmethod
-    def from_scenario(cls, scenario: Any, **overrides: Any) -> SimOptions:
+    def from_scenario(cls, scenario: Scenario, **overrides: Any) -> SimOptions:
         """Options from ``scenario.spec.simulation`` (fields it lacks keep their defaults)."""
-        spec = getattr(getattr(scenario, "spec", None), "simulation", None)
-        values: dict[str, Any] = {"seed": int(getattr(scenario, "seed", 0))}
-        if spec is not None:
-            for key in ("dt", "friction", "armature", "payload_kg", "joint_noise_std"):
-                if hasattr(spec, key):
-                    values[key] = getattr(spec, key)
-            pulse = getattr(spec, "force_pulse", None)
-            if pulse is not None:
-                values["force_pulse"] = ForcePulse(
-                    float(pulse.t), float(pulse.duration), np.asarray(pulse.force, float)
-                )
+        spec = scenario.spec.simulation
+        values: dict[str, Any] = {
+            "seed": int(scenario.seed),
+            "dt": spec.dt,
+            "friction": spec.friction,
+            "armature": spec.armature,
+            "payload_kg": spec.payload_kg,
+            "joint_noise_std": spec.joint_noise_std,
+        }
+        pulse = spec.force_pulse
+        if pulse is not None:
+            values["force_pulse"] = ForcePulse(
+                float(pulse.t), float(pulse.duration), np.asarray(pulse.force, float), pulse.frame
+            )
         values.update(overrides)
         return cls(**values)
 
@@ -107,6 +114,12 @@ class Simulator:
         self.actuators = np.array([self.model.actuator(j).id for j in robot.joint_names])
         self.site = self.model.site(task_frame).id
         self.body = int(self.model.site_bodyid[self.site])
+        # where the force pulse acts (a robot frame is a MuJoCo site of the same name)
+        pulse = o.force_pulse
+        self.pulse_site = (
+            self.site if pulse is None or pulse.frame is None else (self.model.site(pulse.frame).id)
+        )
+        self.pulse_body = int(self.model.site_bodyid[self.pulse_site])
         self.rng = np.random.default_rng(o.seed)
         self.force_fields: list[ForceField] = []
 
@@ -151,8 +164,8 @@ class Simulator:
                 d,
                 force,
                 np.zeros(3),
-                d.site_xpos[self.site].copy(),
-                self.body,
+                d.site_xpos[self.pulse_site].copy(),
+                self.pulse_body,
                 d.qfrc_applied,
             )
         for field_ in self.force_fields:

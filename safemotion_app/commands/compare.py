@@ -1,4 +1,5 @@
-"""``safemotion compare FILE [--json] [--out DIR] [--only LABEL ...]``: run every controller
+"""``safemotion compare FILE [--json] [--out DIR] [--only LABEL ...] [--nodes N]
+[--multistart K] [--replan]``: run every controller
 on one scenario (see :mod:`safemotion_app.compare`), check them all, and write the report into
 ``DIR`` (default ``results/<scenario>/``): ``report.md``, ``metrics.json``, ``metrics.csv``,
 the Logs and Plans, and the figures (Fig. 5 layout, speed vs safe speed and reflected mass per
@@ -28,6 +29,8 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="solve the plans again even if up-to-date ones are in the output dir",
     )
+    s.add_argument("--nodes", type=int, default=None, help="override planner.nodes_per_segment")
+    s.add_argument("--multistart", type=int, default=None, help="override planner.multistart")
     s.add_argument("--json", action="store_true", help="print metrics.json on stdout")
     s.set_defaults(func=cmd_compare)
 
@@ -81,7 +84,9 @@ def cmd_compare(args: Any) -> int:
     from safemotion_app.compare import CONTROLLERS, run_comparison, save_artifacts
     from safemotion_app.report import write_report
 
-    scenario = load_scenario(Path(args.file))
+    scenario = load_scenario(Path(args.file)).with_planner(
+        nodes_per_segment=args.nodes, multistart=args.multistart
+    )
     out_dir = Path(args.out) if args.out else Path("results") / scenario.name
     comp = run_comparison(
         scenario,

@@ -1,8 +1,12 @@
-"""``safemotion plan FILE [--method ocp|toppra|nosafety|oracle] [--json] [--out PATH]``.
+"""``safemotion plan FILE [--method ocp|toppra|nosafety|oracle] [--json] [--out PATH]
+[--nodes N] [--multistart K] [--control-margin F] [--no-baseline]``.
 
-Plans the scenario's task offline, writes the Plan (``results/<scenario>/plan_<method>.npz``
-by default; the oracle writes nothing: it prints its lower bound) and prints the checker's
-metrics (:func:`safemotion.metrics.evaluate`) plus the planner's keys ``solve_time_s``,
+Plans the scenario's task offline through :func:`planner.api.make_plan`, the call
+``compare`` uses, so the two make the same Plan for the same options (the control margin of
+``planner.control_margin`` included, recorded in the Plan). Writes the Plan
+(``results/<scenario>/plan_<method>.npz`` by default; the oracle writes nothing: it prints
+its lower bound) and prints the checker's metrics (:func:`safemotion.metrics.evaluate`)
+plus the planner's keys ``solve_time_s``, ``control_margin``,
 ``iterations``, ``status``, ``plan_path`` and, where computed, ``lower_bound_s`` and
 ``t_toppra_s``. IPOPT's progress goes to stderr unless ``--json``. An infeasible problem exits
 with code 1, names the constraint groups that were not met and writes no Plan.
@@ -19,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from safemotion.exceptions import PlannerError
+from safemotion.scenario import Scenario
 
 METHODS = ("ocp", "toppra", "nosafety", "oracle")
 
@@ -31,6 +36,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", default=None, help="Plan file (default results/<name>/plan_<m>.npz)")
     p.add_argument("--nodes", type=int, default=None, help="override planner.nodes_per_segment")
     p.add_argument("--multistart", type=int, default=None, help="override planner.multistart")
+    p.add_argument(
+        "--control-margin",
+        type=float,
+        default=None,
+        metavar="F",
+        help="override planner.control_margin (fraction of the limits left to the controller)",
+    )
     p.add_argument("--no-baseline", action="store_true", help="skip t_toppra_s for --method ocp")
     p.set_defaults(func=run)
 
@@ -48,7 +60,11 @@ def run(args: argparse.Namespace) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.summary import format_metrics
 
-    sc = load_scenario(Path(args.file))
+    sc = load_scenario(Path(args.file)).with_planner(
+        nodes_per_segment=args.nodes,
+        multistart=args.multistart,
+        control_margin=args.control_margin,
+    )
     verbose = not args.json
     try:
         out = _plan(sc, args, verbose)
@@ -93,35 +109,27 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plan(sc: Any, args: argparse.Namespace, verbose: bool) -> tuple[Any, dict[str, Any]]:
-    from planner.solve import plan_ocp
-    from planner.toppra_baseline import plan_toppra
+def _plan(sc: Scenario, args: argparse.Namespace, verbose: bool) -> tuple[Any, dict[str, Any]]:
+    """The same Plan ``compare`` makes for these options (:func:`planner.api.make_plan`)."""
+    from planner.api import lower_bound, make_plan
 
-    kw = {"nodes_per_segment": args.nodes, "multistart": args.multistart, "verbose": verbose}
-    if args.method == "toppra":
-        plan, st = plan_toppra(sc)
-        return plan, {
-            "solve_time_s": st["solve_time_s"],
-            "iterations": st["iterations"],
-            "status": st["status"],
-            "t_toppra_s": st["T_s"],
-        }
     if args.method == "oracle":
-        from planner.lower_bound import lower_bound
-
-        lb = lower_bound(sc, **kw)
+        lb = lower_bound(sc, verbose=verbose)
         return None, {**lb, "status": "ok", "solve_time_s": lb["time_s"]}
-    plan, st = plan_ocp(sc, safety=args.method == "ocp", **kw)
-    extra = {
-        "solve_time_s": st["solve_time_s"],
+    plan, st = make_plan(sc, args.method, quiet=not verbose)
+    extra: dict[str, Any] = {
+        "solve_time_s": plan.meta["solve_time_s"],
         "iterations": st["iterations"],
         "status": st["status"],
-        "starts": st["starts"],
-        "best_guess": st["best_guess"],
+        "control_margin": plan.meta["control_margin"],
     }
+    if args.method == "toppra":
+        extra["t_toppra_s"] = st["T_s"]
+        return plan, extra
+    extra.update(starts=st["starts"], best_guess=st["best_guess"])
     if args.method == "ocp" and not args.no_baseline:
         try:
-            _, tst = plan_toppra(sc)
+            _, tst = make_plan(sc, "toppra", quiet=True)
             extra["t_toppra_s"] = tst["T_s"]
             extra["ratio_ocp_toppra"] = st["T_s"] / tst["T_s"]
         except PlannerError as exc:

@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 from safemotion.artifacts import Log  # noqa: E402
 from safemotion.io import atomic_path  # noqa: E402
 from safemotion.metrics import CLASSES, series  # noqa: E402
+from safemotion.scenario import Scenario
 
 COLOURS = {
     "local_nominal": "black",
@@ -50,7 +51,7 @@ def _save(fig: Any, out: Path) -> Path:
     return out
 
 
-def plot_fig5(scenario: Any, logs: dict[str, Log], out: Path) -> Path:
+def plot_fig5(scenario: Scenario, logs: dict[str, Log], out: Path) -> Path:
     """Fig. 5 layout for Logs by label (controller name); segments start at their own times."""
     n = len(logs)
     fig, axes = plt.subplots(
@@ -105,7 +106,7 @@ def plot_fig5(scenario: Any, logs: dict[str, Log], out: Path) -> Path:
 
 
 def plot_fig6(
-    scenario: Any, logs: dict[str, Log], out: Path, n_qx: int = 9, n_q3: int = 48
+    scenario: Scenario, logs: dict[str, Log], out: Path, n_qx: int = 9, n_q3: int = 48
 ) -> Path:
     """Fig. 6: m_u in the first segment's direction over (q_x, Δq3), and m_u(t) per Log."""
     from safemotion.selfmotion import mass_grid_linear_axis
@@ -137,7 +138,7 @@ def plot_fig6(
     return _save(fig, out)
 
 
-def figures_for(scenario: Any, out_dir: Path) -> list[Path]:
+def figures_for(scenario: Scenario, out_dir: Path) -> list[Path]:
     """Draw the figures for the Logs ``local_*.npz`` found in ``out_dir``."""
     out_dir = Path(out_dir)
     logs: dict[str, Log] = {}
