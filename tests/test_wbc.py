@@ -164,6 +164,7 @@ def test_fast_mass_gradient_matches_the_kernel(name: str) -> None:
     """The controller's ∇m_u from its own pinocchio pass equals the kernel's gradient."""
     import pinocchio as pin
 
+    from qpctrl.wbc.tasks import ReflectedMassTask
     from safemotion.model import LWA
     from safemotion.reflected_mass import ReflectedMass
     from safemotion.robots import load_robot
@@ -174,6 +175,7 @@ def test_fast_mass_gradient_matches_the_kernel(name: str) -> None:
     ctrl = QPTrackingController(robot, plan, robot.tcp_frame, [], {"a": pin.SE3.Identity()})
     ctrl.reset(0.0, q0, np.zeros(robot.n))
     rm, fid = ReflectedMass(robot), robot.frame_id(robot.tcp_frame)
+    task = ReflectedMassTask(1.0, 50.0, 10, ReflectedMass(robot), fast=True)
     rng = np.random.default_rng(5)
     for _ in range(5):
         q = np.clip(q0 + 0.3 * rng.normal(size=robot.n), robot.limits.q_min, robot.limits.q_max)
@@ -186,8 +188,8 @@ def test_fast_mass_gradient_matches_the_kernel(name: str) -> None:
         pin.cholesky.decompose(ctrl.model, ctrl.data)
         y = pin.cholesky.solve(ctrl.model, ctrl.data, f)
         m = 1.0 / float(f @ y)
-        ctrl._mass_cache.clear()
-        grad = ctrl._mass_gradient(q, fid, u, J, y, m)
+        task.reset()
+        grad = task.gradient(q, fid, u, J, y, m)
         m_ref, grad_ref = rm.mass_and_gradient_unchecked(q, fid, u)
         assert m == pytest.approx(m_ref, rel=1e-10)
         np.testing.assert_allclose(grad, grad_ref, rtol=1e-8, atol=1e-10 * np.abs(grad_ref).max())
@@ -220,13 +222,14 @@ class _Twin(QPTrackingController):
     every = 50
 
     def build(self, q, qd, k):  # type: ignore[no-untyped-def]
-        memory = (self._state.copy(), self._prev.copy(), self._k_step, dict(self._mass_cache))
+        memory = self.memory()
         ref, ref_info = self.build_reference(q, qd, k)
-        ref, ref_state, ref_z = ref.copy(), self._state.copy(), self._z_ee.copy()
-        self._state[:], self._prev[:], self._k_step, self._mass_cache = memory
+        ref, ref_state = ref.copy(), self._state.copy()
+        self.restore(memory)
         p, info = super().build(q, qd, k)
-        if self._k_step % self.every == 1:
-            self.pairs.append((p.copy(), ref, info, ref_info, self._state.copy(), ref_state, ref_z))
+        self.builds = getattr(self, "builds", 0) + 1
+        if self.builds % self.every == 1:
+            self.pairs.append((p.copy(), ref, info, ref_info, self._state.copy(), ref_state))
         return p, info
 
 
@@ -268,7 +271,7 @@ def test_compiled_build_equals_the_reference(name: str, w_mass: float) -> None:
     assert np.all(log.qp_status == SOLVED)
     assert len(ctrl.pairs) >= 15
     g_scale = ctrl.gains.w_ee * ctrl.gains.kp_ee
-    for p, ref, info, ref_info, state, ref_state, _ in ctrl.pairs:
+    for p, ref, info, ref_info, state, ref_state in ctrl.pairs:
         for f in _QP_FIELDS:
             new, old = getattr(p, f), getattr(ref, f)
             scale = g_scale if f == "g" else max(1.0, float(np.abs(old).max(initial=0.0)))

@@ -33,13 +33,24 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from qpctrl.wbc.constraints.base import BOUNDS, EQUALITY
+from qpctrl.wbc.step import (
+    BIG,
+    CASADI,
+    FrameData,
+    PoiData,
+    Rows,
+    StepData,
+    observe,
+    poi_direction,
+    poi_safe_speed,
+)
 from safemotion.codegen import compile_library
 from safemotion.exceptions import SafemotionError
 
 if TYPE_CHECKING:
     from qpctrl.wbc.controller import QPTrackingController
 
-BIG = 1e20
 _P = ctypes.c_void_p
 
 
@@ -104,30 +115,6 @@ class CFunction:
 
 
 # ------------------------------------------------------------------------------ symbolic
-def _skew(p: ca.SX) -> ca.SX:
-    return ca.vertcat(
-        ca.horzcat(0, -p[2], p[1]), ca.horzcat(p[2], 0, -p[0]), ca.horzcat(-p[1], p[0], 0)
-    )
-
-
-def _cross(a: ca.SX, b: ca.SX) -> ca.SX:
-    return ca.vertcat(
-        a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
-    )
-
-
-def _log3(R: ca.SX) -> ca.SX:
-    """so(3) logarithm: θ a with s = vee(R − Rᵀ)/2 = sin θ a, θ = atan2(|s|, (tr R − 1)/2)
-    (accurate at small angles, where the tracking errors are; as pinocchio's log3 away from
-    θ = π)."""
-    s = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
-    ns = ca.sqrt(ca.dot(s, s))
-    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
-    theta = ca.atan2(ns, c)
-    ratio = ca.if_else(ns > 1e-12, theta / ns, 1.0 + ns * ns / 6.0)
-    return ratio * s
-
-
 def _cholesky_solve(M: ca.SX, rhs: list[ca.SX]) -> list[ca.SX]:
     """M⁻¹ b for each b of rhs (M symmetric positive definite): L Lᵀ = M, once."""
     n = M.shape[0]
@@ -171,10 +158,10 @@ def _frame_terms(
     zero = ca.SX.zeros(6, 1)
     Jm = ca.horzcat(*[Jw[:, j] if mask[j] else zero for j in range(n)])
     dJm = ca.horzcat(*[dJw[:, j] if mask[j] else zero for j in range(n)])
-    J = ca.vertcat(Jm[:3, :] - _skew(p) @ Jm[3:, :], Jm[3:, :])
+    J = ca.vertcat(Jm[:3, :] - CASADI.skew(p) @ Jm[3:, :], Jm[3:, :])
     aO = dJm @ qd
     w, vp = J[3:, :] @ qd, J[:3, :] @ qd
-    acc = ca.vertcat(aO[:3] - _cross(p, aO[3:]) + _cross(w, vp), aO[3:])
+    acc = ca.vertcat(aO[:3] - CASADI.cross(p, aO[3:]) + CASADI.cross(w, vp), aO[3:])
     return J, acc
 
 
@@ -182,103 +169,93 @@ POI_INFO = 10  # per POI: v (3), m_u, v_safe, active, speed, u (3); then y (n)
 
 
 def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Function]:
-    """(wbc_build, wbc_check) for the controller's dimensions, gains and POIs."""
-    g_, lim, dt, n = ctrl.gains, ctrl.lim, ctrl.dt, ctrl._n
-    model = ctrl.model
-    m_in, n_eq, n_poi = n + len(ctrl.rows), ctrl._n_eq, len(ctrl.rows)
+    """(wbc_build, wbc_check) for the controller's layout, tasks, constraints and POIs (all
+    constants of the code)."""
+    lay, model = ctrl.layout, ctrl.model
+    n, n_eq, m_in = lay.n, lay.n_eq, lay.n_in
     SX = ca.SX
     M, nle = SX.sym("M", n, n), SX.sym("nle", n)
     Jw, dJw = SX.sym("J", 6, n), SX.sym("dJ", 6, n)
-    p, R = SX.sym("p", 3), SX.sym("R", 3, 3)
     s = SX.sym("s", 2 * n)
-    ref = SX.sym("ref", ctrl._ref_width)
-    state = SX.sym("state", n + 6)
+    ref = SX.sym("ref", lay.ref_width)
+    state = SX.sym("state", lay.state_width)
     prev = SX.sym("prev", 2 * n + n * n)
     flags = SX.sym("flags", 2)
-    p_poi = [SX.sym(f"p{i}", 3) for i in range(n_poi)]
-    R_poi = [SX.sym(f"R{i}", 3, 3) for i in range(n_poi)]
+    placements = [(SX.sym(f"p_f{j}", 3), SX.sym(f"R_f{j}", 3, 3)) for j in range(len(lay.frames))]
     qd = s[n:]
-    # observer (``_observe``): d̂ += α (M_prev/dt (q̇ − q̇_prev) + h_prev − τ_prev − d̂), clipped
-    d_hat, e_int = state[:n], state[n:]
-    M_prev = ca.reshape(prev[n : n + n * n], n, n)
-    residual = M_prev @ (qd - prev[:n]) + prev[n + n * n :] - d_hat
-    obs_lim = ctrl._obs_lim
-    d_new = ca.fmax(ca.fmin(d_hat + ctrl._obs_alpha * residual, obs_lim), -obs_lim)
+    frames = {}
+    for fid, (p, R) in zip(lay.frames, placements, strict=True):
+        J, acc = _frame_terms(Jw, dJw, qd, p, _support_mask(model, fid))
+        frames[fid] = FrameData(fid, J, acc, p, R)
+    d_hat = state[:n]
+    d_new = observe(d_hat, prev, qd, lay.observer_alpha, lay.observer_limit, CASADI)
     d_hat = ca.if_else(flags[0], d_new, d_hat)
-    h = nle - d_hat
-    # 1. pose task
-    J, acc = _frame_terms(Jw, dJw, qd, p, _support_mask(model, ctrl.fid))
-    R_ref = ca.reshape(ref[3:12], 3, 3)
-    e = ca.vertcat(ref[:3] - p, _log3(R_ref @ R.T))
-    clamp = ctrl._i_clamp
-    e_int = ca.if_else(flags[1], ca.fmax(ca.fmin(e_int + e * dt, clamp), -clamp), e_int)
-    z = ca.vertcat(e, e_int, J @ qd, acc)
-    a_w = ca.DM(ctrl._K_ee) @ z + ref[12:18]
-    H = g_.w_ee * (J.T @ J) + ca.DM(ctrl._diag)
-    grad = J.T @ a_w
-    # 2., 4. and the joint bounds
-    terms = ca.DM(ctrl._state_map) @ s + ca.DM(ctrl._state_offset)
-    grad = grad + terms[:n] + ref[18 : 18 + n]
-    X = ca.fmax(ca.fmin(terms[n:], ca.DM(ctrl._x_hi)), ca.DM(ctrl._x_lo))
-    ub = ca.fmin(X[:n], X[n : 2 * n])
-    lb = ca.fmax(X[2 * n : 3 * n], X[3 * n :])
-    ub = ca.fmax(ub, lb)
-    # hard rows: torques, then the POIs
-    C_rows, lo, up = [M], [-ca.DM(lim.tau_max) - h], [ca.DM(lim.tau_max) - h]
-    vr = ref[18 + n : 21 + n]
-    nr = ca.sqrt(ca.dot(vr, vr))
-    pois, mass_active = [], []
-    for i, row in enumerate(ctrl.rows):
-        Jp_full, acc_p = _frame_terms(Jw, dJw, qd, p_poi[i], _support_mask(model, row.fid))
-        Jp = Jp_full[:3, :]
-        v = Jp @ qd
-        speed = ca.sqrt(ca.dot(v, v))
-        moving = speed > 1e-6
-        u = ca.if_else(moving, v / speed, vr / nr)
-        active = ca.logic_or(moving, nr > 1e-9)
-        f = Jp.T @ u
-        pois.append((row, Jp_full, acc_p, v, speed, u, active, f))
-        mass_active.append(active)
-    ys = _cholesky_solve(M, [x[7] for x in pois])
-    info, J_out = [], []
-    threshold = _exposure_tol() - g_.grazing_cos
-    for (row, Jp_full, acc_p, v, speed, u, active, f), y in zip(pois, ys, strict=True):
-        m_u = 1.0 / ca.dot(f, y)
-        cosines = ca.DM(row.poi._axes) @ (R_poi[ctrl.rows.index(row)].T @ u)
-        v_safe = ca.SX(ca.inf)
-        for j, face in enumerate(row.poi.faces):
-            vj = face.curve(m_u)
-            v_safe = (
-                ca.fmin(v_safe, vj)
-                if face.omnidirectional
-                else ca.if_else(cosines[j] > threshold, ca.fmin(v_safe, vj), v_safe)
-            )
-        limited = ca.logic_and(active, v_safe < ca.inf)
-        target = ca.fmax(g_.safety_margin * v_safe, speed - g_.recovery_deceleration * dt)
-        C_rows.append(ca.if_else(limited, f.T * dt, ca.SX.zeros(1, n)))
-        lo.append(ca.SX(-BIG))
-        up.append(ca.if_else(limited, target - speed - dt * ca.dot(u, acc_p[:3]), BIG))
-        info.append(ca.vertcat(v, m_u, v_safe, active, speed, u, y))
-        J_out.append(Jp_full)
-    rcm_in, rcm_out = _trocar_rows(ctrl, Jw, dJw, qd)
-    if g_.w_mass > 0 and ctrl._fast_mass:
-        for active in mass_active:
-            H = H + ca.if_else(active, g_.w_mass, 0.0) * SX.eye(n)
+    d = StepData(
+        q=s[:n],
+        qd=qd,
+        M=M,
+        h=nle - d_hat,
+        ref=ref,
+        state=state,
+        integrate=flags[1],
+        frames=frames,
+        pois=[PoiData(poi, frames[ctrl.robot.frame_id(poi.frame)]) for poi in ctrl.pois],
+        v_ref=ref[lay.v_ref],
+    )
+    # the POI beliefs: direction, reflected mass (one Cholesky factorisation), safe speed
+    for poi in d.pois:
+        poi_direction(poi, qd, d.v_ref, CASADI)
+    for poi, y in zip(d.pois, _cholesky_solve(M, [poi.f for poi in d.pois]), strict=True):
+        poi.y, poi.m_u = y, 1.0 / ca.dot(poi.f, y)
+        poi_safe_speed(poi, lay.grazing_cos, CASADI)
+    # the tasks: H, g and their memories
+    H, g = SX.zeros(n, n), SX.zeros(n, 1)
+    state_out = [d_hat] + [state[n + i] for i in range(lay.state_width - n)]
+    for task in ctrl.tasks:
+        c = task.cost(d, CASADI)
+        if c.H is not None:
+            H = H + c.H
+        if c.g is not None:
+            g = g + c.g
+        if c.state is not None:
+            for i, j in enumerate(range(task.state_slice.start, task.state_slice.stop)):
+                state_out[1 + j - n] = c.state[i]
     H = 0.5 * (H + H.T)  # exactly symmetric: row- and column-major layouts coincide
-    C = ca.vertcat(*C_rows)
-    inputs = [M, nle, Jw, dJw, p, R, s, ref, state, prev, flags, *p_poi, *R_poi]
-    names = ["M", "nle", "J", "dJ", "p", "R", "s", "ref", "state", "prev", "flags"]
-    names += [f"p{i}" for i in range(n_poi)] + [f"R{i}" for i in range(n_poi)]
-    outputs = [H, grad, lb, ub, C, ca.vertcat(*lo), ca.vertcat(*up), h]
-    outputs += [ca.vertcat(d_hat, e_int), ca.vertcat(*info) if info else SX.zeros(0, 1)]
-    outputs += J_out
-    out_names = ["H", "g", "lb", "ub", "C", "l", "u", "h", "state_out", "info"]
-    out_names += [f"J{i}" for i in range(n_poi)]
-    inputs += list(rcm_in.values())
-    names += list(rcm_in)
-    outputs += list(rcm_out.values())
-    out_names += list(rcm_out)
-    build = ca.Function("wbc_build", inputs, outputs, names, out_names)
+    # the constraints, in row order per kind
+    lb, ub = ca.DM.ones(n) * -BIG, ca.DM.ones(n) * BIG
+    first_bounds = True
+    eq: list[Rows] = []
+    ineq: list[Rows] = []
+    for con in ctrl.constraints:
+        rows = con.rows(d, CASADI)
+        if con.kind == BOUNDS:
+            lb = rows.lo if first_bounds else ca.fmax(lb, rows.lo)
+            ub = rows.up if first_bounds else ca.fmin(ub, rows.up)
+            first_bounds = False
+        elif con.kind == EQUALITY:
+            eq.append(rows)
+        else:
+            ineq.append(rows)
+    outputs = {"H": H, "g": g, "lb": SX(lb), "ub": SX(ub)}
+    outputs["C"] = ca.vertcat(*[r.C for r in ineq]) if ineq else SX.zeros(0, n)
+    outputs["l"] = ca.vertcat(*[r.lo for r in ineq]) if ineq else SX.zeros(0, 1)
+    outputs["u"] = ca.vertcat(*[r.up for r in ineq]) if ineq else SX.zeros(0, 1)
+    outputs["h"] = d.h
+    outputs["state_out"] = ca.vertcat(*state_out)
+    info = [ca.vertcat(p.v, p.m_u, p.v_safe, p.active, p.speed, p.u, p.y) for p in d.pois]
+    outputs["info"] = ca.vertcat(*info) if info else SX.zeros(0, 1)
+    for i, poi in enumerate(d.pois):
+        outputs[f"J{i}"] = poi.frame.J
+    if n_eq:
+        outputs["A"] = ca.vertcat(*[r.C for r in eq])
+        outputs["b"] = ca.vertcat(*[r.lo for r in eq])
+    inputs = {"M": M, "nle": nle, "J": Jw, "dJ": dJw, "s": s, "ref": ref, "state": state}
+    inputs |= {"prev": prev, "flags": flags}
+    for j, (p, R) in enumerate(placements):
+        inputs[f"p_f{j}"], inputs[f"R_f{j}"] = p, R
+    build = ca.Function(
+        "wbc_build", list(inputs.values()), list(outputs.values()), list(inputs), list(outputs)
+    )
     # the check of a solution x
     x = SX.sym("x", n)
     lbs, ubs = SX.sym("lb", n), SX.sym("ub", n)
@@ -292,11 +269,10 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
     r = ca.fmax(r, ca.mmax(ca.fmax(ls - Cx, Cx - us)))
     r = ca.if_else(ca.dot(x, x) < ca.inf, r, ca.inf)
     tau = M @ x + hs
-    tau_tol = ctrl._tau_tol
     ok = 1
     for j in range(n):
-        ok = ca.logic_and(ok, ca.fabs(tau[j]) <= tau_tol[j])
-    prev_out = ca.vertcat(qd, ca.reshape(M * (1.0 / dt), n * n, 1), nle - tau)
+        ok = ca.logic_and(ok, ca.fabs(tau[j]) <= lay.tau_tol[j])
+    prev_out = ca.vertcat(qd, ca.reshape(M * (1.0 / lay.dt), n * n, 1), nle - tau)
     check = ca.Function(
         "wbc_check",
         [x, M, hs, lbs, ubs, Cs, ls, us, As, bs, s, nle],
@@ -305,39 +281,6 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
         ["r", "tau", "prev"],
     )
     return build, check
-
-
-def _trocar_rows(
-    ctrl: QPTrackingController, Jw: ca.SX, dJw: ca.SX, qd: ca.SX
-) -> tuple[dict[str, ca.SX], dict[str, ca.SX]]:
-    """The trocar equality A q̈ = b (``QPTrackingController._rcm_rows``, the numpy reference):
-    inputs ``p_rcm``, ``R_rcm`` (the shaft frame's placement), outputs ``A``, ``b``; none
-    without a trocar."""
-    rc = ctrl.rcm
-    if rc is None:
-        return {}, {}
-    from safemotion.rcm import _lateral_terms
-
-    g_ = ctrl.gains
-    p_s, R_s = ca.SX.sym("p_rcm", 3), ca.SX.sym("R_rcm", 3, 3)
-    J_s, acc_s = _frame_terms(Jw, dJw, qd, p_s, _support_mask(ctrl.model, rc.fid))
-    p_t, B = ca.DM(rc.position), ca.DM(rc.B)
-    e, _, J_r = _lateral_terms(p_s, R_s, J_s[:3, :], J_s[3:, :], p_t, B, ca.DM(rc.axis), _skew)
-    corr = g_.kp_rcm * e - g_.kd_rcm * (J_r @ qd)
-    norm = ca.sqrt(ca.dot(corr, corr))
-    corr = corr * ca.if_else(norm > g_.rcm_max_correction, g_.rcm_max_correction / norm, 1.0)
-    # J̇_rcm q̇ (RcmConstraint.jdot_qdot_from_data): Bᵀ Rᵀ (a_o + α × r − ω × (v_o + w))
-    r = p_t - p_s
-    v_o, w_ = J_s[:3, :] @ qd, J_s[3:, :] @ qd
-    w = v_o + _cross(w_, r)
-    jdot = B.T @ (R_s.T @ (acc_s[:3] + _cross(acc_s[3:], r) - _cross(w_, v_o + w)))
-    return {"p_rcm": p_s, "R_rcm": R_s}, {"A": J_r, "b": corr - jdot}
-
-
-def _exposure_tol() -> float:
-    from safemotion.safety import EXPOSURE_TOL
-
-    return float(EXPOSURE_TOL)
 
 
 def compile_controller(ctrl: QPTrackingController) -> tuple[CFunction, CFunction]:

@@ -4,8 +4,10 @@
 
 :class:`ProxQPSolver` wraps proxsuite's dense API: built once for fixed dimensions, then
 ``update`` + warm-started ``solve`` every step (``qpsolvers.solve_qp`` would rebuild the solver
-at every call). Tolerances are tight and the duality gap is checked, so that a second backend
-(:func:`solve_reference`, qpsolvers with daqp or quadprog) agrees to 1e-6 on recorded problems.
+at every call); it is the controller's default. :class:`QpsolversSolver` solves with daqp or
+quadprog through qpsolvers (:func:`make_solver` picks one of :data:`QP_SOLVERS`). Tolerances
+are tight and the duality gap is checked, so that a second backend (:func:`solve_reference`,
+qpsolvers with daqp or quadprog) agrees to 1e-6 on recorded problems.
 
 A solution is never trusted because a solver says "solved": :meth:`QPProblem.residuals`
 recomputes the constraint violation independently, and :class:`QPSolution.ok` requires both.
@@ -26,6 +28,7 @@ SOLVED, MAX_ITER, PRIMAL_INFEASIBLE, CLOSEST_FEASIBLE, DUAL_INFEASIBLE, NOT_RUN 
 RESIDUAL_CHECK_FAILED = 6
 FALLBACK = 7
 SOLVED_BY_BACKUP = 8
+BACKEND_FAILED = 9
 STATUS_NAMES = {
     SOLVED: "solved",
     MAX_ITER: "max_iter_reached",
@@ -36,7 +39,9 @@ STATUS_NAMES = {
     RESIDUAL_CHECK_FAILED: "residual_check_failed",
     FALLBACK: "fallback_safe_stop",
     SOLVED_BY_BACKUP: "solved_by_backup_daqp",
+    BACKEND_FAILED: "backend_failed",
 }
+QP_SOLVERS = ("proxqp", "daqp", "quadprog")  # the controller's choices (scenario qp_solver)
 _PROX_STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: SOLVED,
     proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: MAX_ITER,
@@ -221,3 +226,34 @@ def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
     if x is None:
         raise QPError(f"{solver} found no solution")
     return np.asarray(x)
+
+
+class QpsolversSolver:
+    """daqp or quadprog through qpsolvers (:func:`solve_reference`), with the interface of
+    :class:`ProxQPSolver`: the status is SOLVED when the backend returns a solution (then
+    :class:`QPSolution` checks its residuals), else BACKEND_FAILED."""
+
+    def __init__(self, name: str, n: int) -> None:
+        if name not in QP_SOLVERS[1:]:
+            raise QPError(f"unknown qpsolvers backend {name!r}; valid: {', '.join(QP_SOLVERS[1:])}")
+        self.name, self.n = name, n
+        self.cold_restarts = 0  # no warm start, nothing to restart
+
+    def __repr__(self) -> str:
+        return f"QpsolversSolver({self.name!r}, n={self.n})"
+
+    def solve(self, p: QPProblem) -> QPSolution:
+        try:
+            x = solve_reference(p, self.name)
+        except QPError:
+            return QPSolution(np.full(self.n, np.nan), BACKEND_FAILED, 0, math.inf)
+        return QPSolution(x=x, status=SOLVED, iterations=0, residual=p.residuals(x))
+
+
+def make_solver(name: str, n: int, n_eq: int, n_in: int) -> ProxQPSolver | QpsolversSolver:
+    """The QP solver ``name`` (one of :data:`QP_SOLVERS`) for these dimensions."""
+    if name == "proxqp":
+        return ProxQPSolver(n, n_eq, n_in)
+    if name in QP_SOLVERS:
+        return QpsolversSolver(name, n)
+    raise QPError(f"unknown QP solver {name!r}; valid: {', '.join(QP_SOLVERS)}")

@@ -1,4 +1,6 @@
-"""Run the QP whole-body controller on a Plan in MuJoCo at 1 kHz (:func:`run_tracking`)."""
+"""Run the QP whole-body controller on a Plan in MuJoCo (:func:`run_tracking`): at the
+scenario's time step (``simulation.dt``) with the scenario's QP solver
+(``controller.qp_solver``)."""
 
 from __future__ import annotations
 
@@ -11,10 +13,12 @@ import numpy as np
 from qpctrl.sim.simulator import SimOptions, Simulator, run_closed_loop
 from qpctrl.wbc.controller import QPTrackingController, WBCGains
 from qpctrl.wbc.qp import STATUS_NAMES
-from safemotion.artifacts import Log
+from safemotion.artifacts import Log, Plan
+from safemotion.model import RobotModel
+from safemotion.scenario import Scenario
 
 
-def tracking_error(robot: Any, frame: str, log: Any, plan: Any) -> np.ndarray:
+def tracking_error(robot: RobotModel, frame: str, log: Log, plan: Plan) -> np.ndarray:
     """Task-frame position error [m] of each Log sample against the plan at the same time."""
     q_plan = plan.sample(np.clip(log.t, plan.t[0], plan.t[-1]))[0]
     return np.array(
@@ -26,9 +30,13 @@ def tracking_error(robot: Any, frame: str, log: Any, plan: Any) -> np.ndarray:
 
 
 def run_tracking(
-    scenario: Any, plan: Any, mass_weight: float = 0.0, progress: bool = False
-) -> tuple[Any, dict[str, Any]]:
-    """Simulate the QP controller on ``plan``; return the Log and the added metric keys."""
+    scenario: Scenario, plan: Plan, mass_weight: float = 0.0, progress: bool = False
+) -> tuple[Log, dict[str, Any]]:
+    """Simulate the QP controller on ``plan``; return the Log and the added metric keys.
+
+    The controller runs at the simulator's step ``scenario.spec.simulation.dt`` [s] (the
+    scenario validator requires ``controller.rate_hz`` = 1/dt) with the QP solver
+    ``scenario.spec.controller.qp_solver``."""
     robot = scenario.robot
     gains = WBCGains(w_mass=mass_weight)
     ctrl = QPTrackingController(
@@ -37,13 +45,15 @@ def run_tracking(
         scenario.task_frame,
         scenario.pois,
         scenario.waypoints,
+        dt=scenario.spec.simulation.dt,
         gains=gains,
         with_armature=scenario.with_armature,
         trocar=scenario.trocar,
+        qp_solver=scenario.spec.controller.qp_solver,
     )
     options = SimOptions.from_scenario(scenario)
     sim = Simulator(robot, scenario.task_frame, options)
-    margin = float(getattr(scenario.spec.simulation, "duration_margin", 1.0))
+    margin = float(scenario.spec.simulation.duration_margin)
 
     def report(t: float, t_max: float) -> None:
         print(f"\rsimulated {t:6.2f} / {t_max:.2f} s", end="", file=sys.stderr, flush=True)
@@ -95,6 +105,6 @@ def run_tracking(
     return log, extra
 
 
-def run(scenario: Any, plan: Any, mass_weight: float = 0.0, progress: bool = False) -> Log:
+def run(scenario: Scenario, plan: Plan, mass_weight: float = 0.0, progress: bool = False) -> Log:
     """Track ``plan`` with the QP controller; the Log only (see :func:`run_tracking`)."""
     return run_tracking(scenario, plan, mass_weight, progress)[0]
