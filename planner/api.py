@@ -100,6 +100,7 @@ def make_plan(
         raise PlannerError(f"unknown planning method {method!r}; valid: {', '.join(METHODS)}")
     t0 = time.perf_counter()
     options = planner_options(scenario)
+    spec = scenario.plan_relevant_spec()
     control_margin = float(scenario.spec.planner.control_margin)
     scenario = with_control_margin(scenario, control_margin) if control_margin else scenario
     if method in ("ocp", "nosafety"):
@@ -119,6 +120,7 @@ def make_plan(
         "solve_time_s": solve,
         "control_margin": control_margin,
         "planner_options": options,
+        "scenario_spec": spec,
         "scenario_sha256": scenario.hash,
         "planner_fingerprint": planner_fingerprint(),
         "planner_stats": _jsonable(stats),

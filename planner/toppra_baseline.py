@@ -170,6 +170,8 @@ def plan_toppra(
         q_, qd_, qdd_ = traj(tt), traj(tt, 1), traj(tt, 2)
         qd_[0] = 0.0
         qd_[-1] = 0.0
+        if dwell > 0:  # the last knot's q̈ holds over the dwell that follows (linear
+            qdd_[-1] = 0.0  # interpolation): the robot rests there
         pieces_q.append(q_[sl])
         pieces_qd.append(qd_[sl])
         pieces_qdd.append(qdd_[sl])

@@ -113,6 +113,13 @@ LOG_DT_RTOL: float = 0.01
 #: Sample classes; :attr:`CheckSeries.classification` holds indices into this tuple.
 CLASSES: tuple[str, ...] = ("idle", "nominal", "slowed", "unsafe")
 _IDLE, _NOMINAL, _SLOWED, _UNSAFE = range(4)
+#: Derivatives are consistent with positions when no step's mean rate leaves the bracket of
+#: its end rates by more than this fraction of the joint's limit [-] (:func:`consistency`).
+CONSISTENCY_TOL: float = 0.01
+#: A Plan's grid is refined where a speed ratio or |τ|/τ_max exceeds ``1 - NEAR_LIMIT`` [-].
+NEAR_LIMIT: float = 0.01
+#: The refined grid has this many steps per step of the uniform grid.
+REFINE: int = 10
 _SEG_TOL = 1e-9  # [s] tolerance of segment boundaries on the grid
 
 
@@ -155,8 +162,8 @@ class PoiSeries:
 
     @property
     def unsafe(self) -> NDArray[np.bool_]:
-        """``ratio > 1 + UNSAFE_TOL``, shape (T,) bool (NaN ratios are not counted here)."""
-        return np.nan_to_num(self.ratio, nan=0.0) > 1.0 + UNSAFE_TOL
+        """``ratio > 1 + UNSAFE_TOL`` or NaN (unverifiable), shape (T,) bool."""
+        return np.isnan(self.ratio) | (np.nan_to_num(self.ratio, nan=0.0) > 1.0 + UNSAFE_TOL)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -183,6 +190,8 @@ class CheckSeries:
         rcm_lateral_error: Distance of the trocar point from the shaft line, shape (T,)
             [m]; None without a trocar.
         notes: What the checker did that a reader should know (resampling, NaNs, ...).
+        consistency: Whether the artifact's derivatives integrate to its positions.
+        judged_robot: Name of the model it was judged on (``+payload`` for a simulated one).
     """
 
     artifact: str
@@ -202,6 +211,8 @@ class CheckSeries:
     classification: NDArray[np.int64]
     rcm_lateral_error: FloatArray | None
     notes: list[str]
+    consistency: Consistency
+    judged_robot: str
 
     @property
     def n_samples(self) -> int:
@@ -284,6 +295,166 @@ def _interp_columns(t_new: FloatArray, t: FloatArray, arr: FloatArray) -> FloatA
 
 
 # --------------------------------------------------------------------------------------
+# What is judged: the simulated robot, consistent derivatives, the grid
+# --------------------------------------------------------------------------------------
+
+
+def judged_robot(scenario: Scenario, artifact: Plan | Log, notes: list[str]) -> RobotModel:
+    """The robot an artifact is judged on: for a Log, the robot that was simulated.
+
+    A payload changes the reflected mass, so a Log is judged on the scenario's robot plus
+    the payload its simulation recorded (``meta["sim_options"]``: ``payload_kg`` at
+    ``payload_frame``), or, for a Log that records none, the scenario's
+    ``simulation.payload_kg`` at the task frame. A Plan is judged on the scenario's robot
+    (the planner's model). The rotor inertia a simulation adds (``armature``) is on the motor
+    side and does not enter the link-side reflected mass (paper 1, footnote 1).
+    """
+    robot = scenario.robot
+    if not isinstance(artifact, Log):
+        return robot
+    sim = artifact.meta.get("sim_options")
+    if isinstance(sim, dict) and "payload_kg" in sim:
+        mass = float(sim["payload_kg"])
+        frame = str(sim.get("payload_frame") or scenario.task_frame)
+        if mass != float(scenario.spec.simulation.payload_kg):
+            notes.append(
+                f"the log was simulated with a {mass:g} kg payload, the scenario says "
+                f"{scenario.spec.simulation.payload_kg:g} kg: judged on what was simulated"
+            )
+    else:
+        mass, frame = float(scenario.spec.simulation.payload_kg), scenario.task_frame
+    if mass > 0:
+        notes.append(f"judged on the simulated robot: {mass:g} kg payload at {frame!r}")
+        return robot.with_payload(frame, mass)
+    return robot
+
+
+@dataclasses.dataclass(frozen=True)
+class Consistency:
+    """Do an artifact's stored derivatives integrate to its positions?
+
+    Over each step ``[t_k, t_k+1]`` the mean velocity ``(q_k+1 - q_k) / h`` must lie between
+    ``q̇_k`` and ``q̇_k+1`` (it does for every integrator between explicit and implicit Euler,
+    for the trapezoidal rule and for a piecewise-constant acceleration), and, where the
+    artifact has accelerations, ``(q̇_k+1 - q̇_k) / h`` between ``q̈_k`` and ``q̈_k+1``; an
+    excess is measured as a fraction of the joint's velocity (acceleration) limit and may
+    be at most :data:`CONSISTENCY_TOL`.
+
+    Attributes:
+        consistent: Both excesses within the tolerance.
+        velocity_excess: Largest velocity excess [-] (fraction of v_max).
+        acceleration_excess: Largest acceleration excess [-] (fraction of a_max); None
+            without accelerations.
+        joint: The joint of the larger excess; None if none.
+        time_s: Start of the step of the larger excess [s]; None if none.
+    """
+
+    consistent: bool
+    velocity_excess: float
+    acceleration_excess: float | None
+    joint: str | None
+    time_s: float | None
+
+    def describe(self) -> str:
+        """One line for a note or an error message."""
+        acc = (
+            ""
+            if self.acceleration_excess is None
+            else (f", accelerations by {self.acceleration_excess:.3g} of a_max")
+        )
+        return (
+            f"the stored derivatives do not integrate to the positions (velocities off by "
+            f"{self.velocity_excess:.3g} of v_max{acc}; worst at joint {self.joint} at "
+            f"t = {self.time_s:.4f} s; tolerance {CONSISTENCY_TOL:g})"
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self) | {"tolerance": CONSISTENCY_TOL}
+
+
+def _bracket_excess(mean: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """How far ``mean`` lies outside ``[min(a, b), max(a, b)]`` (elementwise, >= 0)."""
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    return np.maximum(np.maximum(lo - mean, mean - hi), 0.0)
+
+
+def consistency(artifact: Plan | Log, robot: RobotModel) -> Consistency:
+    """Check that ``artifact``'s velocities (and accelerations) integrate to its positions
+    (:class:`Consistency`); joints matched by name, limits of ``robot``."""
+    idx = _column_order(artifact.joint_names, robot, type(artifact).__name__)
+    t = np.asarray(artifact.t, dtype=float)
+    q, qd = artifact.q[:, idx], artifact.qd[:, idx]
+    qdd = artifact.qdd[:, idx] if isinstance(artifact, Plan) else None
+    lim = robot.limits
+    if t.shape[0] < 2:
+        return Consistency(True, 0.0, None if qdd is None else 0.0, None, None)
+    h = np.diff(t)[:, None]
+    with np.errstate(invalid="ignore"):
+        ev = _bracket_excess(np.diff(q, axis=0) / h, qd[:-1], qd[1:]) / lim.v_max[None, :]
+        ea = (
+            None
+            if qdd is None
+            else _bracket_excess(np.diff(qd, axis=0) / h, qdd[:-1], qdd[1:]) / lim.a_max[None, :]
+        )
+    # a step with a non-finite value cannot be checked here; such samples count as unsafe
+    ev = np.nan_to_num(ev, nan=0.0, posinf=0.0)
+    ea = None if ea is None else np.nan_to_num(ea, nan=0.0, posinf=0.0)
+    worst = ev if ea is None or ev.max() >= ea.max() else ea
+    k, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
+    v_ex = float(ev.max())
+    a_ex = None if ea is None else float(ea.max())
+    ok = v_ex <= CONSISTENCY_TOL and (a_ex is None or a_ex <= CONSISTENCY_TOL)
+    return Consistency(ok, v_ex, a_ex, robot.joint_names[int(j)], float(t[k]))
+
+
+def reconstructed(artifact: Plan | Log) -> Plan | Log:
+    """The artifact with its derivatives rebuilt from its positions: a not-a-knot cubic
+    spline through ``(t, q)`` gives q̇ (and q̈ for a Plan, stored with linear interpolation,
+    q̈ on each step the slope of q̇ so that the result is consistent)."""
+    from scipy.interpolate import CubicSpline
+
+    t = np.asarray(artifact.t, dtype=float)
+    spline = CubicSpline(t, artifact.q, axis=0)
+    qd = spline(t, 1)
+    if isinstance(artifact, Log):
+        return dataclasses.replace(artifact, qd=qd)
+    qdd = np.zeros_like(qd)
+    qdd[:-1] = np.diff(qd, axis=0) / np.diff(t)[:, None]
+    qdd[-1] = qdd[-2] if t.shape[0] > 1 else 0.0
+    return dataclasses.replace(artifact, qd=qd, qdd=qdd, interpolation="linear")
+
+
+def plan_grid(plan: Plan, dt: float) -> FloatArray:
+    """The times a Plan is checked at: the uniform grid, every knot, and for piecewise-
+    constant acceleration the closed-form position extrema ``t_k - q̇_k / q̈_k`` inside each
+    knot interval (velocities are piecewise linear and accelerations piecewise constant, so
+    their extrema are at knots)."""
+    t = np.asarray(plan.t, dtype=float)
+    parts = [_uniform_grid(float(t[0]), float(t[-1]), dt), t]
+    if plan.interpolation == "piecewise_constant_acceleration" and t.shape[0] > 1:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = -plan.qd[:-1] / plan.qdd[:-1]
+        h = np.diff(t)[:, None]
+        inside = np.isfinite(tau) & (tau > 0) & (tau < h)
+        parts.append((t[:-1, None] + np.where(inside, tau, 0.0))[inside])
+    return np.unique(np.concatenate(parts))
+
+
+def _refined_grid(s: CheckSeries, robot: RobotModel, dt: float) -> FloatArray:
+    """``s.t`` plus ``REFINE - 1`` points in every step next to a sample within
+    :data:`NEAR_LIMIT` of the safety or the torque limit."""
+    near = np.nan_to_num(s.max_ratio, nan=1.0) > 1.0 - NEAR_LIMIT
+    near |= np.any(np.abs(s.tau) > (1.0 - NEAR_LIMIT) * robot.limits.tau_max[None, :], axis=1)
+    if not near.any() or s.t.shape[0] < 2:
+        return s.t
+    step = near[:-1] | near[1:]
+    a, b = s.t[:-1][step], s.t[1:][step]
+    frac = np.arange(1, REFINE) / REFINE
+    extra = (a[:, None] + (b - a)[:, None] * frac[None, :]).ravel()
+    return np.unique(np.concatenate([s.t, extra]))
+
+
+# --------------------------------------------------------------------------------------
 # The per-sample loop
 # --------------------------------------------------------------------------------------
 
@@ -291,9 +462,16 @@ def _interp_columns(t_new: FloatArray, t: FloatArray, arr: FloatArray) -> FloatA
 def series(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> CheckSeries:
     """Recompute every checked quantity of ``artifact`` on the dense grid.
 
+    A Plan is evaluated on the uniform grid, at every knot and at the closed-form extrema of
+    its positions, then again on a grid refined to ``dt / REFINE`` around every sample where
+    a POI's speed ratio or a joint's torque is within :data:`NEAR_LIMIT` of its limit. A Log
+    is evaluated at its samples (there is nothing between them). A Log is judged on the robot
+    that was simulated (its recorded payload added, :func:`judged_robot`). An artifact whose
+    derivatives do not integrate to its positions (:func:`consistency`) is judged on
+    derivatives reconstructed from its positions, and says so.
+
     Args:
-        scenario: Scenario (duck-typed: ``robot``, ``pois``, ``task_frame``,
-            ``nominal_speed`` [m/s], ``with_armature``, optional ``trocar``).
+        scenario: The scenario the artifact was made for.
         artifact: The Plan or Log to judge.
         dt: Grid step [s] (Plan) or expected log step [s] (Log).
 
@@ -306,13 +484,42 @@ def series(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> CheckS
         SafemotionError: ``dt`` is not a positive finite number.
     """
     dt = _check_dt(dt)
-    robot: RobotModel = scenario.robot
     notes: list[str] = []
+    robot = judged_robot(scenario, artifact, notes)
+    check = consistency(artifact, scenario.robot)
+    if not check.consistent:
+        notes.append(
+            f"INCONSISTENT: {check.describe()}; judged on derivatives reconstructed from the "
+            "positions"
+        )
+        artifact = reconstructed(artifact)
+    if isinstance(artifact, Plan):
+        grid = plan_grid(artifact, dt)
+        s = _series_on(scenario, robot, artifact, grid, dt, notes, check)
+        fine = _refined_grid(s, robot, dt)
+        if fine.shape[0] > grid.shape[0]:
+            s = _series_on(scenario, robot, artifact, fine, dt, notes, check)
+        return s
+    return _series_on(scenario, robot, artifact, None, dt, notes, check)
+
+
+def _series_on(
+    scenario: Scenario,
+    robot: RobotModel,
+    artifact: Plan | Log,
+    grid: FloatArray | None,
+    dt: float,
+    notes: list[str],
+    check: Consistency,
+) -> CheckSeries:
+    """The per-sample quantities of ``artifact`` on ``grid`` (a Plan) or at its samples."""
+    notes = list(notes)
     qdd: FloatArray | None
     if isinstance(artifact, Plan):
+        assert grid is not None
         kind = "plan"
         idx = _column_order(artifact.joint_names, robot, "Plan")
-        t = _uniform_grid(float(artifact.t[0]), float(artifact.t[-1]), dt)
+        t = grid
         q_raw, qd_raw, qdd_raw = artifact.sample(t)
         q, qd, qdd = q_raw[:, idx], qd_raw[:, idx], qdd_raw[:, idx]
         tau_log = None
@@ -414,7 +621,11 @@ def series(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> CheckS
         exposed = moving & np.isfinite(v_safe)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio[exposed] = speed[exposed] / v_safe[exposed]
-        ratio[~valid] = np.nan
+        # a safe speed that is NaN (a negative mass, a broken curve) or a reflected mass that
+        # is not a positive number cannot be verified: NaN ratio, counted unsafe
+        broken = moving & (np.isnan(v_safe) | ~(m_u[i] > 0))
+        v_safe[broken] = np.nan
+        ratio[broken | ~valid] = np.nan
         for arr in (v, speed, m_u[i], v_safe, ratio, moving):
             arr.setflags(write=False)
         poi_series.append(PoiSeries(poi.name, poi.frame, v, speed, moving, m_u[i], v_safe, ratio))
@@ -460,6 +671,8 @@ def series(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> CheckS
         classification=cls,
         rcm_lateral_error=rcm,
         notes=notes,
+        consistency=check,
+        judged_robot=robot.name,
     )
 
 
@@ -582,6 +795,24 @@ def _waypoint_errors(
     return out
 
 
+def _completed_segments(
+    scenario: Scenario, segments: list[Segment], waypoint_errors: list[dict[str, Any]]
+) -> int:
+    """How many of the scenario's segments the artifact completed, in order: its segments
+    (sorted by time) must follow the scenario's sequence, and the checker's own position
+    error at each segment's end must be within ``task.arrival_tolerance``."""
+    tol = float(scenario.spec.task.arrival_tolerance)
+    done = 0
+    # waypoint_errors[0] is the first segment's start, [i + 1] the end of segment i
+    for i, (seg, (a, b)) in enumerate(zip(segments, scenario.segments, strict=False)):
+        err = waypoint_errors[i + 1]["position_error_m"] if i + 1 < len(waypoint_errors) else None
+        # (1e-9 relative: the controller's test of the same number may round the other way)
+        if (seg.start, seg.end) != (a, b) or err is None or err > tol * (1 + 1e-9):
+            break
+        done += 1
+    return done
+
+
 def _in_segment(t: FloatArray, seg: Segment, last: bool) -> NDArray[np.bool_]:
     """Samples with ``t`` in ``[t0, t1)`` (``[t0, t1]`` for the last segment)."""
     lo = t >= seg.t0 - _SEG_TOL
@@ -649,12 +880,7 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
     robot: RobotModel = scenario.robot
     notes = list(s.notes)
     t, w = s.t, s.weights
-    segments = list(artifact.segments)
-    if segments:
-        cycle = max(seg.t1 for seg in segments) - min(seg.t0 for seg in segments)
-    else:
-        cycle = float(t[-1] - t[0])
-        notes.append("artifact has no segments: cycle time is its duration")
+    segments = sorted(artifact.segments, key=lambda seg: seg.t0)
 
     max_ratio_series = s.max_ratio
     mr, mr_k = _max_ratio(max_ratio_series)
@@ -725,6 +951,17 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
     wp = _waypoint_errors(scenario, artifact, segments, notes)
     pos_err = [e["position_error_m"] for e in wp if e["position_error_m"] is not None]
     rot_err = [e["rotation_error_rad"] for e in wp if e["rotation_error_rad"] is not None]
+    completed = _completed_segments(scenario, segments, wp)
+    finished = completed == len(scenario.segments)
+    cycle: float | None = None
+    if finished:
+        cycle = segments[completed - 1].t1 - segments[0].t0 if completed else 0.0
+    else:
+        notes.append(
+            f"not finished: {completed} of {len(scenario.segments)} segments completed (a "
+            f"segment ends within task.arrival_tolerance = "
+            f"{scenario.spec.task.arrival_tolerance:g} m of its waypoint): no cycle time"
+        )
 
     trocar = scenario.trocar
     rcm_max = rcm_force = None
@@ -737,14 +974,32 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
     if mr == math.inf:
         notes.append("a POI moved while its safe speed was 0: max_speed_ratio is infinite (null)")
 
+    unsafe_samples = int(s.unsafe.sum())
+    if not s.consistency.consistent:
+        verdict = "inconsistent"
+    elif unsafe_samples:
+        verdict = "unsafe"
+    elif total:
+        verdict = "limit violations"
+    elif not finished:
+        verdict = "not finished"
+    else:
+        verdict = "safe"
     return {
         "scenario": scenario.name,
         "artifact": s.artifact,
+        "verdict": verdict,
+        "consistent": s.consistency.consistent,
+        "consistency": s.consistency.to_json(),
+        "judged_robot": s.judged_robot,
+        "finished": finished,
+        "completed_segments": completed,
+        "expected_segments": len(scenario.segments),
         "samples": s.n_samples,
         "dt_s": float(s.dt),
         "duration_s": float(t[-1] - t[0]),
-        "cycle_time_s": float(cycle),
-        "unsafe_samples": int(s.unsafe.sum()),
+        "cycle_time_s": None if cycle is None else float(cycle),
+        "unsafe_samples": unsafe_samples,
         "unsafe_time_s": float(w[s.unsafe].sum()),
         "unsafe_tolerance": UNSAFE_TOL,
         "max_speed_ratio": _f(mr),

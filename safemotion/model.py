@@ -74,6 +74,16 @@ class JointLimits:
         }
 
 
+PAYLOAD_RADIUS = 0.02
+"""Radius [m] of the solid sphere whose inertia a simulated payload has."""
+
+
+def payload_inertia(mass_kg: float) -> float:
+    """Principal moment of inertia [kg m²] of a payload: a solid sphere of
+    :data:`PAYLOAD_RADIUS`, ``0.4 m r²`` (one definition for the simulation and the checker)."""
+    return 0.4 * float(mass_kg) * PAYLOAD_RADIUS**2
+
+
 @dataclass
 class RobotModel:
     """A catalogue robot: pinocchio model, limits, named frames, backends.
@@ -105,6 +115,7 @@ class RobotModel:
         if self.model.nq != self.model.nv:
             raise ModelError(f"{self.name}: only 1-DoF joints are supported (nq != nv)")
         self.data = self.model.createData()
+        self._check_physical()
         if self.tcp_frame not in self.frame_names:
             raise ModelError(unknown_choice("frame", self.tcp_frame, self.frame_names))
 
@@ -112,6 +123,55 @@ class RobotModel:
         return (
             f"RobotModel({self.name!r}, n={self.n}, tcp={self.tcp_frame!r}, "
             f"joints={self.joint_names})"
+        )
+
+    def _check_physical(self) -> None:
+        """Every link's inertia is physical: a finite mass >= 0 and a rotational inertia about
+        the centre of mass that is symmetric positive semi-definite and satisfies the
+        triangle inequality (a negative tool mass gives a negative reflected mass and NaN
+        safe speeds, so it is refused here, by name)."""
+        for i in range(1, self.model.njoints):
+            inertia = self.model.inertias[i]
+            name = str(self.model.names[i])
+            m, I_c = float(inertia.mass), np.asarray(inertia.inertia, dtype=float)
+            if not (np.isfinite(m) and m >= 0.0 and np.all(np.isfinite(I_c))):
+                raise ModelError(f"{self.name}: link of joint {name!r} has mass {m:g} kg")
+            eig = np.linalg.eigvalsh(0.5 * (I_c + I_c.T))
+            tol = 1e-9 * max(1.0, float(np.abs(eig).max()))
+            if eig.min() < -tol or 2 * eig.max() > eig.sum() + tol:
+                raise ModelError(
+                    f"{self.name}: link of joint {name!r} has a rotational inertia that is not "
+                    f"physical (principal moments {np.array2string(eig, precision=4)} kg m²: "
+                    "expected >= 0, each at most the sum of the other two)"
+                )
+
+    def with_payload(self, frame: str, mass_kg: float) -> RobotModel:
+        """This robot carrying a point-like payload of ``mass_kg`` [kg] at ``frame``'s origin
+        (the inertia of :func:`payload_inertia`), added to the link that carries the frame.
+        The simulation adds the same body to the MuJoCo model; the checker judges a Log on
+        this model, since the payload changes the reflected mass."""
+        if not (mass_kg >= 0 and np.isfinite(mass_kg)):
+            raise ModelError(f"payload mass must be a finite number >= 0 [kg], got {mass_kg!r}")
+        if mass_kg == 0:
+            return self
+        f = self.model.frames[self.frame_id(frame)]
+        model = self.model.copy()
+        body = pin.Inertia(
+            float(mass_kg),
+            np.asarray(f.placement.translation, dtype=float),
+            payload_inertia(mass_kg) * np.eye(3),
+        )
+        model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + body
+        return RobotModel(
+            name=f"{self.name}+payload",
+            model=model,
+            limits=self.limits,
+            q_home=self.q_home,
+            tcp_frame=self.tcp_frame,
+            armature=self.armature,
+            params={**self.params, "payload_kg": float(mass_kg), "payload_frame": frame},
+            description=f"{self.description} carrying {mass_kg:g} kg at {frame}",
+            extra_frames=self.extra_frames,
         )
 
     # ----------------------------------------------------------------------------- names

@@ -116,6 +116,11 @@ List (at least one) of points of interest, names unique:
 ``rest_at_waypoints``
     ``true`` (default): the robot stops at every waypoint; ``false``: it may pass through
     intermediate waypoints without stopping.
+``arrival_tolerance``
+    Distance [m] within which the task frame must come to a segment's end waypoint for the
+    segment to count as completed, by the controllers and by the checker (default 0.001,
+    > 0). A run that does not complete every segment is reported as not finished and has
+    no cycle time.
 ``dwell``
     Pause at each waypoint [s], >= 0 (default 0); > 0 needs ``rest_at_waypoints: true``.
 
@@ -482,6 +487,9 @@ class TaskSpec(_Spec):
     nominal_acceleration: PositiveNumber
     rest_at_waypoints: StrictBool = True
     dwell: NonNegativeNumber = 0.0
+    #: A segment is complete when the task frame comes within this distance [m] of its end
+    #: waypoint (controllers' bookkeeping and the checker's ``finished``).
+    arrival_tolerance: PositiveNumber = 1e-3
 
 
 class DepthRange(_Spec):
@@ -658,6 +666,30 @@ class Trocar:
         )
 
 
+PLAN_RELEVANT: tuple[str, ...] = ("robot", "curves", "pois", "task", "trocar")
+"""The top-level blocks a Plan depends on (the planner, controller and simulation blocks
+change how a plan is made or run, not what it must do)."""
+
+
+def _diff(a: Any, b: Any, path: str, out: list[str], limit: int = 20) -> None:
+    """Append ``path: plan A, scenario B`` for every leaf where ``a`` and ``b`` differ."""
+    if len(out) >= limit:
+        return
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b), key=str):
+            _diff(a.get(key), b.get(key), f"{path}.{key}" if path else str(key), out, limit)
+    elif (
+        isinstance(a, list)
+        and isinstance(b, list)
+        and len(a) == len(b)
+        and any(isinstance(x, dict | list) for x in a)
+    ):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _diff(x, y, f"{path}[{i}]", out, limit)
+    elif a != b:
+        out.append(f"{path}: plan {_show(a)}, scenario {_show(b)}")
+
+
 IK_POSTURE_GAIN = 0.05
 """Null-space pull toward q_home in waypoint IK: strong enough to stay on q_home's branch of the
 self-motion (an SRS arm has several disjoint ones per pose), weak enough to converge."""
@@ -742,6 +774,36 @@ class Scenario:
             source = f"{self.path or '<dict>'} (command-line override)"
             raise ScenarioError(_pydantic_problems(exc, source, prefix="planner")) from None
         return replace(self, spec=self.spec.model_copy(update={"planner": planner}))
+
+    def plan_relevant_spec(self) -> dict[str, Any]:
+        """The parts of the file a Plan depends on (robot, curves, POIs, task, trocar), as
+        JSON: stored in every Plan, compared by :meth:`differences_from`."""
+        return self.spec.model_dump(mode="json", include=set(PLAN_RELEVANT))
+
+    def differences_from(self, stored: dict[str, Any]) -> list[str]:
+        """Where :meth:`plan_relevant_spec` differs from ``stored`` (a Plan's record), one
+        line per dotted field path (``task.waypoints.2.position: plan [..], scenario [..]``);
+        empty when they agree."""
+        out: list[str] = []
+        _diff(stored, self.plan_relevant_spec(), "", out)
+        return out
+
+    def mismatch(self, meta: dict[str, Any]) -> list[str]:
+        """Why an artifact with metadata ``meta`` was not made for this scenario (empty: it
+        was): the recorded ``scenario_spec`` compared field by field, else the recorded
+        scenario file sha256, else the artifact records no scenario."""
+        stored = meta.get("scenario_spec")
+        if isinstance(stored, dict):
+            return self.differences_from(stored)
+        digest = meta.get("scenario_sha256") or meta.get("scenario_hash")
+        if digest:
+            if digest == self.hash:
+                return []
+            return [
+                f"made for a scenario file with sha256 {str(digest)[:12]}..., this one is "
+                f"{self.hash[:12]}... (the artifact records no fields to compare)"
+            ]
+        return ["the artifact records no scenario (no scenario_spec, no scenario_sha256)"]
 
     def segment_names(self) -> list[str]:
         """Names of the segments, ``["1->2", "2->1", ...]``."""

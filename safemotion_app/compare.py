@@ -126,7 +126,6 @@ def run_comparison(
         _say(quiet, f"\r  {c}: done in {time.perf_counter() - t0:.1f} s")
         m = evaluate(scenario, log)
         m.update(_controller_timing(log))
-        m["finished"] = bool(log.meta.get("finished", True))
         comp.runs[c] = Run(c, log, m)
     from planner.api import cached_plan, lower_bound, make_plan
 
@@ -170,7 +169,6 @@ def run_comparison(
         log, extra = run_tracking(scenario, plan, progress=not quiet)
         m = evaluate(scenario, log)
         m.update(extra)
-        m["finished"] = bool(log.meta.get("finished", True))
         m["planner_solve_time_s"] = pm["planner_solve_time_s"]
         comp.runs[label] = Run(label, log, m)
     if "ocp+qp" not in comp.runs:

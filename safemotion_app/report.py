@@ -40,7 +40,7 @@ def _num(x: Any, fmt: str = ".3f") -> str:
 def cycle_cell(m: dict[str, Any]) -> str:
     """Cycle time, or a plain statement that the run did not finish its task."""
     if m.get("finished") is False:
-        return f"not finished ({_num(m.get('cycle_time_s'))} s reached)"
+        return f"not finished ({m.get('completed_segments')}/{m.get('expected_segments')} segments)"
     return _num(m.get("cycle_time_s"))
 
 

@@ -23,12 +23,20 @@ def format_metrics(metrics: dict[str, Any]) -> str:
     head = f"{m.get('artifact', '?')}"
     if m.get("scenario"):
         head = f"{m['scenario']} [{head}]"
-    lines.append(
-        f"{head}: {m['samples']} samples @ {m['dt_s'] * 1e3:g} ms, "
-        f"cycle time {m['cycle_time_s']:.3f} s"
+    cycle = m["cycle_time_s"]
+    done = (
+        f"cycle time {cycle:.3f} s"
+        if cycle is not None
+        else f"NOT FINISHED ({m['completed_segments']} of {m['expected_segments']} segments)"
     )
-    verdict = "UNSAFE" if m["unsafe_samples"] else "safe"
+    lines.append(
+        f"{head}: {m['samples']} samples @ {m['dt_s'] * 1e3:g} ms, {done}, judged on "
+        f"{m['judged_robot']}"
+    )
+    verdict = str(m["verdict"]).upper() if m["verdict"] != "safe" else "safe"
     ratio = m["max_speed_ratio"]
+    if not m["consistent"]:
+        lines.append(f"INCONSISTENT artifact: {m['consistency']}")
     lines.append(
         f"verdict: {verdict}  unsafe {m['unsafe_samples']} samples ({m['unsafe_time_s']:.3f} s)"
         f"  max speed ratio {_num(ratio, '.3f', 'inf')} at {m['max_speed_ratio_time_s']:.3f} s"

@@ -6,6 +6,8 @@ import dataclasses
 import json
 import math
 import time
+from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -18,13 +20,14 @@ from safemotion.metrics import (
     CLASSES,
     UNSAFE_TOL,
     CheckSeries,
+    consistency,
     evaluate,
     metrics_from_series,
     series,
 )
 from safemotion.model import RobotModel
 from safemotion.robots import load_robot
-from safemotion.safety import POI, Face, energy_limit
+from safemotion.safety import POI, Face, SafetyCurve, energy_limit
 from safemotion_app.summary import format_metrics
 
 ROBOT = load_robot("iiwa14")
@@ -80,6 +83,12 @@ class StandIn:
     nominal_speed: float = 0.25
     with_armature: bool = False
     trocar: Any = None
+    spec: Any = dataclasses.field(
+        default_factory=lambda: SimpleNamespace(
+            task=SimpleNamespace(arrival_tolerance=1e-3),
+            simulation=SimpleNamespace(payload_kg=0.0),
+        )
+    )
 
     @property
     def segments(self) -> list[tuple[str, str]]:
@@ -179,7 +188,10 @@ def test_rest_plan() -> None:
     sc.waypoints["C"] = pin.SE3(target.rotation, target.translation + [0.0, 0.01, 0.0])
     m = evaluate(sc, plan)
     assert m["artifact"] == "plan"
-    assert m["cycle_time_s"] == pytest.approx(2.5)
+    # C is missed by 1 cm, more than task.arrival_tolerance: one segment of two completed
+    assert m["finished"] is False and m["completed_segments"] == 1
+    assert m["cycle_time_s"] is None and m["verdict"] == "not finished"
+    assert m["duration_s"] == pytest.approx(2.5)
     assert m["samples"] == 2501 and m["dt_s"] == 1e-3
     assert m["unsafe_samples"] == 0 and m["unsafe_time_s"] == 0.0
     assert m["max_speed_ratio"] == 0.0
@@ -209,7 +221,7 @@ def test_fast_motion_ratio_matches_independent_computation() -> None:
     s = series(sc, FAST)
     tool = s.poi("tool")
     for t in (0.05, 0.2, 0.4, 0.55, 0.7):
-        k = int(round(t / 1e-3))
+        k = int(np.argmin(np.abs(s.t - t)))  # the grid is refined where the ratio is near 1
         assert s.t[k] == pytest.approx(t)
         q, qd = plan_state(FAST, t)
         np.testing.assert_allclose(s.q[k], q, atol=1e-12)
@@ -222,7 +234,7 @@ def test_fast_motion_ratio_matches_independent_computation() -> None:
     assert m["unsafe_samples"] == m["classification"]["unsafe"]["samples"]
     assert m["max_speed_ratio"] > 1.0
     assert m["max_speed_ratio_time_s"] == pytest.approx(0.4, abs=0.05)  # peak speed
-    k = int(round(m["max_speed_ratio_time_s"] / 1e-3))
+    k = int(np.argmin(np.abs(s.t - m["max_speed_ratio_time_s"])))
     assert m["max_speed_ratio"] == pytest.approx(expected_ratio(*plan_state(FAST, s.t[k]))[1])
     assert m["segments"][0]["unsafe_samples"] == m["unsafe_samples"]
     p = m["pois"]["tool"]
@@ -355,26 +367,28 @@ def test_torque_with_armature() -> None:
 
 def test_log_gives_the_same_verdict() -> None:
     sc = scenario_for(FAST)
-    s = series(sc, FAST)
-    m_plan = metrics_from_series(sc, FAST, s)
-    T = s.n_samples
+    m_plan = evaluate(sc, FAST)
+    # the same trajectory as a 1 kHz log (the plan's own check also refines its grid)
+    t = np.linspace(0.0, FAST.t[-1], int(round(FAST.t[-1] / 1e-3)) + 1)
+    q, qd, qdd = FAST.sample(t)
+    s = SimpleNamespace(t=t, q=q, qd=qd, tau=np.zeros_like(q))
+    T = t.shape[0]
     # The controller believed every sample safe: its beliefs must not change the verdict.
     beliefs = {"tool": {"v": np.zeros((T, 3)), "m_u": np.full(T, 1.0), "v_safe": np.full(T, 9.0)}}
     log = Log(
         t=s.t, q=s.q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=FAST.segments, poi=beliefs
     )
     m_log = evaluate(sc, log)
-    assert m_log["artifact"] == "log"
-    for key in ("unsafe_samples", "samples", "cycle_time_s", "limit_violations_total"):
+    assert m_log["artifact"] == "log" and m_log["consistent"]
+    for key in ("cycle_time_s", "limit_violations_total", "finished"):
         assert m_log[key] == m_plan[key]
-    assert m_log["max_speed_ratio"] == pytest.approx(m_plan["max_speed_ratio"], rel=1e-12)
-    assert m_log["unsafe_time_s"] == pytest.approx(m_plan["unsafe_time_s"])
-    assert m_log["classification"] == m_plan["classification"]
+    assert m_log["max_speed_ratio"] == pytest.approx(m_plan["max_speed_ratio"], rel=1e-6)
+    assert m_log["unsafe_time_s"] == pytest.approx(m_plan["unsafe_time_s"], abs=2e-3)
     assert m_log["limit_violations"]["acceleration"] is None
     assert [e["waypoint"] for e in m_log["waypoint_errors"]] == ["A", "B"]
     assert m_log["max_waypoint_position_error_m"] < 1e-12
     dis = m_log["claimed_vs_checked"]["tool"]
-    assert dis["unsafe_samples_controller_believed_safe"] == m_plan["unsafe_samples"]
+    assert dis["unsafe_samples_controller_believed_safe"] == m_log["unsafe_samples"] > 0
     assert dis["max_v_diff_m_s"] > 0.4
 
 
@@ -472,5 +486,141 @@ def test_runtime_15000_samples() -> None:
     t0 = time.perf_counter()
     s = series(sc, plan)
     elapsed = time.perf_counter() - t0
-    assert isinstance(s, CheckSeries) and s.n_samples == 15000
+    assert isinstance(s, CheckSeries) and s.n_samples >= 15000
     assert elapsed < 5.0
+
+
+# --------------------------------------------------------------------------------------
+# The checker cannot be fooled (issue 13): each artifact below is built to mislead it
+# --------------------------------------------------------------------------------------
+
+SHIPPED = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
+SHIPPED_PLAN = SHIPPED.parents[1] / "results" / "pick_place_iiwa" / "plan_ocp.npz"
+
+
+def test_compressed_time_axis_is_inconsistent() -> None:
+    """Time halved, q̇ and q̈ left as they were: the positions imply twice the stored speed."""
+    dense = FAST.resample(1e-3)
+    fast = dataclasses.replace(dense, t=dense.t * 0.5, segments=[])
+    c = consistency(fast, ROBOT)
+    assert not c.consistent and c.velocity_excess > 0.1
+    m = evaluate(scenario_for(FAST), fast)
+    assert m["consistent"] is False and m["verdict"] == "inconsistent"
+    assert any("INCONSISTENT" in n for n in m["notes"])
+    # judged on the reconstructed derivatives: faster than the honest plan
+    honest = evaluate(scenario_for(FAST), FAST)
+    assert m["max_speed_ratio"] > 1.5 * honest["max_speed_ratio"]
+    assert consistency(FAST, ROBOT).consistent
+
+
+def test_a_sub_millisecond_excursion_is_found() -> None:
+    """Joint 1 leaves its upper limit for 0.8 ms between two 1 ms samples: the checker looks
+    at every knot and at the closed-form extremum of the position in between."""
+    q_top = ROBOT.limits.q_max[0] - 1e-5
+    q0 = Q0.copy()
+    q0[0] = q_top
+    a = np.zeros(7)
+    a[0] = 1000.0  # rad/s²: +a 0.2 ms, -a 0.4 ms, +a 0.2 ms -> back at rest, peak 4e-5 rad
+    t = np.array([0.0, 0.5001, 0.5003, 0.5007, 0.5009, 1.0])
+    acc = np.stack([0 * a, a, -a, a, 0 * a, 0 * a])
+    q, qd = [q0], [0 * a]
+    for k in range(len(t) - 1):
+        h = t[k + 1] - t[k]
+        q.append(q[-1] + qd[-1] * h + 0.5 * acc[k] * h**2)
+        qd.append(qd[-1] + acc[k] * h)
+    plan = Plan(
+        t=t,
+        q=np.array(q),
+        qd=np.array(qd),
+        qdd=acc,
+        tau=np.zeros((6, 7)),
+        joint_names=NAMES,
+        segments=[Segment.between("A", "B", 0.0, 1.0)],
+    )
+    assert np.allclose(plan.q[-1], q0, atol=1e-12)
+    m = evaluate(scenario_for(plan), plan)
+    pos = m["limit_violations"]["position"]
+    assert pos["samples"] > 0 and pos["max_excess_joint"] == "joint1"
+    assert 0.5001 < pos["max_excess_time_s"] < 0.5009
+    assert pos["max_excess"] == pytest.approx(4e-5 - 1e-5, rel=1e-6)
+
+
+def test_a_log_is_judged_with_the_payload_it_was_simulated_with() -> None:
+    """The same motion as a Log simulated with 2 kg at the tcp: the payload raises the
+    reflected mass and lowers the safe speed; judged without it, the log looked safer."""
+    sc = scenario_for(SLOW)
+    t = np.linspace(0.0, SLOW.t[-1], int(round(SLOW.t[-1] / 1e-3)) + 1)
+    q, qd, _ = SLOW.sample(t)
+
+    def log(payload: float) -> Log:
+        meta = {"sim_options": {"payload_kg": payload, "payload_frame": "tcp"}}
+        return Log(t=t, q=q, qd=qd, tau=0 * q, joint_names=NAMES, segments=SLOW.segments, meta=meta)
+
+    bare, loaded = evaluate(sc, log(0.0)), evaluate(sc, log(2.0))
+    assert loaded["judged_robot"] == "iiwa14+payload" and bare["judged_robot"] == "iiwa14"
+    m0, m2 = (x["pois"]["tool"]["max_reflected_mass_kg"] for x in (bare, loaded))
+    assert m2 > m0 + 1.0
+    assert loaded["max_speed_ratio"] > bare["max_speed_ratio"]
+    # a Log that records no simulation options is judged with the scenario's payload
+    sc.spec.simulation.payload_kg = 2.0
+    no_record = Log(t=t, q=q, qd=qd, tau=0 * q, joint_names=NAMES, segments=SLOW.segments)
+    assert evaluate(sc, no_record)["max_speed_ratio"] == pytest.approx(loaded["max_speed_ratio"])
+
+
+def test_payload_model_matches_the_simulated_robot() -> None:
+    """The checker's payload model and MuJoCo's simulated robot have the same mass matrix."""
+    import mujoco
+
+    from qpctrl.sim import SimOptions, Simulator
+
+    sim = Simulator(ROBOT, "tcp", SimOptions(payload_kg=2.0))
+    loaded = ROBOT.with_payload("tcp", 2.0)
+    for q in (Q0, ROBOT.q_home + 0.3):
+        sim.reset(q)
+        M = np.zeros((sim.model.nv, sim.model.nv))
+        mujoco.mj_fullM(sim.model, sim.data, M)
+        np.testing.assert_allclose(M[np.ix_(sim.dadr, sim.dadr)], loaded.mass_matrix(q), atol=1e-10)
+    assert np.abs(loaded.mass_matrix(Q0) - ROBOT.mass_matrix(Q0)).max() > 0.1
+
+
+class _BrokenCurve(SafetyCurve):
+    """A curve that returns NaN (as a negative mass under a square root would)."""
+
+    def __init__(self) -> None:
+        super().__init__("broken")
+
+    def _v(self, m: Any, ops: Any) -> Any:
+        return ops.sqrt(m - 1e6)
+
+    def describe(self) -> str:
+        return "NaN for every mass below 1e6 kg"
+
+
+def test_nan_safe_speed_is_a_violation() -> None:
+    poi = POI("tool", "tcp", [Face([0.0, 0.0, 1.0], _BrokenCurve(), name="edge")])
+    sc = dataclasses.replace(scenario_for(SLOW), pois=[poi])
+    with np.errstate(invalid="ignore"):
+        m = evaluate(sc, SLOW)
+    moving = m["pois"]["tool"]["exposed_samples"] + m["pois"]["tool"]["unsafe_samples"]
+    assert moving > 0 and m["unsafe_samples"] > 0 and m["verdict"] == "unsafe"
+    json.dumps(m, allow_nan=False)
+
+
+def test_non_physical_robot_parameters_are_rejected() -> None:
+    with pytest.raises(SafemotionError, match="tool_mass"):
+        load_robot("iiwa14", tool_mass=-0.5)
+    with pytest.raises(SafemotionError, match="tool_length"):
+        load_robot("iiwa14", tool_length=0.0)
+
+
+def test_an_unfinished_log_has_no_cycle_time() -> None:
+    """A run that stops 2 cm short of its last waypoint: its segment bookkeeping claims
+    arrival, the checker's own waypoint error says otherwise."""
+    sc = scenario_for(SLOW)
+    t = np.linspace(0.0, 1.5, 1501)  # the plan lasts 2 s: the robot is still on its way
+    q, qd, _ = SLOW.sample(t)
+    claimed = [Segment.between("A", "B", 0.0, 1.5)]
+    m = evaluate(sc, Log(t=t, q=q, qd=qd, tau=0 * q, joint_names=NAMES, segments=claimed))
+    assert m["finished"] is False and m["completed_segments"] == 0
+    assert m["expected_segments"] == 1 and m["cycle_time_s"] is None
+    assert m["verdict"] == "not finished"

@@ -95,7 +95,18 @@ def _merge(name: str, params: dict[str, Any]) -> dict[str, float]:
         )
     out = dict(defaults)
     out.update({k: float(v) for k, v in params.items()})
+    for k, v in out.items():
+        if not np.isfinite(v):
+            raise ModelError(f"robot {name}: parameter {k} = {v!r} is not a finite number")
+        if k.endswith("_mass") and v < 0:
+            raise ModelError(f"robot {name}: parameter {k} = {v:g} kg: a mass must be >= 0")
+        if k.endswith(_POSITIVE) and v <= 0:
+            raise ModelError(f"robot {name}: parameter {k} = {v:g}: it must be > 0")
     return out
+
+
+# parameter name endings of sizes and limits, which must be positive
+_POSITIVE = ("_length", "_radius", "_range", "_velocity", "_acceleration", "_force", "_torque")
 
 
 def _iiwa_tool(model: pin.Model, j7: int, p: dict[str, float]) -> None:

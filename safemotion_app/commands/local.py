@@ -65,17 +65,17 @@ def cmd_local(args: argparse.Namespace) -> int:
     metrics = metrics_from_series(sc, log, s)
     metrics["path_deviation"] = path_deviation(sc, log, s.task_position)
     metrics["log"] = str(path)
-    metrics["finished"] = bool(log.meta.get("finished"))
     if args.figures:
         from safemotion_app.figures.local import figures_for
 
         metrics["figures"] = [str(p) for p in figures_for(sc, out_dir)]
+    code = 0 if metrics["finished"] else 1
     if args.json:
         print(json.dumps(metrics, indent=2))
-        return 0
+        return code
     print(format_metrics(metrics))
     print(f"path deviation: max {metrics['path_deviation']['max_m'] * 1e3:.3f} mm")
     print(f"log: {path}")
     for fig in metrics.get("figures", []):
         print(f"figure: {fig}")
-    return 0 if log.meta.get("finished") else 1
+    return code

@@ -11,6 +11,7 @@ The Log goes to ``results/<scenario>/track_<plan stem>.npz`` unless ``--out`` is
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -28,13 +29,21 @@ def register(subparsers: Any) -> None:
         help="weight of the reflected-mass task (0: off)",
     )
     s.add_argument("--out", help="Log file (default results/<scenario>/track_<plan>.npz)")
+    s.add_argument(
+        "--force",
+        action="store_true",
+        help="track a plan made for another scenario (the Log records the differences)",
+    )
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_track)
 
 
 def cmd_track(args: Any) -> int:
+    """Exit 0: tracked and judged; 1: the run did not finish its segments; 2: bad input
+    (a plan made for another scenario without ``--force``, joints that do not match)."""
     from qpctrl.wbc import run_tracking
     from safemotion.artifacts import Plan
+    from safemotion.exceptions import ArtifactError
     from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
     from safemotion_app.summary import format_metrics
@@ -42,13 +51,19 @@ def cmd_track(args: Any) -> int:
     scenario = load_scenario(Path(args.file))
     plan = Plan.load(args.plan)
     if plan.joint_names != scenario.robot.joint_names:
-        from safemotion.exceptions import ArtifactError
-
         raise ArtifactError(
             f"{args.plan}: joints {plan.joint_names} do not match robot "
             f"{scenario.robot.name} {scenario.robot.joint_names}"
         )
+    mismatch = scenario.mismatch(plan.meta)
+    if mismatch and not args.force:
+        raise ArtifactError(
+            f"{args.plan} was not made for {args.file} (--force to track it anyway):\n  "
+            + "\n  ".join(mismatch)
+        )
     log, extra = run_tracking(scenario, plan, args.mass_min, progress=not args.json)
+    if mismatch:
+        log = dataclasses.replace(log, meta={**log.meta, "forced_plan_mismatch": mismatch})
     out = (
         Path(args.out)
         if args.out
@@ -61,9 +76,10 @@ def cmd_track(args: Any) -> int:
     cycle = metrics.get("cycle_time_s")
     if cycle and extra["plan_cycle_time_s"]:
         metrics["cycle_time_ratio_to_plan"] = cycle / extra["plan_cycle_time_s"]
+    code = 0 if metrics["finished"] else 1
     if args.json:
         print(json.dumps(metrics, indent=2, allow_nan=False, default=float))
-        return 0
+        return code
     print(format_metrics(metrics))
     step = extra["controller_step_us"]
     print(
@@ -72,4 +88,4 @@ def cmd_track(args: Any) -> int:
         f"{extra['tracking']['rms_m'] * 1e3:.3f} mm, max {extra['tracking']['max_m'] * 1e3:.3f}"
         f" mm; log {path}"
     )
-    return 0
+    return code

@@ -1,0 +1,183 @@
+"""Joint trajectories as CSV, for planners outside safemotion and for export.
+
+Layout: a header row ``t,q_1,...,q_n`` and optionally ``qd_1,...,qd_n`` and
+``qdd_1,...,qdd_n`` (1-based, in the robot's joint order as ``safemotion robots --json``
+lists it), then one row per sample; time [s] strictly increasing, SI units.
+
+:func:`read_csv` turns such a file into a :class:`~safemotion.artifacts.Plan` the checker
+can judge: ``linear`` interpolation between rows; derivatives that are absent are
+reconstructed from the positions (a not-a-knot cubic spline through ``(t, q)``: q̇, and q̈ as
+the slope of q̇ on each step), derivatives that are present are kept as they are (the
+checker tests them against the positions); ``tau`` is recomputed by inverse dynamics (a CSV
+carries no torques, and the checker recomputes a Plan's anyway). The file has no segments:
+:func:`infer_segments` finds them from the scenario's waypoints.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from safemotion.artifacts import Plan, Segment
+from safemotion.exceptions import ArtifactError
+from safemotion.io import atomic_path
+from safemotion.model import RobotModel
+from safemotion.scenario import Scenario
+
+__all__ = ["header", "infer_segments", "read_csv", "write_csv"]
+
+#: A waypoint is reached at the first sample within this distance [m] of the closest
+#: approach inside its arrival window (and left at the last such sample).
+CLOSEST_APPROACH_TOL = 1e-9
+
+
+def header(n: int, derivatives: bool = True) -> list[str]:
+    """The column names for n joints."""
+    cols = ["t"] + [f"q_{j}" for j in range(1, n + 1)]
+    if derivatives:
+        cols += [f"qd_{j}" for j in range(1, n + 1)] + [f"qdd_{j}" for j in range(1, n + 1)]
+    return cols
+
+
+def write_csv(
+    plan: Plan, path: str | os.PathLike[str], robot: RobotModel, dt: float | None = None
+) -> Path:
+    """Write ``plan`` (robot joint order) as CSV, atomically; returns the path. ``dt`` [s]:
+    sample it every ``dt`` plus at its segment boundaries (exactly, so that the waypoint
+    times survive), else write its knots."""
+    idx = [plan.joint_names.index(name) for name in robot.joint_names]
+    t = plan.t
+    if dt is not None:
+        grid = np.arange(0.0, plan.duration, dt) + plan.t[0]
+        bounds = [x for s in plan.segments for x in (s.t0, s.t1)]
+        t = np.unique(np.concatenate([grid, [plan.t[-1]], bounds]))
+        t = t[np.concatenate([[True], np.diff(t) > 1e-9])]  # one row per instant
+    q, qd, qdd = plan.sample(t)
+    rows = np.column_stack((t, q[:, idx], qd[:, idx], qdd[:, idx]))
+    out = Path(path)
+    with atomic_path(out) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header(robot.n))
+        w.writerows([[repr(float(x)) for x in row] for row in rows])
+    return out
+
+
+def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
+    """Read a trajectory CSV (module docstring) for ``robot``.
+
+    Raises:
+        ArtifactError: unreadable file, a header that is not ``t,q_1..q_n[,qd_..][,qdd_..]``
+            for the robot's n joints, a value that is not a finite number, fewer than two
+            rows, or times that do not strictly increase.
+    """
+    p = Path(path)
+    try:
+        with open(p, newline="") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ArtifactError(f"{p}: cannot read the trajectory CSV: {exc}") from None
+    if not rows:
+        raise ArtifactError(f"{p}: empty file; expected a header row {','.join(header(1, False))}")
+    head = [c.strip() for c in rows[0]]
+    n = robot.n
+    layouts = {len(header(n, False)): header(n, False), len(header(n)): header(n)}
+    with_qd = ["t"] + [f"q_{j}" for j in range(1, n + 1)] + [f"qd_{j}" for j in range(1, n + 1)]
+    layouts[len(with_qd)] = with_qd
+    if head != layouts.get(len(head)):
+        raise ArtifactError(
+            f"{p}: header {','.join(head[:4])}{',...' if len(head) > 4 else ''} "
+            f"({len(head)} columns) does not fit robot {robot.name!r} with {n} joints "
+            f"{robot.joint_names}: expected t,q_1..q_{n} [,qd_1..qd_{n} [,qdd_1..qdd_{n}]]"
+        )
+    data = np.empty((len(rows) - 1, len(head)))
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(head):
+            raise ArtifactError(f"{p}: line {i} has {len(row)} values, the header {len(head)}")
+        try:
+            data[i - 2] = [float(x) for x in row]
+        except ValueError:
+            raise ArtifactError(f"{p}: line {i}: a value is not a number") from None
+    if data.shape[0] < 2:
+        raise ArtifactError(f"{p}: {data.shape[0]} samples; a trajectory needs at least two")
+    if not np.all(np.isfinite(data)):
+        i = int(np.argwhere(~np.isfinite(data))[0, 0]) + 2
+        raise ArtifactError(f"{p}: line {i}: a value is not finite")
+    t = data[:, 0]
+    if np.any(np.diff(t) <= 0):
+        i = int(np.argmax(np.diff(t) <= 0)) + 3
+        raise ArtifactError(f"{p}: line {i}: time does not increase (t must strictly increase)")
+    q = data[:, 1 : n + 1]
+    derived = []
+    if data.shape[1] > n + 1:
+        qd = data[:, n + 1 : 2 * n + 1]
+    else:
+        from scipy.interpolate import CubicSpline
+
+        qd = CubicSpline(t, q, axis=0)(t, 1)
+        derived.append("qd")
+    if data.shape[1] > 2 * n + 1:
+        qdd = data[:, 2 * n + 1 :]
+    else:
+        qdd = np.zeros_like(q)
+        qdd[:-1] = np.diff(qd, axis=0) / np.diff(t)[:, None]
+        qdd[-1] = qdd[-2]
+        derived.append("qdd")
+    model = robot.model
+    d = model.createData()
+    tau = np.array([pin.rnea(model, d, a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    return Plan(
+        t=t,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        tau=tau,
+        joint_names=list(robot.joint_names),
+        interpolation="linear",
+        meta={"source": str(p), "reconstructed": derived, "tau": "inverse dynamics"},
+    )
+
+
+def infer_segments(scenario: Scenario, plan: Plan) -> list[Segment]:
+    """The scenario's segments found in a trajectory that has none: each waypoint of the
+    sequence, in order, is reached at its closest approach within
+    ``task.arrival_tolerance`` (the first sample within :data:`CLOSEST_APPROACH_TOL` of the
+    window's minimum distance) and left at the last such sample of that window. Returns the
+    segments completed in order (fewer than the scenario's if a waypoint is never reached;
+    the checker then reports the run as not finished)."""
+    robot = scenario.robot
+    idx = [plan.joint_names.index(name) for name in robot.joint_names]
+    fid = robot.frame_id(scenario.task_frame)
+    model, data = robot.model, robot.model.createData()
+    pos = np.empty((plan.n_samples, 3))
+    for k, qk in enumerate(plan.q[:, idx]):
+        pin.framesForwardKinematics(model, data, qk)
+        pos[k] = data.oMf[fid].translation
+    tol = float(scenario.spec.task.arrival_tolerance)
+    visits: list[tuple[float, float]] = []  # (arrival, departure) per waypoint visited
+    k0 = 0
+    for name in scenario.sequence:
+        dist = np.linalg.norm(pos[k0:] - scenario.waypoints[name].translation, axis=1)
+        inside = np.flatnonzero(dist <= tol)
+        if inside.size == 0:
+            break
+        a = int(inside[0])
+        gaps = np.flatnonzero(np.diff(inside) > 1)
+        b = int(inside[gaps[0]]) if gaps.size else int(inside[-1])  # end of this window
+        window = dist[a : b + 1]
+        close = np.flatnonzero(window <= window.min() + CLOSEST_APPROACH_TOL)
+        arrive, leave = k0 + a + int(close[0]), k0 + a + int(close[-1])
+        visits.append((float(plan.t[arrive]), float(plan.t[leave])))
+        k0 = leave
+    segments = []
+    for i in range(len(visits) - 1):
+        start, end = scenario.sequence[i], scenario.sequence[i + 1]
+        t0, t1 = visits[i][1], visits[i + 1][0]
+        if not math.isfinite(t1 - t0) or t1 <= t0:
+            break
+        segments.append(Segment.between(start, end, t0, t1))
+    return segments
