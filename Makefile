@@ -8,7 +8,7 @@ DEMO_OUT := results/pick_place_iiwa
 
 SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
 
-.PHONY: demo results test bench lint venv clean
+.PHONY: demo results readme test bench lint venv clean
 
 venv: $(STAMP)
 
@@ -26,6 +26,11 @@ demo: $(STAMP)
 # metrics.csv, figures; Logs and Plans are written too but not committed).
 results: $(STAMP)
 	@for f in $(SCENARIOS); do echo "== $$f"; $(VENV)/bin/safemotion compare $$f || exit 1; done
+	$(PY) -m safemotion_app.readme
+
+# Rewrite the README's generated results sections from results/*/metrics.json
+readme: $(STAMP)
+	$(PY) -m safemotion_app.readme
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -15,6 +15,7 @@ cycle time is reported with the ratio of every cycle time to it.
 
 from __future__ import annotations
 
+import json
 import platform
 import sys
 import time
@@ -50,6 +51,8 @@ class Comparison:
     runs: dict[str, Run] = field(default_factory=dict)
     plans: dict[str, Run] = field(default_factory=dict)
     lower_bound_s: float | None = None
+    #: the bound's parts (planner.lower_bound): a_kinematic_s, b_nosafety_s, c_separated_s, ...
+    lower_bound: dict[str, Any] | None = None
     notes: list[str] = field(default_factory=list)
 
     def as_json(self) -> dict[str, Any]:
@@ -75,6 +78,7 @@ class Comparison:
                 "processor": platform.processor() or platform.machine(),
             },
             "lower_bound_s": lb,
+            "lower_bound": self.lower_bound,
             "controllers": controllers,
             "notes": self.notes,
         }
@@ -183,6 +187,7 @@ def run_comparison(
         T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
         bound = lower_bound(scenario, nosafety_T=T_free)
         comp.lower_bound_s = float(bound["lower_bound_s"])
+        comp.lower_bound = json.loads(json.dumps(bound, default=float))
         comp.notes.append(_bound_note(bound))
     except SafemotionError as e:
         comp.notes.append(f"lower bound not available: {e}")

@@ -3,7 +3,8 @@
 For every shipped scenario, ``results/<scenario>/metrics.json`` must exist, follow its schema,
 name the scenario file's current sha256 (edit a scenario and this fails until
 ``make results`` is run), and list all five controllers. For the demo scenario, a fresh run of
-the nominal controller (a few seconds of simulation) must reproduce the committed numbers.
+the nominal controller (a few seconds of simulation) must reproduce the committed numbers,
+and every committed Plan judged again by the checker must give its committed numbers.
 """
 
 from __future__ import annotations
@@ -57,3 +58,22 @@ def test_fresh_nominal_run_reproduces_committed_metrics() -> None:
     assert fresh["max_speed_ratio"] == pytest.approx(committed["max_speed_ratio"], rel=1e-3)
     for poi, m in fresh["mean_reflected_mass_kg"].items():
         assert m == pytest.approx(committed["mean_reflected_mass_kg"][poi], rel=1e-3)
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_committed_plans_pass_the_checker_again(path: Path) -> None:
+    """Every committed Plan, judged again by today's checker, gives the committed numbers:
+    a stricter checker that sees more forces `make results` (and the README) to say so."""
+    from safemotion.artifacts import Plan
+
+    sc = load_scenario(path)
+    committed = _committed(path.stem)["controllers"]
+    for method in ("ocp", "toppra"):
+        plan_path = ROOT / "results" / path.stem / f"plan_{method}.npz"
+        m = evaluate(sc, Plan.load(plan_path))
+        c = committed[f"plan:{method}"]
+        assert m["consistent"] and not sc.mismatch(Plan.load(plan_path).meta), plan_path
+        for key in ("cycle_time_s", "max_speed_ratio"):
+            assert m[key] == pytest.approx(c[key], rel=1e-9), (plan_path, key)
+        for key in ("unsafe_samples", "limit_violations_total", "finished", "verdict"):
+            assert m[key] == c[key], (plan_path, key)
