@@ -7,13 +7,28 @@ recomputed by inverse dynamics; a Log's ``poi`` series (the controller's own ``v
 safety curves (the one definition of safety of :mod:`safemotion.safety` and
 :mod:`safemotion.reflected_mass`).
 
-Time grid
----------
+What is judged
+--------------
+* A Log on the robot that was simulated: the scenario's robot plus the payload its
+  simulation recorded (:func:`judged_robot`); a Plan on the scenario's robot.
+* Only artifacts whose derivatives integrate to their positions (:func:`consistency`,
+  tolerance :data:`CONSISTENCY_TOL`); an inconsistent one gets the verdict ``inconsistent``
+  and is judged on derivatives reconstructed from its positions (:func:`reconstructed`).
+
+Time grid and its resolution
+----------------------------
 * Plan: ``plan.sample(t)`` (exact under the plan's interpolation) on the uniform grid
-  ``t[0] + k dt`` that includes ``t[-1]`` (a shorter last step if the duration is not a
-  multiple of ``dt``). A limit violated *between* the plan's knots is found.
-* Log: its samples as they are. If the log's median step differs from ``dt`` by more than
-  1 %, q, q̇ and τ are resampled linearly onto the uniform grid and a note says so.
+  ``t[0] + k dt`` that includes ``t[-1]``, plus every knot, plus the closed-form extrema of
+  the positions inside each knot interval (:func:`plan_grid`); then, around every sample where
+  a speed ratio or a ``|τ|/τ_max`` exceeds ``1 - NEAR_LIMIT``, a grid refined to
+  ``dt / REFINE``. So: positions, velocities and accelerations are checked exactly (their
+  extrema are at knots or at the closed-form points); the safety ratio and the torque, which
+  are nonlinear in the state, are resolved to ``dt`` away from their limits and to
+  ``dt / REFINE`` (0.1 ms) within 1 % of them: an excursion over a limit shorter than that,
+  that starts from below 99 % of the limit at both neighbouring samples, can still be missed.
+* Log: its samples as they are (a Log has nothing between its samples). If the log's
+  median step differs from ``dt`` by more than 1 %, q, q̇ and τ are resampled linearly onto
+  the uniform grid and a note says so.
 
 Every sample carries a time weight: half the step before plus half the step after it
 (trapezoidal), so the weights of all samples sum to the duration. ``*_time_s`` values are
@@ -52,9 +67,19 @@ commanded torque it recorded (what the robot was asked to apply).
 
 Joint columns are matched to the robot by name, never by index.
 
+Finished or not
+---------------
+A segment is completed when the artifact's segments follow the scenario's sequence and the
+task frame comes within ``task.arrival_tolerance`` of the segment's end waypoint (the
+checker's own positions) before the end of the next segment. An artifact that does not
+complete every segment is ``finished: false`` and has no cycle time (``null``).
+
 Output
 ------
-:func:`evaluate` returns the contract keys (see its docstring) plus ``scenario``,
+:func:`evaluate` returns the contract keys (see its docstring) plus ``verdict`` (``safe``,
+``unsafe``, ``limit violations``, ``not finished``, ``inconsistent``), ``consistent``,
+``consistency``, ``judged_robot``, ``finished``, ``completed_segments``,
+``expected_segments``, ``scenario``,
 ``duration_s``, ``unsafe_tolerance`` and ``claimed_vs_checked`` (Plan: largest difference
 between the plan's ``tau`` and the recomputed torque at its knots; Log, per POI of the log:
 largest differences of the controller's ``m_u``, ``v_safe`` and ``v`` from the checker's and
@@ -795,19 +820,22 @@ def _waypoint_errors(
     return out
 
 
-def _completed_segments(
-    scenario: Scenario, segments: list[Segment], waypoint_errors: list[dict[str, Any]]
-) -> int:
+def _completed_segments(scenario: Scenario, segments: list[Segment], s: CheckSeries) -> int:
     """How many of the scenario's segments the artifact completed, in order: its segments
-    (sorted by time) must follow the scenario's sequence, and the checker's own position
-    error at each segment's end must be within ``task.arrival_tolerance``."""
+    (sorted by time) follow the scenario's sequence, and the task frame comes within
+    ``task.arrival_tolerance`` of each segment's end waypoint (the checker's own positions)
+    between the segment's start and the end of the next segment (or of the artifact: a
+    controller may end its segment on the reference's clock and arrive a few ms later)."""
     tol = float(scenario.spec.task.arrival_tolerance)
     done = 0
-    # waypoint_errors[0] is the first segment's start, [i + 1] the end of segment i
     for i, (seg, (a, b)) in enumerate(zip(segments, scenario.segments, strict=False)):
-        err = waypoint_errors[i + 1]["position_error_m"] if i + 1 < len(waypoint_errors) else None
+        if (seg.start, seg.end) != (a, b) or b not in scenario.waypoints:
+            break
+        t_end = segments[i + 1].t1 if i + 1 < len(segments) else s.t[-1]
+        window = (s.t >= seg.t0 - _SEG_TOL) & (s.t <= t_end + _SEG_TOL) & s.valid
+        dist = np.linalg.norm(s.task_position[window] - scenario.waypoints[b].translation, axis=1)
         # (1e-9 relative: the controller's test of the same number may round the other way)
-        if (seg.start, seg.end) != (a, b) or err is None or err > tol * (1 + 1e-9):
+        if dist.size == 0 or dist.min() > tol * (1 + 1e-9):
             break
         done += 1
     return done
@@ -951,7 +979,7 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
     wp = _waypoint_errors(scenario, artifact, segments, notes)
     pos_err = [e["position_error_m"] for e in wp if e["position_error_m"] is not None]
     rot_err = [e["rotation_error_rad"] for e in wp if e["rotation_error_rad"] is not None]
-    completed = _completed_segments(scenario, segments, wp)
+    completed = _completed_segments(scenario, segments, s)
     finished = completed == len(scenario.segments)
     cycle: float | None = None
     if finished:
