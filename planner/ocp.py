@@ -98,8 +98,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from planner.groups import ConstraintGroup, Nlp, Point, default_groups
+from planner.groups.base import REF_ROWS
 from safemotion.exceptions import PlannerError
 from safemotion.path import Line, task_lines
+from safemotion.scenario import Scenario
 
 __all__ = ["OcpOptions", "OcpResult", "TaskOcp", "exposure_table"]
 
@@ -108,46 +111,60 @@ FloatArray = np.ndarray
 
 @dataclasses.dataclass(frozen=True)
 class OcpOptions:
-    """Options of :class:`TaskOcp` (defaults from the scenario's ``planner`` block).
+    """Options of :class:`TaskOcp`. The fields of the scenario's ``planner`` block have no
+    default here (:class:`safemotion.scenario.PlannerSpec` holds them): build the options with
+    :meth:`from_scenario`.
 
     Attributes:
         nodes_per_segment: Intervals N per segment.
-        safety: Enforce the safety constraints (False: the no-safety optimum).
+        max_iter: Solver iteration limit.
         safety_margin: Speed margin [-] (module docstring).
         torque_margin: Torque margin [-].
         tube_radius: Tube radius [m]; 0 makes the line an equality at the nodes.
         orientation_tolerance: Orientation tolerance [rad]; 0: equality.
         regularisation: Weight [s] of the acceleration regularisation.
+        solver: The NLP solver (CasADi ``nlpsol`` plugin; ``ipopt``).
+        between_nodes: ``check`` or ``refine`` (:func:`planner.solve.plan_ocp`).
+        safety: Enforce the safety constraints (False: the no-safety optimum).
         grazing_cos: Cosine [-] below which a face counts as grazing (treated as exposed).
         hidden_slope: Margin [s/m] of the hidden-face condition ``v·a <= -slope |v|²``.
-        midpoints: Intermediate checks at interval midpoints (safety, position).
-        max_iter: IPOPT iteration limit.
+        midpoints: Intermediate checks between the nodes (safety, cone, RCM; positions at
+            the interval midpoints).
+        checks_per_interval: Check points per interval (at fractions j / (m + 1)).
+        jerk_regularisation: Weight [s] of the squared acceleration steps.
         tol: IPOPT tolerance.
         verbose: IPOPT print level 5 (on stderr) instead of 0.
         lock_path: Optional nominal joint path per segment, each (M, n) samples over the
             segment's progress [0, 1]: joint ``lock_joint`` is then tied to it, which with the
             six task equalities locks the null space (cross-check with toppra).
         lock_joint: Joint index tied to the nominal path in ``lock_path`` mode.
-        direction_cone: Half-angle [rad] of the cone around the line direction that holds the
-            task frame's velocity (``path: line``; module docstring).
         jit: Compile the NLP's functions with the C compiler (CasADi JIT).
-        compiled: Hessian of the Lagrangian from compiled per-point Hessians
-            (:mod:`planner.compiled`; off with ``jit``).
+        expand: Expand the NLP's MX functions to SX.
+        hessian: IPOPT's ``hessian_approximation`` (``exact`` or ``limited-memory``).
+        ipopt_options: Further IPOPT options (name, value).
+        direction_cone: Half-angle [rad] of the cone around the line direction that holds the
+            task frame's velocity (``path: line``; :mod:`planner.groups.cone`).
+        compiled: Constraint Jacobian and Hessian of the Lagrangian from compiled per-point
+            derivatives (:mod:`planner.compiled`; off with ``jit``).
+        extra_groups: Constraint groups added to the registered ones
+            (:data:`planner.groups.DEFAULT_GROUPS`) for this OCP, after them.
     """
 
-    nodes_per_segment: int = 20
+    nodes_per_segment: int
+    max_iter: int
+    safety_margin: float
+    torque_margin: float
+    tube_radius: float
+    orientation_tolerance: float
+    regularisation: float
+    solver: str
+    between_nodes: str
     safety: bool = True
-    safety_margin: float = 0.02
-    torque_margin: float = 0.02
-    tube_radius: float = 1e-3
-    orientation_tolerance: float = 5e-3
-    regularisation: float = 1e-3
     grazing_cos: float = 0.05
     hidden_slope: float = 0.05
     midpoints: bool = True
     checks_per_interval: int = 3
     jerk_regularisation: float = 1e-3
-    max_iter: int = 3000
     tol: float = 1e-7
     verbose: bool = False
     lock_path: tuple[FloatArray, ...] | None = None
@@ -158,9 +175,11 @@ class OcpOptions:
     ipopt_options: tuple[tuple[str, Any], ...] = ()
     direction_cone: float = 0.02
     compiled: bool = True
+    extra_groups: tuple[ConstraintGroup, ...] = ()
 
     @classmethod
-    def from_scenario(cls, scenario: Any, **overrides: Any) -> OcpOptions:
+    def from_scenario(cls, scenario: Scenario, **overrides: Any) -> OcpOptions:
+        """The scenario's ``planner`` block, then ``overrides`` (any field)."""
         p = scenario.spec.planner
         base: dict[str, Any] = {
             "nodes_per_segment": int(p.nodes_per_segment),
@@ -170,6 +189,8 @@ class OcpOptions:
             "tube_radius": float(p.tube_radius),
             "orientation_tolerance": float(p.orientation_tolerance),
             "regularisation": float(p.regularisation),
+            "solver": str(p.solver),
+            "between_nodes": str(p.between_nodes),
         }
         base.update(overrides)
         return cls(**base)
@@ -215,17 +236,6 @@ class OcpResult:
         return sorted(bad, key=lambda kv: -kv[1])
 
 
-REF_ROWS = 25
-"""Rows of a node's line reference: start p0 (3), basis e1, e2 (3 + 3), direction d (3),
-vec(R_start) (9), rotation axis a (3, start frame) and rate κ [rad/m] (1)."""
-
-
-def _orientation_error(R: Any, R_ref: Any) -> Any:
-    """Sine-vector ½ vee(R_refᵀ R − Rᵀ R_ref) (3,) [-] (≈ rotation vector for small errors)."""
-    E = R_ref.T @ R
-    return 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
-
-
 def _perp_basis(d: FloatArray) -> tuple[FloatArray, FloatArray]:
     a = np.eye(3)[int(np.argmin(np.abs(d)))]
     e1 = np.cross(d, a)
@@ -233,7 +243,7 @@ def _perp_basis(d: FloatArray) -> tuple[FloatArray, FloatArray]:
     return e1, np.cross(d, e1)
 
 
-def exposure_table(scenario: Any, grazing_cos: float = 0.05) -> list[list[list[str]]]:
+def exposure_table(scenario: Scenario, grazing_cos: float = 0.05) -> list[list[list[str]]]:
     """Exposure of every face per segment: ``table[i][p][f]`` in {exposed, hidden, grazing}.
 
     See the module docstring (POIs at the task frame only can be hidden or grazing).
@@ -281,6 +291,21 @@ def _stdout_to_stderr() -> Iterator[None]:
         os.close(saved)
 
 
+def _layout(outputs: dict[str, Any]) -> dict[str, tuple[int, int]]:
+    """Start row and size of every named output in the stacked point function."""
+    out, start = {}, 0
+    for name, expr in outputs.items():
+        out[name] = (start, int(expr.numel()))
+        start += int(expr.numel())
+    return out
+
+
+def _bound(value: Any, m: int) -> FloatArray:
+    """A bound (scalar, or an array in its expression's shape: column-major) as (m,)."""
+    a = np.asarray(value, float)
+    return np.broadcast_to(a.reshape(-1, order="F") if np.ndim(value) else a, (m,)).copy()
+
+
 class TaskOcp:
     """The free-time OCP of a scenario's task (module docstring).
 
@@ -289,7 +314,7 @@ class TaskOcp:
         options: The options.
     """
 
-    def __init__(self, scenario: Any, options: OcpOptions):
+    def __init__(self, scenario: Scenario, options: OcpOptions):
         t0 = time.perf_counter()
         self.sc = scenario
         self.opt = options
@@ -300,112 +325,81 @@ class TaskOcp:
         self.n = self.robot.n
         self.K = self.S * self.N + 1
         self.exposure = exposure_table(scenario, options.grazing_cos)
+        self.use_safety = options.safety and len(scenario.pois) > 0
+        groups = [*default_groups(), *options.extra_groups]
+        names = [grp.name for grp in groups]
+        dup = sorted({nm for nm in names if names.count(nm) > 1})
+        if dup or "" in names:
+            raise PlannerError(f"constraint group names must be unique and set: {names}")
+        self.constraint_groups: list[ConstraintGroup] = [g for g in groups if g.active(self)]
         self._build()
         self.build_time_s = time.perf_counter() - t0
 
     def __repr__(self) -> str:
         return f"TaskOcp({self.sc.name!r}, S={self.S}, N={self.N}, n={self.n})"
 
+    def group(self, name: str) -> ConstraintGroup:
+        """The active constraint group ``name``."""
+        for grp in self.constraint_groups:
+            if grp.name == name:
+                return grp
+        valid = ", ".join(g.name for g in self.constraint_groups)
+        raise PlannerError(f"no active constraint group {name!r}; valid: {valid}")
+
+    @property
+    def has_checks(self) -> bool:
+        """Whether there are check points between the nodes (and outputs to evaluate there)."""
+        return bool(self.fractions()) and self.f_mid is not None
+
     # ------------------------------------------------------------------ point functions
     def _point_functions(self) -> None:
-        """One SX function per kind of evaluation point (node, midpoint), shared by all points.
-
-        ``M y`` is computed as ``RNEA(q, 0, y)`` without gravity (O(n), much smaller than the
-        twin's mass-matrix expression, whose second derivatives dominated the Hessian).
-        """
-        twin, n, sc = self.robot.casadi, self.n, self.sc
-        lim = self.robot.limits
-        q, v, a_in, a_out = (ca.SX.sym(s, n) for s in ("q", "v", "a_in", "a_out"))
-        ys = [ca.SX.sym(f"y{j}", n) for j in range(len(sc.pois))]
-        ref = ca.SX.sym("ref", REF_ROWS)  # p0, e1, e2, d, vec(R_start), axis, rad per metre
-        p0, e1, e2, dvec = ref[0:3], ref[3:6], ref[6:9], ref[9:12]
-        p, R = twin.frame_pose_expr(q, sc.task_frame)
-        dp = p - p0
-        # reference orientation at the frame's own progress along the line (as the line's
-        # pose(s)): R_start exp(φ [a]x), φ = κ d·(p − p0), by Rodrigues (smooth at κ = 0)
-        A = ca.skew(ref[21:24])
-        phi = ref[24] * ca.dot(dvec, dp)
-        Rref = ca.reshape(ref[12:21], 3, 3) @ (
-            ca.DM.eye(3) + ca.sin(phi) * A + (1 - ca.cos(phi)) * (A @ A)
-        )
-        pose_out = ca.vertcat(
-            ca.dot(e1, dp), ca.dot(e2, dp), ca.dot(dvec, dp), _orientation_error(R, Rref)
-        )
-        self.f_pos = ca.Function("pos", [q], [p, ca.reshape(R, 9, 1)])
-        # direction cone: lateral task-frame velocity <= tan(cone) * velocity along the line
-        Jt = twin.frame_jacobian_expr(q, sc.task_frame)[:3, :]
-        vt = Jt @ v
-        kc = float(np.tan(self.opt.direction_cone))
-        along = ca.dot(dvec, vt)
-        cone = ca.vertcat(
-            ca.dot(e1, vt) - kc * along,
-            -ca.dot(e1, vt) - kc * along,
-            ca.dot(e2, vt) - kc * along,
-            -ca.dot(e2, vt) - kc * along,
-        )
-        amax, taumax = ca.DM(lim.a_max), ca.DM(lim.tau_max)
-
-        def tau(acc: Any) -> Any:
-            t = twin.rnea_expr(q, v, acc * amax)
-            if sc.with_armature:
-                t = t + ca.DM(self.robot.armature) * acc * amax
-            return t / taumax
-
-        k = 1.0 / (1.0 - self.opt.safety_margin) ** 2
-        zero = ca.DM.zeros(n)
-        safety: list[Any] = []
-        for poi, y in zip(sc.pois, ys, strict=True):
-            J = twin.frame_jacobian_expr(q, poi.frame)
-            _, Rp = twin.frame_pose_expr(q, poi.frame)
-            Jv = J[:3, :]
-            vp = Jv @ v
-            f = Jv.T @ vp
-            My = twin.rnea_expr(q, zero, y, gravity=False)
-            if sc.with_armature:
-                My = My + ca.DM(self.robot.armature) * y
-            s = ca.dot(vp, vp)
-            w = ca.dot(f, y)
-            res, dots = [], []
-            for face in poi.faces:
-                # residual in units of (0.5 m/s)^4 (O(1) near the limit)
-                res.append(face.curve.speed_residual(k * s, k * w) / 0.0625)
-                if face.axis is None:
-                    dots.append(ca.SX(0))
-                else:
-                    dots.append(ca.dot(vp, Rp @ ca.DM(face.axis)) + self.opt.hidden_slope * s)
-            safety += [My - f, ca.vertcat(*res), ca.vertcat(*dots)]
-        use = self.opt.safety and len(sc.pois) > 0
-        self._use_safety = use
-        rcm_out: list[Any] = []
-        self._trocar = getattr(sc, "trocar", None)
-        if self._trocar is not None:
-            from safemotion.rcm import RcmConstraint
-
-            rc = RcmConstraint.from_trocar(self.robot, self._trocar)
-            e, depth, _ = rc.error_expr(q)
-            rcm_out = [ca.vertcat(e, depth)]
-        node_out = [tau(a_in), tau(a_out), pose_out, cone] + (safety if use else []) + rcm_out
-        node_in = [q, v, a_in, a_out, ref] + (ys if use else [])
-        self.f_node = ca.Function("node", node_in, node_out)
-        mid_in = [q, v, ref, *ys] if use else [q, v, ref]
-        mid_out = [cone] + (safety if use else []) + rcm_out
-        self.f_mid = ca.Function("mid", mid_in, mid_out) if mid_out else None
-        # the same as functions of the point's own decision variables z (compiled Hessians)
-        yz = ys if use else []
-        self._node_rows = np.cumsum([0] + [int(o.numel()) for o in node_out])
+        """One SX function per kind of evaluation point (node, check point), stacking the
+        active groups' named outputs (ordered by ``point_rank``, then registration), shared
+        by all points; the same as functions of the point's own decision variables ``z``
+        (``f_node_z``, ``f_mid_z``: compiled derivatives)."""
+        n, sc, use = self.n, self.sc, self.use_safety
+        ys = [ca.SX.sym(f"y{j}", n) for j in range(len(sc.pois))] if use else []
+        pt = Point(self, ys)
+        node_out: dict[str, Any] = {}
+        mid_out: dict[str, Any] = {}
+        order = sorted(enumerate(self.constraint_groups), key=lambda ig: (ig[1].point_rank, ig[0]))
+        for _, grp in order:
+            for outs, new in (
+                (node_out, grp.node_outputs(self, pt)),
+                (mid_out, grp.mid_outputs(self, pt)),
+            ):
+                for name, expr in new.items():
+                    if name in outs and outs[name] is not expr:
+                        raise PlannerError(
+                            f"constraint group {grp.name!r} declares point output {name!r} "
+                            "with another expression than an earlier group (share it through "
+                            "Point.shared)"
+                        )
+                    outs.setdefault(name, expr)
+        if not node_out:
+            raise PlannerError("no constraint group has a node output (the waypoint group?)")
+        q, v, a_in, a_out, ref = pt.q, pt.v, pt.a_in, pt.a_out, pt.ref
+        self._node_outputs = _layout(node_out)
+        self._node_rows = np.cumsum([0] + [int(o.numel()) for o in node_out.values()])
+        self.f_node = ca.Function("node", [q, v, a_in, a_out, ref, *ys], list(node_out.values()))
         self.f_node_z = ca.Function(
-            "node_z", [ca.vertcat(q, v, a_in, a_out, *yz), ref], [ca.vertcat(*node_out)]
+            "node_z", [ca.vertcat(q, v, a_in, a_out, *ys), ref], [ca.vertcat(*node_out.values())]
         )
-        self.f_mid_z = None
+        self.f_mid: ca.Function | None = None
+        self.f_mid_z: ca.Function | None = None
+        self._mid_outputs = _layout(mid_out)
+        self._mid_rows = np.cumsum([0] + [int(o.numel()) for o in mid_out.values()])
         if mid_out:
-            self._mid_rows = np.cumsum([0] + [int(o.numel()) for o in mid_out])
+            mid_in = [q, v, ref, *ys]
+            self.f_mid = ca.Function("mid", mid_in, list(mid_out.values()))
+            amax = ca.DM(self.robot.limits.a_max)
             T_seg, c = ca.SX.sym("T"), ca.SX.sym("c")  # c: fraction of the segment (c_i / N)
             ch = c * T_seg
             a_phys = a_in * amax
-            mid_at = ca.Function("mid_at", mid_in, [ca.vertcat(*mid_out)])
-            args = [q + ch * v + 0.5 * ch**2 * a_phys, v + ch * a_phys, ref, *yz]
+            mid_at = ca.Function("mid_at", mid_in, [ca.vertcat(*mid_out.values())])
+            args = [q + ch * v + 0.5 * ch**2 * a_phys, v + ch * a_phys, ref, *ys]
             self.f_mid_z = ca.Function(
-                "mid_z", [ca.vertcat(q, v, a_in, T_seg, *yz), ca.vertcat(ref, c)], [mid_at(*args)]
+                "mid_z", [ca.vertcat(q, v, a_in, T_seg, *ys), ca.vertcat(ref, c)], [mid_at(*args)]
             )
 
     # ----------------------------------------------------------------------- the NLP
@@ -459,8 +453,8 @@ class TaskOcp:
         A = ca.MX.sym("A", n, S * N)
         T = ca.MX.sym("T", S)
         P = len(sc.pois)
-        use_safety = self._use_safety
-        fr = self._fractions()
+        use_safety = self.use_safety
+        fr = self.fractions()
         Mmid = S * N * len(fr)
         Yn = [ca.MX.sym(f"Yn{j}", n, K) for j in range(P)] if use_safety else []
         Ym = [ca.MX.sym(f"Ym{j}", n, Mmid) for j in range(P)] if use_safety and Mmid else []
@@ -475,184 +469,78 @@ class TaskOcp:
         h_int = (ca.DM(sel).T @ T).T  # (1, S N)
         amax = ca.DM(lim.a_max)
         Aphys = A * ca.repmat(amax, 1, S * N)
+        Hn = ca.repmat(h_int, n, 1)
+        ref, pose_lo, pose_hi = self._node_references()
+        wp = np.isfinite(pose_lo[0]) & (pose_lo[0] == pose_hi[0])
+        nlp = Nlp(
+            Q=Q,
+            V=V,
+            A=A,
+            T=T,
+            h=h_int,
+            Hn=Hn,
+            Aphys=Aphys,
+            ref=ref,
+            pose_lo=pose_lo,
+            pose_hi=pose_hi,
+            waypoint_nodes=np.flatnonzero(wp).tolist(),
+            inner_nodes=np.flatnonzero(~wp).tolist(),
+        )
+
+        # the point functions at every node and check point, by output name
+        zero_col = ca.MX.zeros(n, 1)
+        A_in = ca.horzcat(zero_col, A)
+        A_out = ca.horzcat(A, zero_col)
+        at_nodes = self.f_node.map(K).call([Q, V, A_in, A_out, ca.DM(ref), *Yn])
+        values = {"node": dict(zip(self._node_outputs, at_nodes, strict=True))}
+        if self.has_checks:
+            assert self.f_mid is not None
+            q0, v0 = Q[:, :-1], V[:, :-1]
+            Qm = ca.horzcat(*[q0 + c * Hn * v0 + 0.5 * (c * Hn) ** 2 * Aphys for c in fr])
+            Vm = ca.horzcat(*[v0 + c * Hn * Aphys for c in fr])
+            ref_int = np.tile(ref[:, 1:], (1, len(fr)))  # an interval's end node carries its line
+            at_checks = self.f_mid.map(Mmid).call([Qm, Vm, ca.DM(ref_int), *Ym])
+            values["mid"] = dict(zip(self._mid_outputs, at_checks, strict=True))
+        layout = {"node": (self._node_outputs, K), "mid": (self._mid_outputs, Mmid)}
 
         g: list[Any] = []
         lbg: list[FloatArray] = []
         ubg: list[FloatArray] = []
-        self.groups: list[tuple[str, int, int]] = []
-        count = [0]
-        rest: list[tuple[int, Any]] = []  # groups not from a point function: (start, expr)
+        self.blocks: list[tuple[str, int, int]] = []
+        count = 0
+        rest: list[tuple[int, Any]] = []  # rows not from a point function: (start, expr)
         srcs: list[tuple[str, FloatArray, list[int], int]] = []
-
-        def add(
-            name: str, expr: Any, lo: Any, hi: Any, src: tuple[str, Any, Any] | None = None
-        ) -> None:
-            """Append a constraint group; ``src``: (point kind, its output rows, its points)."""
-            e = ca.vec(expr)
-            m = e.shape[0]
-            g.append(e)
-            if src is None:
-                rest.append((count[0], e))
-            else:
-                srcs.append((src[0], np.asarray(src[1], int), list(src[2]), count[0]))
-            lbg.append(
-                np.broadcast_to(
-                    np.asarray(lo, float).reshape(-1, order="F")
-                    if np.ndim(lo)
-                    else np.asarray(lo, float),
-                    (m,),
-                ).copy()
-            )
-            ubg.append(
-                np.broadcast_to(
-                    np.asarray(hi, float).reshape(-1, order="F")
-                    if np.ndim(hi)
-                    else np.asarray(hi, float),
-                    (m,),
-                ).copy()
-            )
-            self.groups.append((name, count[0], count[0] + m))
-            count[0] += m
-
-        # exact double-integrator dynamics
-        Hn = ca.repmat(h_int, n, 1)
-        q0, v0 = Q[:, :-1], V[:, :-1]
-        add("dynamics (position)", Q[:, 1:] - (q0 + Hn * v0 + 0.5 * Hn**2 * Aphys), 0, 0)
-        add("dynamics (velocity)", V[:, 1:] - (v0 + Hn * Aphys), 0, 0)
-
-        # node function: torque at both ends of every interval, pose, safety
-        zero_col = ca.MX.zeros(n, 1)
-        A_in = ca.horzcat(zero_col, A)
-        A_out = ca.horzcat(A, zero_col)
-        ref, pose_lo, pose_hi = self._node_references()
-        outs = self.f_node.map(K)(Q, V, A_in, A_out, ca.DM(ref), *Yn)
-        lim_t = 1.0 - opt.torque_margin
-        t_lo = np.full((n, K), -lim_t)
-        t_hi = np.full((n, K), lim_t)
-        t_lo_in, t_hi_in = t_lo.copy(), t_hi.copy()
-        t_lo_in[:, 0], t_hi_in[:, 0] = -np.inf, np.inf
-        t_lo_out, t_hi_out = t_lo.copy(), t_hi.copy()
-        t_lo_out[:, -1], t_hi_out[:, -1] = -np.inf, np.inf
-        nr = self._node_rows
-        allk = list(range(K))
-
-        def node(o: int, rows: Any = None, cols: Any = None) -> tuple[str, Any, Any]:
-            """Source of a node-output slice: output o's rows (default all), points (all)."""
-            r = np.arange(nr[o + 1] - nr[o]) if rows is None else np.asarray(rows)
-            return ("node", nr[o] + r, allk if cols is None else cols)
-
-        add("torque limits", outs[0], t_lo_in, t_hi_in, node(0))
-        add("torque limits", outs[1], t_lo_out, t_hi_out, node(1))
-        wp = np.isfinite(pose_lo[0]) & (pose_lo[0] == pose_hi[0])
-        pose = outs[2]
-        wpk = np.flatnonzero(wp).tolist()
-        add("waypoint pose", pose[:, wpk], pose_lo[:, wp], pose_hi[:, wp], node(2, None, wpk))
-        inner = np.flatnonzero(~wp).tolist()
-        if sc.spec.task.path == "line":
-            add(
-                "straight-line tube",
-                pose[:3, inner],
-                pose_lo[:3, ~wp],
-                pose_hi[:3, ~wp],
-                node(2, range(3), inner),
-            )
-        if sc.spec.task.orientation == "hold":
-            add(
-                "orientation hold",
-                pose[3:, inner],
-                pose_lo[3:, ~wp],
-                pose_hi[3:, ~wp],
-                node(2, range(3, 6), inner),
-            )
-
-        # position limits at interval midpoints (nodes: bounds on x)
-        if opt.midpoints:
-            Qh = q0 + 0.5 * Hn * v0 + 0.125 * Hn**2 * Aphys
-            add("joint position limits", Qh, np.tile(lim.q_min, S * N), np.tile(lim.q_max, S * N))
-        # intermediate safety check points at fractions c of every interval
-        Qm = (
-            ca.horzcat(*[q0 + c * Hn * v0 + 0.5 * (c * Hn) ** 2 * Aphys for c in fr])
-            if fr
-            else None
-        )
-        Vm = ca.horzcat(*[v0 + c * Hn * Aphys for c in fr]) if fr else None
-
-        # locked null space (cross-check): joint j follows the nominal path by progress
-        if opt.lock_path is not None:
-            j = opt.lock_joint
-            for i, (line, qpath) in enumerate(zip(self.lines, opt.lock_path, strict=True)):
-                grid = np.linspace(0.0, 1.0, qpath.shape[0])
-                interp = ca.interpolant(
-                    f"lock{i}", "bspline", [grid.tolist()], qpath[:, j].tolist()
-                )
-                d = line.direction
-                p0 = line.start.translation
-                for k in range(i * N + 1, (i + 1) * N):
-                    p, _ = self.f_pos(Q[:, k])
-                    lam = ca.dot(ca.DM(d), p - p0) / line.length
-                    lam = ca.fmin(ca.fmax(lam, 0), 1)
-                    add("locked null space", Q[j, k] - interp(lam), 0, 0)
-
-        mid_outs: list[Any] | None = None
-        if Mmid:
-            assert self.f_mid is not None and Qm is not None and Vm is not None
-            ref_int = np.tile(ref[:, 1:], (1, len(fr)))  # an interval's end node carries its line
-            # call(): a list also when f_mid has a single output (no safety, no trocar)
-            mid_outs = self.f_mid.map(Mmid).call([Qm, Vm, ca.DM(ref_int), *Ym])
-        allm = list(range(Mmid))
-
-        def mid(o: int, rows: Any = None) -> tuple[str, Any, Any]:
-            mr = self._mid_rows
-            r = np.arange(mr[o + 1] - mr[o]) if rows is None else np.asarray(rows)
-            return ("mid", mr[o] + r, allm)
-
-        if sc.spec.task.path == "line":
-            cone_ok = np.ones(K, bool)
-            cone_ok[self._rest_nodes()] = False
-            ck = np.flatnonzero(cone_ok).tolist()
-            add("direction of motion (cone)", outs[3][:, ck], -np.inf, 0.0, node(3, None, ck))
-            if mid_outs is not None:
-                add("direction of motion (cone)", mid_outs[0], -np.inf, 0.0, mid(0))
-        # trocar: zero lateral RCM error at every node and check point, depth bounds at nodes
-        if self._trocar is not None:
-            tr = self._trocar
-            rcm = outs[-1]
-            last = len(nr) - 2
-            # at the waypoints the pose equalities already fix the shaft: [J_rcm; J_task] has
-            # rank n - 1 there on both trocar robots, so an RCM equality on top is redundant
-            # (IPOPT's multipliers diverged); a band of half the checker's 0.01 mm instead
-            eqk = [k for k in range(K) if k not in set(wpk)]
-            add("RCM lateral error", rcm[:2, eqk], 0, 0, node(last, range(2), eqk))
-            add("RCM lateral error", rcm[:2, wpk], -5e-6, 5e-6, node(last, range(2), wpk))
-            add("insertion depth", rcm[2, :], tr.depth_min, tr.depth_max, node(last, [2]))
-            if mid_outs is not None:
-                # between the nodes: within half the checker's 0.01 mm (equalities at three
-                # check points per interval would over-determine the accelerations)
-                tol = 5e-6
-                lastm = len(self._mid_rows) - 2
-                add("RCM lateral error", mid_outs[-1][:2, :], -tol, tol, mid(lastm, range(2)))
-        # safety
-        if use_safety:
-            rest_nodes = self._rest_nodes()
-            for j, poi in enumerate(sc.pois):
-                F = len(poi.faces)
-                lo_r, hi_r, lo_d, hi_d = self._safety_bounds(j, F, rest_nodes)
-                o = 4 + 3 * j
-                eq, res, dots = outs[o : o + 3]
-                add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0, node(o))
-                add(f"safety ({poi.name})", res, lo_r[0], hi_r[0], node(o + 1))
-                add(f"exposure prediction ({poi.name})", dots, lo_d[0], hi_d[0], node(o + 2))
-                if mid_outs is not None:
-                    o = 1 + 3 * j
-                    eq, res, dots = mid_outs[o : o + 3]
-                    add(f"lifted M y = Jv^T v ({poi.name})", eq, 0, 0, mid(o))
-                    add(f"safety ({poi.name})", res, lo_r[1], hi_r[1], mid(o + 1))
-                    add(f"exposure prediction ({poi.name})", dots, lo_d[1], hi_d[1], mid(o + 2))
+        for grp in self.constraint_groups:
+            for r in grp.rows(self, nlp):
+                if r.kind is None:
+                    e = ca.vec(r.expr)
+                    rest.append((count, e))
+                else:
+                    names, npts = layout[r.kind]
+                    if r.output not in names:
+                        raise PlannerError(
+                            f"constraint group {grp.name!r}: no {r.kind} output {r.output!r}; "
+                            f"valid: {', '.join(names)}"
+                        )
+                    start, size = names[r.output]
+                    val = values[r.kind][r.output]
+                    rows = list(range(size)) if r.rows is None else list(r.rows)
+                    pts = list(range(npts)) if r.points is None else list(r.points)
+                    if r.rows is not None or r.points is not None:
+                        val = val[rows, pts]
+                    e = ca.vec(val)
+                    srcs.append((r.kind, start + np.asarray(rows, int), pts, count))
+                m = e.shape[0]
+                g.append(e)
+                lbg.append(_bound(r.lo, m))
+                ubg.append(_bound(r.hi, m))
+                self.blocks.append((r.label, count, count + m))
+                count += m
 
         # bounds on x
         vmax = np.tile(lim.v_max, K).reshape(K, n).T.copy()
         vlo = -vmax.copy()
-        for k in self._rest_nodes():
+        for k in self.rest_nodes():
             vmax[:, k] = 0.0
             vlo[:, k] = 0.0
         lb = [
@@ -684,7 +572,7 @@ class TaskOcp:
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._x = x
         self._parts = parts
-        nlp = {"x": x, "f": cost, "g": self.g}
+        problem = {"x": x, "f": cost, "g": self.g}
         ipopt = {
             "max_iter": int(opt.max_iter),
             "tol": opt.tol,
@@ -702,8 +590,12 @@ class TaskOcp:
             "sb": "yes",
             **dict(opt.ipopt_options),
         }
+        if opt.solver != "ipopt":
+            raise PlannerError(
+                f"planner.solver {opt.solver!r}: the OCP sets IPOPT's options only; valid: ipopt"
+            )
         solver_opts: dict[str, Any] = {
-            "ipopt": ipopt,
+            opt.solver: ipopt,
             "print_time": False,
             "error_on_fail": False,
             "expand": opt.expand,
@@ -720,7 +612,7 @@ class TaskOcp:
                     "jit_options": {"flags": ["-O1"], "verbose": False, "directory": _jit_dir()},
                 }
             )
-        self.solver = ca.nlpsol("ocp", "ipopt", nlp, solver_opts)
+        self.solver = ca.nlpsol("ocp", opt.solver, problem, solver_opts)
         self.g_fun = ca.Function("g", [x], [self.g])
 
     def _compiled_derivatives(
@@ -741,7 +633,7 @@ class TaskOcp:
 
         n, N, S, K, nx = self.n, self.N, self.S, self.K, self._nx
         ng = self.g.shape[0]
-        P = len(self.sc.pois) if self._use_safety else 0
+        P = len(self.sc.pois) if self.use_safety else 0
         Mmid = S * N * len(fr)
         offV, offA = n * K, 2 * n * K
         offT = offA + n * S * N
@@ -811,57 +703,17 @@ class TaskOcp:
         )
         return hess, jac
 
-    def _fractions(self) -> list[float]:
+    def fractions(self) -> list[float]:
         """Fractions of an interval where the safety is checked between the nodes."""
         if not self.opt.midpoints or self.opt.checks_per_interval < 1:
             return []
         m = int(self.opt.checks_per_interval)
         return [(j + 1) / (m + 1) for j in range(m)]
 
-    def _rest_nodes(self) -> list[int]:
+    def rest_nodes(self) -> list[int]:
         if self.sc.spec.task.rest_at_waypoints:
             return [i * self.N for i in range(self.S + 1)]
         return [0, self.K - 1]
-
-    def _safety_bounds(
-        self, j: int, F: int, rest_nodes: list[int]
-    ) -> tuple[list[FloatArray], list[FloatArray], list[FloatArray], list[FloatArray]]:
-        """Bounds (nodes, midpoints) of the residual and exposure rows of POI j."""
-        N, S, K = self.N, self.S, self.K
-        inf = np.inf
-        lo_r = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
-        hi_r = [np.full((F, K), inf), np.full((F, S * N), inf)]
-        lo_d = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
-        hi_d = [np.full((F, K), inf), np.full((F, S * N), inf)]
-        for i in range(S):
-            kinds = self.exposure[i][j]
-            node_idx = np.arange(i * N, (i + 1) * N + 1)
-            mid_idx = np.arange(i * N, (i + 1) * N)
-            for f, kind in enumerate(kinds):
-                for arr_r, arr_d, idx in (
-                    (hi_r[0], hi_d[0], node_idx),
-                    (hi_r[1], hi_d[1], mid_idx),
-                ):
-                    if kind == "hidden":
-                        arr_d[f, idx] = np.minimum(arr_d[f, idx], 0.0)
-                    else:
-                        arr_r[f, idx] = 0.0
-        for k in rest_nodes:
-            hi_r[0][:, k] = inf
-            hi_d[0][:, k] = inf
-        # where one face is hidden on one side of a non-rest node and exposed on the other,
-        # the exposed side wins (the hidden prediction is dropped)
-        for a in (hi_d[0],):
-            a[np.isfinite(hi_r[0])] = inf
-        reps = max(len(self._fractions()), 1)
-        for arrs in (lo_r, hi_r, lo_d, hi_d):
-            arrs[1] = np.tile(arrs[1], (1, reps))
-        return (
-            [x.T.reshape(-1) for x in lo_r],
-            [x.T.reshape(-1) for x in hi_r],
-            [x.T.reshape(-1) for x in lo_d],
-            [x.T.reshape(-1) for x in hi_d],
-        )
 
     # ------------------------------------------------------------------- guesses / solve
     def pack(self, q: FloatArray, durations: FloatArray) -> FloatArray:
@@ -885,14 +737,14 @@ class TaskOcp:
             if np.all(seg <= 1.0):
                 break
             durations *= np.maximum(seg / 0.9, 1.0)
-        for k in self._rest_nodes():
+        for k in self.rest_nodes():
             qd[k] = 0.0
         qdd = np.diff(qd, axis=0) / h[:, None]
         a = np.clip(qdd / self.robot.limits.a_max, -1, 1)
         vals = [q.T, qd.T, a.T, np.asarray(durations, float).reshape(S, 1)]
         P = len(self.sc.pois)
         if self.opt.safety and P:
-            fr = self._fractions()
+            fr = self.fractions()
             qm = (
                 np.vstack(
                     [
@@ -939,7 +791,7 @@ class TaskOcp:
         viol = np.maximum(self.lbg - gval, gval - self.ubg)
         viol = np.nan_to_num(viol, nan=np.inf)
         out: dict[str, float] = {}
-        for name, a, b in self.groups:
+        for name, a, b in self.blocks:
             if b > a:
                 out[name] = max(out.get(name, 0.0), float(np.max(viol[a:b])))
         xb = np.maximum(self.lbx - x, x - self.ubx)

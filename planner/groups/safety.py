@@ -1,0 +1,137 @@
+"""Safety of every POI's faces at the moving nodes and the check points (division-free
+residual of the face's curve), the lifted ``M y = Jvᵀ v`` and the hidden faces' prediction.
+
+For POI p and face f with curve c: ``c.speed_residual(k s, k w) <= 0`` with ``s = |v|²``,
+``w = (Jvᵀ v)ᵀ y``, ``M(q) y = Jvᵀ v`` and ``k = (1 − safety_margin)⁻²`` (the curve's
+condition at speed ``|v| / (1 − margin)``). ``M y`` is ``RNEA(q, 0, y)`` without gravity
+(O(n), much smaller than the twin's mass matrix). Hidden faces (exposure table of
+:mod:`planner.ocp`) get no speed limit but ``v·a + hidden_slope |v|² <= 0``. At rest nodes
+both are off: the residual's gradient vanishes there and it holds trivially.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+
+from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
+
+if TYPE_CHECKING:
+    from planner.ocp import TaskOcp
+
+RESIDUAL_SCALE = 0.0625
+"""The residual in units of (0.5 m/s)⁴ (O(1) near the limit)."""
+
+
+def _names(poi: str) -> tuple[str, str, str]:
+    return f"lifted ({poi})", f"safety ({poi})", f"exposure ({poi})"
+
+
+class Safety(ConstraintGroup):
+    """Per POI: the lifted equality (n rows), one residual and one exposure row per face."""
+
+    name = "safety"
+
+    def active(self, ocp: TaskOcp) -> bool:
+        return ocp.use_safety
+
+    def _outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+        def build() -> dict[str, Any]:
+            twin, sc, n = ocp.robot.casadi, ocp.sc, ocp.n
+            k = 1.0 / (1.0 - ocp.opt.safety_margin) ** 2
+            zero = ca.DM.zeros(n)
+            out: dict[str, Any] = {}
+            for poi, y in zip(sc.pois, pt.ys, strict=True):
+                J = twin.frame_jacobian_expr(pt.q, poi.frame)
+                _, Rp = twin.frame_pose_expr(pt.q, poi.frame)
+                Jv = J[:3, :]
+                vp = Jv @ pt.v
+                f = Jv.T @ vp
+                My = twin.rnea_expr(pt.q, zero, y, gravity=False)
+                if sc.with_armature:
+                    My = My + ca.DM(ocp.robot.armature) * y
+                s = ca.dot(vp, vp)
+                w = ca.dot(f, y)
+                res, dots = [], []
+                for face in poi.faces:
+                    res.append(face.curve.speed_residual(k * s, k * w) / RESIDUAL_SCALE)
+                    if face.axis is None:
+                        dots.append(ca.SX(0))
+                    else:
+                        dots.append(ca.dot(vp, Rp @ ca.DM(face.axis)) + ocp.opt.hidden_slope * s)
+                lifted, safety, exposure = _names(poi.name)
+                out[lifted] = My - f
+                out[safety] = ca.vertcat(*res)
+                out[exposure] = ca.vertcat(*dots)
+            return out
+
+        return dict(pt.shared("safety", build))
+
+    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+        return self._outputs(ocp, pt)
+
+    def mid_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+        return self._outputs(ocp, pt)
+
+    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
+        rest_nodes = ocp.rest_nodes()
+        out: list[Rows] = []
+        for j, poi in enumerate(ocp.sc.pois):
+            lo_r, hi_r, lo_d, hi_d = self.bounds(ocp, j, len(poi.faces), rest_nodes)
+            lifted, safety, exposure = _names(poi.name)
+            eq = f"lifted M y = Jv^T v ({poi.name})"
+            res, exp = f"safety ({poi.name})", f"exposure prediction ({poi.name})"
+            out += [
+                Rows.at_nodes(eq, lifted, 0, 0),
+                Rows.at_nodes(res, safety, lo_r[0], hi_r[0]),
+                Rows.at_nodes(exp, exposure, lo_d[0], hi_d[0]),
+            ]
+            if ocp.has_checks:
+                out += [
+                    Rows.at_checks(eq, lifted, 0, 0),
+                    Rows.at_checks(res, safety, lo_r[1], hi_r[1]),
+                    Rows.at_checks(exp, exposure, lo_d[1], hi_d[1]),
+                ]
+        return out
+
+    @staticmethod
+    def bounds(
+        ocp: TaskOcp, j: int, F: int, rest_nodes: list[int]
+    ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+        """Bounds (nodes, check points) of the residual and exposure rows of POI j."""
+        N, S, K = ocp.N, ocp.S, ocp.K
+        inf = np.inf
+        lo_r = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
+        hi_r = [np.full((F, K), inf), np.full((F, S * N), inf)]
+        lo_d = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
+        hi_d = [np.full((F, K), inf), np.full((F, S * N), inf)]
+        for i in range(S):
+            kinds = ocp.exposure[i][j]
+            node_idx = np.arange(i * N, (i + 1) * N + 1)
+            mid_idx = np.arange(i * N, (i + 1) * N)
+            for f, kind in enumerate(kinds):
+                for arr_r, arr_d, idx in (
+                    (hi_r[0], hi_d[0], node_idx),
+                    (hi_r[1], hi_d[1], mid_idx),
+                ):
+                    if kind == "hidden":
+                        arr_d[f, idx] = np.minimum(arr_d[f, idx], 0.0)
+                    else:
+                        arr_r[f, idx] = 0.0
+        for k in rest_nodes:
+            hi_r[0][:, k] = inf
+            hi_d[0][:, k] = inf
+        # where one face is hidden on one side of a non-rest node and exposed on the other,
+        # the exposed side wins (the hidden prediction is dropped)
+        hi_d[0][np.isfinite(hi_r[0])] = inf
+        reps = max(len(ocp.fractions()), 1)
+        for arrs in (lo_r, hi_r, lo_d, hi_d):
+            arrs[1] = np.tile(arrs[1], (1, reps))
+        return (
+            [x.T.reshape(-1) for x in lo_r],
+            [x.T.reshape(-1) for x in hi_r],
+            [x.T.reshape(-1) for x in lo_d],
+            [x.T.reshape(-1) for x in hi_d],
+        )
