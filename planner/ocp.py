@@ -716,30 +716,42 @@ class TaskOcp:
         return [0, self.K - 1]
 
     # ------------------------------------------------------------------- guesses / solve
-    def pack(self, q: FloatArray, durations: FloatArray) -> FloatArray:
+    def pack(
+        self,
+        q: FloatArray,
+        durations: FloatArray,
+        qd: FloatArray | None = None,
+        qdd: FloatArray | None = None,
+    ) -> FloatArray:
         """Initial guess vector from node configurations q (K, n) and durations (S,).
 
-        Velocities and accelerations are finite differences of q on the guess' time grid
-        (consistent with the dynamics up to O(h)); the lifted y solve M y = Jvᵀ v numerically.
-        A segment whose finite-difference velocities exceed the joint limits is slowed down
-        until they are at 90 % of them: a guess that moves a branch change (elbow flip) in the
-        nominal time started IPOPT at a safety residual of 4e5 and cost it 587 iterations.
+        Without ``qd`` (K, n) and ``qdd`` (S N, n, per interval), velocities and accelerations
+        are finite differences of q on the guess' time grid (consistent with the dynamics up
+        to O(h)), and a segment whose finite-difference velocities exceed the joint limits is
+        slowed down until they are at 90 % of them (a guess that moves a branch change in the
+        nominal time starts IPOPT far from feasible). The lifted y solve M y = Jvᵀ v
+        numerically.
         """
         n, N, S, K = self.n, self.N, self.S, self.K
         durations = np.asarray(durations, float).copy()
         v_max = self.robot.limits.v_max
-        for _ in range(3):
+        if qd is not None and qdd is not None:
             h = np.repeat(durations / N, N)
-            t = np.concatenate([[0.0], np.cumsum(h)])
-            qd = np.gradient(q, t, axis=0)
-            ratio = np.max(np.abs(qd) / v_max, axis=1)  # (K,)
-            seg = np.array([ratio[i * N : (i + 1) * N + 1].max() for i in range(S)])
-            if np.all(seg <= 1.0):
-                break
-            durations *= np.maximum(seg / 0.9, 1.0)
-        for k in self.rest_nodes():
-            qd[k] = 0.0
-        qdd = np.diff(qd, axis=0) / h[:, None]
+            vel, acc = np.asarray(qd, float), np.asarray(qdd, float)
+        else:
+            for _ in range(3):
+                h = np.repeat(durations / N, N)
+                t = np.concatenate([[0.0], np.cumsum(h)])
+                vel = np.gradient(q, t, axis=0)
+                ratio = np.max(np.abs(vel) / v_max, axis=1)  # (K,)
+                seg = np.array([ratio[i * N : (i + 1) * N + 1].max() for i in range(S)])
+                if np.all(seg <= 1.0):
+                    break
+                durations *= np.maximum(seg / 0.9, 1.0)
+            for k in self.rest_nodes():
+                vel[k] = 0.0
+            acc = np.diff(vel, axis=0) / h[:, None]
+        qd, qdd = vel, acc
         a = np.clip(qdd / self.robot.limits.a_max, -1, 1)
         vals = [q.T, qd.T, a.T, np.asarray(durations, float).reshape(S, 1)]
         P = len(self.sc.pois)

@@ -11,6 +11,7 @@ best last iterate that were not met.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import os
 import time
@@ -22,11 +23,12 @@ from planner.guesses import guess_from_plan, guesses
 from planner.ocp import OcpOptions, OcpResult, TaskOcp, raise_infeasible
 from safemotion.artifacts import Plan, Segment, standard_meta
 from safemotion.exceptions import PlannerError
+from safemotion.scenario import Scenario
 
 __all__ = ["plan_from_result", "plan_ocp", "segments_of"]
 
 
-def segments_of(scenario: Any, durations: np.ndarray, dwell: float = 0.0) -> list[Segment]:
+def segments_of(scenario: Scenario, durations: np.ndarray, dwell: float = 0.0) -> list[Segment]:
     """Plan segments from the moving durations (S,) [s], the robot resting ``dwell`` [s] at
     every intermediate waypoint (a segment keeps its moving time only)."""
     d = np.asarray(durations, float)
@@ -37,7 +39,7 @@ def segments_of(scenario: Any, durations: np.ndarray, dwell: float = 0.0) -> lis
     ]
 
 
-def _with_dwell(scenario: Any, res: OcpResult) -> tuple[np.ndarray, ...]:
+def _with_dwell(scenario: Scenario, res: OcpResult) -> tuple[np.ndarray, ...]:
     """Knots with the scenario's dwell inserted at every intermediate waypoint (at rest).
 
     Returns (t, q, qd, qdd).
@@ -63,7 +65,7 @@ def _with_dwell(scenario: Any, res: OcpResult) -> tuple[np.ndarray, ...]:
     return np.array(tt), np.array(qq), np.array(vv), np.array(aa)
 
 
-def plan_from_result(scenario: Any, res: OcpResult, method: str, meta: dict[str, Any]) -> Plan:
+def plan_from_result(scenario: Scenario, res: OcpResult, method: str, meta: dict[str, Any]) -> Plan:
     """The Plan of an OCP solution (torques recomputed by pinocchio's RNEA at the knots).
 
     The scenario's ``dwell`` is inserted at rest at every intermediate waypoint (the
@@ -116,7 +118,7 @@ def _solve_all(ocp: TaskOcp, x0s: list[np.ndarray], parallel: bool) -> list[OcpR
 
 
 def diagnose(
-    scenario: Any, waypoint_q: dict[str, np.ndarray], opt: OcpOptions
+    scenario: Scenario, waypoint_q: dict[str, np.ndarray], opt: OcpOptions
 ) -> list[tuple[str, float]]:
     """Necessary conditions checked after a failed solve, to name the group that cannot be met.
 
@@ -145,7 +147,7 @@ def diagnose(
 
 
 def plan_ocp(
-    scenario: Any,
+    scenario: Scenario,
     *,
     safety: bool = True,
     nodes_per_segment: int | None = None,
@@ -198,7 +200,6 @@ def plan_ocp(
     results = _solve_all(ocp, x0s, parallel)
     runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]
     feasible = [(name, r) for name, r in runs if r.success and not r.worst_groups(1e-6)]
-    total = time.perf_counter() - t0
     start_stats = [
         {
             "guess": name,
@@ -221,8 +222,15 @@ def plan_ocp(
             first=[g for g, _ in diag],
         )
     name, res = min(feasible, key=lambda nr: nr[1].total_time)
+    method = "ocp" if safety else "nosafety"
+    rounds: list[dict[str, Any]] = []
+    if opt.between_nodes == "refine":
+        res, opt, rounds = _refine(scenario, res, opt, method)
+    total = time.perf_counter() - t0
     stats = {
-        "solver": "ipopt",
+        "solver": opt.solver,
+        "between_nodes": opt.between_nodes,
+        "refine": rounds,
         "solve_time_s": total,
         "build_time_s": ocp.build_time_s,
         "iterations": res.iterations,
@@ -236,5 +244,84 @@ def plan_ocp(
         "exposure": ocp.exposure,
         "eval_time_s": res.t_wall_eval,
     }
-    method = "ocp" if safety else "nosafety"
     return plan_from_result(scenario, res, method, stats), stats
+
+
+REFINE_ROUNDS = 2
+"""Re-solves of ``between_nodes: refine`` at most (each doubles the nodes per segment)."""
+
+
+def dense_failures(metrics: dict[str, Any]) -> list[str]:
+    """What the dense check (:func:`safemotion.metrics.evaluate`) of a plan found: ``safety``
+    (unsafe samples), ``limits`` (joint limit violations); empty when it passes."""
+    out = []
+    if metrics["unsafe_samples"]:
+        out.append("safety")
+    if metrics["limit_violations_total"]:
+        out.append("limits")
+    return out
+
+
+def finer_start(res: OcpResult, factor: int) -> tuple[np.ndarray, ...]:
+    """The solution ``res`` on a grid of ``factor`` times as many intervals, exactly (its
+    acceleration is constant on every old interval): ``(q, qd, qdd per interval, durations)``
+    for :meth:`TaskOcp.pack`."""
+    K = res.t.shape[0]
+    q, qd, acc = [], [], []
+    for k in range(K - 1):
+        h = res.t[k + 1] - res.t[k]
+        for s in range(factor):
+            tau = s * h / factor
+            q.append(res.q[k] + tau * res.qd[k] + 0.5 * tau**2 * res.qdd[k])
+            qd.append(res.qd[k] + tau * res.qdd[k])
+            acc.append(res.qdd[k])
+    q.append(res.q[-1])
+    qd.append(res.qd[-1])
+    return np.array(q), np.array(qd), np.array(acc), res.durations.copy()
+
+
+def _refine(
+    scenario: Scenario, res: OcpResult, opt: OcpOptions, method: str
+) -> tuple[OcpResult, OcpOptions, list[dict[str, Any]]]:
+    """``between_nodes: refine``: check the solution densely; where the check fails, solve
+    again with twice the nodes per segment, warm-started from the solution (exactly, see
+    :func:`finer_start`), at most :data:`REFINE_ROUNDS` times. A re-solve that does not
+    converge to a feasible point ends the refinement with the last good solution.
+
+    Returns the kept solution, its options and one record per dense check.
+    """
+    from safemotion.metrics import evaluate
+
+    rounds: list[dict[str, Any]] = []
+    for r in range(REFINE_ROUNDS + 1):
+        m = evaluate(scenario, plan_from_result(scenario, res, method, {}))
+        fails = dense_failures(m)
+        rounds.append(
+            {
+                "nodes_per_segment": opt.nodes_per_segment,
+                "T_s": res.total_time,
+                "status": res.status,
+                "iterations": res.iterations,
+                "solve_time_s": res.solve_time_s,
+                "dense_failures": fails,
+                "unsafe_samples": m["unsafe_samples"],
+                "max_speed_ratio": m["max_speed_ratio"],
+                "limit_violations_total": m["limit_violations_total"],
+            }
+        )
+        if not fails or r == REFINE_ROUNDS:
+            break
+        finer = dataclasses.replace(opt, nodes_per_segment=2 * opt.nodes_per_segment)
+        ocp = TaskOcp(scenario, finer)
+        q, qd, qdd, durations = finer_start(res, 2)
+        new = ocp.solve(ocp.pack(q, durations, qd=qd, qdd=qdd))
+        if not new.success or new.worst_groups(1e-6):
+            rounds[-1]["refine_failed"] = {
+                "nodes_per_segment": finer.nodes_per_segment,
+                "status": new.status,
+                "iterations": new.iterations,
+                "worst_groups": new.worst_groups()[:4],
+            }
+            break
+        res, opt = new, finer
+    return res, opt, rounds
