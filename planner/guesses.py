@@ -40,6 +40,7 @@ from safemotion.ik import solve_ik
 from safemotion.path import TimeLaw, task_lines
 from safemotion.rcm import RcmConstraint, rcm_ik
 from safemotion.reflected_mass import ReflectedMass
+from safemotion.scenario import Scenario
 from safemotion.selfmotion import trace_self_motion, wrap_into_limits
 
 __all__ = [
@@ -65,7 +66,7 @@ class Guess:
     waypoint_q: dict[str, np.ndarray]
 
 
-def _critical_direction(scenario: Any, name: str, exposure: list[list[list[str]]]) -> Any:
+def _critical_direction(scenario: Scenario, name: str, exposure: list[list[list[str]]]) -> Any:
     """Direction of motion of the first exposed segment that touches waypoint ``name``."""
     for i, (a, b) in enumerate(scenario.segments):
         if name in (a, b) and any(k != "hidden" for faces in exposure[i] for k in faces):
@@ -74,7 +75,7 @@ def _critical_direction(scenario: Any, name: str, exposure: list[list[list[str]]
 
 
 def branch_configurations(
-    scenario: Any, exposure: list[list[list[str]]], rank: int = 0
+    scenario: Scenario, exposure: list[list[list[str]]], rank: int = 0
 ) -> dict[str, np.ndarray]:
     """Waypoint configurations at the ``rank``-th lowest reachable mass minimum (module doc)."""
     robot = scenario.robot
@@ -115,7 +116,7 @@ def branch_configurations(
     return out
 
 
-def line_path(scenario: Any, i: int, qa: np.ndarray, qb: np.ndarray, M: int) -> np.ndarray:
+def line_path(scenario: Scenario, i: int, qa: np.ndarray, qb: np.ndarray, M: int) -> np.ndarray:
     """IK along line i at M + 1 equally spaced progress values, from qa to qb (M+1, n)."""
     robot = scenario.robot
     line = task_lines(scenario)[i]
@@ -170,9 +171,9 @@ path's derivative dq/ds stays bounded however dense the nodes (toppra's 0.5 mm k
 step per node made q''(s) large and the retimed path broke the acceleration limits)."""
 
 
-def rcm_of(scenario: Any) -> RcmConstraint | None:
+def rcm_of(scenario: Scenario) -> RcmConstraint | None:
     """The scenario's trocar constraint, or None."""
-    tr = getattr(scenario, "trocar", None)
+    tr = scenario.trocar
     return None if tr is None else RcmConstraint.from_trocar(scenario.robot, tr)
 
 
@@ -201,7 +202,7 @@ def _pull(q: np.ndarray, posture: np.ndarray, balance: tuple[int, int] | None) -
 
 
 def _rcm_node(
-    scenario: Any,
+    scenario: Scenario,
     rcm: RcmConstraint,
     target: pin.SE3,
     q_prev: np.ndarray,
@@ -235,7 +236,7 @@ def _rcm_node(
 
 
 def trocar_cycle(
-    scenario: Any,
+    scenario: Scenario,
     N: int | list[int],
     rcm: RcmConstraint,
     postures: dict[str, np.ndarray] | None = None,
@@ -312,7 +313,7 @@ def trocar_cycle(
 
 
 def trocar_min_mass(
-    scenario: Any,
+    scenario: Scenario,
     rcm: RcmConstraint,
     exposure: list[list[list[str]]],
     wq: dict[str, np.ndarray],
@@ -369,7 +370,7 @@ def trocar_min_mass(
 
 
 def _trocar_guesses(
-    scenario: Any, exposure: list[list[list[str]]], N: int, count: int, rcm: RcmConstraint
+    scenario: Scenario, exposure: list[list[list[str]]], N: int, count: int, rcm: RcmConstraint
 ) -> list[Guess]:
     """Trocar-consistent guesses: ``nominal`` and (count >= 2) ``min_mass`` (module doc)."""
     durations = nominal_durations(scenario)
@@ -384,7 +385,7 @@ def _trocar_guesses(
     return out
 
 
-def nominal_durations(scenario: Any) -> np.ndarray:
+def nominal_durations(scenario: Scenario) -> np.ndarray:
     return np.array(
         [
             TimeLaw(
@@ -395,7 +396,7 @@ def nominal_durations(scenario: Any) -> np.ndarray:
     )
 
 
-def guess_from_waypoints(scenario: Any, name: str, wq: dict[str, np.ndarray], N: int) -> Guess:
+def guess_from_waypoints(scenario: Scenario, name: str, wq: dict[str, np.ndarray], N: int) -> Guess:
     """Nodes along the lines between the given waypoint configurations."""
     rows = []
     for i, (a, b) in enumerate(scenario.segments):
@@ -404,7 +405,7 @@ def guess_from_waypoints(scenario: Any, name: str, wq: dict[str, np.ndarray], N:
     return Guess(name, np.vstack(rows), nominal_durations(scenario), wq)
 
 
-def toppra_guess(scenario: Any, N: int) -> Guess | None:
+def toppra_guess(scenario: Scenario, N: int) -> Guess | None:
     """The nominal path at toppra's timing: the baseline's plan sampled at N equal time steps
     per segment (None when toppra finds no retiming). Same branch as ``nominal``, but IPOPT
     starts at the baseline's time and feasible up to the discretisation (measured once on
@@ -433,7 +434,7 @@ def guess_from_plan(plan: Any, N: int, name: str) -> Guess:
     return Guess(name, np.vstack(rows), durations, wq)
 
 
-def guesses(scenario: Any, exposure: list[list[list[str]]], N: int, count: int) -> list[Guess]:
+def guesses(scenario: Scenario, exposure: list[list[list[str]]], N: int, count: int) -> list[Guess]:
     """Up to ``count`` distinct guesses: toppra (else nominal), min_mass, min_mass_1, ...
     (module doc)."""
     first = toppra_guess(scenario, N)

@@ -41,12 +41,13 @@ import numpy as np
 from planner.guesses import line_path
 from planner.ocp import exposure_table
 from safemotion.exceptions import PlannerError, SafemotionError
+from safemotion.scenario import Scenario
 from safemotion.selfmotion import trace_self_motion
 
 __all__ = ["kinematic_bound", "lower_bound"]
 
 
-def kinematic_bound(scenario: Any, samples: int = 7, step: float = 0.02) -> dict[str, Any]:
+def kinematic_bound(scenario: Scenario, samples: int = 7, step: float = 0.02) -> dict[str, Any]:
     """Bound (a) (module docstring): per-segment times and the sum [s]."""
     exposure = exposure_table(scenario)
     robot = scenario.robot
@@ -97,7 +98,9 @@ def kinematic_bound(scenario: Any, samples: int = 7, step: float = 0.02) -> dict
     return {"segments_s": out, "total_s": float(sum(out)), "v_safe_max_m_s": vmax_series}
 
 
-def separated_bound(scenario: Any, a_segments: list[float], **kw: Any) -> dict[str, Any] | None:
+def separated_bound(
+    scenario: Scenario, a_segments: list[float], **kw: Any
+) -> dict[str, Any] | None:
     """Bound (c) (module docstring): per segment the one-segment no-safety optimum b_i and
     ``max(a_i, b_i)`` [s]; None when the robot does not rest at the waypoints (then a segment
     alone is not a relaxation of the cycle). ``kw``: :func:`planner.solve.plan_ocp` options."""
@@ -123,7 +126,7 @@ def separated_bound(scenario: Any, a_segments: list[float], **kw: Any) -> dict[s
     }
 
 
-def lower_bound(scenario: Any, nosafety_T: float | None = None, **kw: Any) -> dict[str, Any]:
+def lower_bound(scenario: Scenario, nosafety_T: float | None = None, **kw: Any) -> dict[str, Any]:
     """``{"a_kinematic_s", "b_nosafety_s", "c_separated_s", "lower_bound_s", ...}``: the
     largest of bounds (a), (b) and (c) (module docstring). ``kw``:
     :func:`planner.solve.plan_ocp` options of the no-safety solves."""

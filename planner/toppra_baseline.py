@@ -38,6 +38,7 @@ from planner.solve import segments_of
 from safemotion.artifacts import Plan, standard_meta
 from safemotion.exceptions import PlannerError
 from safemotion.reflected_mass import ReflectedMass
+from safemotion.scenario import Scenario
 
 __all__ = ["nominal_paths", "plan_toppra"]
 
@@ -50,7 +51,7 @@ knots leaves the trocar manifold by O(spacing⁴); at 0.5 mm the 1 ms samples of
 stay far below the checker's 0.01 mm."""
 
 
-def nominal_paths(scenario: Any, samples: int = 20) -> list[np.ndarray]:
+def nominal_paths(scenario: Scenario, samples: int = 20) -> list[np.ndarray]:
     """Nominal joint path per segment: (M_i + 1, n) configurations at equal arc length.
 
     Without a trocar M_i = ``samples`` (IK per node, :func:`planner.guesses.line_path`). With
@@ -75,7 +76,7 @@ def nominal_paths(scenario: Any, samples: int = 20) -> list[np.ndarray]:
 
 
 def _speed_cap(
-    scenario: Any,
+    scenario: Scenario,
     path: ta.SplineInterpolator,
     ss: np.ndarray,
     seg: int,
@@ -105,7 +106,7 @@ def _speed_cap(
 
 
 def plan_toppra(
-    scenario: Any, *, gridpoints: int = 200, samples: int = 20, margin: float | None = None
+    scenario: Scenario, *, gridpoints: int = 200, samples: int = 20, margin: float | None = None
 ) -> tuple[Plan, dict[str, Any]]:
     """Retime the nominal path with toppra (module docstring). Returns (plan, stats)."""
     t0 = time.perf_counter()
