@@ -408,8 +408,8 @@ def guess_from_waypoints(scenario: Scenario, name: str, wq: dict[str, np.ndarray
 def toppra_guess(scenario: Scenario, N: int) -> Guess | None:
     """The nominal path at toppra's timing: the baseline's plan sampled at N equal time steps
     per segment (None when toppra finds no retiming). Same branch as ``nominal``, but IPOPT
-    starts at the baseline's time and feasible up to the discretisation (measured once on
-    pick_place_iiwa: 292 instead of 379 iterations to the same optimum)."""
+    starts at the baseline's time and feasible up to the discretisation (fewer iterations to
+    the same optimum)."""
     from planner.toppra_baseline import plan_toppra
     from safemotion.exceptions import PlannerError
 

@@ -19,35 +19,40 @@ quantities (torque, Cartesian pose, safety) can differ between nodes; they are h
 
 Constraints
 -----------
-* joint positions at nodes and interval midpoints; velocities at nodes (exact, see above);
-  accelerations (box); torques ``RNEA(q, q̇, q̈)`` of the CasADi twin at both ends of every
-  interval (q̈ jumps at nodes), with ``torque_margin``;
-* waypoint poses at the segment ends (equalities: position and orientation);
-* ``path: line``: the task frame stays within ``tube_radius`` of the segment's line and its
-  progress within [0, L] at every node; ``orientation: hold``: within
-  ``orientation_tolerance`` of the line's orientation at the frame's own progress s,
-  ``R_ref(s) = R_start exp(s/L · log(R_startᵀ R_end))`` (held where both ends agree; the
-  error is the sine-vector ``½ vee(R_refᵀ R − Rᵀ R_ref)``). A reference tied to the node
-  index instead (slerp at k/N) made the rotation uniform in time between two rests, a law
-  toppra's path (which rotates with the progress) broke by 0.11 rad on rcm_ur5: the two
-  planners did not follow the same path constraint;
-* ``path: line``: the task frame's velocity stays in a cone of half-angle
-  ``direction_cone`` (0.02 rad) around the line direction, at the nodes and check points.
-  Without it the optimiser zig-zags inside the tube so that the *direction of motion* at the
-  check points is one of low reflected mass while between them it is not (found by the dense
-  checker at N = 20: ratio 1.05 with the mass swinging 1.1-5.6 kg within one interval);
-* rest at segment boundaries (``rest_at_waypoints``; always at the first and last node);
-* safety, for every POI and its faces, at every node that is not at rest and at every
-  interval midpoint (intermediate checks): the division-free residual of the face's curve
+Bounds on ``x``: joint positions and velocities at the nodes (exact, see above; zero velocity
+at rest: every waypoint with ``rest_at_waypoints``, else the first and last node),
+accelerations (box), durations. The rows of ``g`` are *constraint groups*
+(:mod:`planner.groups`, one class per file, registered in ``DEFAULT_GROUPS``, in this order):
+
+* ``dynamics``: the exact double integrator;
+* ``torque``: ``RNEA(q, q̇, q̈)`` of the CasADi twin at both ends of every interval (q̈ jumps
+  at nodes), within ``(1 − torque_margin) τ_max``;
+* ``waypoint``: the task pose at the segment ends (equalities: position and orientation);
+* ``tube`` (``path: line``): the task frame within ``tube_radius`` of the segment's line and
+  its progress within [0, L] at every node;
+* ``orientation`` (``orientation: hold``): within ``orientation_tolerance`` of the line's
+  orientation at the frame's own progress s, ``R_ref(s) = R_start exp(s/L · log(R_startᵀ
+  R_end))`` (the error is the sine-vector ``½ vee(R_refᵀ R − Rᵀ R_ref)``). The reference
+  follows the progress, not the node index, so that the OCP and toppra follow the same path
+  constraint;
+* ``limits``: joint positions at the interval midpoints;
+* ``lock`` (cross-check only): one joint tied to a nominal path;
+* ``cone`` (``path: line``): the task frame's velocity in a cone of half-angle
+  ``direction_cone`` around the line direction, at the moving nodes and the check points
+  (else the optimiser zig-zags inside the tube toward directions of low reflected mass at
+  the check points only);
+* ``rcm`` (trocar scenarios): zero lateral RCM error ``e(q)`` of
+  :class:`safemotion.rcm.RcmConstraint` at the nodes (a 5 µm band at the waypoints and the
+  check points), insertion depth ``s(q)`` within ``[depth_min, depth_max]`` at the nodes;
+* ``safety``: for every POI and its faces, at every node that is not at rest and at every
+  check point between the nodes: the division-free residual of the face's curve
   ``curve.speed_residual(k s, k w) <= 0`` with ``s = |v|²``, ``w = (Jvᵀv)ᵀ y``, ``M y = Jvᵀ v``
   and ``k = (1 − safety_margin)⁻²`` (the curve's condition at speed ``|v| / (1 − margin)``:
   same mass ``s / w``, see ``ShiftedCurve``). At rest nodes the constraint is left off: its
   gradient vanishes there (constraint qualification) and it holds trivially.
 
-* trocar scenarios: zero lateral RCM error ``e(q)`` of :class:`safemotion.rcm.RcmConstraint`
-  at every node (equality) and within 5 µm at the check points between nodes (equalities
-  there would over-determine the accelerations), insertion depth ``s(q)`` within
-  ``[depth_min, depth_max]`` at the nodes.
+A violated row is reported under its group's label (``OcpResult.violations``,
+:func:`raise_infeasible`).
 
 Face exposure: fixed per segment from the scenario's direction of motion. For a POI at the
 task frame, the frame moves along the segment direction ``d`` (tube) with its orientation held,
@@ -66,23 +71,17 @@ Cost: ``Σ T_i + regularisation · Σ_i h_i Σ_k |q̈_k / a_max|² / n`` (small,
 removes the acceleration chattering of a pure minimum-time problem on the singular arcs where
 no limit is active; at the default 1e-3 s it changes the time by well under 1 %).
 
-Implementation and where the time goes (``bench/bench_planner.py``): every per-point quantity
-is one SX ``casadi.Function`` (node: torques, pose, safety, RCM; check point: safety, RCM)
-mapped over the points; the NLP's ``f`` and ``g`` are assembled on MX from these few calls and
-expanded to SX. IPOPT's two expensive callbacks, the constraint Jacobian and the Hessian of the
-Lagrangian, are not CasADi's automatic ones: each point function is written as a function of
+Implementation (timings: ``bench/bench_planner.py``): the groups' named point outputs are
+stacked into one SX ``casadi.Function`` per kind of point (``f_node`` at the nodes, ``f_mid``
+at the check points) mapped over the points; the NLP's ``f`` and ``g`` are assembled on MX
+from these few calls and expanded to SX. IPOPT's constraint Jacobian and Hessian of the
+Lagrangian are not CasADi's automatic ones: each point function is written as a function of
 its own decision variables ``z`` (``f_node_z``, ``f_mid_z``), its dense Jacobian and its
 Hessian ``∇²_z (λᵀ F)`` are generated as C, compiled once (``safemotion.codegen``, cached)
-and scatter-added into the NLP's sparse matrices (:mod:`planner.compiled`); the remaining
-rows (dynamics, midpoint positions, locked path) and the cost are differentiated as SX.
-Measured on the pick-and-place cycle at N = 20, one start: the expanded SX Hessian took
-0.14 s per evaluation in CasADi's virtual machine (175 s of a 690 s multistart), the compiled
-one 0.01-0.02 s; the Jacobian 48 ms -> 5 ms; with MUMPS' AMF ordering the start solves in
-~25 s instead of ~110 s (290 iterations), and IPOPT's own linear algebra is now the largest
-part. JIT code generation of the whole expanded problem was rejected earlier: its C source
-was 900 MB at N = 10. ``M y`` is computed by RNEA(q, 0, y) without gravity instead of the
-twin's mass matrix (its second derivatives were the largest part of the Hessian). Several
-starts are solved in forked worker processes (one per core) that inherit the built NLP.
+and scatter-added into the NLP's sparse matrices (:mod:`planner.compiled`); the rows written
+on the decision variables directly (dynamics, midpoint positions, locked path) and the cost
+are differentiated as SX. MUMPS runs with the AMF ordering. Several starts are solved in
+forked worker processes (one per core) that inherit the built NLP.
 """
 
 from __future__ import annotations
@@ -581,9 +580,7 @@ class TaskOcp:
             "print_level": 5 if opt.verbose else 0,
             "mu_strategy": "adaptive",
             "linear_solver": "mumps",
-            # AMF ordering: the KKT factorisation took 40 % less time than MUMPS' automatic
-            # choice on the pick-and-place cycle (N = 20: 17.6 s vs 28-40 s in 290-357 iters)
-            "mumps_pivot_order": 2,
+            "mumps_pivot_order": 2,  # AMF: faster KKT factorisations than MUMPS' automatic choice
             "nlp_scaling_method": "gradient-based",
             "bound_relax_factor": 1e-10,
             "hessian_approximation": opt.hessian,

@@ -6,7 +6,9 @@ branches), keeps the feasible solution of least total time (ties: the first gues
 result is deterministic) and returns it as a :class:`~safemotion.artifacts.Plan` whose
 interpolation (piecewise-constant acceleration) is exactly the OCP's dynamics. An infeasible
 problem raises :class:`~safemotion.exceptions.PlannerError` naming the constraint groups of the
-best last iterate that were not met.
+best last iterate that were not met. With ``planner.between_nodes: refine`` the kept solution
+is checked on the dense grid (:func:`safemotion.metrics.evaluate`) and, where that fails,
+solved again with more nodes (:func:`_refine`).
 """
 
 from __future__ import annotations
@@ -174,7 +176,9 @@ def plan_ocp(
     Returns:
         ``(plan, stats)``; stats holds ``solve_time_s`` (whole cycle: build, guesses and all
         starts), ``iterations`` (of the kept start), ``status``, ``starts`` (per start: name,
-        status, iterations, time, T) and ``build_time_s``.
+        status, iterations, time, T), ``build_time_s``, ``solver``, ``between_nodes`` and
+        ``refine`` (``between_nodes: refine``: one record per dense check, :func:`_refine`;
+        empty otherwise).
 
     Raises:
         PlannerError: No start converged to a feasible point.
