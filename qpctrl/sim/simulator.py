@@ -31,7 +31,7 @@ import numpy as np
 
 from safemotion.artifacts import Log, Segment, standard_meta
 from safemotion.mj import dof_indices
-from safemotion.model import RobotModel
+from safemotion.model import RobotModel, payload_inertia
 from safemotion.reflected_mass import ReflectedMass
 from safemotion.safety import POI
 from safemotion.scenario import Scenario
@@ -96,6 +96,7 @@ class Simulator:
 
     def __init__(self, robot: RobotModel, task_frame: str, options: SimOptions | None = None):
         self.robot = robot
+        self.task_frame = task_frame
         self.options = options or SimOptions()
         o = self.options
         tau_max = robot.limits.tau_max
@@ -192,7 +193,7 @@ def _add_payload(xml: str, robot: RobotModel, frame: str, mass: float) -> str:
     f = robot.model.frames[robot.frame_id(frame)]
     parent = str(robot.model.names[f.parentJoint])
     p = np.asarray(f.placement.translation)
-    inertia = 0.4 * mass * 0.02**2
+    inertia = payload_inertia(mass)
     body = (
         f'<body name="payload" pos="{p[0]:.17g} {p[1]:.17g} {p[2]:.17g}">'
         f'<inertial pos="0 0 0" mass="{mass:.17g}" diaginertia="{inertia} {inertia} '
@@ -344,7 +345,7 @@ def _loop(
         meta={
             **standard_meta(controller=controller.name),
             **(meta or {}),
-            "sim_options": _options_meta(sim.options),
+            "sim_options": _options_meta(sim.options, sim.task_frame),
             "finished": done_at is not None,
         },
         poi=poi_arrays,
@@ -369,7 +370,7 @@ def _poi_state(
     return {"v": v, "m_u": m_u, "v_safe": poi.safe_speed(m_u, R, v)}
 
 
-def _options_meta(o: SimOptions) -> dict[str, Any]:
+def _options_meta(o: SimOptions, task_frame: str) -> dict[str, Any]:
     pulse = None
     if o.force_pulse is not None:
         pulse = {
@@ -382,6 +383,7 @@ def _options_meta(o: SimOptions) -> dict[str, Any]:
         "friction": o.friction,
         "armature": o.armature,
         "payload_kg": o.payload_kg,
+        "payload_frame": task_frame,
         "force_pulse": pulse,
         "joint_noise_std": o.joint_noise_std,
         "seed": o.seed,
