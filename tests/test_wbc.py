@@ -54,7 +54,10 @@ def test_tracks_a_safe_plan_within_a_millimetre(scenario: Scenario) -> None:
     log, ctrl = _run(scenario, plan, record=True)
     m = evaluate(scenario, log)
     assert m["unsafe_samples"] == 0
-    assert abs(m["cycle_time_s"] - plan.duration) <= 0.03 * plan.duration
+    # the plan covers two of the scenario's segments (the checker's cycle time needs all)
+    assert m["completed_segments"] == len(plan.segments)
+    cycle = m["segments"][-1]["t1_s"] - m["segments"][0]["t0_s"]
+    assert abs(cycle - plan.duration) <= 0.03 * plan.duration
     err = _ee_error(scenario, log, ctrl)
     assert np.sqrt(np.mean(err**2)) <= 1e-3
     assert np.all(log.qp_status == SOLVED)

@@ -1,22 +1,25 @@
 """The QP controller's per-step arithmetic as compiled C (CasADi code generation), called
 through ctypes on fixed buffers.
 
-A CasADi ``Function`` called from Python costs ~35 µs of argument conversion, more than the
-arithmetic it replaces; the generated C called through ctypes with its argument and result
-pointer arrays set once costs ~0.7 µs. Every input is read in place: pinocchio's ``data.M``,
+A CasADi ``Function`` called from Python spends more time converting its arguments than on
+the arithmetic it replaces; the generated C is called through ctypes with its argument and
+result pointer arrays set once. Every input is read in place: pinocchio's ``data.M``,
 ``data.nle``, ``data.J``, ``data.dJ`` and the frame placements are numpy views of fixed
 addresses into the controller's ``pin.Data`` (written by ``computeAllTerms`` and
 ``updateFramePlacements``), the state and the reference row are numpy buffers of the
 controller; every output goes straight into the controller's QP arrays.
 
-Two functions per controller (dimensions, gains, POI faces and curves are constants of the
-code; the shared library is cached by the hash of its source):
+The expressions come from the controller's task and constraint objects (``qpctrl.wbc.tasks``,
+``qpctrl.wbc.constraints``) evaluated on a symbolic :class:`qpctrl.wbc.step.StepData`, the
+same objects and definitions as the numpy build. Two functions per controller (dimensions,
+gains, POI faces and curves are constants of the code; the shared library is cached by the
+hash of its source):
 
-* ``wbc_build``: observer update, the pose error (log3 of the rotation error), the integral,
-  the frame Jacobians and drift accelerations (from the world joint Jacobians and their time
-  variation), the QP's H, g, bounds, torque rows and one safe-speed row per POI (reflected
-  mass by a Cholesky solve of M, exposure, the POI's safety curves), h = nle − d̂, and on
-  trocar scenarios the RCM equality rows;
+* ``wbc_build``: the step's data (observer update, h = nle − d̂, the frame Jacobians and
+  drift accelerations from the world joint Jacobians and their time variation, the POI
+  beliefs: direction, reflected mass by a Cholesky solve of M, exposure and safety curves),
+  then every task's H, g and memory and every constraint's rows (bounds, inequality rows,
+  equality rows), the POI beliefs and the POI frame Jacobians (for the tasks' host parts);
 * ``wbc_check``: the independent residual check of a solution and τ = M q̈ + h with its
   limit check, and the observer's memory of the step.
 
@@ -56,14 +59,14 @@ _P = ctypes.c_void_p
 
 def _compile(functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",)) -> ctypes.PyDLL:
     """The functions as one shared library (``safemotion.codegen``), loaded with ctypes."""
-    # PyDLL: the call keeps the GIL (no release/re-acquire around a ~1 µs function)
+    # PyDLL: the call keeps the GIL (no release/re-acquire around a microsecond function)
     return ctypes.PyDLL(compile_library(functions, flags))
 
 
 class CFunction:
     """A generated CasADi function bound to numpy buffers: ``bind_in``/``bind_out`` set the
     pointer of an argument once (the buffer must stay alive and keep its address);
-    ``__call__`` runs it (~0.7 µs of call overhead)."""
+    ``__call__`` runs it."""
 
     def __init__(self, lib: ctypes.PyDLL, f: ca.Function):
         self.f = f

@@ -261,6 +261,8 @@ class QPTrackingController:
         self._cbuild: Any = None
         if self.compiled and self.fast_mass:
             self._bind_compiled()
+        # proxsuite's solution checked in compiled C; else the numpy checks
+        self._fast_check = self._cbuild is not None and isinstance(self.solver, ProxQPSolver)
 
     def __repr__(self) -> str:
         return (
@@ -304,7 +306,7 @@ class QPTrackingController:
         if self.stopped:
             tau, status = self.safe_stop(q, qd, problem)
         else:
-            if self._cbuild is not None and isinstance(self.solver, ProxQPSolver):
+            if self._fast_check:
                 sol, tau = self._solve_checked(problem)
                 recorded = tau is not None
             else:
@@ -312,8 +314,8 @@ class QPTrackingController:
                 tau = self._tau(sol)
             status = sol.status
             if not sol.ok or tau is None:
-                # relaxation order, fixed: proxsuite warm start -> proxsuite from scratch
-                # (inside ProxQPSolver) -> the active-set backup daqp -> safe stop; every
+                # relaxation order, fixed: the solver (proxsuite: warm start, then from
+                # scratch inside ProxQPSolver) -> the active-set backup daqp -> safe stop; every
                 # candidate passes the same independent residual and torque checks
                 sol = self._backup(problem)
                 tau = self._tau(sol) if sol.ok else None
@@ -324,7 +326,7 @@ class QPTrackingController:
                     {
                         "time": t,
                         "kind": "qp_failure",
-                        "message": "QP failed with proxsuite and daqp (backup residual "
+                        "message": f"QP failed with {self.qp_solver} and daqp (backup residual "
                         f"{sol.residual:.2e}): safe stop, reference frozen",
                     }
                 )
@@ -382,12 +384,11 @@ class QPTrackingController:
             return self._build_compiled(q, qd, k)
         return self.build_reference(q, qd, k)
 
-    def build_reference(
-        self, q: np.ndarray, qd: np.ndarray, k: int
-    ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
-        """:meth:`build` in numpy and pinocchio: the reference of the compiled build. Fills
-        :class:`StepData` and writes every task's and constraint's terms into the QP."""
-        model, data, qp, lay = self.model, self.data, self._qp, self.layout
+    def step_data(self, q: np.ndarray, qd: np.ndarray, k: int) -> StepData:
+        """This step's :class:`StepData` in numpy at reference index k: one pinocchio pass
+        (computeAllTerms), the frames' kinematics, the observer's update (written into the
+        controller's memory) and the POI beliefs."""
+        model, data, lay = self.model, self.data, self.layout
         pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacements(model, data)
         frames = {
@@ -437,6 +438,17 @@ class QPTrackingController:
                     poi.m_u = self.rm.mass_unchecked(q, poi.fid, poi.u)
                 poi_safe_speed(poi, lay.grazing_cos, NUMPY)
                 poi.v_safe = float(poi.v_safe)
+        return d
+
+    def build_reference(
+        self, q: np.ndarray, qd: np.ndarray, k: int
+    ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
+        """:meth:`build` in numpy and pinocchio: the reference of the compiled build. Fills
+        :class:`StepData` (:meth:`step_data`) and writes every task's and constraint's terms
+        into the QP."""
+        qp = self._qp
+        d = self.step_data(q, qd, k)
+        with np.errstate(invalid="ignore", divide="ignore"):
             qp.H[:] = 0.0
             qp.g[:] = 0.0
             for task in self.tasks:

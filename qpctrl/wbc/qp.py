@@ -90,7 +90,7 @@ class QPProblem:
 
     def residuals(self, x: np.ndarray) -> float:
         """Largest constraint violation of x (independent of any solver); inf if x is not
-        finite. (Maxima over ``tolist()``: a numpy reduction costs ~1 µs on these sizes.)"""
+        finite. (Maxima over ``tolist()``: cheaper than numpy reductions on these sizes.)"""
         if not math.isfinite(float(x @ x)):
             return math.inf
         r = max(max((self.lb - x).tolist()), max((x - self.ub).tolist()), 0.0)
@@ -125,7 +125,7 @@ class ProxQPSolver:
 
     ``eps_abs`` = 1e-8 (primal, dual and duality-gap residuals): warm-started control QPs
     converge in ~2 iterations and agree with daqp to ~5e-9; 1e-9 costs one more iteration
-    (~5 µs of the ~20 µs solve) for digits that the 1e-6 cross-check does not see.
+    for digits that the 1e-6 cross-check does not see.
     """
 
     def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float = 1e-8, max_iter: int = 200):

@@ -47,7 +47,7 @@ class TrocarEquality(Constraint):
         e, _, J_r = _lateral_terms(fr.p, fr.R, Jv, Jw, p_t, B, ops.const(rc.axis), ops.skew)
         corr = self.kp * e - self.kd * (J_r @ qd)
         norm = ops.sqrt(ops.dot(corr, corr))
-        corr = corr * ops.if_else(norm > self.max_correction, self.max_correction / norm, 1.0)
+        corr = corr * (self.max_correction / ops.fmax(norm, self.max_correction))
         # J̇_rcm q̇ (RcmConstraint.jdot_qdot_from_data): Bᵀ Rᵀ (a_o + α × r − ω × (v_o + w))
         r = p_t - fr.p
         v_o, w_ = Jv @ qd, Jw @ qd
