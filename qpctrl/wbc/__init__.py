@@ -1,5 +1,7 @@
-"""The QP whole-body controller: tracks a Plan at 1 kHz in MuJoCo, one QP every step, with
-reflected-mass minimisation, the trocar equality and the safe speed as tasks and constraints.
+"""The QP whole-body controller: tracks a Plan in MuJoCo, one QP every control step, with
+reflected-mass minimisation, the trocar equality and the safe speed as tasks and constraints
+(one class each in :mod:`qpctrl.wbc.tasks` and :mod:`qpctrl.wbc.constraints`, registered in
+their ``TASKS`` and ``CONSTRAINTS``).
 
 Entry point: :func:`run` (or :func:`run_tracking` for the controller's own statistics).
 """

@@ -1,4 +1,4 @@
-"""QP whole-body controller: tracks a Plan at 1 kHz with one QP per step.
+"""QP whole-body controller: tracks a Plan with one QP per control step (period ``dt``).
 
 Decision variable: joint accelerations q̈ (n). The torque τ = M(q) q̈ + h(q, q̇) is affine in
 q̈, so torque limits are linear rows and τ needs no variables of its own.
