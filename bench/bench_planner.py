@@ -10,7 +10,8 @@
   9-joint robot when the catalogue has one, at N = 10.
 
 For each run: build time (symbolic construction + expansion), IPOPT wall time, iterations,
-time per iteration and IPOPT's function-evaluation times (where the time goes). The growth
+time per iteration, IPOPT's function-evaluation times (where the time goes) and the rows of
+``g`` per constraint group. The growth
 exponent is the slope of log(time per iteration) against log(N) (resp. log(n)). Saved as JSON
 through ``bench/common.py`` (``bench/out/bench_planner.json``).
 """
@@ -43,6 +44,9 @@ def run(sc, N: int) -> dict:
     g = guesses(sc, ocp.exposure, N, 1)[0]
     res = ocp.solve(ocp.pack(g.q, g.durations))
     it = max(res.iterations, 1)
+    rows: dict[str, int] = {}
+    for label, a, b in ocp.blocks:
+        rows[label] = rows.get(label, 0) + b - a
     return {
         "N": N,
         "n": sc.robot.n,
@@ -53,6 +57,8 @@ def run(sc, N: int) -> dict:
         "status": res.status,
         "T_s": res.total_time,
         "eval_s": res.t_wall_eval,
+        "constraint_groups": [grp.name for grp in ocp.constraint_groups],
+        "rows_by_group": rows,
     }
 
 

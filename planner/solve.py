@@ -255,11 +255,12 @@ REFINE_ROUNDS = 2
 """Re-solves of ``between_nodes: refine`` at most (each doubles the nodes per segment)."""
 
 
-def dense_failures(metrics: dict[str, Any]) -> list[str]:
+def dense_failures(metrics: dict[str, Any], safety: bool = True) -> list[str]:
     """What the dense check (:func:`safemotion.metrics.evaluate`) of a plan found: ``safety``
-    (unsafe samples), ``limits`` (joint limit violations); empty when it passes."""
+    (unsafe samples; only when the plan was made with ``safety``), ``limits`` (joint limit
+    violations); empty when it passes."""
     out = []
-    if metrics["unsafe_samples"]:
+    if safety and metrics["unsafe_samples"]:
         out.append("safety")
     if metrics["limit_violations_total"]:
         out.append("limits")
@@ -299,7 +300,7 @@ def _refine(
     rounds: list[dict[str, Any]] = []
     for r in range(REFINE_ROUNDS + 1):
         m = evaluate(scenario, plan_from_result(scenario, res, method, {}))
-        fails = dense_failures(m)
+        fails = dense_failures(m, opt.safety)
         rounds.append(
             {
                 "nodes_per_segment": opt.nodes_per_segment,
