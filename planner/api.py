@@ -24,10 +24,12 @@ METHODS = ("ocp", "toppra", "nosafety")
 
 
 def planner_fingerprint() -> str:
-    """sha256 of the planner's source files: a cached Plan is reused only by the same code."""
+    """sha256 of the planner's source files (sub-packages included): a cached Plan is reused
+    only by the same code."""
     h = hashlib.sha256()
-    for f in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        h.update(f.name.encode())
+    root = Path(__file__).resolve().parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
         h.update(f.read_bytes())
     return h.hexdigest()
 

@@ -155,7 +155,9 @@ the global reflected-mass minimum, one start per core; a third, the next local m
 ``solver``: one of :data:`PLANNER_SOLVERS` (``ipopt``); ``between_nodes``: one of
 :data:`BETWEEN_NODES`: ``check`` (default: the safety constraint is enforced at the nodes
 and the plan is checked on the dense grid, violations are reported) or ``refine`` (where
-the dense check fails, nodes are added and the problem is solved again).
+the dense check fails, the problem is solved again with twice the nodes per segment,
+warm-started from the last solution, at most twice; the rounds are in the Plan's solver
+stats).
 ``tube_radius`` [m] (default 0.001): lateral distance of the task frame from the segment's
 line allowed at the planner's nodes (``path: line``); ``orientation_tolerance`` [rad]
 (default 0.005): deviation from the held orientation allowed between waypoints
