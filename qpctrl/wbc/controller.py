@@ -509,6 +509,7 @@ class QPTrackingController:
             b = self._info[i]
             frame = FrameData(fid, J, None, None, None)
             self._host_pois.append(PoiData(poi, frame, v=b[:3], u=b[7:10], y=b[10:]))
+        self._host_rows = list(zip(self._host_pois, self._info, strict=True))
         outputs = [
             ("H", qp.H),
             ("g", qp.g),
@@ -569,7 +570,7 @@ class QPTrackingController:
         build()
         self._state[:] = self._state_out
         info: dict[str, dict[str, Any]] = {}
-        for poi, b in zip(self._host_pois, self._info, strict=True):
+        for poi, b in self._host_rows:
             m_u, v_safe, active = b[3:6].tolist()
             poi.m_u, poi.active = m_u, active
             if not active:
