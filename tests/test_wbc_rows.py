@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from plans import joint_plan
 
 from qpctrl.wbc.constraints import SafeSpeed, TrocarEquality
@@ -84,4 +85,22 @@ def test_safe_speed_row_is_the_speed_after_one_step() -> None:
             predicted = (rows.C @ acc)[0] + target - float(rows.up[0]) - poi.speed
             assert abs(predicted - dt * float(poi.u @ v_dot)) < 1e-9
             checked += 1
+    assert checked >= 5
+
+
+def test_poi_beliefs_are_the_kernels() -> None:
+    """The step's POI beliefs (one definition for both builds) give the kernel's reflected
+    mass and ``POI.safe_speed_along`` (the checker's exposure rule, stricter by grazing_cos)."""
+    from safemotion.reflected_mass import ReflectedMass
+
+    ctrl, q0 = _controller("pick_place_iiwa")
+    rm = ReflectedMass(ctrl.robot)
+    checked = 0
+    for q, qd, _ in _random_states(q0, 0.2, 10, seed=9):
+        for poi in ctrl.step_data(q, qd, 0).pois:
+            assert poi.active
+            assert poi.m_u == pytest.approx(rm.mass_unchecked(q, poi.fid, poi.u), rel=1e-10)
+            v_safe = poi.poi.safe_speed_along(poi.m_u, poi.frame.R, poi.u, ctrl.gains.grazing_cos)
+            assert poi.v_safe == v_safe
+            checked += poi.v_safe < np.inf
     assert checked >= 5
