@@ -18,7 +18,7 @@ Two layers, one module:
      checks this identity;
    * ``J̇_rcm q̇`` [(2,)]: the drift term, ``d/dt (J_rcm q̇) = J_rcm q̈ + J̇_rcm q̇``.
 
-   One definition (:func:`_lateral_terms`) serves numpy (pinocchio kinematics, for the QP
+   One definition (:func:`lateral_terms`) serves numpy (pinocchio kinematics, for the QP
    controller) and CasADi (the twin's symbolic kinematics, for the planner's equality
    constraint ``e(q) = 0``). Numerically ``J̇_rcm q̇`` comes from pinocchio's drift
    accelerations (closed form below); symbolically from ``jtimes`` of ``J_rcm q̇``.
@@ -131,7 +131,7 @@ def _skew_ca(x: Any) -> Any:
     )
 
 
-def _lateral_terms(
+def lateral_terms(
     o: Any, R: Any, Jv: Any, Jw: Any, p_t: Any, B: Any, d: Any, skew: Any
 ) -> tuple[Any, Any, Any]:
     """The one definition: (e (2,), s, J_rcm (2, n)) from the shaft frame's kinematics.
@@ -225,7 +225,7 @@ class RcmConstraint:
     def terms(self, q: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
         """(e (2,) [m], s [m], J_rcm (2, n)) in one kinematics pass."""
         o, R, J = self._kinematics(self.robot.check_q(q))
-        e, s, Jr = _lateral_terms(o, R, J[:3], J[3:], self.position, self.B, self.axis, _skew_np)
+        e, s, Jr = lateral_terms(o, R, J[:3], J[3:], self.position, self.B, self.axis, _skew_np)
         return np.asarray(e), float(s), np.asarray(Jr)
 
     def terms_from_data(self, data: pin.Data) -> tuple[np.ndarray, float, np.ndarray]:
@@ -233,7 +233,7 @@ class RcmConstraint:
         ``computeJointJacobians`` and ``updateFramePlacements`` (control loops)."""
         oMf = data.oMf[self.fid]
         J = pin.getFrameJacobian(self.robot.model, data, self.fid, LWA)
-        e, s, Jr = _lateral_terms(
+        e, s, Jr = lateral_terms(
             oMf.translation, oMf.rotation, J[:3], J[3:], self.position, self.B, self.axis, _skew_np
         )
         return np.asarray(e), float(s), np.asarray(Jr)
@@ -278,7 +278,7 @@ class RcmConstraint:
         twin = self.robot.casadi
         o, R = twin.frame_pose_expr(q, self.shaft_frame)
         J = twin.frame_jacobian_expr(q, self.shaft_frame)
-        return _lateral_terms(
+        return lateral_terms(
             o,
             R,
             J[:3, :],

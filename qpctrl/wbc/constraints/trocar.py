@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 from qpctrl.wbc.constraints.base import EQUALITY, Constraint
 from qpctrl.wbc.step import Ops, Rows, StepData
-from safemotion.rcm import RcmConstraint, _lateral_terms
+from safemotion.rcm import RcmConstraint, lateral_terms
 
 if TYPE_CHECKING:
     from qpctrl.wbc.controller import QPTrackingController
@@ -44,7 +44,7 @@ class TrocarEquality(Constraint):
         fr, rc, qd = d.frames[self.rcm.fid], self.rcm, d.qd
         p_t, B = ops.const(rc.position), ops.const(rc.B)
         Jv, Jw = fr.J[:3, :], fr.J[3:, :]
-        e, _, J_r = _lateral_terms(fr.p, fr.R, Jv, Jw, p_t, B, ops.const(rc.axis), ops.skew)
+        e, _, J_r = lateral_terms(fr.p, fr.R, Jv, Jw, p_t, B, ops.const(rc.axis), ops.skew)
         corr = self.kp * e - self.kd * (J_r @ qd)
         norm = ops.sqrt(ops.dot(corr, corr))
         corr = corr * (self.max_correction / ops.fmax(norm, self.max_correction))
