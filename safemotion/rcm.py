@@ -83,6 +83,7 @@ __all__ = [
     "PaperRcm",
     "RcmConstraint",
     "cross_section_basis",
+    "lateral_terms",
     "rcm_ik",
 ]
 
