@@ -12,7 +12,7 @@ from plans import joint_plan
 from qpctrl.sim.simulator import ForcePulse, SimOptions, Simulator, run_closed_loop
 from qpctrl.wbc.controller import QPTrackingController
 from qpctrl.wbc.qp import FALLBACK, SOLVED, SOLVED_BY_BACKUP, solve_reference
-from safemotion.artifacts import Log, Plan
+from safemotion.artifacts import Log, Plan, Segment
 from safemotion.metrics import evaluate
 from safemotion.scenario import Scenario, load_scenario
 
@@ -320,3 +320,41 @@ def test_compiled_check_equals_the_residuals_and_torque_check(scenario: Scenario
             if tau is not None:
                 np.testing.assert_allclose(ctrl._tau_buf, tau, rtol=1e-12, atol=1e-9)
     assert seen == {(True, True), (True, False), (False, False)}
+
+
+def _bang_plan(robot, q1: np.ndarray, q2: np.ndarray, accel: float, name: str) -> Plan:  # type: ignore[no-untyped-def]
+    """Rest to rest from q1 to q2 at the constant acceleration ±accel (the largest joint),
+    then 0.3 s at rest: like a time-optimal plan, it brakes hard until it stops at q2."""
+    dt = 1e-3
+    dq = q2 - q1
+    steps = int(np.ceil(np.sqrt(np.abs(dq).max() / accel) / dt))
+    a = dq / (steps * dt) ** 2
+    rest = np.zeros((301, robot.n))
+    qdd = np.vstack([np.tile(a, (steps, 1)), np.tile(-a, (steps, 1)), rest])
+    q, qd = [q1], [np.zeros(robot.n)]
+    for x in qdd[:-1]:
+        q.append(q[-1] + qd[-1] * dt + 0.5 * x * dt**2)
+        qd.append(qd[-1] + x * dt)
+    q_, qd_ = np.array(q), np.array(qd)
+    q_[2 * steps :], qd_[2 * steps :] = q2, 0.0
+    t = dt * np.arange(len(q_))
+    tau = np.array([robot.inverse_dynamics(*z) for z in zip(q_, qd_, qdd, strict=True)])
+    seg = Segment.between(name, name, 0.0, float(t[-1]))
+    return Plan(t=t, q=q_, qd=qd_, qdd=qdd, tau=tau, joint_names=robot.joint_names, segments=[seg])
+
+
+def test_holds_a_position_limit_the_plan_brakes_into_under_friction_and_armature() -> None:
+    """A plan that brakes at 2 m/s² until it stops exactly at the linear axis' lower limit,
+    tracked on a robot with friction and rotor inertia the model does not know: the robot
+    runs ~0.1 mm ahead of the plan, and the horizon bound alone let it overshoot the limit
+    (49 samples, 42 µm); the braking curve of ``JointViabilityBounds`` holds it."""
+    sc = load_scenario(SCENARIO.parent / "linear_axis_iiwa.yaml")
+    lim = sc.robot.limits
+    q1 = sc.waypoint_configuration("A")
+    q2 = q1.copy()
+    q2[0] = lim.q_min[0]
+    plan = _bang_plan(sc.robot, q1, q2, 2.0, "A")
+    log, _ = _run(sc, plan, SimOptions(friction=True, armature=True))
+    m = evaluate(sc, log)
+    assert m["limit_violations_total"] == 0, m["limit_violations"]
+    assert m["unsafe_samples"] == 0

@@ -109,6 +109,13 @@ class WBCGains:
     kd_posture: float = 10.0
     t_stop: float = 0.15  # braking time constant of the safe stop [s]
     viability_horizon: float = 0.05  # s, look-ahead of the position bounds
+    # s, the velocity bounds' time constant: q̇ + q̈ T_v ≤ v_max (JointViabilityBounds: the
+    # realised q̈ lags the commanded one under unmodelled rotor inertia)
+    velocity_time_constant: float = 0.0
+    # s, the velocity bounds predict q̇ + T_a q̈_realised (the last step's realised q̈)
+    velocity_lag: float = 0.0
+    # the position bounds' braking curve decelerates with this factor times a_max
+    braking_scale: float = 1.0
     # the acceleration limits are a planning quantity; rejecting a push may need more (the
     # torque limits stay hard): the controller's bound is this factor times a_max
     acceleration_scale: float = 3.0
@@ -401,7 +408,9 @@ class QPTrackingController:
             )
             for fid in lay.frames
         }
-        if self._has_prev and self.gains.observer_time_constant > 0:
+        observed = self._has_prev and self.gains.observer_time_constant > 0
+        qd_prev = self._qd_prev.copy() if observed else qd
+        if observed:
             self.d_hat[:] = observe(
                 self.d_hat, self._prev, qd, lay.observer_alpha, lay.observer_limit, NUMPY
             )
@@ -419,6 +428,7 @@ class QPTrackingController:
             frames=frames,
             pois=[PoiData(p, frames[f]) for p, f in zip(self.pois, self._poi_fids, strict=True)],
             v_ref=ref[lay.v_ref],
+            qd_prev=qd_prev,
         )
         factored = False
         with np.errstate(invalid="ignore", divide="ignore"):
