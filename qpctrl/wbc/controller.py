@@ -109,10 +109,14 @@ class WBCGains:
     kd_posture: float = 10.0
     t_stop: float = 0.15  # braking time constant of the safe stop [s]
     viability_horizon: float = 0.05  # s, look-ahead of the position bounds
-    # s, the velocity bounds' time constant: q̇ + q̈ T_v ≤ v_max (JointViabilityBounds: the
-    # realised q̈ lags the commanded one under unmodelled rotor inertia)
+    # s, the velocity bounds' time constant: q̇ + q̈ T_v ≤ v_max (0: one step, dt) and their
+    # lag prediction q̇ → q̇ + T_a q̈_realised (0: off). Under unmodelled rotor inertia the
+    # realised q̈ lags the commanded one (iiwa joint7: ~0.1 s). On pick_place_iiwa ocp+qp,
+    # T_v = 0.01, T_a = 0.03 cut the velocity excess from 87 samples (0.12 rad/s, joint7) to
+    # 17 (0.006 rad/s, joint1) but raise the max tracking error of pick_place_iiwa toppra+qp
+    # (0.53 -> 0.93 mm) and pick_place_panda ocp+qp (0.70 -> 1.12 mm): off until resolved
+    # (T_a > T_v makes the bound's loop oscillate on joints without lag).
     velocity_time_constant: float = 0.0
-    # s, the velocity bounds predict q̇ + T_a q̈_realised (the last step's realised q̈)
     velocity_lag: float = 0.0
     # the position bounds' braking curve decelerates with this factor times a_max
     braking_scale: float = 1.0

@@ -21,6 +21,8 @@ class JointViabilityBounds(Constraint):
     with rotor inertia the model does not know (the disturbance observer feeds the unmodelled
     ``armature · q̈`` back one filtered step late; on the iiwa's joint7 the armature is ~10×
     the link inertia): a one-step bound is met by the command and overshot by the robot.
+    With the lag prediction T_a > 0 the bound reads v = q̇ + T_a q̈_r (q̈_r the last step's
+    realised q̈, only its part towards the limit): off by default, see ``WBCGains``.
     Position: q + q̇ T + ½ q̈ T² within [q_min, q_max] over the horizon T, and the velocity
     after the step within the braking curve ±√(2 a_b d) at the distance d to the limit after
     the step at q̈ = 0 (the robot can still stop at the limit braking with a_b; the horizon
@@ -33,7 +35,8 @@ class JointViabilityBounds(Constraint):
         q_min, q_max: position limits [(n,)] [rad or m]; v_max: velocity limits [(n,)].
         a_max: acceleration bound a [(n,)] [rad/s²] (the controller's: scale · a_max).
         horizon: T [s]; dt: control period [s].
-        velocity_time_constant: T_v [s] (at least dt).
+        velocity_time_constant: T_v [s] (at least dt: 0 is the one-step bound).
+        velocity_lag: T_a [s] (0: off).
         a_brake: the braking deceleration a_b of the braking curve [(n,)] [rad/s²]
             (the plan's a_max: below a, a margin for the realised q̈'s error).
     """
