@@ -719,7 +719,12 @@ def simulate(
         scenario.pois,
         with_armature=scenario.with_armature,
         settle=margin,
-        meta={"scenario": scenario.name, "rcm_controller": kind, "gains": gains.__dict__},
+        meta={
+            "scenario": scenario.name,
+            "scenario_sha256": scenario.hash,
+            "rcm_controller": kind,
+            "gains": gains.__dict__,
+        },
         progress=progress,
     )
     log = _with_recomputed_series(scenario, log, rcm, wall, tissue)

@@ -50,6 +50,7 @@ def run_tracking(
         with_armature=scenario.with_armature,
         trocar=scenario.trocar,
         qp_solver=scenario.spec.controller.qp_solver,
+        arrive_tol=scenario.spec.task.arrival_tolerance,
     )
     options = SimOptions.from_scenario(scenario)
     sim = Simulator(robot, scenario.task_frame, options)
@@ -70,7 +71,8 @@ def run_tracking(
         settle=0.05,
         meta={
             "scenario": scenario.name,
-            "scenario_hash": scenario.hash,
+            "scenario_sha256": scenario.hash,
+            "scenario_spec": scenario.plan_relevant_spec(),
             "plan": plan.meta.get("method", ""),
         },
         progress=report if progress else None,
