@@ -142,8 +142,10 @@ def _parse_direction(text: str) -> np.ndarray:
         raise SafemotionError(
             f"--direction: {text!r} is not X,Y,Z (expected three numbers)"
         ) from None
-    if u.shape != (3,) or np.linalg.norm(u) < 1e-12:
-        raise SafemotionError(f"--direction: {text!r} (expected a non-zero 3-vector X,Y,Z)")
+    if u.shape != (3,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) < 1e-12:
+        raise SafemotionError(
+            f"--direction: {text!r} (expected a non-zero 3-vector X,Y,Z of finite numbers)"
+        )
     return u / np.linalg.norm(u)
 
 

@@ -117,9 +117,10 @@ def test_massmap_json_reports_fig_2b_pattern(capsys: pytest.CaptureFixture[str])
     assert result["closed"] and result["max_pose_error_m"] < 1e-6
 
 
-def test_massmap_bad_direction(capsys: pytest.CaptureFixture[str]) -> None:
-    code, _, err = _run(capsys, "massmap", str(SCENARIO), "--direction", "0,0,0")
-    assert code == 2 and "--direction" in err
+@pytest.mark.parametrize("direction", ["0,0,0", "nan,0,0", "inf,0,1", "1,2"])
+def test_massmap_bad_direction(capsys: pytest.CaptureFixture[str], direction: str) -> None:
+    code, out, err = _run(capsys, "massmap", str(SCENARIO), "--direction", direction, "--json")
+    assert code == 2 and "--direction" in err and not out.strip()
 
 
 def test_curves_json_and_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
