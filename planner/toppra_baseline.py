@@ -171,8 +171,6 @@ def plan_toppra(
         q_, qd_, qdd_ = traj(tt), traj(tt, 1), traj(tt, 2)
         qd_[0] = 0.0
         qd_[-1] = 0.0
-        if dwell > 0:  # the last knot's q̈ holds over the dwell that follows (linear
-            qdd_[-1] = 0.0  # interpolation): the robot rests there
         pieces_q.append(q_[sl])
         pieces_qd.append(qd_[sl])
         pieces_qdd.append(qdd_[sl])
@@ -183,6 +181,13 @@ def plan_toppra(
     # knots are strictly increasing: drop a duplicate at a segment junction if any
     keep = np.concatenate([[True], np.diff(t) > 1e-12])
     t, q, qd, qdd = t[keep], q[keep], qd[keep], qdd[keep]
+    # The Plan's linear interpolation holds qdd[k] on [t_k, t_k+1) while q̇ goes linearly from
+    # qd[k] to qd[k+1]: store the q̈ that makes the two agree (the mean of toppra's q̈ over
+    # the step, within the range of its values there), so the artifact is self-consistent
+    # (sampled q̈ differed from it by up to 1 % of a_max, and by the whole end deceleration
+    # over a dwell); it ends at rest.
+    qdd[:-1] = np.diff(qd, axis=0) / np.diff(t)[:, None]
+    qdd[-1] = 0.0
     tau = np.array([inv_dyn(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
     stats = {
         "solver": "toppra",
