@@ -67,7 +67,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     artifact = load_trajectory(scenario, Path(args.trajectory), args.force)
     metrics = evaluate(scenario, artifact)
     metrics["trajectory"] = str(args.trajectory)
-    metrics["kind"] = "plan" if isinstance(artifact, Plan) else "log"
     if args.json:
         print(json.dumps(metrics, allow_nan=False))
     else:
