@@ -6,6 +6,9 @@
     safemotion massmap FILE [--waypoint NAME] [--direction X,Y,Z] [--poi NAME]
                             [--json] [--out PNG] [--grid]
 
+and, one module each in :mod:`safemotion_app.commands`: ``plan``, ``track``, ``evaluate``,
+``local``, ``rcm``, ``compare`` (see the README's command-line reference).
+
 Exit codes: 0 success, 2 invalid input (scenario file, names, arguments: one line per problem,
 no traceback, nothing written), 1 anything else. ``--json`` prints exactly one JSON object on
 stdout.
