@@ -432,20 +432,31 @@ def consistency(artifact: Plan | Log, robot: RobotModel) -> Consistency:
     return Consistency(ok, v_ex, a_ex, robot.joint_names[int(j)], float(t[k]))
 
 
-def reconstructed(artifact: Plan | Log) -> Plan | Log:
-    """The artifact with its derivatives rebuilt from its positions: a not-a-knot cubic
-    spline through ``(t, q)`` gives q̇ (and q̈ for a Plan, stored with linear interpolation,
-    q̈ on each step the slope of q̇ so that the result is consistent)."""
+def velocities_from_positions(t: FloatArray, q: FloatArray) -> FloatArray:
+    """q̇ (T, n) at the samples of a not-a-knot cubic spline through ``(t, q)``."""
     from scipy.interpolate import CubicSpline
 
-    t = np.asarray(artifact.t, dtype=float)
-    spline = CubicSpline(t, artifact.q, axis=0)
-    qd = spline(t, 1)
-    if isinstance(artifact, Log):
-        return dataclasses.replace(artifact, qd=qd)
+    return np.asarray(CubicSpline(t, q, axis=0)(t, 1))
+
+
+def accelerations_from_velocities(t: FloatArray, qd: FloatArray) -> FloatArray:
+    """q̈ (T, n) consistent with q̇ linear between samples: on each step the slope of q̇
+    (the last sample repeats the last step's)."""
     qdd = np.zeros_like(qd)
     qdd[:-1] = np.diff(qd, axis=0) / np.diff(t)[:, None]
     qdd[-1] = qdd[-2] if t.shape[0] > 1 else 0.0
+    return qdd
+
+
+def reconstructed(artifact: Plan | Log) -> Plan | Log:
+    """The artifact with its derivatives rebuilt from its positions
+    (:func:`velocities_from_positions`; for a Plan also :func:`accelerations_from_velocities`,
+    stored with linear interpolation so that the result is consistent)."""
+    t = np.asarray(artifact.t, dtype=float)
+    qd = velocities_from_positions(t, artifact.q)
+    if isinstance(artifact, Log):
+        return dataclasses.replace(artifact, qd=qd)
+    qdd = accelerations_from_velocities(t, qd)
     return dataclasses.replace(artifact, qd=qd, qdd=qdd, interpolation="linear")
 
 

@@ -26,6 +26,7 @@ import pinocchio as pin
 from safemotion.artifacts import Plan, Segment
 from safemotion.exceptions import ArtifactError
 from safemotion.io import atomic_path
+from safemotion.metrics import accelerations_from_velocities, velocities_from_positions
 from safemotion.model import RobotModel
 from safemotion.scenario import Scenario
 
@@ -116,16 +117,12 @@ def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
     if data.shape[1] > n + 1:
         qd = data[:, n + 1 : 2 * n + 1]
     else:
-        from scipy.interpolate import CubicSpline
-
-        qd = CubicSpline(t, q, axis=0)(t, 1)
+        qd = velocities_from_positions(t, q)
         derived.append("qd")
     if data.shape[1] > 2 * n + 1:
         qdd = data[:, 2 * n + 1 :]
     else:
-        qdd = np.zeros_like(q)
-        qdd[:-1] = np.diff(qd, axis=0) / np.diff(t)[:, None]
-        qdd[-1] = qdd[-2]
+        qdd = accelerations_from_velocities(t, qd)
         derived.append("qdd")
     model = robot.model
     d = model.createData()
