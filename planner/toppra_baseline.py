@@ -51,6 +51,38 @@ knots leaves the trocar manifold by O(spacing⁴); at 0.5 mm the 1 ms samples of
 stay far below the checker's 0.01 mm."""
 
 
+GRID_REFINEMENTS = 3
+"""Local refinements of a segment's toppra grid where its 1 ms samples exceed an
+acceleration limit (see :func:`plan_toppra`)."""
+
+
+def _retime(cons: list[Any], path: Any, ss: np.ndarray) -> Any:
+    """toppra's time-optimal rest-to-rest retiming of ``path`` on the grid ``ss`` (or None)."""
+    for c in cons:
+        c.discretization_type = constraint.DiscretizationType.Interpolation
+    inst = algo.TOPPRA(cons, path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
+    return inst.compute_trajectory(0.0, 0.0)
+
+
+def _accel_excess_positions(traj: Any, a_max: np.ndarray) -> np.ndarray:
+    """Path positions s [m] of the 1 ms samples where |q̈| > a_max for some joint, q̈ the slope
+    of q̇ between samples (what the Plan stores)."""
+    tt = np.append(np.arange(0.0, float(traj.duration), 1e-3), float(traj.duration))
+    qd = traj(tt, 1)
+    qdd = np.diff(qd, axis=0) / np.diff(tt)[:, None]
+    over = np.any(np.abs(qdd) > a_max, axis=1)
+    s = traj._eval_params(tt)[0]  # toppra's t -> s map (no public accessor)
+    return np.asarray(np.concatenate([s[:-1][over], s[1:][over]]))
+
+
+def _refine(ss: np.ndarray, s_over: np.ndarray) -> np.ndarray:
+    """``ss`` with each grid interval within one interval of an ``s_over`` split in four."""
+    k = np.clip(np.searchsorted(ss, s_over) - 1, 0, len(ss) - 2)
+    hit = np.unique(np.clip(np.concatenate([k - 1, k, k + 1]), 0, len(ss) - 2))
+    new = [ss[j] + (ss[j + 1] - ss[j]) * f for j in hit for f in (0.25, 0.5, 0.75)]
+    return np.unique(np.concatenate([ss, new]))
+
+
 def nominal_paths(scenario: Scenario, samples: int = 20) -> list[np.ndarray]:
     """Nominal joint path per segment: (M_i + 1, n) configurations at equal arc length.
 
@@ -149,16 +181,23 @@ def plan_toppra(
                 return np.column_stack([-v, v])
 
             cons.append(constraint.JointVelocityConstraintVarying(vlim))
-        for c in cons:
-            c.discretization_type = constraint.DiscretizationType.Interpolation
-        inst = algo.TOPPRA(cons, path, gridpoints=ss, parametrizer="ParametrizeConstAccel")
-        traj = inst.compute_trajectory(0.0, 0.0)
-        if traj is None:
-            raise PlannerError(
-                f"toppra: segment {scenario.segment_names()[i]} has no feasible retiming "
-                f"(joint velocity/acceleration/torque limits or the safety speed limit)",
-                [("toppra path constraints", float("inf"))],
-            )
+        # toppra bounds q̈ = q' s̈ + q'' ṡ² at its grid points only; where the spline's q''
+        # changes fast between them (the trocar paths near the entry), the 1 ms samples went
+        # up to 44 % over a_max (rcm_ur5). The grid is refined around every such sample and
+        # the segment retimed, at most GRID_REFINEMENTS times (tightening the joint's bound
+        # instead cost rcm_ur5 0.17 s); what is left is reported by the checker.
+        for attempt in range(GRID_REFINEMENTS + 1):
+            traj = _retime(cons, path, ss)
+            if traj is None:
+                raise PlannerError(
+                    f"toppra: segment {scenario.segment_names()[i]} has no feasible retiming "
+                    f"(joint velocity/acceleration/torque limits or the safety speed limit)",
+                    [("toppra path constraints", float("inf"))],
+                )
+            s_over = _accel_excess_positions(traj, lim.a_max)
+            if attempt == GRID_REFINEMENTS or s_over.size == 0:
+                break
+            ss = _refine(ss, s_over)
         T = float(traj.duration)
         durations.append(T)
         tt = np.arange(0.0, T, 1e-3)

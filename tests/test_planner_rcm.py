@@ -13,6 +13,7 @@ import pytest
 from planner.guesses import guesses, rcm_of
 from planner.ocp import exposure_table
 from planner.toppra_baseline import plan_toppra
+from safemotion.metrics import evaluate
 from safemotion.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -49,6 +50,10 @@ def test_toppra_path_respects_trocar(ur5):
     rcm = rcm_of(ur5)
     plan, stats = plan_toppra(ur5)
     assert stats["status"] == "ok"
+    # toppra's grid is refined where the 1 ms samples exceed a_max (37 samples, 25 % over,
+    # before): every limit holds on the checker's grid
+    m = evaluate(ur5, plan)
+    assert m["limit_violations_total"] == 0, m["limit_violations"]
     dt = np.diff(plan.t)
     # the plan's knots are the 1 ms grid, but for the dwell at rest between the segments
     gap = np.flatnonzero(dt > 1e-3 + 1e-9)

@@ -358,3 +358,19 @@ def test_holds_a_position_limit_the_plan_brakes_into_under_friction_and_armature
     m = evaluate(sc, log)
     assert m["limit_violations_total"] == 0, m["limit_violations"]
     assert m["unsafe_samples"] == 0
+
+
+def test_tracks_the_committed_iiwa_ocp_plan_within_the_limits_of_the_simulated_robot() -> None:
+    """The committed OCP plan of pick_place_iiwa under the scenario's mismatch (friction,
+    rotor inertia 30× joint7's link inertia): with a 2 ms observer filter the realised q̈
+    lagged the command, the pose loop oscillated on joint7 and the log went 87 samples over
+    its velocity limit (4.6 mm tracking error). The 0.5 ms observer holds every limit."""
+    from qpctrl.wbc.run import run_tracking
+
+    sc = load_scenario(SCENARIO)
+    plan = Plan.load(SCENARIO.parents[1] / "results" / "pick_place_iiwa" / "plan_ocp.npz")
+    log, extra = run_tracking(sc, plan)
+    m = evaluate(sc, log)
+    assert m["limit_violations_total"] == 0, m["limit_violations"]
+    assert m["unsafe_samples"] == 0 and m["finished"]
+    assert extra["tracking"]["max_m"] < 1e-3

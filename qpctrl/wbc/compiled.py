@@ -204,7 +204,6 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
         frames=frames,
         pois=[PoiData(poi, frames[ctrl.robot.frame_id(poi.frame)]) for poi in ctrl.pois],
         v_ref=ref[lay.v_ref],
-        qd_prev=ca.if_else(flags[0], prev[:n], qd),
     )
     # the POI beliefs: direction, reflected mass (one Cholesky factorisation), safe speed
     for poi in d.pois:

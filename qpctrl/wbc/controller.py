@@ -109,21 +109,19 @@ class WBCGains:
     kd_posture: float = 10.0
     t_stop: float = 0.15  # braking time constant of the safe stop [s]
     viability_horizon: float = 0.05  # s, look-ahead of the position bounds
-    # s, the velocity bounds' time constant: q̇ + q̈ T_v ≤ v_max (0: one step, dt) and their
-    # lag prediction q̇ → q̇ + T_a q̈_realised (0: off). Under unmodelled rotor inertia the
-    # realised q̈ lags the commanded one (iiwa joint7: ~0.1 s). On pick_place_iiwa ocp+qp,
-    # T_v = 0.01, T_a = 0.03 cut the velocity excess from 87 samples (0.12 rad/s, joint7) to
-    # 17 (0.006 rad/s, joint1) but raise the max tracking error of pick_place_iiwa toppra+qp
-    # (0.53 -> 0.93 mm) and pick_place_panda ocp+qp (0.70 -> 1.12 mm): off until resolved
-    # (T_a > T_v makes the bound's loop oscillate on joints without lag).
-    velocity_time_constant: float = 0.0
-    velocity_lag: float = 0.0
     # the position bounds' braking curve decelerates with this factor times a_max
     braking_scale: float = 1.0
     # the acceleration limits are a planning quantity; rejecting a push may need more (the
     # torque limits stay hard): the controller's bound is this factor times a_max
     acceleration_scale: float = 3.0
-    observer_time_constant: float = 0.002  # s, disturbance-torque observer (0: off)
+    # s, the disturbance-torque observer's filter (0: off). It also carries the rotor inertia
+    # the model does not know (armature · q̈, fed back one step late): on the iiwa's joint7
+    # (armature 0.05 against ~0.002 kg m² link inertia) a 2 ms filter let the realised q̈ lag
+    # the command by ~0.1 s, the 6-D pose loop oscillated on joint7 and pick_place_iiwa ocp+qp
+    # went 87 samples over its velocity limit (0.12 rad/s; 4.6 mm max tracking error). 0.5 ms:
+    # 0 samples, 0.40 mm; on every tracked run of results/ 0.5 ms tracks better than 2 ms
+    # (also with 0.1 mrad joint noise; /tmp sweep of 2, 1, 0.5, 0.2 ms in session 12).
+    observer_time_constant: float = 0.0005
     observer_limit: float = 0.3  # fraction of tau_max the observer may compensate
     recovery_deceleration: float = 5.0  # m/s², POI deceleration asked for above the limit
     # the mass task's gradient ∇m_u is recomputed every this many steps (10: 100 Hz, against
@@ -413,7 +411,6 @@ class QPTrackingController:
             for fid in lay.frames
         }
         observed = self._has_prev and self.gains.observer_time_constant > 0
-        qd_prev = self._qd_prev.copy() if observed else qd
         if observed:
             self.d_hat[:] = observe(
                 self.d_hat, self._prev, qd, lay.observer_alpha, lay.observer_limit, NUMPY
@@ -432,7 +429,6 @@ class QPTrackingController:
             frames=frames,
             pois=[PoiData(p, frames[f]) for p, f in zip(self.pois, self._poi_fids, strict=True)],
             v_ref=ref[lay.v_ref],
-            qd_prev=qd_prev,
         )
         factored = False
         with np.errstate(invalid="ignore", divide="ignore"):

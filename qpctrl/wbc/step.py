@@ -198,8 +198,6 @@ class StepData:
         frames: kinematics of every frame a task, constraint or POI asked for, by frame index.
         pois: the POI beliefs, in the controller's POI order.
         v_ref: the task frame's planned linear velocity [(3,)] [m/s].
-        qd_prev: the joint velocities of the last step [(n,)] (the observer's record; zero
-            before the first step).
     """
 
     q: Any
@@ -212,7 +210,6 @@ class StepData:
     frames: dict[int, FrameData] = field(default_factory=dict)
     pois: list[PoiData] = field(default_factory=list)
     v_ref: Any = None
-    qd_prev: Any = None
 
 
 @dataclass
