@@ -42,9 +42,9 @@ def main() -> None:
             {
                 "payload_kg": kg,
                 "unsafe_samples": judged["unsafe_samples"],
-                "unsafe_samples_bare_robot": bare["unsafe_samples"],
+                "unsafe_samples_bare_robot": bare.unsafe_samples,
                 "max_speed_ratio": judged["max_speed_ratio"],
-                "max_speed_ratio_bare_robot": bare["max_speed_ratio"],
+                "max_speed_ratio_bare_robot": bare.max_speed_ratio,
                 "verdict": judged["verdict"],
                 "cycle_time_s": judged["cycle_time_s"],
             }

@@ -25,6 +25,7 @@ from planner.guesses import guess_from_plan, guesses
 from planner.ocp import OcpOptions, OcpResult, TaskOcp, raise_infeasible
 from safemotion.artifacts import Plan, Segment, standard_meta
 from safemotion.exceptions import PlannerError
+from safemotion.metric_types import Metrics
 from safemotion.scenario import Scenario
 
 __all__ = ["plan_from_result", "plan_ocp", "segments_of"]
@@ -255,14 +256,14 @@ REFINE_ROUNDS = 2
 """Re-solves of ``between_nodes: refine`` at most (each doubles the nodes per segment)."""
 
 
-def dense_failures(metrics: dict[str, Any], safety: bool = True) -> list[str]:
+def dense_failures(metrics: Metrics, safety: bool = True) -> list[str]:
     """What the dense check (:func:`safemotion.metrics.evaluate`) of a plan found: ``safety``
     (unsafe samples; only when the plan was made with ``safety``), ``limits`` (joint limit
     violations); empty when it passes."""
     out = []
-    if safety and metrics["unsafe_samples"]:
+    if safety and metrics.unsafe_samples:
         out.append("safety")
-    if metrics["limit_violations_total"]:
+    if metrics.limit_violations_total:
         out.append("limits")
     return out
 
@@ -309,9 +310,9 @@ def _refine(
                 "iterations": res.iterations,
                 "solve_time_s": res.solve_time_s,
                 "dense_failures": fails,
-                "unsafe_samples": m["unsafe_samples"],
-                "max_speed_ratio": m["max_speed_ratio"],
-                "limit_violations_total": m["limit_violations_total"],
+                "unsafe_samples": m.unsafe_samples,
+                "max_speed_ratio": m.max_speed_ratio,
+                "limit_violations_total": m.limit_violations_total,
             }
         )
         if not fails or r == REFINE_ROUNDS:

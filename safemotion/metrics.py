@@ -76,7 +76,8 @@ complete every segment is ``finished: false`` and has no cycle time (``null``).
 
 Output
 ------
-:func:`evaluate` returns the contract keys (see its docstring) plus ``verdict`` (``safe``,
+:func:`evaluate` returns a typed :class:`~safemotion.metric_types.Metrics`; its ``to_json()``
+holds the contract keys (see its docstring) plus ``verdict`` (``safe``,
 ``unsafe``, ``limit violations``, ``not finished``, ``inconsistent``), ``consistent``,
 ``consistency``, ``judged_robot``, ``finished``, ``completed_segments``,
 ``expected_segments``, ``scenario``,
@@ -105,6 +106,15 @@ from numpy.typing import NDArray
 
 from safemotion.artifacts import Log, Plan, Segment
 from safemotion.exceptions import ArtifactError, SafemotionError
+from safemotion.metric_types import (
+    CONSISTENCY_TOL,
+    Consistency,
+    LimitBlock,
+    LimitViolations,
+    Metrics,
+    PoiMetrics,
+    SegmentMetrics,
+)
 from safemotion.model import LWA, RobotModel
 from safemotion.reflected_mass import ReflectedMass
 from safemotion.scenario import Scenario
@@ -117,6 +127,8 @@ __all__ = [
     "MOVING_SPEED",
     "UNSAFE_TOL",
     "CheckSeries",
+    "Consistency",
+    "Metrics",
     "PoiSeries",
     "evaluate",
     "metrics_from_series",
@@ -138,9 +150,6 @@ LOG_DT_RTOL: float = 0.01
 #: Sample classes; :attr:`CheckSeries.classification` holds indices into this tuple.
 CLASSES: tuple[str, ...] = ("idle", "nominal", "slowed", "unsafe")
 _IDLE, _NOMINAL, _SLOWED, _UNSAFE = range(4)
-#: Derivatives are consistent with positions when no step's mean rate leaves the bracket of
-#: its end rates by more than this fraction of the joint's limit [-] (:func:`consistency`).
-CONSISTENCY_TOL: float = 0.01
 #: A Plan's grid is refined where a speed ratio or |τ|/τ_max exceeds ``1 - NEAR_LIMIT`` [-].
 NEAR_LIMIT: float = 0.01
 #: The refined grid has this many steps per step of the uniform grid.
@@ -352,49 +361,6 @@ def judged_robot(scenario: Scenario, artifact: Plan | Log, notes: list[str]) -> 
         notes.append(f"judged on the simulated robot: {mass:g} kg payload at {frame!r}")
         return robot.with_payload(frame, mass)
     return robot
-
-
-@dataclasses.dataclass(frozen=True)
-class Consistency:
-    """Do an artifact's stored derivatives integrate to its positions?
-
-    Over each step ``[t_k, t_k+1]`` the mean velocity ``(q_k+1 - q_k) / h`` must lie between
-    ``q̇_k`` and ``q̇_k+1`` (it does for every integrator between explicit and implicit Euler,
-    for the trapezoidal rule and for a piecewise-constant acceleration), and, where the
-    artifact has accelerations, ``(q̇_k+1 - q̇_k) / h`` between ``q̈_k`` and ``q̈_k+1``; an
-    excess is measured as a fraction of the joint's velocity (acceleration) limit and may
-    be at most :data:`CONSISTENCY_TOL`.
-
-    Attributes:
-        consistent: Both excesses within the tolerance.
-        velocity_excess: Largest velocity excess [-] (fraction of v_max).
-        acceleration_excess: Largest acceleration excess [-] (fraction of a_max); None
-            without accelerations.
-        joint: The joint of the larger excess; None if none.
-        time_s: Start of the step of the larger excess [s]; None if none.
-    """
-
-    consistent: bool
-    velocity_excess: float
-    acceleration_excess: float | None
-    joint: str | None
-    time_s: float | None
-
-    def describe(self) -> str:
-        """One line for a note or an error message."""
-        acc = (
-            ""
-            if self.acceleration_excess is None
-            else (f", accelerations by {self.acceleration_excess:.3g} of a_max")
-        )
-        return (
-            f"the stored derivatives do not integrate to the positions (velocities off by "
-            f"{self.velocity_excess:.3g} of v_max{acc}; worst at joint {self.joint} at "
-            f"t = {self.time_s:.4f} s; tolerance {CONSISTENCY_TOL:g})"
-        )
-
-    def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self) | {"tolerance": CONSISTENCY_TOL}
 
 
 def _bracket_excess(mean: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
@@ -746,7 +712,7 @@ def _limit_block(
     limit_hi: FloatArray,
     names: list[str],
     t: FloatArray,
-) -> dict[str, Any] | None:
+) -> LimitBlock | None:
     """Violations of ``limit_lo <= values <= limit_hi`` (values (T, n))."""
     if values is None:
         return None
@@ -757,22 +723,19 @@ def _limit_block(
         excess = np.nan_to_num(np.maximum(values - hi, lo - values), nan=-math.inf)
     bad = excess > tol
     rows = bad.any(axis=1)
-    out: dict[str, Any] = {
-        "samples": int(rows.sum()),
-        "max_excess": 0.0,
-        "max_excess_joint": None,
-        "max_excess_time_s": None,
-        "first_time_s": None,
-        "joints": [names[j] for j in range(len(names)) if bad[:, j].any()],
-    }
-    if rows.any():
-        masked = np.where(bad, excess, -math.inf)
-        k, j = np.unravel_index(int(np.argmax(masked)), masked.shape)
-        out["max_excess"] = float(masked[k, j])
-        out["max_excess_joint"] = names[int(j)]
-        out["max_excess_time_s"] = float(t[k])
-        out["first_time_s"] = float(t[int(np.argmax(rows))])
-    return out
+    joints = tuple(names[j] for j in range(len(names)) if bad[:, j].any())
+    if not rows.any():
+        return LimitBlock(samples=0, joints=joints)
+    masked = np.where(bad, excess, -math.inf)
+    k, j = np.unravel_index(int(np.argmax(masked)), masked.shape)
+    return LimitBlock(
+        samples=int(rows.sum()),
+        max_excess=float(masked[k, j]),
+        max_excess_joint=names[int(j)],
+        max_excess_time_s=float(t[k]),
+        first_time_s=float(t[int(np.argmax(rows))]),
+        joints=joints,
+    )
 
 
 def _utilisation(
@@ -905,7 +868,7 @@ def _claimed_vs_checked(
     return out
 
 
-def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries) -> dict[str, Any]:
+def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries) -> Metrics:
     """Summarise precomputed series (see :func:`evaluate` for the keys).
 
     Args:
@@ -914,7 +877,7 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
         s: Output of :func:`series`.
 
     Returns:
-        The JSON-serialisable metrics dict.
+        The checker's :class:`~safemotion.metric_types.Metrics`.
     """
     robot: RobotModel = scenario.robot
     notes = list(s.notes)
@@ -923,24 +886,22 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
 
     max_ratio_series = s.max_ratio
     mr, mr_k = _max_ratio(max_ratio_series)
-    pois: dict[str, Any] = {}
-    mean_mass: dict[str, float | None] = {}
+    pois: dict[str, PoiMetrics] = {}
     for ps in s.pois:
         mean, mn, mx = _stats(ps.m_u)
         pr, _ = _max_ratio(ps.ratio)
         speeds = ps.speed[s.valid]
-        pois[ps.name] = {
-            "frame": ps.frame,
-            "max_speed_m_s": float(speeds.max()) if speeds.size else 0.0,
-            "max_speed_ratio": _f(pr),
-            "unsafe_samples": int(ps.unsafe.sum()),
-            "moving_samples": int(ps.moving.sum()),
-            "exposed_samples": int(ps.exposed.sum()),
-            "mean_reflected_mass_kg": mean,
-            "min_reflected_mass_kg": mn,
-            "max_reflected_mass_kg": mx,
-        }
-        mean_mass[ps.name] = mean
+        pois[ps.name] = PoiMetrics(
+            frame=ps.frame,
+            max_speed_m_s=float(speeds.max()) if speeds.size else 0.0,
+            max_speed_ratio=_f(pr),
+            unsafe_samples=int(ps.unsafe.sum()),
+            moving_samples=int(ps.moving.sum()),
+            exposed_samples=int(ps.exposed.sum()),
+            mean_reflected_mass_kg=mean,
+            min_reflected_mass_kg=mn,
+            max_reflected_mass_kg=mx,
+        )
 
     lim = robot.limits
     names = s.joint_names
@@ -950,25 +911,25 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
         sel = _in_segment(t, seg, last)
         seg_ratio, _ = _max_ratio(max_ratio_series[sel])
         seg_out.append(
-            {
-                "name": seg.name,
-                "start": seg.start,
-                "end": seg.end,
-                "t0_s": float(seg.t0),
-                "t1_s": float(seg.t1),
-                "duration_s": float(seg.duration),
-                "samples": int(sel.sum()),
-                "unsafe_samples": int((s.unsafe & sel).sum()),
-                "max_speed_ratio": _f(seg_ratio),
-                "mean_reflected_mass_kg": {ps.name: _stats(ps.m_u[sel])[0] for ps in s.pois},
+            SegmentMetrics(
+                name=seg.name,
+                start=seg.start,
+                end=seg.end,
+                t0_s=float(seg.t0),
+                t1_s=float(seg.t1),
+                duration_s=float(seg.duration),
+                samples=int(sel.sum()),
+                unsafe_samples=int((s.unsafe & sel).sum()),
+                max_speed_ratio=_f(seg_ratio),
+                mean_reflected_mass_kg={ps.name: _stats(ps.m_u[sel])[0] for ps in s.pois},
                 # which limits are active where: largest value / limit over the segment
-                "utilisation": {
+                utilisation={
                     "safety": _f(seg_ratio),
                     "velocity": _utilisation(s.qd, lim.v_max, sel, names),
                     "acceleration": _utilisation(s.qdd, lim.a_max, sel, names),
                     "torque": _utilisation(s.tau, lim.tau_max, sel, names),
                 },
-            }
+            )
         )
 
     classification = {
@@ -979,13 +940,16 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
         for c, name in enumerate(CLASSES)
     }
 
-    limits = {
-        "position": _limit_block(s.q, lim.q_min, lim.q_max, names, t),
-        "velocity": _limit_block(s.qd, -lim.v_max, lim.v_max, names, t),
-        "acceleration": _limit_block(s.qdd, -lim.a_max, lim.a_max, names, t),
-        "torque": _limit_block(s.tau, -lim.tau_max, lim.tau_max, names, t),
-    }
-    total = sum(int(b["samples"]) for b in limits.values() if b is not None)
+    position = _limit_block(s.q, lim.q_min, lim.q_max, names, t)
+    velocity = _limit_block(s.qd, -lim.v_max, lim.v_max, names, t)
+    assert position is not None and velocity is not None  # every artifact has q and q̇
+    limits = LimitViolations(
+        position=position,
+        velocity=velocity,
+        acceleration=_limit_block(s.qdd, -lim.a_max, lim.a_max, names, t),
+        torque=_limit_block(s.tau, -lim.tau_max, lim.tau_max, names, t),
+    )
+    total = limits.total
 
     wp = _waypoint_errors(scenario, artifact, segments, notes)
     pos_err = [e["position_error_m"] for e in wp if e["position_error_m"] is not None]
@@ -1024,45 +988,41 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
         verdict = "not finished"
     else:
         verdict = "safe"
-    return {
-        "scenario": scenario.name,
-        "artifact": s.artifact,
-        "verdict": verdict,
-        "consistent": s.consistency.consistent,
-        "consistency": s.consistency.to_json(),
-        "judged_robot": s.judged_robot,
-        "finished": finished,
-        "completed_segments": completed,
-        "expected_segments": len(scenario.segments),
-        "samples": s.n_samples,
-        "dt_s": float(s.dt),
-        "duration_s": float(t[-1] - t[0]),
-        "cycle_time_s": None if cycle is None else float(cycle),
-        "unsafe_samples": unsafe_samples,
-        "unsafe_time_s": float(w[s.unsafe].sum()),
-        "unsafe_tolerance": UNSAFE_TOL,
-        "max_speed_ratio": _f(mr),
-        "max_speed_ratio_time_s": float(t[mr_k]),
-        "segments": seg_out,
-        "classification": classification,
-        "pois": pois,
-        "mean_reflected_mass_kg": mean_mass,
-        "limit_violations": limits,
-        "limit_violations_total": int(total),
-        "waypoint_errors": wp,
-        "max_waypoint_position_error_m": max(pos_err) if pos_err else None,
-        "max_waypoint_rotation_error_rad": max(rot_err) if rot_err else None,
-        "rcm_max_lateral_error_m": rcm_max,
-        "rcm_max_force_n": rcm_force,
-        "tracking": None,
-        "claimed_vs_checked": _claimed_vs_checked(
+    return Metrics(
+        scenario=scenario.name,
+        artifact=s.artifact,
+        verdict=verdict,
+        consistency=s.consistency,
+        judged_robot=s.judged_robot,
+        finished=finished,
+        completed_segments=completed,
+        expected_segments=len(scenario.segments),
+        samples=s.n_samples,
+        dt_s=float(s.dt),
+        duration_s=float(t[-1] - t[0]),
+        cycle_time_s=None if cycle is None else float(cycle),
+        unsafe_samples=unsafe_samples,
+        unsafe_time_s=float(w[s.unsafe].sum()),
+        unsafe_tolerance=UNSAFE_TOL,
+        max_speed_ratio=_f(mr),
+        max_speed_ratio_time_s=float(t[mr_k]),
+        segments=tuple(seg_out),
+        classification=classification,
+        pois=pois,
+        limit_violations=limits,
+        waypoint_errors=wp,
+        max_waypoint_position_error_m=max(pos_err) if pos_err else None,
+        max_waypoint_rotation_error_rad=max(rot_err) if rot_err else None,
+        rcm_max_lateral_error_m=rcm_max,
+        rcm_max_force_n=rcm_force,
+        claimed_vs_checked=_claimed_vs_checked(
             artifact, s, robot, robot.armature if scenario.with_armature else None
         ),
-        "notes": notes,
-    }
+        notes=notes,
+    )
 
 
-def evaluate(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> dict[str, Any]:
+def evaluate(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> Metrics:
     """Judge a Plan or Log on a dense grid from the robot model only.
 
     Args:
@@ -1074,7 +1034,8 @@ def evaluate(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> dict
         dt: Grid step [s].
 
     Returns:
-        A JSON-serialisable dict (plain floats, ints, strings, lists, None): ``cycle_time_s``,
+        The :class:`~safemotion.metric_types.Metrics`; its ``to_json()`` (plain floats, ints,
+        strings, lists, None) holds ``cycle_time_s``,
         ``segments``, ``unsafe_samples``, ``unsafe_time_s``, ``max_speed_ratio``,
         ``max_speed_ratio_time_s``, ``samples``, ``dt_s``, ``classification``, ``pois``,
         ``mean_reflected_mass_kg``, ``limit_violations``, ``limit_violations_total``,

@@ -27,6 +27,7 @@ from typing import Any
 
 from safemotion.artifacts import Log, Plan, software_versions
 from safemotion.exceptions import PlannerError, SafemotionError
+from safemotion.metric_types import Metrics
 from safemotion.metrics import evaluate
 from safemotion.scenario import Scenario
 
@@ -38,11 +39,16 @@ SCHEMA = "safemotion.comparison/1"
 
 @dataclass
 class Run:
-    """One controller's result: its artifact (Log or Plan) and the checker's metrics."""
+    """One controller's result: its artifact (Log or Plan), the checker's metrics and what
+    the run itself measured (``extra``: controller timing, tracking, planner statistics)."""
 
     label: str
     artifact: Log | Plan
-    metrics: dict[str, Any]
+    metrics: Metrics
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {**self.metrics.to_json(), **self.extra}
 
 
 @dataclass
@@ -61,8 +67,8 @@ class Comparison:
         lb = self.lower_bound_s
         controllers = {}
         for label, run in {**self.runs, **{f"plan:{k}": v for k, v in self.plans.items()}}.items():
-            m = dict(run.metrics)
-            cycle = m.get("cycle_time_s")
+            m = run.to_json()
+            cycle = run.metrics.cycle_time_s
             m["ratio_to_lower_bound"] = cycle / lb if (lb and cycle) else None
             controllers[label] = m
         return {
@@ -128,9 +134,7 @@ def run_comparison(
             _say(quiet, f"\r  {c}: not applicable: {e}")
             continue
         _say(quiet, f"\r  {c}: done in {time.perf_counter() - t0:.1f} s")
-        m = evaluate(scenario, log)
-        m.update(_controller_timing(log))
-        comp.runs[c] = Run(c, log, m)
+        comp.runs[c] = Run(c, log, evaluate(scenario, log), _controller_timing(log))
     from planner.api import cached_plan, lower_bound, make_plan
 
     def plan_for(method: str, start_from: Plan | None = None) -> Plan:
@@ -162,19 +166,23 @@ def run_comparison(
             _say(quiet, f"  {method}: FAILED: {e}")
             continue
         pm = evaluate(scenario, plan)
-        pm["planner_solve_time_s"] = plan.meta["solve_time_s"]
-        pm["planner_status"] = str(plan.meta.get("planner_stats", {}).get("status", ""))
-        comp.plans[method] = Run(f"plan:{method}", plan, pm)
+        solve_time = float(plan.meta["solve_time_s"])
+        status = str(plan.meta.get("planner_stats", {}).get("status", ""))
+        comp.plans[method] = Run(
+            f"plan:{method}",
+            plan,
+            pm,
+            {"planner_solve_time_s": solve_time, "planner_status": status},
+        )
         _say(
             quiet,
-            f"  {method}: T = {pm['cycle_time_s']:.3f} s, solved in "
-            f"{pm['planner_solve_time_s']:.1f} s; tracking with the QP controller",
+            f"  {method}: T = {pm.cycle_time_s or float('nan'):.3f} s, solved in "
+            f"{solve_time:.1f} s; tracking with the QP controller",
         )
         log, extra = run_tracking(scenario, plan, progress=not quiet)
-        m = evaluate(scenario, log)
-        m.update(extra)
-        m["planner_solve_time_s"] = pm["planner_solve_time_s"]
-        comp.runs[label] = Run(label, log, m)
+        comp.runs[label] = Run(
+            label, log, evaluate(scenario, log), {**extra, "planner_solve_time_s": solve_time}
+        )
     if "ocp+qp" not in comp.runs:
         comp.notes.append("no OCP plan: no lower bound computed (it needs the OCP)")
         return comp

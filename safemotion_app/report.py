@@ -133,8 +133,8 @@ def plot_rcm(comp: Comparison, out_dir: Path) -> Path:
 def plot_cycle_times(comp: Comparison, out_dir: Path) -> Path:
     """Bar chart: cycle time per controller, unsafe ones hatched, lower bound as a line."""
     labels = list(comp.runs)
-    times = [comp.runs[k].metrics.get("cycle_time_s") or 0.0 for k in labels]
-    unsafe = [comp.runs[k].metrics.get("unsafe_samples", 0) > 0 for k in labels]
+    times = [comp.runs[k].metrics.cycle_time_s or 0.0 for k in labels]
+    unsafe = [comp.runs[k].metrics.unsafe_samples > 0 for k in labels]
     fig, ax = plt.subplots(figsize=(7, 4))
     bars = ax.bar(labels, times, color=[COLOURS.get(k, "grey") for k in labels])
     for b, u in zip(bars, unsafe, strict=True):

@@ -4,99 +4,91 @@ from __future__ import annotations
 
 from typing import Any
 
+from safemotion.metric_types import Metrics
+
 
 def _num(x: Any, fmt: str = ".3f", none: str = "-") -> str:
     return none if x is None else format(x, fmt)
 
 
-def format_metrics(metrics: dict[str, Any]) -> str:
-    """A compact plain-text table of the main numbers of :func:`evaluate`'s output.
-
-    Args:
-        metrics: Output of :func:`evaluate`.
-
-    Returns:
-        Multi-line text (no trailing newline).
-    """
-    m = metrics
+def format_metrics(m: Metrics) -> str:
+    """A compact plain-text table of the main numbers of :func:`safemotion.metrics.evaluate`
+    (multi-line text, no trailing newline)."""
     lines: list[str] = []
-    head = f"{m.get('artifact', '?')}"
-    if m.get("scenario"):
-        head = f"{m['scenario']} [{head}]"
-    cycle = m["cycle_time_s"]
+    head = f"{m.scenario} [{m.artifact}]" if m.scenario else m.artifact
+    cycle = m.cycle_time_s
     done = (
         f"cycle time {cycle:.3f} s"
         if cycle is not None
-        else f"NOT FINISHED ({m['completed_segments']} of {m['expected_segments']} segments)"
+        else f"NOT FINISHED ({m.completed_segments} of {m.expected_segments} segments)"
     )
     lines.append(
-        f"{head}: {m['samples']} samples @ {m['dt_s'] * 1e3:g} ms, {done}, judged on "
-        f"{m['judged_robot']}"
+        f"{head}: {m.samples} samples @ {m.dt_s * 1e3:g} ms, {done}, judged on {m.judged_robot}"
     )
-    verdict = str(m["verdict"]).upper() if m["verdict"] != "safe" else "safe"
-    ratio = m["max_speed_ratio"]
-    if not m["consistent"]:
-        lines.append(f"INCONSISTENT artifact: {m['consistency']}")
+    verdict = m.verdict.upper() if m.verdict != "safe" else "safe"
+    if not m.consistent:
+        lines.append(f"INCONSISTENT artifact: {m.consistency.describe()}")
     lines.append(
-        f"verdict: {verdict}  unsafe {m['unsafe_samples']} samples ({m['unsafe_time_s']:.3f} s)"
-        f"  max speed ratio {_num(ratio, '.3f', 'inf')} at {m['max_speed_ratio_time_s']:.3f} s"
+        f"verdict: {verdict}  unsafe {m.unsafe_samples} samples ({m.unsafe_time_s:.3f} s)"
+        f"  max speed ratio {_num(m.max_speed_ratio, '.3f', 'inf')} at "
+        f"{m.max_speed_ratio_time_s:.3f} s"
     )
-    total = sum(c["time_s"] for c in m["classification"].values()) or 1.0
+    total = sum(c["time_s"] for c in m.classification.values()) or 1.0
     lines.append(
         "classes: "
         + "  ".join(
             f"{k} {c['time_s']:.3f} s ({100.0 * c['time_s'] / total:.0f}%)"
-            for k, c in m["classification"].items()
+            for k, c in m.classification.items()
         )
     )
-    if m["pois"]:
+    if m.pois:
         lines.append(
             f"  {'POI':<16}{'max v':>9}{'ratio':>8}{'unsafe':>8}{'m_u mean':>10}"
             f"{'min':>8}{'max':>8}"
         )
-        for name, p in m["pois"].items():
+        for name, p in m.pois.items():
             lines.append(
-                f"  {name:<16}{p['max_speed_m_s']:>9.3f}"
-                f"{_num(p['max_speed_ratio'], '.3f', 'inf'):>8}"
-                f"{p['unsafe_samples']:>8d}{_num(p['mean_reflected_mass_kg'], '.2f'):>10}"
-                f"{_num(p['min_reflected_mass_kg'], '.2f'):>8}"
-                f"{_num(p['max_reflected_mass_kg'], '.2f'):>8}"
+                f"  {name:<16}{p.max_speed_m_s:>9.3f}"
+                f"{_num(p.max_speed_ratio, '.3f', 'inf'):>8}"
+                f"{p.unsafe_samples:>8d}{_num(p.mean_reflected_mass_kg, '.2f'):>10}"
+                f"{_num(p.min_reflected_mass_kg, '.2f'):>8}"
+                f"{_num(p.max_reflected_mass_kg, '.2f'):>8}"
             )
-    if m["segments"]:
+    if m.segments:
         lines.append(
             f"  {'segment':<16}{'time':>9}{'ratio':>8}{'unsafe':>8}"
             f"  max |q̇|/v_max  |q̈|/a_max  |τ|/τ_max"
         )
-        for seg in m["segments"]:
-            u = seg["utilisation"]
+        for seg in m.segments:
+            u = seg.utilisation
             cells = [
                 f"{u[k]['max']:.2f} {u[k]['joint']}" if u.get(k) else "-"
                 for k in ("velocity", "acceleration", "torque")
             ]
             lines.append(
-                f"  {seg['name']:<16}{seg['duration_s']:>9.3f}"
-                f"{_num(seg['max_speed_ratio'], '.3f', 'inf'):>8}{seg['unsafe_samples']:>8d}"
+                f"  {seg.name:<16}{seg.duration_s:>9.3f}"
+                f"{_num(seg.max_speed_ratio, '.3f', 'inf'):>8}{seg.unsafe_samples:>8d}"
                 f"  {cells[0]:<14} {cells[1]:<11} {cells[2]}"
             )
     parts = []
-    for kind, b in m["limit_violations"].items():
+    for kind, b in m.limit_violations.blocks().items():
         if b is None:
             parts.append(f"{kind} n/a")
-        elif b["samples"]:
-            parts.append(f"{kind} {b['samples']} ({b['max_excess_joint']} +{b['max_excess']:.3g})")
+        elif b.samples:
+            parts.append(f"{kind} {b.samples} ({b.max_excess_joint} +{b.max_excess:.3g})")
         else:
             parts.append(f"{kind} 0")
     lines.append("limits: " + ", ".join(parts))
-    if m["waypoint_errors"]:
+    if m.waypoint_errors:
         lines.append(
-            f"waypoints: max position error {_num(m['max_waypoint_position_error_m'], '.2e')} m,"
-            f" max rotation error {_num(m['max_waypoint_rotation_error_rad'], '.2e')} rad"
+            f"waypoints: max position error {_num(m.max_waypoint_position_error_m, '.2e')} m,"
+            f" max rotation error {_num(m.max_waypoint_rotation_error_rad, '.2e')} rad"
         )
-    if m.get("rcm_max_lateral_error_m") is not None:
+    if m.rcm_max_lateral_error_m is not None:
         lines.append(
-            f"RCM: max lateral error {m['rcm_max_lateral_error_m'] * 1e3:.3f} mm, "
-            f"max force {_num(m['rcm_max_force_n'], '.2f')} N"
+            f"RCM: max lateral error {m.rcm_max_lateral_error_m * 1e3:.3f} mm, "
+            f"max force {_num(m.rcm_max_force_n, '.2f')} N"
         )
-    for note in m.get("notes", []):
+    for note in m.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)

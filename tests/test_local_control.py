@@ -87,18 +87,18 @@ def test_smu_binds_down_and_not_up_or_sideways(short) -> None:
 def test_three_controllers_on_a_short_task(short, tmp_path: Path) -> None:
     logs = {c: run_local(short, c) for c in ("nominal", "smu", "smu+massmin")}
     m = {c: evaluate(short, log) for c, log in logs.items()}
-    seg = {c: {s["name"]: s for s in mm["segments"]} for c, mm in m.items()}
-    assert seg["nominal"]["1->2"]["unsafe_samples"] > 0
-    assert seg["nominal"]["2->1"]["unsafe_samples"] == 0
-    assert m["smu"]["unsafe_samples"] == 0 and m["smu+massmin"]["unsafe_samples"] == 0
-    assert seg["smu"]["1->2"]["duration_s"] > seg["nominal"]["1->2"]["duration_s"]
-    assert abs(seg["smu"]["2->1"]["duration_s"] - seg["nominal"]["2->1"]["duration_s"]) < 2e-3
-    assert abs(seg["smu"]["1->3"]["duration_s"] - seg["nominal"]["1->3"]["duration_s"]) < 2e-3
-    mass = {c: seg[c]["1->2"]["mean_reflected_mass_kg"]["gripper_tip"] for c in seg}
+    seg = {c: {s.name: s for s in mm.segments} for c, mm in m.items()}
+    assert seg["nominal"]["1->2"].unsafe_samples > 0
+    assert seg["nominal"]["2->1"].unsafe_samples == 0
+    assert m["smu"].unsafe_samples == 0 and m["smu+massmin"].unsafe_samples == 0
+    assert seg["smu"]["1->2"].duration_s > seg["nominal"]["1->2"].duration_s
+    assert abs(seg["smu"]["2->1"].duration_s - seg["nominal"]["2->1"].duration_s) < 2e-3
+    assert abs(seg["smu"]["1->3"].duration_s - seg["nominal"]["1->3"].duration_s) < 2e-3
+    mass = {c: seg[c]["1->2"].mean_reflected_mass_kg["gripper_tip"] for c in seg}
     assert mass["smu+massmin"] < mass["nominal"]
     for c, log in logs.items():
         assert path_deviation(short, log)["max_m"] < 2e-3, c
-        assert m[c]["limit_violations_total"] == 0, c
+        assert m[c].limit_violations_total == 0, c
     assert [s.name for s in logs["smu"].segments] == ["1->2", "2->1", "1->3"]
     path = logs["smu"].save(tmp_path / "x")
     assert path.exists()

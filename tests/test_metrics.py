@@ -187,33 +187,33 @@ def test_rest_plan() -> None:
     target = pose(Q0)
     sc.waypoints["C"] = pin.SE3(target.rotation, target.translation + [0.0, 0.01, 0.0])
     m = evaluate(sc, plan)
-    assert m["artifact"] == "plan"
+    assert m.artifact == "plan"
     # C is missed by 1 cm, more than task.arrival_tolerance: one segment of two completed
-    assert m["finished"] is False and m["completed_segments"] == 1
-    assert m["cycle_time_s"] is None and m["verdict"] == "not finished"
-    assert m["duration_s"] == pytest.approx(2.5)
-    assert m["samples"] == 2501 and m["dt_s"] == 1e-3
-    assert m["unsafe_samples"] == 0 and m["unsafe_time_s"] == 0.0
-    assert m["max_speed_ratio"] == 0.0
-    assert m["classification"]["idle"]["samples"] == 2501
-    assert m["classification"]["idle"]["time_s"] == pytest.approx(2.5)
+    assert m.finished is False and m.completed_segments == 1
+    assert m.cycle_time_s is None and m.verdict == "not finished"
+    assert m.duration_s == pytest.approx(2.5)
+    assert m.samples == 2501 and m.dt_s == 1e-3
+    assert m.unsafe_samples == 0 and m.unsafe_time_s == 0.0
+    assert m.max_speed_ratio == 0.0
+    assert m.classification["idle"]["samples"] == 2501
+    assert m.classification["idle"]["time_s"] == pytest.approx(2.5)
     for c in ("nominal", "slowed", "unsafe"):
-        assert m["classification"][c] == {"samples": 0, "time_s": 0.0}
-    assert m["limit_violations_total"] == 0
-    assert all(b["samples"] == 0 for b in m["limit_violations"].values())
-    assert m["pois"]["tool"]["mean_reflected_mass_kg"] is None  # never moving
-    assert m["pois"]["tool"]["max_speed_m_s"] == 0.0
-    assert [s["name"] for s in m["segments"]] == ["A->B", "B->C"]
-    assert [s["samples"] for s in m["segments"]] == [1000, 1501]  # [t0, t1), last closed
-    assert m["segments"][1]["duration_s"] == pytest.approx(1.5)
-    errs = {(e["waypoint"], e["time_s"]): e for e in m["waypoint_errors"]}
+        assert m.classification[c] == {"samples": 0, "time_s": 0.0}
+    assert m.limit_violations_total == 0
+    assert all(b.samples == 0 for b in m.limit_violations.blocks().values() if b)
+    assert m.pois["tool"].mean_reflected_mass_kg is None  # never moving
+    assert m.pois["tool"].max_speed_m_s == 0.0
+    assert [s.name for s in m.segments] == ["A->B", "B->C"]
+    assert [s.samples for s in m.segments] == [1000, 1501]  # [t0, t1), last closed
+    assert m.segments[1].duration_s == pytest.approx(1.5)
+    errs = {(e["waypoint"], e["time_s"]): e for e in m.waypoint_errors}
     assert set(errs) == {("A", 0.0), ("B", 1.0), ("C", 2.5)}
     assert errs[("A", 0.0)]["position_error_m"] < 1e-12
     assert errs[("C", 2.5)]["position_error_m"] == pytest.approx(0.01)
-    assert m["max_waypoint_position_error_m"] == pytest.approx(0.01)
-    assert m["max_waypoint_rotation_error_rad"] < 1e-9
-    assert m["rcm_max_lateral_error_m"] is None and m["rcm_max_force_n"] is None
-    assert m["tracking"] is None
+    assert m.max_waypoint_position_error_m == pytest.approx(0.01)
+    assert m.max_waypoint_rotation_error_rad < 1e-9
+    assert m.rcm_max_lateral_error_m is None and m.rcm_max_force_n is None
+    assert m.to_json()["tracking"] is None
 
 
 def test_fast_motion_ratio_matches_independent_computation() -> None:
@@ -230,28 +230,28 @@ def test_fast_motion_ratio_matches_independent_computation() -> None:
         assert tool.m_u[k] == pytest.approx(m_exp, rel=1e-9)
         assert tool.ratio[k] == pytest.approx(r_exp, rel=1e-9)
     m = metrics_from_series(sc, FAST, s)
-    assert m["unsafe_samples"] > 0
-    assert m["unsafe_samples"] == m["classification"]["unsafe"]["samples"]
-    assert m["max_speed_ratio"] > 1.0
-    assert m["max_speed_ratio_time_s"] == pytest.approx(0.4, abs=0.05)  # peak speed
-    k = int(np.argmin(np.abs(s.t - m["max_speed_ratio_time_s"])))
-    assert m["max_speed_ratio"] == pytest.approx(expected_ratio(*plan_state(FAST, s.t[k]))[1])
-    assert m["segments"][0]["unsafe_samples"] == m["unsafe_samples"]
-    p = m["pois"]["tool"]
-    assert 0.45 < p["max_speed_m_s"] < 0.55
-    assert p["min_reflected_mass_kg"] <= p["mean_reflected_mass_kg"] <= p["max_reflected_mass_kg"]
-    assert m["mean_reflected_mass_kg"]["tool"] == p["mean_reflected_mass_kg"]
-    assert m["limit_violations_total"] == 0
+    assert m.unsafe_samples > 0
+    assert m.unsafe_samples == m.classification["unsafe"]["samples"]
+    assert m.max_speed_ratio > 1.0
+    assert m.max_speed_ratio_time_s == pytest.approx(0.4, abs=0.05)  # peak speed
+    k = int(np.argmin(np.abs(s.t - m.max_speed_ratio_time_s)))
+    assert m.max_speed_ratio == pytest.approx(expected_ratio(*plan_state(FAST, s.t[k]))[1])
+    assert m.segments[0].unsafe_samples == m.unsafe_samples
+    p = m.pois["tool"]
+    assert 0.45 < p.max_speed_m_s < 0.55
+    assert p.min_reflected_mass_kg <= p.mean_reflected_mass_kg <= p.max_reflected_mass_kg
+    assert m.mean_reflected_mass_kg["tool"] == p.mean_reflected_mass_kg
+    assert m.limit_violations_total == 0
 
 
 def test_slow_motion_is_safe_and_slowed() -> None:
     m = evaluate(scenario_for(SLOW), SLOW)
-    assert m["unsafe_samples"] == 0
-    assert 0.0 < m["max_speed_ratio"] < 1.0
+    assert m.unsafe_samples == 0
+    assert 0.0 < m.max_speed_ratio < 1.0
     # The sharp face allows < 0.25 m/s at this mass: moving samples are "slowed".
-    cls = m["classification"]
+    cls = m.classification
     assert cls["slowed"]["samples"] > 0 and cls["nominal"]["samples"] == 0
-    assert cls["idle"]["samples"] + cls["slowed"]["samples"] == m["samples"]
+    assert cls["idle"]["samples"] + cls["slowed"]["samples"] == m.samples
     assert sum(c["time_s"] for c in cls.values()) == pytest.approx(2.0)
 
 
@@ -264,9 +264,9 @@ def test_reversed_motion_exposes_no_face() -> None:
     assert np.all(tool.v_safe[tool.moving] == math.inf)
     assert np.all(tool.ratio == 0.0)
     m = metrics_from_series(scenario_for(back), back, s)
-    assert m["unsafe_samples"] == 0 and m["max_speed_ratio"] == 0.0
-    assert m["classification"]["slowed"]["samples"] == 0
-    assert m["classification"]["nominal"]["samples"] > 0
+    assert m.unsafe_samples == 0 and m.max_speed_ratio == 0.0
+    assert m.classification["slowed"]["samples"] == 0
+    assert m.classification["nominal"]["samples"] > 0
     # the face axis is sound: the independent computation agrees there is no exposure
     assert expected_ratio(*plan_state(back, 0.4))[1] == 0.0
 
@@ -293,12 +293,12 @@ def test_position_violation_between_knots_is_found() -> None:
     assert plan.knot_defect()[0] < 1e-15
     assert np.all(plan.q <= ROBOT.limits.q_max)  # a knot-only check sees nothing
     m = evaluate(scenario_for(plan), plan)
-    pos = m["limit_violations"]["position"]
-    assert pos["samples"] > 0
-    assert pos["joints"] == ["joint2"] and pos["max_excess_joint"] == "joint2"
-    assert pos["max_excess"] == pytest.approx(w * h / 4 - 0.01, rel=1e-9)
-    assert pos["max_excess_time_s"] == pytest.approx(h / 2)
-    assert m["limit_violations_total"] >= pos["samples"]
+    pos = m.limit_violations.position
+    assert pos.samples > 0
+    assert pos.joints == ("joint2",) and pos.max_excess_joint == "joint2"
+    assert pos.max_excess == pytest.approx(w * h / 4 - 0.01, rel=1e-9)
+    assert pos.max_excess_time_s == pytest.approx(h / 2)
+    assert m.limit_violations_total >= pos.samples
 
 
 def test_velocity_violation_names_the_joint() -> None:
@@ -307,12 +307,12 @@ def test_velocity_violation_names_the_joint() -> None:
     d[j] = 0.9  # 0.6 s bang-bang: 10 rad/s^2, peak 3 rad/s > 2.356 rad/s
     plan = bang_bang(Q0, d, 0.6)
     m = evaluate(scenario_for(plan), plan)
-    vel = m["limit_violations"]["velocity"]
-    assert vel["joints"] == ["joint7"]
-    assert vel["max_excess"] == pytest.approx(3.0 - ROBOT.limits.v_max[j], rel=1e-9)
-    assert vel["max_excess_time_s"] == pytest.approx(0.3)
-    assert m["limit_violations"]["acceleration"]["samples"] == 0
-    assert m["limit_violations"]["position"]["samples"] == 0
+    vel = m.limit_violations.velocity
+    assert vel.joints == ("joint7",)
+    assert vel.max_excess == pytest.approx(3.0 - ROBOT.limits.v_max[j], rel=1e-9)
+    assert vel.max_excess_time_s == pytest.approx(0.3)
+    assert m.limit_violations.acceleration.samples == 0
+    assert m.limit_violations.position.samples == 0
 
 
 def test_segment_utilisation_names_the_active_limit() -> None:
@@ -323,13 +323,13 @@ def test_segment_utilisation_names_the_active_limit() -> None:
     d[j] = 0.9
     plan = bang_bang(Q0, d, 0.6)
     m = evaluate(scenario_for(plan), plan)
-    (seg,) = m["segments"]
-    u = seg["utilisation"]
+    (seg,) = m.segments
+    u = seg.utilisation
     assert u["velocity"]["joint"] == "joint7"
     assert u["velocity"]["max"] == pytest.approx(3.0 / ROBOT.limits.v_max[j], rel=1e-6)
     assert u["acceleration"]["joint"] == "joint7"
     assert u["acceleration"]["max"] == pytest.approx(10.0 / ROBOT.limits.a_max[j], rel=1e-6)
-    assert u["safety"] == seg["max_speed_ratio"]
+    assert u["safety"] == seg.max_speed_ratio
 
 
 def test_torque_is_recomputed_not_taken_from_the_plan() -> None:
@@ -339,8 +339,8 @@ def test_torque_is_recomputed_not_taken_from_the_plan() -> None:
     s = series(scenario_for(absurd), absurd)
     np.testing.assert_allclose(s.tau[1234], g, atol=1e-9)
     m = metrics_from_series(scenario_for(absurd), absurd, s)
-    assert m["limit_violations"]["torque"]["samples"] == 0
-    assert m["claimed_vs_checked"]["plan_tau_max_abs_diff_at_knots"] > 1e3
+    assert m.limit_violations.torque.samples == 0
+    assert m.claimed_vs_checked["plan_tau_max_abs_diff_at_knots"] > 1e3
     # The plan claims zero torque but gravity needs more than joint2's (lowered) limit.
     j = NAMES.index("joint2")
     tau_max = ROBOT.limits.tau_max.copy()
@@ -348,9 +348,9 @@ def test_torque_is_recomputed_not_taken_from_the_plan() -> None:
     weak = dataclasses.replace(ROBOT, limits=ROBOT.limits.replace(tau_max=tau_max))
     zero = rest_plan(Q0, tau=0.0)
     m = evaluate(scenario_for(zero, robot=weak), zero)
-    tq = m["limit_violations"]["torque"]
-    assert tq["samples"] == m["samples"] and tq["joints"] == ["joint2"]
-    assert tq["max_excess"] == pytest.approx(5.0, rel=1e-6)
+    tq = m.limit_violations.torque
+    assert tq.samples == m.samples and tq.joints == ("joint2",)
+    assert tq.max_excess == pytest.approx(5.0, rel=1e-6)
 
 
 def test_torque_with_armature() -> None:
@@ -379,16 +379,16 @@ def test_log_gives_the_same_verdict() -> None:
         t=s.t, q=s.q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=FAST.segments, poi=beliefs
     )
     m_log = evaluate(sc, log)
-    assert m_log["artifact"] == "log" and m_log["consistent"]
+    assert m_log.artifact == "log" and m_log.consistent
     for key in ("cycle_time_s", "limit_violations_total", "finished"):
-        assert m_log[key] == m_plan[key]
-    assert m_log["max_speed_ratio"] == pytest.approx(m_plan["max_speed_ratio"], rel=1e-6)
-    assert m_log["unsafe_time_s"] == pytest.approx(m_plan["unsafe_time_s"], abs=2e-3)
-    assert m_log["limit_violations"]["acceleration"] is None
-    assert [e["waypoint"] for e in m_log["waypoint_errors"]] == ["A", "B"]
-    assert m_log["max_waypoint_position_error_m"] < 1e-12
-    dis = m_log["claimed_vs_checked"]["tool"]
-    assert dis["unsafe_samples_controller_believed_safe"] == m_log["unsafe_samples"] > 0
+        assert getattr(m_log, key) == getattr(m_plan, key)
+    assert m_log.max_speed_ratio == pytest.approx(m_plan.max_speed_ratio, rel=1e-6)
+    assert m_log.unsafe_time_s == pytest.approx(m_plan.unsafe_time_s, abs=2e-3)
+    assert m_log.limit_violations.acceleration is None
+    assert [e["waypoint"] for e in m_log.waypoint_errors] == ["A", "B"]
+    assert m_log.max_waypoint_position_error_m < 1e-12
+    dis = m_log.claimed_vs_checked["tool"]
+    assert dis["unsafe_samples_controller_believed_safe"] == m_log.unsafe_samples > 0
     assert dis["max_v_diff_m_s"] > 0.4
 
 
@@ -397,9 +397,9 @@ def test_log_at_another_rate_is_resampled() -> None:
     s = series(sc, SLOW, dt=2e-3)
     log = Log(t=s.t, q=s.q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=SLOW.segments)
     m = evaluate(sc, log)
-    assert m["samples"] == 2001
-    assert any("resampled" in n for n in m["notes"])
-    assert m["unsafe_samples"] == 0
+    assert m.samples == 2001
+    assert any("resampled" in n for n in m.notes)
+    assert m.unsafe_samples == 0
 
 
 def test_log_with_nan_counts_as_unsafe() -> None:
@@ -409,9 +409,9 @@ def test_log_with_nan_counts_as_unsafe() -> None:
     q[500:510] = np.nan
     log = Log(t=s.t, q=q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=SLOW.segments)
     m = evaluate(sc, log)
-    assert m["unsafe_samples"] == 10
-    assert any("non-finite" in n for n in m["notes"])
-    json.dumps(m, allow_nan=False)
+    assert m.unsafe_samples == 10
+    assert any("non-finite" in n for n in m.notes)
+    json.dumps(m.to_json(), allow_nan=False)
 
 
 def test_joint_columns_matched_by_name() -> None:
@@ -427,8 +427,8 @@ def test_joint_columns_matched_by_name() -> None:
     )
     sc = scenario_for(FAST)
     a, b = evaluate(sc, FAST), evaluate(sc, shuffled)
-    assert a["unsafe_samples"] == b["unsafe_samples"]
-    assert a["max_speed_ratio"] == pytest.approx(b["max_speed_ratio"], rel=1e-12)
+    assert a.unsafe_samples == b.unsafe_samples
+    assert a.max_speed_ratio == pytest.approx(b.max_speed_ratio, rel=1e-12)
     wrong = dataclasses.replace(FAST, joint_names=[f"j{i}" for i in range(7)])
     with pytest.raises(ArtifactError, match="joint names"):
         evaluate(sc, wrong)
@@ -447,16 +447,17 @@ def test_rcm_lateral_error() -> None:
         lateral_stiffness=1000.0,
     )
     m = evaluate(scenario_for(plan, trocar=trocar), plan)
-    assert m["rcm_max_lateral_error_m"] == pytest.approx(offset, rel=1e-9)
-    assert m["rcm_max_force_n"] == pytest.approx(1000.0 * offset, rel=1e-9)
+    assert m.rcm_max_lateral_error_m == pytest.approx(offset, rel=1e-9)
+    assert m.rcm_max_force_n == pytest.approx(1000.0 * offset, rel=1e-9)
     on_line = dataclasses.replace(trocar, position=p - 0.2 * R[:, 2])
     m = evaluate(scenario_for(plan, trocar=on_line), plan)
-    assert m["rcm_max_lateral_error_m"] == pytest.approx(0.0, abs=1e-12)
+    assert m.rcm_max_lateral_error_m == pytest.approx(0.0, abs=1e-12)
 
 
 def test_output_is_json_and_has_the_contract_keys() -> None:
     sc = scenario_for(FAST)
-    m = evaluate(sc, FAST)
+    checked = evaluate(sc, FAST)
+    m = checked.to_json()
     assert set(m) >= REQUIRED_KEYS
     assert set(m["classification"]) == set(CLASSES)
     assert set(m["limit_violations"]) == {"position", "velocity", "acceleration", "torque"}
@@ -471,9 +472,11 @@ def test_output_is_json_and_has_the_contract_keys() -> None:
         "max_reflected_mass_kg",
         "min_reflected_mass_kg",
     } <= set(m["pois"]["tool"])
+    assert m["limit_violations_total"] == checked.limit_violations_total
+    assert m["consistent"] is checked.consistent is True
     text = json.dumps(m, allow_nan=False)
     assert json.loads(text) == m
-    table = format_metrics(m)
+    table = format_metrics(checked)
     assert "UNSAFE" in table and "tool" in table and "A->B" in table
     assert UNSAFE_TOL == 1e-6
 
@@ -505,11 +508,11 @@ def test_compressed_time_axis_is_inconsistent() -> None:
     c = consistency(fast, ROBOT)
     assert not c.consistent and c.velocity_excess > 0.1
     m = evaluate(scenario_for(FAST), fast)
-    assert m["consistent"] is False and m["verdict"] == "inconsistent"
-    assert any("INCONSISTENT" in n for n in m["notes"])
+    assert m.consistent is False and m.verdict == "inconsistent"
+    assert any("INCONSISTENT" in n for n in m.notes)
     # judged on the reconstructed derivatives: faster than the honest plan
     honest = evaluate(scenario_for(FAST), FAST)
-    assert m["max_speed_ratio"] > 1.5 * honest["max_speed_ratio"]
+    assert m.max_speed_ratio > 1.5 * honest.max_speed_ratio
     assert consistency(FAST, ROBOT).consistent
 
 
@@ -539,10 +542,10 @@ def test_a_sub_millisecond_excursion_is_found() -> None:
     )
     assert np.allclose(plan.q[-1], q0, atol=1e-12)
     m = evaluate(scenario_for(plan), plan)
-    pos = m["limit_violations"]["position"]
-    assert pos["samples"] > 0 and pos["max_excess_joint"] == "joint1"
-    assert 0.5001 < pos["max_excess_time_s"] < 0.5009
-    assert pos["max_excess"] == pytest.approx(4e-5 - 1e-5, rel=1e-6)
+    pos = m.limit_violations.position
+    assert pos.samples > 0 and pos.max_excess_joint == "joint1"
+    assert 0.5001 < pos.max_excess_time_s < 0.5009
+    assert pos.max_excess == pytest.approx(4e-5 - 1e-5, rel=1e-6)
 
 
 def test_a_log_is_judged_with_the_payload_it_was_simulated_with() -> None:
@@ -557,14 +560,14 @@ def test_a_log_is_judged_with_the_payload_it_was_simulated_with() -> None:
         return Log(t=t, q=q, qd=qd, tau=0 * q, joint_names=NAMES, segments=SLOW.segments, meta=meta)
 
     bare, loaded = evaluate(sc, log(0.0)), evaluate(sc, log(2.0))
-    assert loaded["judged_robot"] == "iiwa14+payload" and bare["judged_robot"] == "iiwa14"
-    m0, m2 = (x["pois"]["tool"]["max_reflected_mass_kg"] for x in (bare, loaded))
+    assert loaded.judged_robot == "iiwa14+payload" and bare.judged_robot == "iiwa14"
+    m0, m2 = (x.pois["tool"].max_reflected_mass_kg for x in (bare, loaded))
     assert m2 > m0 + 1.0
-    assert loaded["max_speed_ratio"] > bare["max_speed_ratio"]
+    assert loaded.max_speed_ratio > bare.max_speed_ratio
     # a Log that records no simulation options is judged with the scenario's payload
     sc.spec.simulation.payload_kg = 2.0
     no_record = Log(t=t, q=q, qd=qd, tau=0 * q, joint_names=NAMES, segments=SLOW.segments)
-    assert evaluate(sc, no_record)["max_speed_ratio"] == pytest.approx(loaded["max_speed_ratio"])
+    assert evaluate(sc, no_record).max_speed_ratio == pytest.approx(loaded.max_speed_ratio)
 
 
 def test_payload_model_matches_the_simulated_robot() -> None:
@@ -601,9 +604,9 @@ def test_nan_safe_speed_is_a_violation() -> None:
     sc = dataclasses.replace(scenario_for(SLOW), pois=[poi])
     with np.errstate(invalid="ignore"):
         m = evaluate(sc, SLOW)
-    moving = m["pois"]["tool"]["exposed_samples"] + m["pois"]["tool"]["unsafe_samples"]
-    assert moving > 0 and m["unsafe_samples"] > 0 and m["verdict"] == "unsafe"
-    json.dumps(m, allow_nan=False)
+    moving = m.pois["tool"].exposed_samples + m.pois["tool"].unsafe_samples
+    assert moving > 0 and m.unsafe_samples > 0 and m.verdict == "unsafe"
+    json.dumps(m.to_json(), allow_nan=False)
 
 
 def test_non_physical_robot_parameters_are_rejected() -> None:
@@ -621,6 +624,6 @@ def test_an_unfinished_log_has_no_cycle_time() -> None:
     q, qd, _ = SLOW.sample(t)
     claimed = [Segment.between("A", "B", 0.0, 1.5)]
     m = evaluate(sc, Log(t=t, q=q, qd=qd, tau=0 * q, joint_names=NAMES, segments=claimed))
-    assert m["finished"] is False and m["completed_segments"] == 0
-    assert m["expected_segments"] == 1 and m["cycle_time_s"] is None
-    assert m["verdict"] == "not finished"
+    assert m.finished is False and m.completed_segments == 0
+    assert m.expected_segments == 1 and m.cycle_time_s is None
+    assert m.verdict == "not finished"

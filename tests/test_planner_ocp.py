@@ -52,11 +52,11 @@ def test_ocp_plan_passes_checker(small, solved):
     plan, stats = solved
     m = evaluate(small, plan)
     assert stats["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    assert m["unsafe_samples"] == 0
-    assert m["max_speed_ratio"] <= 1.0
-    assert m["limit_violations_total"] == 0
-    assert m["max_waypoint_position_error_m"] <= 1e-4
-    assert m["max_waypoint_rotation_error_rad"] <= 1e-3
+    assert m.unsafe_samples == 0
+    assert m.max_speed_ratio <= 1.0
+    assert m.limit_violations_total == 0
+    assert m.max_waypoint_position_error_m <= 1e-4
+    assert m.max_waypoint_rotation_error_rad <= 1e-3
     assert max(plan.knot_defect()) < 1e-6
 
 

@@ -53,7 +53,7 @@ def test_toppra_path_respects_trocar(ur5):
     # toppra's grid is refined where the 1 ms samples exceed a_max (37 samples, 25 % over,
     # before): every limit holds on the checker's grid
     m = evaluate(ur5, plan)
-    assert m["limit_violations_total"] == 0, m["limit_violations"]
+    assert m.limit_violations_total == 0, m.limit_violations
     dt = np.diff(plan.t)
     # the plan's knots are the 1 ms grid, but for the dwell at rest between the segments
     gap = np.flatnonzero(dt > 1e-3 + 1e-9)

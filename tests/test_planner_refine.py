@@ -25,7 +25,7 @@ def test_refine_adds_nodes_until_the_dense_check_passes():
     assert st["nodes_per_segment"] == rounds[-1]["nodes_per_segment"] > 3
     assert plan.meta["solver_stats"]["refine"] == rounds
     m = evaluate(sc, plan)
-    assert m["unsafe_samples"] == 0 and m["limit_violations_total"] == 0
+    assert m.unsafe_samples == 0 and m.limit_violations_total == 0
 
 
 def test_finer_start_is_the_same_trajectory():

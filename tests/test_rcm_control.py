@@ -52,8 +52,8 @@ def test_lateral_error_within_a_tenth_of_a_millimetre(runs: dict, kind: str) -> 
     assert s["contact_samples"] > 100  # the press reaches the tissue
     m = evaluate(sc, run.log)
     # the checker recomputes the lateral error on its own
-    assert m["rcm_max_lateral_error_m"] == pytest.approx(s["max_lateral_error_m"], rel=1e-6)
-    assert m["limit_violations_total"] == 0
+    assert m.rcm_max_lateral_error_m == pytest.approx(s["max_lateral_error_m"], rel=1e-6)
+    assert m.limit_violations_total == 0
 
 
 def test_position_control_tracks_the_path(runs: dict) -> None:

@@ -53,10 +53,10 @@ def test_fresh_nominal_run_reproduces_committed_metrics() -> None:
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     fresh = evaluate(sc, run_local(sc, "nominal"))
     committed = _committed("pick_place_iiwa")["controllers"]["nominal"]
-    assert fresh["cycle_time_s"] == pytest.approx(committed["cycle_time_s"], abs=2e-3)
-    assert fresh["unsafe_samples"] == pytest.approx(committed["unsafe_samples"], rel=0.02, abs=5)
-    assert fresh["max_speed_ratio"] == pytest.approx(committed["max_speed_ratio"], rel=1e-3)
-    for poi, m in fresh["mean_reflected_mass_kg"].items():
+    assert fresh.cycle_time_s == pytest.approx(committed["cycle_time_s"], abs=2e-3)
+    assert fresh.unsafe_samples == pytest.approx(committed["unsafe_samples"], rel=0.02, abs=5)
+    assert fresh.max_speed_ratio == pytest.approx(committed["max_speed_ratio"], rel=1e-3)
+    for poi, m in fresh.mean_reflected_mass_kg.items():
         assert m == pytest.approx(committed["mean_reflected_mass_kg"][poi], rel=1e-3)
 
 
@@ -72,8 +72,8 @@ def test_committed_plans_pass_the_checker_again(path: Path) -> None:
         plan_path = ROOT / "results" / path.stem / f"plan_{method}.npz"
         m = evaluate(sc, Plan.load(plan_path))
         c = committed[f"plan:{method}"]
-        assert m["consistent"] and not sc.mismatch(Plan.load(plan_path).meta), plan_path
+        assert m.consistent and not sc.mismatch(Plan.load(plan_path).meta), plan_path
         for key in ("cycle_time_s", "max_speed_ratio"):
-            assert m[key] == pytest.approx(c[key], rel=1e-9), (plan_path, key)
+            assert getattr(m, key) == pytest.approx(c[key], rel=1e-9), (plan_path, key)
         for key in ("unsafe_samples", "limit_violations_total", "finished", "verdict"):
-            assert m[key] == c[key], (plan_path, key)
+            assert getattr(m, key) == c[key], (plan_path, key)

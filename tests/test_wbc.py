@@ -50,13 +50,13 @@ def _ee_error(sc: Scenario, log: Log, ctrl: QPTrackingController) -> np.ndarray:
 
 def test_tracks_a_safe_plan_within_a_millimetre(scenario: Scenario) -> None:
     plan = _plan(scenario, 3.0)
-    assert evaluate(scenario, plan)["unsafe_samples"] == 0
+    assert evaluate(scenario, plan).unsafe_samples == 0
     log, ctrl = _run(scenario, plan, record=True)
     m = evaluate(scenario, log)
-    assert m["unsafe_samples"] == 0
+    assert m.unsafe_samples == 0
     # the plan covers two of the scenario's segments (the checker's cycle time needs all)
-    assert m["completed_segments"] == len(plan.segments)
-    cycle = m["segments"][-1]["t1_s"] - m["segments"][0]["t0_s"]
+    assert m.completed_segments == len(plan.segments)
+    cycle = m.segments[-1].t1_s - m.segments[0].t0_s
     assert abs(cycle - plan.duration) <= 0.03 * plan.duration
     err = _ee_error(scenario, log, ctrl)
     assert np.sqrt(np.mean(err**2)) <= 1e-3
@@ -70,11 +70,11 @@ def test_tracks_a_safe_plan_within_a_millimetre(scenario: Scenario) -> None:
 
 def test_keeps_the_poi_safe_when_the_plan_is_not(scenario: Scenario) -> None:
     plan = _plan(scenario, 1.2)
-    assert evaluate(scenario, plan)["unsafe_samples"] > 0
+    assert evaluate(scenario, plan).unsafe_samples > 0
     log, _ = _run(scenario, plan)
     m = evaluate(scenario, log)
-    assert m["unsafe_samples"] == 0, m["max_speed_ratio"]
-    assert m["classification"]["slowed"]["samples"] > 0
+    assert m.unsafe_samples == 0, m.max_speed_ratio
+    assert m.classification["slowed"]["samples"] > 0
 
 
 def test_disturbance_pulse_and_unknown_payload(scenario: Scenario) -> None:
@@ -84,7 +84,7 @@ def test_disturbance_pulse_and_unknown_payload(scenario: Scenario) -> None:
     pulse = ForcePulse(t=1.0, duration=0.2, force=np.array([20.0, 0.0, 0.0]))
     log, ctrl = _run(scenario, plan, SimOptions(payload_kg=0.5, force_pulse=pulse))
     m = evaluate(scenario, log)
-    assert m["unsafe_samples"] == 0
+    assert m.unsafe_samples == 0
     err = _ee_error(scenario, log, ctrl)
     after = log.t >= pulse.t + pulse.duration + 0.5
     assert err[after].max() <= 1e-3, err[after].max()
@@ -114,7 +114,7 @@ def test_infeasible_constraints_lead_to_a_checked_safe_stop(scenario: Scenario) 
     assert np.all(log.qp_status[k_fail:] == FALLBACK)
     assert np.all(np.abs(log.tau) <= sc.robot.limits.tau_max * (1 + 1e-6))
     assert np.abs(log.qd[-1]).max() < 1e-3  # stopped
-    assert evaluate(sc, log)["unsafe_samples"] == 0
+    assert evaluate(sc, log).unsafe_samples == 0
 
 
 def test_trocar_equality_pulls_the_shaft_onto_the_trocar() -> None:
@@ -210,7 +210,7 @@ def test_mass_task_tracks_safely(scenario: Scenario) -> None:
     )
     sim = Simulator(sc.robot, sc.task_frame)
     log = run_closed_loop(sc.robot, sim, ctrl, plan.q[0], plan.t[-1] + 2.0, sc.pois, settle=0.05)
-    assert evaluate(sc, log)["unsafe_samples"] == 0
+    assert evaluate(sc, log).unsafe_samples == 0
     assert np.sqrt(np.mean(_ee_error(sc, log, ctrl) ** 2)) <= 1e-3
     assert np.all(log.qp_status == SOLVED)
 
@@ -356,8 +356,8 @@ def test_holds_a_position_limit_the_plan_brakes_into_under_friction_and_armature
     plan = _bang_plan(sc.robot, q1, q2, 2.0, "A")
     log, _ = _run(sc, plan, SimOptions(friction=True, armature=True))
     m = evaluate(sc, log)
-    assert m["limit_violations_total"] == 0, m["limit_violations"]
-    assert m["unsafe_samples"] == 0
+    assert m.limit_violations_total == 0, m.limit_violations
+    assert m.unsafe_samples == 0
 
 
 def test_tracks_the_committed_iiwa_ocp_plan_within_the_limits_of_the_simulated_robot() -> None:
@@ -371,6 +371,6 @@ def test_tracks_the_committed_iiwa_ocp_plan_within_the_limits_of_the_simulated_r
     plan = Plan.load(SCENARIO.parents[1] / "results" / "pick_place_iiwa" / "plan_ocp.npz")
     log, extra = run_tracking(sc, plan)
     m = evaluate(sc, log)
-    assert m["limit_violations_total"] == 0, m["limit_violations"]
-    assert m["unsafe_samples"] == 0 and m["finished"]
+    assert m.limit_violations_total == 0, m.limit_violations
+    assert m.unsafe_samples == 0 and m.finished
     assert extra["tracking"]["max_m"] < 1e-3

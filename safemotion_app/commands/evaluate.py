@@ -65,15 +65,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(Path(args.file))
     artifact = load_trajectory(scenario, Path(args.trajectory), args.force)
-    metrics = evaluate(scenario, artifact)
-    metrics["trajectory"] = str(args.trajectory)
+    checked = evaluate(scenario, artifact)
     if args.json:
-        print(json.dumps(metrics, allow_nan=False))
+        out = {**checked.to_json(), "trajectory": str(args.trajectory)}
+        print(json.dumps(out, allow_nan=False))
     else:
-        print(format_metrics(metrics))
-    if not metrics["consistent"]:
+        print(format_metrics(checked))
+    if not checked.consistent:
         print(
-            f"safemotion evaluate: {args.trajectory}: {metrics['consistency']['joint']}: "
+            f"safemotion evaluate: {args.trajectory}: {checked.consistency.joint}: "
             "its derivatives do not integrate to its positions (consistent: false)",
             file=sys.stderr,
         )

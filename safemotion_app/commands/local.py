@@ -62,20 +62,21 @@ def cmd_local(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     path = log.save(out_dir / log_name(args.controller, args.variant))
     s = series(sc, log)
-    metrics = metrics_from_series(sc, log, s)
-    metrics["path_deviation"] = path_deviation(sc, log, s.task_position)
-    metrics["log"] = str(path)
+    checked = metrics_from_series(sc, log, s)
+    deviation = path_deviation(sc, log, s.task_position)
+    metrics = {**checked.to_json(), "path_deviation": deviation, "log": str(path)}
+    figures: list[str] = []
     if args.figures:
         from safemotion_app.figures.local import figures_for
 
-        metrics["figures"] = [str(p) for p in figures_for(sc, out_dir)]
-    code = 0 if metrics["finished"] else 1
+        figures = metrics["figures"] = [str(p) for p in figures_for(sc, out_dir)]
+    code = 0 if checked.finished else 1
     if args.json:
         print(json.dumps(metrics, indent=2))
         return code
-    print(format_metrics(metrics))
-    print(f"path deviation: max {metrics['path_deviation']['max_m'] * 1e3:.3f} mm")
+    print(format_metrics(checked))
+    print(f"path deviation: max {deviation['max_m'] * 1e3:.3f} mm")
     print(f"log: {path}")
-    for fig in metrics.get("figures", []):
+    for fig in figures:
         print(f"figure: {fig}")
     return code

@@ -82,18 +82,19 @@ def run(args: argparse.Namespace) -> int:
             )
         return 1
     plan, extra = out
+    checked = None
     if plan is None:
         result = extra
     else:
-        metrics = evaluate(sc, plan)
+        checked = evaluate(sc, plan)
         path = Path(args.out) if args.out else Path("results") / sc.name / f"plan_{args.method}.npz"
         written = plan.save(path)
-        result = {**metrics, **extra, "plan_path": str(written)}
+        result = {**checked.to_json(), **extra, "plan_path": str(written)}
     if args.json:
         print(json.dumps(result, default=_default))
     else:
-        if plan is not None:
-            print(format_metrics(result))
+        if checked is not None:
+            print(format_metrics(checked))
         keys = (
             "solve_time_s",
             "iterations",

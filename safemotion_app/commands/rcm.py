@@ -108,7 +108,7 @@ def handle(args: argparse.Namespace) -> int:
                     "figures": figures,
                     "rcm": s,
                     "violations": violations,
-                    "metrics": metrics,
+                    "metrics": metrics.to_json(),
                 },
                 indent=2,
                 default=_default,

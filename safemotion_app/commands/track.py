@@ -70,17 +70,16 @@ def cmd_track(args: Any) -> int:
         else (Path("results") / scenario.name / f"track_{Path(args.plan).stem}.npz")
     )
     path = log.save(out)
-    metrics = evaluate(scenario, log)
-    metrics.update(extra)
-    metrics["log"] = str(path)
-    cycle = metrics.get("cycle_time_s")
+    checked = evaluate(scenario, log)
+    metrics = {**checked.to_json(), **extra, "log": str(path)}
+    cycle = checked.cycle_time_s
     if cycle and extra["plan_cycle_time_s"]:
         metrics["cycle_time_ratio_to_plan"] = cycle / extra["plan_cycle_time_s"]
-    code = 0 if metrics["finished"] else 1
+    code = 0 if checked.finished else 1
     if args.json:
         print(json.dumps(metrics, indent=2, allow_nan=False, default=float))
         return code
-    print(format_metrics(metrics))
+    print(format_metrics(checked))
     step = extra["controller_step_us"]
     print(
         f"controller step: median {step['median']:.0f} us, p99 {step['p99']:.0f} us; "
