@@ -82,15 +82,15 @@ def main() -> None:
             {
                 "scenario": name,
                 "wall_s": time.perf_counter() - t0,
-                "solve_time_s": st["solve_time_s"],
-                "build_time_s": st["build_time_s"],
-                "T_s": st["T_s"],
-                "best_guess": st["best_guess"],
-                "starts": st["starts"],
+                "solve_time_s": st.solve_time_s,
+                "build_time_s": st.build_time_s,
+                "T_s": st.T_s,
+                "best_guess": st.best_guess,
+                "starts": st.to_json()["starts"],
                 "target_s": 60.0,
             }
         )
-        print(f"{name}: whole cycle {whole[-1]['wall_s']:.1f} s, T = {st['T_s']:.3f} s", flush=True)
+        print(f"{name}: whole cycle {whole[-1]['wall_s']:.1f} s, T = {st.T_s:.3f} s", flush=True)
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     vs_n = []
     for N in Ns:

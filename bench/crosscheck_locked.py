@@ -49,9 +49,9 @@ def locked_segment(sc, nodes: int, samples: int) -> dict:  # type: ignore[no-unt
     )
     ocp = TaskOcp(sc, opt)
     pick = np.round(np.linspace(0, samples, nodes + 1)).astype(int)
-    res = ocp.solve(ocp.pack(paths[0][pick], np.asarray(tst["durations_s"], float)))
+    res = ocp.solve(ocp.pack(paths[0][pick], np.asarray(tst.durations_s, float)))
     return {
-        "T_toppra_s": float(tst["durations_s"][0]),
+        "T_toppra_s": float(tst.durations_s[0]),
         "T_ocp_locked_s": res.total_time,
         "status": res.status,
         "success": res.success,

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from safemotion.artifacts import Plan
 from safemotion.exceptions import PlannerError
 from safemotion.scenario import Scenario
+
+if TYPE_CHECKING:
+    from planner.lower_bound import LowerBound
+    from planner.stats import PlanStats
 
 METHODS = ("ocp", "toppra", "nosafety")
 
@@ -87,7 +90,7 @@ def make_plan(
     method: str,
     quiet: bool = False,
     start_from: Plan | None = None,
-) -> tuple[Plan, dict[str, Any]]:
+) -> tuple[Plan, PlanStats]:
     """Plan ``scenario`` with ``method`` (``ocp``, ``toppra`` or ``nosafety``), leaving
     ``planner.control_margin`` of the velocity and acceleration limits to the tracking
     controller; ``start_from``: a plan of the same task as one more OCP start
@@ -100,7 +103,6 @@ def make_plan(
     """
     if method not in METHODS:
         raise PlannerError(f"unknown planning method {method!r}; valid: {', '.join(METHODS)}")
-    t0 = time.perf_counter()
     options = planner_options(scenario)
     spec = scenario.plan_relevant_spec()
     control_margin = float(scenario.spec.planner.control_margin)
@@ -115,7 +117,7 @@ def make_plan(
         from planner.toppra_baseline import plan_toppra
 
         plan, stats = plan_toppra(scenario)
-    solve = float(stats.get("solve_time_s", time.perf_counter() - t0))
+    solve = stats.solve_time_s
     meta = {
         **plan.meta,
         "method": method,
@@ -125,16 +127,16 @@ def make_plan(
         "scenario_spec": spec,
         "scenario_sha256": scenario.hash,
         "planner_fingerprint": planner_fingerprint(),
-        "planner_stats": _jsonable(stats),
+        "planner_stats": _jsonable(stats.to_json()),
     }
     return dataclasses.replace(plan, meta=meta), stats
 
 
 def lower_bound(
     scenario: Scenario, nosafety_T: float | None = None, verbose: bool = False
-) -> dict[str, Any]:
+) -> LowerBound:
     """The cycle-time lower bound of plans made with ``planner.control_margin`` (as
-    :func:`make_plan` makes them): ``{"lower_bound_s": ..., ...}`` (planner.lower_bound)."""
+    :func:`make_plan` makes them; :class:`planner.lower_bound.LowerBound`)."""
     from planner.lower_bound import lower_bound as bound
 
     control_margin = float(scenario.spec.planner.control_margin)

@@ -33,7 +33,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -44,7 +46,39 @@ from safemotion.exceptions import PlannerError, SafemotionError
 from safemotion.scenario import Scenario
 from safemotion.selfmotion import trace_self_motion
 
-__all__ = ["kinematic_bound", "lower_bound"]
+__all__ = ["LowerBound", "kinematic_bound", "lower_bound"]
+
+
+@dataclass(frozen=True)
+class LowerBound:
+    """The cycle-time lower bound and its parts (module docstring) [s].
+
+    Attributes:
+        a_kinematic_s, a_segments_s: bound (a), total and per segment.
+        a_v_safe_max_m_s: per segment, v_safe_max along the line [m/s] (the samples of (a)).
+        b_nosafety_s: bound (b).
+        c_separated_s, c_segments_s, b_segments_s: bound (c), its per-segment max(a_i, b_i)
+            and the one-segment no-safety optima b_i; None when the robot does not rest at
+            the waypoints.
+        c_failed_segments: segments whose no-safety solve did not converge (b_i = 0).
+        lower_bound_s: ``max(a, b, c)``.
+        time_s: wall time of the computation.
+    """
+
+    a_kinematic_s: float
+    a_segments_s: list[float]
+    a_v_safe_max_m_s: list[list[float]]
+    b_nosafety_s: float
+    c_separated_s: float | None
+    c_segments_s: list[float] | None
+    b_segments_s: list[float] | None
+    c_failed_segments: list[str] | None
+    lower_bound_s: float
+    time_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``lower_bound`` object of ``metrics.json``."""
+        return dataclasses.asdict(self)
 
 
 def kinematic_bound(scenario: Scenario, samples: int = 7, step: float = 0.02) -> dict[str, Any]:
@@ -112,7 +146,7 @@ def separated_bound(
     failed: list[str] = []
     for i, name in enumerate(scenario.segment_names()):
         try:
-            b.append(float(plan_ocp(scenario.segment_scenario(i), safety=False, **kw)[1]["T_s"]))
+            b.append(float(plan_ocp(scenario.segment_scenario(i), safety=False, **kw)[1].T_s))
         except PlannerError:  # no converged start: b_i = 0 keeps the bound valid (weaker)
             b.append(0.0)
             failed.append(name)
@@ -126,9 +160,8 @@ def separated_bound(
     }
 
 
-def lower_bound(scenario: Scenario, nosafety_T: float | None = None, **kw: Any) -> dict[str, Any]:
-    """``{"a_kinematic_s", "b_nosafety_s", "c_separated_s", "lower_bound_s", ...}``: the
-    largest of bounds (a), (b) and (c) (module docstring). ``kw``:
+def lower_bound(scenario: Scenario, nosafety_T: float | None = None, **kw: Any) -> LowerBound:
+    """The largest of bounds (a), (b) and (c) (module docstring). ``kw``:
     :func:`planner.solve.plan_ocp` options of the no-safety solves."""
     from planner.solve import plan_ocp
 
@@ -136,18 +169,18 @@ def lower_bound(scenario: Scenario, nosafety_T: float | None = None, **kw: Any) 
     a = kinematic_bound(scenario)
     if nosafety_T is None:
         _, st = plan_ocp(scenario, safety=False, **kw)
-        nosafety_T = float(st["T_s"])
+        nosafety_T = st.T_s
     c = separated_bound(scenario, a["segments_s"], **kw)
     c_total = c["total_s"] if c else 0.0
-    return {
-        "a_kinematic_s": a["total_s"],
-        "a_segments_s": a["segments_s"],
-        "a_v_safe_max_m_s": a["v_safe_max_m_s"],
-        "b_nosafety_s": float(nosafety_T),
-        "c_separated_s": c_total if c else None,
-        "c_segments_s": c["segments_s"] if c else None,
-        "b_segments_s": c["b_segments_s"] if c else None,
-        "c_failed_segments": c["failed_segments"] if c else None,
-        "lower_bound_s": max(a["total_s"], float(nosafety_T), c_total),
-        "time_s": time.perf_counter() - t0,
-    }
+    return LowerBound(
+        a_kinematic_s=float(a["total_s"]),
+        a_segments_s=[float(x) for x in a["segments_s"]],
+        a_v_safe_max_m_s=a["v_safe_max_m_s"],
+        b_nosafety_s=float(nosafety_T),
+        c_separated_s=c_total if c else None,
+        c_segments_s=c["segments_s"] if c else None,
+        b_segments_s=c["b_segments_s"] if c else None,
+        c_failed_segments=c["failed_segments"] if c else None,
+        lower_bound_s=max(a["total_s"], float(nosafety_T), c_total),
+        time_s=time.perf_counter() - t0,
+    )

@@ -23,6 +23,7 @@ import numpy as np
 
 from planner.guesses import guess_from_plan, guesses
 from planner.ocp import OcpOptions, OcpResult, TaskOcp, raise_infeasible
+from planner.stats import PlanStats, StartRecord
 from safemotion.artifacts import Plan, Segment, standard_meta
 from safemotion.exceptions import PlannerError
 from safemotion.metric_types import Metrics
@@ -159,7 +160,7 @@ def plan_ocp(
     parallel: bool = True,
     start_from: Plan | None = None,
     **overrides: Any,
-) -> tuple[Plan, dict[str, Any]]:
+) -> tuple[Plan, PlanStats]:
     """Solve the scenario's OCP from several starts and return the best Plan and statistics.
 
     Args:
@@ -175,11 +176,8 @@ def plan_ocp(
         **overrides: Further :class:`OcpOptions` fields.
 
     Returns:
-        ``(plan, stats)``; stats holds ``solve_time_s`` (whole cycle: build, guesses and all
-        starts), ``iterations`` (of the kept start), ``status``, ``starts`` (per start: name,
-        status, iterations, time, T), ``build_time_s``, ``solver``, ``between_nodes`` and
-        ``refine`` (``between_nodes: refine``: one record per dense check, :func:`_refine`;
-        empty otherwise).
+        ``(plan, stats)``, :class:`planner.stats.PlanStats` (``refine``: with
+        ``between_nodes: refine`` one record per dense check, :func:`_refine`; else empty).
 
     Raises:
         PlannerError: No start converged to a feasible point.
@@ -205,17 +203,17 @@ def plan_ocp(
     results = _solve_all(ocp, x0s, parallel)
     runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]
     feasible = [(name, r) for name, r in runs if r.success and not r.worst_groups(1e-6)]
-    start_stats = [
-        {
-            "guess": name,
-            "status": r.status,
-            "iterations": r.iterations,
-            "solve_time_s": r.solve_time_s,
-            "T_s": r.total_time,
-            "feasible": (name, r) in feasible,
-        }
+    start_stats = tuple(
+        StartRecord(
+            guess=name,
+            status=r.status,
+            iterations=r.iterations,
+            solve_time_s=r.solve_time_s,
+            T_s=r.total_time,
+            feasible=(name, r) in feasible,
+        )
         for name, r in runs
-    ]
+    )
     if not feasible:
         best = min(runs, key=lambda nr: max([v for _, v in nr[1].worst_groups()] or [0.0]))
         diag = diagnose(scenario, starts[0].waypoint_q, ocp.opt)
@@ -232,24 +230,24 @@ def plan_ocp(
     if opt.between_nodes == "refine":
         res, opt, rounds = _refine(scenario, res, opt, method)
     total = time.perf_counter() - t0
-    stats = {
-        "solver": opt.solver,
-        "between_nodes": opt.between_nodes,
-        "refine": rounds,
-        "solve_time_s": total,
-        "build_time_s": ocp.build_time_s,
-        "iterations": res.iterations,
-        "status": res.status,
-        "best_guess": name,
-        "starts": start_stats,
-        "nodes_per_segment": opt.nodes_per_segment,
-        "safety": safety,
-        "T_s": res.total_time,
-        "durations_s": res.durations.tolist(),
-        "exposure": ocp.exposure,
-        "eval_time_s": res.t_wall_eval,
-    }
-    return plan_from_result(scenario, res, method, stats), stats
+    stats = PlanStats(
+        solver=opt.solver,
+        status=res.status,
+        solve_time_s=total,
+        iterations=res.iterations,
+        T_s=res.total_time,
+        durations_s=res.durations.tolist(),
+        exposure=ocp.exposure,
+        safety=safety,
+        between_nodes=opt.between_nodes,
+        refine=rounds,
+        build_time_s=ocp.build_time_s,
+        best_guess=name,
+        starts=start_stats,
+        nodes_per_segment=opt.nodes_per_segment,
+        eval_time_s=res.t_wall_eval,
+    )
+    return plan_from_result(scenario, res, method, stats.to_json()), stats
 
 
 REFINE_ROUNDS = 2

@@ -35,6 +35,7 @@ import toppra.constraint as constraint
 from planner.guesses import line_path, rcm_of, trocar_cycle
 from planner.ocp import exposure_table
 from planner.solve import segments_of
+from planner.stats import PlanStats
 from safemotion.artifacts import Plan, standard_meta
 from safemotion.exceptions import PlannerError
 from safemotion.reflected_mass import ReflectedMass
@@ -139,7 +140,7 @@ def _speed_cap(
 
 def plan_toppra(
     scenario: Scenario, *, gridpoints: int = 200, samples: int = 20, margin: float | None = None
-) -> tuple[Plan, dict[str, Any]]:
+) -> tuple[Plan, PlanStats]:
     """Retime the nominal path with toppra (module docstring). Returns (plan, stats)."""
     t0 = time.perf_counter()
     robot = scenario.robot
@@ -228,15 +229,15 @@ def plan_toppra(
     qdd[:-1] = np.diff(qd, axis=0) / np.diff(t)[:, None]
     qdd[-1] = 0.0
     tau = np.array([inv_dyn(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
-    stats = {
-        "solver": "toppra",
-        "solve_time_s": time.perf_counter() - t0,
-        "iterations": gridpoints,
-        "status": "ok",
-        "T_s": float(sum(durations)),
-        "durations_s": durations,
-        "exposure": exposure,
-    }
+    stats = PlanStats(
+        solver="toppra",
+        status="ok",
+        solve_time_s=time.perf_counter() - t0,
+        iterations=gridpoints,
+        T_s=float(sum(durations)),
+        durations_s=durations,
+        exposure=exposure,
+    )
     plan = Plan(
         t=t,
         q=q,
@@ -249,7 +250,7 @@ def plan_toppra(
         meta=standard_meta(
             scenario=scenario.name,
             scenario_path=scenario.path,
-            solver_stats=stats,
+            solver_stats=stats.to_json(),
             planner="toppra",
         ),
     )

@@ -15,7 +15,6 @@ cycle time is reported with the ratio of every cycle time to it.
 
 from __future__ import annotations
 
-import json
 import platform
 import sys
 import time
@@ -23,13 +22,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from safemotion.artifacts import Log, Plan, software_versions
 from safemotion.exceptions import PlannerError, SafemotionError
 from safemotion.metric_types import Metrics
 from safemotion.metrics import evaluate
 from safemotion.scenario import Scenario
+
+if TYPE_CHECKING:
+    from planner.lower_bound import LowerBound
 
 LOCAL = ("nominal", "smu", "smu+massmin")
 PLANNED = (("toppra+qp", "toppra"), ("ocp+qp", "ocp"))
@@ -57,8 +59,8 @@ class Comparison:
     runs: dict[str, Run] = field(default_factory=dict)
     plans: dict[str, Run] = field(default_factory=dict)
     lower_bound_s: float | None = None
-    #: the bound's parts (planner.lower_bound): a_kinematic_s, b_nosafety_s, c_separated_s, ...
-    lower_bound: dict[str, Any] | None = None
+    #: the bound and its parts (planner.lower_bound)
+    lower_bound: LowerBound | None = None
     notes: list[str] = field(default_factory=list)
 
     def as_json(self) -> dict[str, Any]:
@@ -84,7 +86,7 @@ class Comparison:
                 "processor": platform.processor() or platform.machine(),
             },
             "lower_bound_s": lb,
-            "lower_bound": self.lower_bound,
+            "lower_bound": None if self.lower_bound is None else self.lower_bound.to_json(),
             "controllers": controllers,
             "notes": self.notes,
         }
@@ -194,29 +196,29 @@ def run_comparison(
         comp.plans["nosafety"] = Run("plan:nosafety", nosafety, evaluate(scenario, nosafety))
         T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
         bound = lower_bound(scenario, nosafety_T=T_free)
-        comp.lower_bound_s = float(bound["lower_bound_s"])
-        comp.lower_bound = json.loads(json.dumps(bound, default=float))
+        comp.lower_bound_s = bound.lower_bound_s
+        comp.lower_bound = bound
         comp.notes.append(_bound_note(bound))
     except SafemotionError as e:
         comp.notes.append(f"lower bound not available: {e}")
     return comp
 
 
-def _bound_note(bound: dict[str, Any]) -> str:
+def _bound_note(bound: LowerBound) -> str:
     """The report's line on the lower bound: its three parts (planner/lower_bound.py)."""
     parts = [
-        f"kinematic safety bound {bound['a_kinematic_s']:.3f} s",
-        f"no-safety optimum {bound['b_nosafety_s']:.3f} s",
+        f"kinematic safety bound {bound.a_kinematic_s:.3f} s",
+        f"no-safety optimum {bound.b_nosafety_s:.3f} s",
     ]
-    if bound["c_separated_s"] is not None:
-        per = ", ".join(f"{x:.3f}" for x in bound["c_segments_s"])
+    if bound.c_separated_s is not None and bound.c_segments_s is not None:
+        per = ", ".join(f"{x:.3f}" for x in bound.c_segments_s)
         parts.append(
-            f"segments separated {bound['c_separated_s']:.3f} s (per segment the larger of the "
+            f"segments separated {bound.c_separated_s:.3f} s (per segment the larger of the "
             f"kinematic bound and the segment's own no-safety optimum: {per} s)"
         )
     note = f"lower bound = max({'; '.join(parts)}) (planner/lower_bound.py)"
-    if bound.get("c_failed_segments"):
-        failed = ", ".join(bound["c_failed_segments"])
+    if bound.c_failed_segments:
+        failed = ", ".join(bound.c_failed_segments)
         note += f"; segments without a converged no-safety solve (counted as 0 s): {failed}"
     return note
 

@@ -54,12 +54,12 @@ def test_toy_group_changes_the_optimum(small):
     assert free.q[:, JOINT].max() > HI + 0.05  # the box binds
     box = JointBox(JOINT, LO, HI)
     plan, st = plan_ocp(small, extra_groups=(box,))
-    assert st["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert st.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     # one segment, no dwell: the plan's knots are the OCP's nodes
     assert plan.q.shape[0] == small.spec.planner.nodes_per_segment + 1
     assert np.all(plan.q[:, JOINT] <= HI + 1e-7) and np.all(plan.q[:, JOINT] >= LO - 1e-7)
     assert np.isclose(plan.q[:, JOINT].max(), HI, atol=1e-6)  # active
-    assert st["T_s"] >= st_free["T_s"] - 1e-9, (st["T_s"], st_free["T_s"])
+    assert st.T_s >= st_free.T_s - 1e-9, (st.T_s, st_free.T_s)
 
 
 def test_toy_group_is_looked_up_by_name(small):

@@ -51,7 +51,7 @@ def test_exposure_table(small):
 def test_ocp_plan_passes_checker(small, solved):
     plan, stats = solved
     m = evaluate(small, plan)
-    assert stats["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert stats.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     assert m.unsafe_samples == 0
     assert m.max_speed_ratio <= 1.0
     assert m.limit_violations_total == 0
@@ -74,7 +74,7 @@ def test_ocp_beats_toppra(small):
     cost more (0.510 s) than the null space gains."""
     plan, _ = plan_ocp(small, nodes_per_segment=16)
     _, tst = plan_toppra(small)
-    assert plan.duration < tst["T_s"]
+    assert plan.duration < tst.T_s
 
 
 def test_locked_null_space_reproduces_toppra(small):
@@ -89,9 +89,9 @@ def test_locked_null_space_reproduces_toppra(small):
     )
     ocp = TaskOcp(small, opt)
     q0 = paths[0][np.round(np.linspace(0, 10, 25)).astype(int)]
-    res = ocp.solve(ocp.pack(q0, np.array([tst["T_s"]])))
+    res = ocp.solve(ocp.pack(q0, np.array([tst.T_s])))
     assert res.success, res.status
-    assert abs(res.total_time - tst["T_s"]) <= 0.02 * tst["T_s"], (res.total_time, tst["T_s"])
+    assert abs(res.total_time - tst.T_s) <= 0.02 * tst.T_s, (res.total_time, tst.T_s)
 
 
 def test_separated_bound_lies_below_the_optimum():
@@ -110,7 +110,7 @@ def test_separated_bound_lies_below_the_optimum():
     assert all(ci >= ai for ci, ai in zip(c["segments_s"], a["segments_s"], strict=True))
     assert c["b_segments_s"][1] > 0.0  # moving up: no curve, the joint limits bind
     _, st = plan_ocp(sc)
-    assert c["total_s"] <= st["T_s"] + 1e-6, (c, st["T_s"])
+    assert c["total_s"] <= st.T_s + 1e-6, (c, st.T_s)
 
 
 @pytest.mark.parametrize(

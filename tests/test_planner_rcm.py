@@ -49,7 +49,7 @@ def test_guess_is_trocar_consistent(name):
 def test_toppra_path_respects_trocar(ur5):
     rcm = rcm_of(ur5)
     plan, stats = plan_toppra(ur5)
-    assert stats["status"] == "ok"
+    assert stats.status == "ok"
     # toppra's grid is refined where the 1 ms samples exceed a_max (37 samples, 25 % over,
     # before): every limit holds on the checker's grid
     m = evaluate(ur5, plan)

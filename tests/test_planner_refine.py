@@ -18,11 +18,11 @@ def test_refine_adds_nodes_until_the_dense_check_passes():
     # few nodes, no checks between them and a thin margin: the dense check fails at N = 3
     sc = load_scenario_dict(_small(planner__between_nodes="refine"), "small_refine")
     plan, st = plan_ocp(sc, nodes_per_segment=3, midpoints=False, safety_margin=0.005)
-    rounds = st["refine"]
-    assert st["between_nodes"] == "refine"
+    rounds = st.refine
+    assert st.between_nodes == "refine"
     assert rounds[0]["nodes_per_segment"] == 3 and rounds[0]["dense_failures"] == ["safety"]
     assert rounds[-1]["dense_failures"] == [] and len(rounds) <= 3
-    assert st["nodes_per_segment"] == rounds[-1]["nodes_per_segment"] > 3
+    assert st.nodes_per_segment == rounds[-1]["nodes_per_segment"] > 3
     assert plan.meta["solver_stats"]["refine"] == rounds
     m = evaluate(sc, plan)
     assert m.unsafe_samples == 0 and m.limit_violations_total == 0

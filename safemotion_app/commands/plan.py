@@ -116,23 +116,23 @@ def _plan(sc: Scenario, args: argparse.Namespace, verbose: bool) -> tuple[Any, d
 
     if args.method == "oracle":
         lb = lower_bound(sc, verbose=verbose)
-        return None, {**lb, "status": "ok", "solve_time_s": lb["time_s"]}
+        return None, {**lb.to_json(), "status": "ok", "solve_time_s": lb.time_s}
     plan, st = make_plan(sc, args.method, quiet=not verbose)
     extra: dict[str, Any] = {
         "solve_time_s": plan.meta["solve_time_s"],
-        "iterations": st["iterations"],
-        "status": st["status"],
+        "iterations": st.iterations,
+        "status": st.status,
         "control_margin": plan.meta["control_margin"],
     }
     if args.method == "toppra":
-        extra["t_toppra_s"] = st["T_s"]
+        extra["t_toppra_s"] = st.T_s
         return plan, extra
-    extra.update(starts=st["starts"], best_guess=st["best_guess"])
+    extra.update(starts=st.to_json()["starts"], best_guess=st.best_guess)
     if args.method == "ocp" and not args.no_baseline:
         try:
             _, tst = make_plan(sc, "toppra", quiet=True)
-            extra["t_toppra_s"] = tst["T_s"]
-            extra["ratio_ocp_toppra"] = st["T_s"] / tst["T_s"]
+            extra["t_toppra_s"] = tst.T_s
+            extra["ratio_ocp_toppra"] = st.T_s / tst.T_s
         except PlannerError as exc:
             extra["t_toppra_s"] = None
             extra["toppra_error"] = str(exc)
