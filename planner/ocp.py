@@ -97,6 +97,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from planner.budget import IterationMonitor, SharedCaps
 from planner.groups import ConstraintGroup, Nlp, Point, default_groups
 from planner.groups.base import REF_ROWS
 from safemotion.exceptions import PlannerError
@@ -175,6 +176,8 @@ class OcpOptions:
     direction_cone: float = 0.02
     compiled: bool = True
     extra_groups: tuple[ConstraintGroup, ...] = ()
+    start_time_limit_s: float = 600.0
+    start_patience: float = 4.0
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, **overrides: Any) -> OcpOptions:
@@ -577,7 +580,8 @@ class TaskOcp:
             "tol": opt.tol,
             "acceptable_tol": 1e-5,
             "constr_viol_tol": 1e-9,
-            "print_level": 5 if opt.verbose else 0,
+            "print_level": 0,  # progress: one line per start (planner.budget)
+            "max_wall_time": float(opt.start_time_limit_s),
             "mu_strategy": "adaptive",
             "linear_solver": "mumps",
             "mumps_pivot_order": 2,  # AMF: faster KKT factorisations than MUMPS' automatic choice
@@ -591,11 +595,22 @@ class TaskOcp:
             raise PlannerError(
                 f"planner.solver {opt.solver!r}: the OCP sets IPOPT's options only; valid: ipopt"
             )
+        self.caps = SharedCaps()
+        self.monitor = IterationMonitor(
+            x.numel(),
+            self.g.numel(),
+            self.lbg,
+            self.ubg,
+            self.caps,
+            float(opt.start_time_limit_s),
+            opt.verbose,
+        )
         solver_opts: dict[str, Any] = {
             opt.solver: ipopt,
             "print_time": False,
             "error_on_fail": False,
             "expand": opt.expand,
+            "iteration_callback": self.monitor,
         }
         self._compiled = opt.compiled and opt.hessian == "exact" and not opt.jit
         if self._compiled:
@@ -814,9 +829,11 @@ class TaskOcp:
             out[label] = max(out.get(label, 0.0), float(np.max(parts[key])))
         return out
 
-    def solve(self, x0: FloatArray) -> OcpResult:
-        """Run IPOPT from x0; never raises on non-convergence (see ``success``)."""
+    def solve(self, x0: FloatArray, name: str = "start") -> OcpResult:
+        """Run IPOPT from x0 (the start ``name``, for progress lines and the budget of
+        :mod:`planner.budget`); never raises on non-convergence (see ``success``)."""
         t0 = time.perf_counter()
+        self.monitor.begin(name)
         with _stdout_to_stderr():
             sol = self.solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         wall = time.perf_counter() - t0
@@ -840,8 +857,12 @@ class TaskOcp:
             qd=parts["V"].T.copy(),
             qdd=qdd,
             durations=T,
-            success=bool(st.get("success", False)),
-            status=str(st.get("return_status", "?")),
+            success=bool(st.get("success", False)) and self.monitor.stop_reason is None,
+            status=(
+                f"stopped: {self.monitor.stop_reason}"
+                if self.monitor.stop_reason
+                else str(st.get("return_status", "?"))
+            ),
             iterations=int(st.get("iter_count", -1)),
             solve_time_s=wall,
             build_time_s=self.build_time_s,

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing as mp
 import os
+import sys
 import time
 from typing import Any
 
@@ -102,21 +103,48 @@ def plan_from_result(scenario: Scenario, res: OcpResult, method: str, meta: dict
 _OCP: TaskOcp | None = None  # the problem the forked workers solve (inherited by fork)
 
 
-def _solve_one(x0: np.ndarray) -> OcpResult:
+def _solve_one(name: str, x0: np.ndarray) -> OcpResult:
     assert _OCP is not None
-    return _OCP.solve(x0)
+    return _OCP.solve(x0, name)
 
 
-def _solve_all(ocp: TaskOcp, x0s: list[np.ndarray], parallel: bool) -> list[OcpResult]:
-    """Solve from every start; in forked processes (built NLP inherited) where it pays."""
+def _feasible(r: OcpResult) -> bool:
+    return r.success and not r.worst_groups(1e-6)
+
+
+def _solve_all(
+    ocp: TaskOcp, starts: list[tuple[str, np.ndarray]], parallel: bool
+) -> list[OcpResult]:
+    """Solve from every start ``(name, x0)``; in forked processes (built NLP inherited)
+    where it pays. The first start that converges sets the others' patience
+    (:mod:`planner.budget`)."""
     global _OCP
-    workers = min(len(x0s), os.cpu_count() or 1)
+    caps, patience, t0 = ocp.caps, ocp.opt.start_patience, time.time()
+    caps.reset()
+
+    def note(r: OcpResult) -> None:
+        if _feasible(r):
+            caps.set_after_converged(r.iterations, r.solve_time_s, patience, t0)
+
+    workers = min(len(starts), os.cpu_count() or 1)
     if not parallel or workers < 2 or "fork" not in mp.get_all_start_methods():
-        return [ocp.solve(x0) for x0 in x0s]
+        out = []
+        for name, x0 in starts:
+            out.append(ocp.solve(x0, name))
+            note(out[-1])
+        return out
     _OCP = ocp
     try:
         with mp.get_context("fork").Pool(workers) as pool:
-            return pool.map(_solve_one, x0s, chunksize=1)
+            pending = [pool.apply_async(_solve_one, start) for start in starts]
+            results: list[OcpResult | None] = [None] * len(starts)
+            while any(r is None for r in results):
+                for i, job in enumerate(pending):
+                    if results[i] is None and job.ready():
+                        results[i] = done = job.get()
+                        note(done)
+                time.sleep(0.05)
+            return [r for r in results if r is not None]
     finally:
         _OCP = None
 
@@ -199,10 +227,10 @@ def plan_ocp(
         ) from None
     if start_from is not None:
         starts.append(guess_from_plan(start_from, opt.nodes_per_segment, "from_plan"))
-    x0s = [ocp.pack(g.q, g.durations) for g in starts]
+    x0s = [(g.name, ocp.pack(g.q, g.durations)) for g in starts]
     results = _solve_all(ocp, x0s, parallel)
     runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]
-    feasible = [(name, r) for name, r in runs if r.success and not r.worst_groups(1e-6)]
+    feasible = [(name, r) for name, r in runs if _feasible(r)]
     start_stats = tuple(
         StartRecord(
             guess=name,
@@ -214,6 +242,15 @@ def plan_ocp(
         )
         for name, r in runs
     )
+    if opt.verbose:
+        for rec in start_stats:
+            print(
+                f"  [ocp] start {rec.guess:<10} {rec.status}: {rec.iterations} iterations, "
+                f"{rec.solve_time_s:.1f} s, T = {rec.T_s:.3f} s"
+                + ("" if rec.feasible else " (not feasible)"),
+                file=sys.stderr,
+                flush=True,
+            )
     if not feasible:
         best = min(runs, key=lambda nr: max([v for _, v in nr[1].worst_groups()] or [0.0]))
         diag = diagnose(scenario, starts[0].waypoint_q, ocp.opt)
@@ -221,7 +258,9 @@ def plan_ocp(
             best[1].violations = {**best[1].violations, **dict(diag)}
         raise_infeasible(
             best[1],
-            f"OCP of {scenario.name!r} infeasible from all {len(runs)} starts (best: {best[0]})",
+            f"OCP of {scenario.name!r} infeasible from all {len(runs)} starts (best: {best[0]}; "
+            + "; ".join(f"{rec.guess}: {rec.status}" for rec in start_stats)
+            + ")",
             first=[g for g, _ in diag],
         )
     name, res = min(feasible, key=lambda nr: nr[1].total_time)

@@ -154,7 +154,7 @@ def run_comparison(
             )
             _say(quiet, f"  {method}: reusing the up-to-date plan in {plan_dir}")
             return cached
-        plan, _ = make_plan(scenario, method, quiet=True, start_from=start_from)
+        plan, _ = make_plan(scenario, method, quiet=quiet, start_from=start_from)
         return plan
 
     for label, method in PLANNED:

@@ -1,0 +1,168 @@
+"""The per-start budget of the OCP's multistart, and its progress lines.
+
+One diverging start must not hold the plan: a start that IPOPT cannot bring home may run to
+``max_iter`` for an hour while another start converged in seconds. Every start therefore
+
+* ends at its time limit (``planner.start_time_limit_s``; IPOPT's ``max_wall_time`` and this
+  monitor);
+* ends when it diverges: non-finite iterates, or constraint multipliers above
+  :data:`DIVERGED_MULTIPLIER` (IPOPT's own ``diverging_iterates_tol`` watches only x; a start
+  whose dual infeasibility runs away, as ``inf_du 2e13`` did, shows it in its multipliers);
+* ends, once some start has converged after k iterations and t seconds, at
+  ``planner.start_patience`` × k iterations (at least :data:`MIN_PATIENCE_ITERATIONS`) or
+  × t seconds (at least :data:`MIN_PATIENCE_S`), whichever comes first. On the shipped
+  scenarios the slowest feasible start takes 3.2 × the iterations of the first (pick_place_panda:
+  298 against 94), hence the default 4.
+
+The caps are shared with the forked workers through shared memory written only by the parent
+(:class:`SharedCaps`); a worker's :class:`IterationMonitor` (CasADi's ``iteration_callback``)
+reads them at every iteration and asks IPOPT to stop (``User_Requested_Stop``), naming why.
+With ``verbose`` it prints one line per start every :data:`PROGRESS_EVERY_S` seconds to stderr
+(instead of IPOPT's own log): start, iteration, cost, primal infeasibility, elapsed time.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["IterationMonitor", "SharedCaps"]
+
+#: Constraint multipliers above this mean the start has diverged [-].
+DIVERGED_MULTIPLIER: float = 1e12
+#: Patience floors: a start may always run this many iterations and seconds.
+MIN_PATIENCE_ITERATIONS: int = 100
+MIN_PATIENCE_S: float = 60.0
+#: Seconds between two progress lines of a start.
+PROGRESS_EVERY_S: float = 10.0
+
+
+class SharedCaps:
+    """``[iteration cap, wall-clock deadline (time.time())]`` for every start, in shared
+    memory inherited by forked workers (written by the parent only)."""
+
+    def __init__(self) -> None:
+        try:
+            self._caps: Any = mp.get_context("fork").RawArray("d", 2)
+        except ValueError:  # no fork on this platform: the starts run in this process
+            self._caps = [0.0, 0.0]
+        self.reset()
+
+    def reset(self) -> None:
+        self._caps[0] = self._caps[1] = math.inf
+
+    def set_after_converged(self, iterations: int, seconds: float, patience: float, t0: float):
+        """A start converged after ``iterations`` and ``seconds`` (of a solve begun at
+        ``t0``): the others end at ``patience`` times that (with the floors)."""
+        cap = max(patience * iterations, MIN_PATIENCE_ITERATIONS)
+        deadline = t0 + max(patience * seconds, MIN_PATIENCE_S)
+        self._caps[0] = min(self._caps[0], cap)
+        self._caps[1] = min(self._caps[1], deadline)
+
+    @property
+    def iterations(self) -> float:
+        return float(self._caps[0])
+
+    @property
+    def deadline(self) -> float:
+        return float(self._caps[1])
+
+
+class IterationMonitor(ca.Callback):
+    """CasADi ``iteration_callback`` of the OCP's IPOPT: budget, divergence and progress.
+
+    Args:
+        nx, ng: sizes of the NLP's x and g.
+        lbg, ubg: bounds of g (for the primal infeasibility of the progress line).
+        caps: the patience caps (:class:`SharedCaps`).
+        time_limit_s: the start's own time limit [s].
+        verbose: print progress lines.
+    """
+
+    def __init__(
+        self,
+        nx: int,
+        ng: int,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        caps: SharedCaps,
+        time_limit_s: float,
+        verbose: bool,
+    ) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.lbg, self.ubg = lbg, ubg
+        self.caps = caps
+        self.time_limit_s = time_limit_s
+        self.verbose = verbose
+        self.begin("start")
+        self.construct("ocp_monitor", {})
+
+    def begin(self, name: str) -> None:
+        """Before a solve: the start's name, its clock and iteration count."""
+        self.start = name
+        self.t0 = self.last_print = time.perf_counter()
+        self.wall0 = time.time()
+        self.iteration = 0
+        self.stop_reason: str | None = None
+
+    # CasADi Callback protocol: inputs are nlpsol's outputs (x, f, g, lam_x, lam_g, lam_p)
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> Any:
+        n = ca.nlpsol_out(i)
+        if n == "f":
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg: Sequence[Any]) -> list[Any]:
+        self.iteration += 1
+        elapsed = time.perf_counter() - self.t0
+        f = float(arg[1])
+        lam_g = np.asarray(arg[4]).reshape(-1)
+        if not math.isfinite(f) or not np.all(np.isfinite(lam_g)):
+            self.stop_reason = "diverged (non-finite iterate)"
+        elif lam_g.size and float(np.max(np.abs(lam_g))) > DIVERGED_MULTIPLIER:
+            self.stop_reason = f"diverged (constraint multipliers above {DIVERGED_MULTIPLIER:g})"
+        elif elapsed > self.time_limit_s:
+            self.stop_reason = f"time limit ({self.time_limit_s:g} s)"
+        elif self.iteration >= self.caps.iterations:
+            self.stop_reason = (
+                f"patience: {self.iteration} iterations while another start had converged"
+            )
+        elif time.time() > self.caps.deadline:
+            self.stop_reason = f"patience: {elapsed:.0f} s while another start had converged"
+        now = time.perf_counter()
+        if self.verbose and (self.stop_reason or now - self.last_print >= PROGRESS_EVERY_S):
+            self.last_print = now
+            g = np.asarray(arg[2]).reshape(-1)
+            inf_pr = float(np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0))
+            tail = f"  stopping: {self.stop_reason}" if self.stop_reason else ""
+            print(
+                f"  [ocp] start {self.start:<10} iter {self.iteration:5d}  cost {f:9.4f}  "
+                f"inf_pr {inf_pr:8.1e}  {elapsed:6.1f} s{tail}",
+                file=sys.stderr,
+                flush=True,
+            )
+        return [1 if self.stop_reason else 0]

@@ -1,0 +1,71 @@
+"""The OCP's per-start budget (planner.budget): a time limit, a divergence test and the
+patience that ends the other starts once one has converged; one progress line per start."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_planner_ocp import _small
+
+import planner.budget as budget
+from planner.budget import IterationMonitor, SharedCaps
+from planner.solve import plan_ocp
+from safemotion.exceptions import PlannerError
+from safemotion.scenario import load_scenario_dict
+
+
+def _two_starts():
+    data = _small()
+    data["planner"]["multistart"] = 2
+    return load_scenario_dict(data, "small")
+
+
+def _monitor(caps: SharedCaps, limit: float = 60.0) -> IterationMonitor:
+    return IterationMonitor(2, 1, np.zeros(1), np.zeros(1), caps, limit, verbose=False)
+
+
+def _iterate(mon: IterationMonitor, lam_g: float = 1.0, f: float = 1.0) -> int:
+    return mon.eval([np.zeros(2), f, np.zeros(1), np.zeros(2), np.array([lam_g]), np.zeros(0)])[0]
+
+
+def test_monitor_stops_a_diverging_start_and_names_why() -> None:
+    mon = _monitor(SharedCaps())
+    assert _iterate(mon) == 0 and mon.stop_reason is None
+    assert _iterate(mon, lam_g=1e13) == 1
+    assert mon.stop_reason is not None and "diverged" in mon.stop_reason
+    mon.begin("next")
+    assert _iterate(mon, f=float("nan")) == 1 and "non-finite" in str(mon.stop_reason)
+
+
+def test_monitor_stops_at_the_shared_iteration_cap() -> None:
+    caps = SharedCaps()
+    mon = _monitor(caps)
+    assert all(_iterate(mon) == 0 for _ in range(150))
+    # another start converged after 30 iterations: patience 4 -> 120, floor 100 -> 120
+    caps.set_after_converged(30, 1.0, 4.0, t0=1e18)
+    mon.begin("other")
+    results = [_iterate(mon) for _ in range(130)]
+    assert results.index(1) == 119  # the 120th iteration stops
+    assert "patience" in str(mon.stop_reason)
+
+
+def test_patience_ends_the_other_start_and_the_plan_keeps_the_converged_one(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(budget, "MIN_PATIENCE_ITERATIONS", 1)
+    monkeypatch.setattr(budget, "MIN_PATIENCE_S", 0.0)
+    plan, st = plan_ocp(_two_starts(), parallel=False, start_patience=0.2, verbose=True)
+    first, second = st.starts
+    assert first.feasible and not second.feasible
+    assert second.status.startswith("stopped: patience")
+    assert second.iterations <= max(1, int(0.2 * first.iterations)) + 1
+    assert st.T_s == pytest.approx(first.T_s)
+    err = capsys.readouterr().err
+    assert f"start {second.guess}" in err and "stopped: patience" in err  # one line per start
+
+
+def test_time_limit_ends_every_start_with_a_diagnosis() -> None:
+    with pytest.raises(PlannerError, match="infeasible from all 2 starts") as err:
+        plan_ocp(_two_starts(), parallel=False, start_time_limit_s=1e-3)
+    for start in ("toppra", "min_mass"):
+        assert f"{start}: stopped: time limit" in str(err.value)
