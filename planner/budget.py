@@ -5,9 +5,10 @@ One diverging start must not hold the plan: a start that IPOPT cannot bring home
 
 * ends at its time limit (``planner.start_time_limit_s``; IPOPT's ``max_wall_time`` and this
   monitor);
-* ends when it diverges: non-finite iterates, or constraint multipliers above
-  :data:`DIVERGED_MULTIPLIER` (IPOPT's own ``diverging_iterates_tol`` watches only x; a start
-  whose dual infeasibility runs away, as ``inf_du 2e13`` did, shows it in its multipliers);
+* ends when it diverges to non-finite iterates (cost or multipliers). Large multipliers are
+  no test: in ``test_locked_null_space_reproduces_toppra`` they pass 1e19 for ~20 iterations
+  of a solve that then converges (measured), so a start whose dual infeasibility runs away
+  (``inf_du 2e13`` in issue 19) is ended by the patience below, not by a threshold;
 * ends, once some start has converged after k iterations and t seconds, at
   ``planner.start_patience`` × k iterations (at least :data:`MIN_PATIENCE_ITERATIONS`) or
   × t seconds (at least :data:`MIN_PATIENCE_S`), whichever comes first. On the shipped
@@ -35,8 +36,6 @@ import numpy as np
 
 __all__ = ["IterationMonitor", "SharedCaps"]
 
-#: Constraint multipliers above this mean the start has diverged [-].
-DIVERGED_MULTIPLIER: float = 1e12
 #: Patience floors: a start may always run this many iterations and seconds.
 MIN_PATIENCE_ITERATIONS: int = 100
 MIN_PATIENCE_S: float = 60.0
@@ -143,8 +142,6 @@ class IterationMonitor(ca.Callback):
         lam_g = np.asarray(arg[4]).reshape(-1)
         if not math.isfinite(f) or not np.all(np.isfinite(lam_g)):
             self.stop_reason = "diverged (non-finite iterate)"
-        elif lam_g.size and float(np.max(np.abs(lam_g))) > DIVERGED_MULTIPLIER:
-            self.stop_reason = f"diverged (constraint multipliers above {DIVERGED_MULTIPLIER:g})"
         elif elapsed > self.time_limit_s:
             self.stop_reason = f"time limit ({self.time_limit_s:g} s)"
         elif self.iteration >= self.caps.iterations:

@@ -31,7 +31,8 @@ def _iterate(mon: IterationMonitor, lam_g: float = 1.0, f: float = 1.0) -> int:
 def test_monitor_stops_a_diverging_start_and_names_why() -> None:
     mon = _monitor(SharedCaps())
     assert _iterate(mon) == 0 and mon.stop_reason is None
-    assert _iterate(mon, lam_g=1e13) == 1
+    assert _iterate(mon, lam_g=1e19) == 0  # large multipliers occur in converging solves
+    assert _iterate(mon, lam_g=float("inf")) == 1
     assert mon.stop_reason is not None and "diverged" in mon.stop_reason
     mon.begin("next")
     assert _iterate(mon, f=float("nan")) == 1 and "non-finite" in str(mon.stop_reason)
