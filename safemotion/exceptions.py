@@ -12,6 +12,16 @@ class SafemotionError(Exception):
     """Base class of every safemotion error."""
 
 
+class NoSolutionError(SafemotionError):
+    """The input is valid but the problem it states has no solution (a waypoint out of reach,
+    an infeasible plan): the message is the diagnosis. The command line exits 1 (invalid
+    input, every other :class:`SafemotionError`, exits 2)."""
+
+
+class IKError(NoSolutionError):
+    """Inverse kinematics found no configuration that puts a frame at a pose."""
+
+
 class ModelError(SafemotionError):
     """A robot model cannot be built or a name (robot, frame, joint) is unknown."""
 
@@ -46,7 +56,7 @@ def unknown_choice(kind: str, name: str, choices: list[str] | tuple[str, ...]) -
     return f"unknown {kind} {name!r}; valid choices: {', '.join(sorted(choices))}"
 
 
-class PlannerError(SafemotionError):
+class PlannerError(NoSolutionError):
     """The offline planner failed: an infeasible problem or a solver that did not converge.
 
     ``groups`` lists the constraint groups that could not be met, largest violation first,

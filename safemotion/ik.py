@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from safemotion.exceptions import SafemotionError
+from safemotion.exceptions import IKError
 from safemotion.model import RobotModel
 
 
@@ -34,7 +34,8 @@ def solve_ik(
 
     Levenberg-Marquardt on the 6-D pose error (position, world rotation vector) with a small
     null-space pull toward ``q_posture`` (q_init by default); joints are clipped to their
-    limits when ``respect_limits``. Raises SafemotionError when it does not converge.
+    limits when ``respect_limits``. Raises :class:`~safemotion.exceptions.IKError` (a
+    ``SafemotionError``) when it does not converge.
     """
     frame = frame or robot.tcp_frame
     q = robot.check_q(q_init).copy()
@@ -56,4 +57,4 @@ def solve_ik(
         q = q + dq
         if respect_limits:
             q = np.clip(q, lo, hi)
-    raise SafemotionError(f"IK for frame {frame!r} did not converge (pose error {err:.2e})")
+    raise IKError(f"IK for frame {frame!r} did not converge (pose error {err:.2e})")

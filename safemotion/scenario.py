@@ -89,9 +89,10 @@ List (at least one) of points of interest, names unique:
 ``frame``
     The frame that visits the waypoints (default: the robot's TCP frame).
 ``waypoints`` *(required)*
-    Mapping of waypoint name -> world pose of ``frame``. Names are strings; YAML integer
-    keys (``1:``) are accepted and turned into ``"1"``. A pose is ``position`` *(required)*,
-    3 numbers [m], and exactly one orientation form:
+    Mapping of waypoint name -> world pose of ``frame``. Names are read as written: ``1:``
+    is ``"1"``, ``010:`` is ``"010"``, ``yes:`` is ``"yes"`` (YAML 1.1 would read them as
+    1, 8 and true; the same holds for the names in ``sequence``). A pose is ``position``
+    *(required)*, 3 numbers [m], and exactly one orientation form:
 
     * ``rpy``: roll, pitch, yaw [rad], ``R = Rz(yaw) Ry(pitch) Rx(roll)``;
     * ``rotation``: 3x3 matrix, as 3 rows of 3 numbers; it must be a rotation
@@ -211,7 +212,46 @@ Numbers
 ~~~~~~~
 Every number must be finite (no ``.nan``, ``.inf``); ``true``/``false`` and quoted strings
 are not numbers. Exponent notation without a dot (``1e-3``) is read as a number (PyYAML
-alone would read it as a string). A key given twice in one mapping is a problem.
+alone would read it as a string). A key given twice in one mapping is a problem. Mapping
+keys are read as the text written (``010:`` is ``"010"``, ``no:`` is ``"no"``).
+
+Ranges
+~~~~~~
+Every number has a physically sensible range, so that what validates is what the planners,
+the controllers and the checker (1 ms samples) handle in bounded time and memory; a value
+outside it is a problem naming the field and the range. Beyond the signs given above:
+
+* positions (waypoints, ``trocar.position``, ``tissue.point``): each coordinate within
+  +-100 m; ``rpy`` angles within +-2 pi; components of directions (face axes,
+  ``shaft_axis``, ``normal``, ``force_axis``) and quaternions within +-1000;
+* ``task``: ``nominal_speed`` [1e-4, 10] m/s, ``nominal_acceleration`` [1e-3, 100] m/s^2,
+  ``dwell`` [0, 60] s, ``arrival_tolerance`` [1e-6, 0.1] m; and the nominal cycle (the
+  nominal time law over every segment plus the dwells) at most 600 s (:data:`MAX_CYCLE_S`);
+* ``curves``: every curve must give at least 1e-4 m/s for every reflected mass in
+  [0.1, 100] kg (a scale or offset that makes the safe speed <= 0 leaves no safe motion);
+* ``robot.params`` by name ending: ``*_mass`` [0, 100] kg; ``*_length``, ``*_radius``,
+  ``l7`` at most 10 m; ``*_height`` [-10, 10] m; ``*_range`` at most 10 (m or rad);
+  ``*_velocity`` at most 100, ``*_acceleration`` at most 1e4, ``*_force`` / ``*_torque``
+  at most 1e5 (SI); ``robot.limits``: ``v_max`` [1e-4, 100], ``a_max`` [1e-4, 1e4],
+  ``tau_max`` [1e-4, 1e5], factors ``*_scale`` [1e-4, 1];
+* ``trocar``: ``insertion_depth`` within +-10 m, ``lateral_stiffness`` (0, 1e5] N/m,
+  ``lateral_damping`` [0, 1e4] N s/m;
+* ``planner``: ``nodes_per_segment`` [1, 500], ``max_iter`` [1, 100000], ``multistart``
+  [1, 8], ``tube_radius`` [0, 0.1] m, ``orientation_tolerance`` [0, pi] rad,
+  ``regularisation`` [0, 10] s;
+* ``controller``: ``rate_hz`` [100, 10000] Hz; ``rcm`` gains (0, 1e4] (``wrist_balance_gain``,
+  ``posture_gain`` from 0), ``length_scale`` (0, 10] m, ``impedance_stiffness`` (0, 1e5] N/m,
+  ``impedance_damping`` (0, 1e4] N s/m, ``impedance_mass`` [1e-3, 100] kg, ``hybrid_force``
+  (0, 1000] N, ``force_gain`` (0, 10], ``force_integral_gain`` [0, 1000];
+* ``simulation``: ``dt`` [1e-4, 0.01] s, ``duration_margin`` [0, 60] s, ``joint_noise_std``
+  [0, 0.1], ``payload_kg`` [0, 100] kg; ``force_pulse``: ``t`` [0, 3600] s, ``duration``
+  (0, 60] s, ``force`` components within +-1e4 N; ``tissue``: ``stiffness`` (0, 1e6] N/m,
+  ``damping`` [0, 1e4] N s/m.
+
+The file itself: at most 1 MiB (:data:`MAX_FILE_BYTES`), at most 32 levels of nested lists
+and mappings (:data:`MAX_DEPTH`) and 100,000 nodes once every alias is expanded
+(:data:`MAX_NODES`; a recursive alias is a problem). PyYAML has no such limits; the
+loader (``_Loader``) adds them.
 """
 
 from __future__ import annotations
@@ -219,6 +259,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import re
+import reprlib
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -230,6 +271,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -241,9 +283,10 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from safemotion.exceptions import CurveError, ModelError, SafemotionError, ScenarioError
+from safemotion.exceptions import CurveError, IKError, ModelError, SafemotionError, ScenarioError
 from safemotion.ik import solve_ik
 from safemotion.model import RobotModel
+from safemotion.path import TimeLaw
 from safemotion.robots import DEFAULT_PARAMS, load_robot, robot_names
 from safemotion.safety import POI, Face, SafetyCurve, curve_from_spec
 
@@ -274,6 +317,33 @@ ROTATION_TOL: float = 1e-5
 #: Consecutive waypoints closer than this [m] make a zero-length segment (a problem).
 MIN_SEGMENT_LENGTH: float = 1e-6
 
+# Physically sensible ranges (module docstring, "Ranges"): what the schema accepts is what
+# the planners, controllers and the checker can handle in bounded time and memory.
+#: Largest coordinate [m] of a world point (waypoints, trocar, tissue): a room around the robot.
+POSITION_BOUND: float = 100.0
+#: Largest component of a direction before it is normalised (axes, normals, quaternions).
+DIRECTION_BOUND: float = 1e3
+#: Lowest speed [m/s] a nominal speed or a safety curve may give (0.1 mm/s).
+MIN_SPEED: float = 1e-4
+#: Reflected masses [kg] over which every safety curve must give at least MIN_SPEED.
+CURVE_MASS_RANGE: tuple[float, float] = (0.1, 100.0)
+#: Longest nominal cycle [s]: the nominal time law over every segment plus the dwells (the
+#: checker samples every trajectory at 1 ms).
+MAX_CYCLE_S: float = 600.0
+#: Ranges of ``robot.params`` by name ending [SI]: (lowest, highest).
+PARAM_RANGES: dict[str, tuple[float, float]] = {
+    "_mass": (0.0, 100.0),
+    "_length": (0.0, 10.0),
+    "_radius": (0.0, 10.0),
+    "_height": (-10.0, 10.0),
+    "_range": (0.0, 10.0),
+    "_velocity": (0.0, 100.0),
+    "_acceleration": (0.0, 1e4),
+    "_force": (0.0, 1e5),
+    "_torque": (0.0, 1e5),
+    "l7": (0.0, 10.0),
+}
+
 # ----------------------------------------------------------------------------------------
 # Field types
 # ----------------------------------------------------------------------------------------
@@ -284,8 +354,19 @@ def _fail(what: str, expected: str) -> PydanticCustomError:
     return PydanticCustomError("safemotion", "{what}", {"what": what, "expected": expected})
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxlong, _REPR.maxother = 3, 80, 40, 80
+_REPR.maxtuple = _REPR.maxlist = _REPR.maxdict = _REPR.maxset = _REPR.maxfrozenset = 4
+
+
 def _show(value: Any, limit: int = 60) -> str:
-    text = repr(value)
+    """A short repr of an input value: bounded while it is built (``reprlib``: a few items
+    per level, a few levels), never the whole of a large or deeply nested input, then cut
+    to ``limit`` characters."""
+    try:
+        text = _REPR.repr(value)
+    except Exception:  # noqa: BLE001 - a message must not fail on a strange value
+        text = f"<{type(value).__name__}>"
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
@@ -343,17 +424,68 @@ def _names_mapping(value: Any) -> Any:
 
 
 Number = Annotated[float, BeforeValidator(_number_input), Field(allow_inf_nan=False)]
-PositiveNumber = Annotated[Number, Field(gt=0)]
-NonNegativeNumber = Annotated[Number, Field(ge=0)]
-Fraction = Annotated[Number, Field(gt=0, le=1)]
-PositiveInt = Annotated[int, BeforeValidator(_integer_input), Field(gt=0)]
 NonNegativeInt = Annotated[int, BeforeValidator(_integer_input), Field(ge=0)]
 Text = Annotated[str, Field(min_length=1)]
 Name = Annotated[str, BeforeValidator(_name_input), Field(min_length=1)]
 Vec3 = Annotated[list[Number], _vector_input(3, "a 3-vector")]
-Quaternion = Annotated[list[Number], _vector_input(4, "a quaternion (w, x, y, z)")]
+
+
+def _in_range(
+    lo: float, hi: float, unit: str = "", *, strict_lo: bool = False, integer: bool = False
+) -> AfterValidator:
+    """Reject a value outside [lo, hi] ((lo, hi] with ``strict_lo``), naming the range."""
+    left = "(" if strict_lo else "["
+    expected = f"{'an integer' if integer else 'a number'} in {left}{lo:g}, {hi:g}]"
+    expected += f" {unit}" if unit else ""
+
+    def check(value: Any) -> Any:
+        if (value <= lo if strict_lo else value < lo) or value > hi:
+            raise _fail(f"got {value:g}", expected)
+        return value
+
+    return AfterValidator(check)
+
+
+def _range(lo: float, hi: float, unit: str = "", *, strict_lo: bool = False) -> Any:
+    """A finite number in [lo, hi] ((lo, hi] with ``strict_lo``) [unit]."""
+    return Annotated[Number, _in_range(lo, hi, unit, strict_lo=strict_lo)]
+
+
+def _int_range(lo: int, hi: int) -> Any:
+    return Annotated[int, BeforeValidator(_integer_input), _in_range(lo, hi, integer=True)]
+
+
+def _vector(bound: float, unit: str, n: int = 3, what: str = "a 3-vector") -> Any:
+    """n numbers, each within +-bound."""
+    return Annotated[list[_range(-bound, bound, unit)], _vector_input(n, what)]  # type: ignore[misc]
+
+
+def _joint_list(lo: float, hi: float) -> Any:
+    return Annotated[list[_range(lo, hi)], Field(min_length=1)]  # type: ignore[misc]
+
+
+Quaternion = Annotated[
+    list[Annotated[Number, _in_range(-DIRECTION_BOUND, DIRECTION_BOUND)]],
+    _vector_input(4, "a quaternion (w, x, y, z)"),
+]
 Matrix3 = Annotated[list[Vec3], _vector_input(3, "a 3x3 matrix (3 rows)")]
-JointList = Annotated[list[PositiveNumber], Field(min_length=1)]
+#: A world point [m], each coordinate within +-POSITION_BOUND.
+Position = Annotated[
+    list[Annotated[Number, _in_range(-POSITION_BOUND, POSITION_BOUND, "m")]],
+    _vector_input(3, "a 3-vector"),
+]
+#: A direction (normalised by the loader), each component within +-DIRECTION_BOUND.
+Direction = Annotated[
+    list[Annotated[Number, _in_range(-DIRECTION_BOUND, DIRECTION_BOUND)]],
+    _vector_input(3, "a 3-vector"),
+]
+#: Roll, pitch, yaw [rad], each within +-2 pi.
+Angles = Annotated[
+    list[Annotated[Number, _in_range(-2 * np.pi, 2 * np.pi, "rad")]],
+    _vector_input(3, "a 3-vector"),
+]
+#: A joint limit factor [-].
+LimitFactor = Annotated[Number, _in_range(1e-4, 1.0)]
 
 
 class _Spec(BaseModel):
@@ -378,12 +510,12 @@ class _Spec(BaseModel):
 class LimitsSpec(_Spec):
     """``robot.limits``: per-joint lists or factors (one of the two per quantity)."""
 
-    v_max: JointList | None = None
-    a_max: JointList | None = None
-    tau_max: JointList | None = None
-    v_scale: Fraction | None = None
-    a_scale: Fraction | None = None
-    tau_scale: Fraction | None = None
+    v_max: _joint_list(1e-4, 100.0) | None = None  # type: ignore[valid-type]
+    a_max: _joint_list(1e-4, 1e4) | None = None  # type: ignore[valid-type]
+    tau_max: _joint_list(1e-4, 1e5) | None = None  # type: ignore[valid-type]
+    v_scale: LimitFactor | None = None
+    a_scale: LimitFactor | None = None
+    tau_scale: LimitFactor | None = None
 
 
 class RobotSpec(_Spec):
@@ -399,7 +531,7 @@ class RobotSpec(_Spec):
 class FaceSpec(_Spec):
     """One face of a POI: outward axis in the POI frame (or null) and a curve name."""
 
-    axis: Vec3 | None = None
+    axis: Direction | None = None
     curve: Name
     name: str = ""
 
@@ -420,8 +552,8 @@ class POISpec(_Spec):
 class WaypointSpec(_Spec):
     """A world pose: position and exactly one of ``rpy``, ``rotation``, ``quat_wxyz``."""
 
-    position: Vec3
-    rpy: Vec3 | None = None
+    position: Position
+    rpy: Angles | None = None
     rotation: Matrix3 | None = None
     quat_wxyz: Quaternion | None = None
 
@@ -485,20 +617,20 @@ class TaskSpec(_Spec):
     sequence: Annotated[list[Name], Field(min_length=2)]
     path: Literal["line", "free"] = "line"
     orientation: Literal["hold", "free"] = "hold"
-    nominal_speed: PositiveNumber
-    nominal_acceleration: PositiveNumber
+    nominal_speed: _range(MIN_SPEED, 10.0, "m/s")  # type: ignore[valid-type]
+    nominal_acceleration: _range(1e-3, 100.0, "m/s^2")  # type: ignore[valid-type]
     rest_at_waypoints: StrictBool = True
-    dwell: NonNegativeNumber = 0.0
+    dwell: _range(0.0, 60.0, "s") = 0.0  # type: ignore[valid-type]
     #: A segment is complete when the task frame comes within this distance [m] of its end
     #: waypoint (controllers' bookkeeping and the checker's ``finished``).
-    arrival_tolerance: PositiveNumber = 1e-3
+    arrival_tolerance: _range(1e-6, 0.1, "m") = 1e-3  # type: ignore[valid-type]
 
 
 class DepthRange(_Spec):
     """``trocar.insertion_depth``: ``min < max`` [m]."""
 
-    min: Number
-    max: Number
+    min: _range(-10.0, 10.0, "m")  # type: ignore[valid-type]
+    max: _range(-10.0, 10.0, "m")  # type: ignore[valid-type]
 
     @model_validator(mode="after")
     def _ordered(self) -> DepthRange:
@@ -510,13 +642,13 @@ class DepthRange(_Spec):
 class TrocarSpec(_Spec):
     """``trocar``: entry point, shaft line, body-wall stiffness, insertion range."""
 
-    position: Vec3
+    position: Position
     shaft_frame: Text
-    shaft_axis: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
-    lateral_stiffness: PositiveNumber = 500.0
+    shaft_axis: Direction = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+    lateral_stiffness: _range(0.0, 1e5, "N/m", strict_lo=True) = 500.0  # type: ignore[valid-type]
     insertion_depth: DepthRange
     #: Body-wall damping against lateral shaft motion in simulation [N s/m].
-    lateral_damping: NonNegativeNumber = 5.0
+    lateral_damping: _range(0.0, 1e4, "N s/m") = 5.0  # type: ignore[valid-type]
 
     @field_validator("shaft_axis")
     @classmethod
@@ -527,42 +659,47 @@ class TrocarSpec(_Spec):
 class PlannerSpec(_Spec):
     """``planner``: discretisation and solver settings of the offline planner."""
 
-    nodes_per_segment: PositiveInt = 20
+    nodes_per_segment: _int_range(1, 500) = 20  # type: ignore[valid-type]
     solver: Literal[PLANNER_SOLVERS] = "ipopt"  # type: ignore[valid-type]
-    max_iter: PositiveInt = 3000
-    multistart: PositiveInt = 2  # see the module docstring
+    max_iter: _int_range(1, 100_000) = 3000  # type: ignore[valid-type]
+    multistart: _int_range(1, 8) = 2  # type: ignore[valid-type]  # see the module docstring
     between_nodes: Literal[BETWEEN_NODES] = "check"  # type: ignore[valid-type]
     #: Radius [m] of the straight-line tube around each segment's line (path: line).
-    tube_radius: NonNegativeNumber = 1e-3
+    tube_radius: _range(0.0, 0.1, "m") = 1e-3  # type: ignore[valid-type]
     #: Orientation tolerance [rad] of the held orientation between waypoints.
-    orientation_tolerance: NonNegativeNumber = 5e-3
+    orientation_tolerance: _range(0.0, np.pi, "rad") = 5e-3  # type: ignore[valid-type]
     #: Speed margin [-] of the planner's safety constraint: |v| <= (1 - margin) v_safe.
     safety_margin: Annotated[Number, Field(ge=0, lt=1)] = 0.02
     #: Torque margin [-] of the planner's torque limits: |tau| <= (1 - margin) tau_max.
     torque_margin: Annotated[Number, Field(ge=0, lt=1)] = 0.02
     #: Weight [s] of the acceleration regularisation added to the total time.
-    regularisation: NonNegativeNumber = 1e-3
+    regularisation: _range(0.0, 10.0, "s") = 1e-3  # type: ignore[valid-type]
     #: Fraction [-] of the velocity and acceleration limits (and of the safe speed) a plan
     #: leaves to the tracking controller (planner.api.with_control_margin); 0: none.
     control_margin: Annotated[Number, Field(ge=0, lt=1)] = 0.05
+    #: Wall-time limit [s] of one start of the OCP's multistart (planner.budget).
+    start_time_limit_s: _range(1.0, 86400.0, "s") = 600.0  # type: ignore[valid-type]
+    #: Once a start has converged after k iterations and t seconds, every other start ends at
+    #: patience × k iterations or patience × t seconds (floors 100 and 60 s; planner.budget).
+    start_patience: _range(1.0, 100.0, "-") = 4.0  # type: ignore[valid-type]
 
 
 class RcmControlSpec(_Spec):
     """``controller.rcm``: gains of the RCM controllers (``safemotion rcm``), SI units."""
 
-    ee_gain: PositiveNumber = 20.0
-    rcm_gain: PositiveNumber = 100.0
-    joint_bandwidth: PositiveNumber = 60.0
-    wrist_balance_gain: NonNegativeNumber = 2.0
-    posture_gain: NonNegativeNumber = 1.0
-    length_scale: PositiveNumber = 0.05
-    impedance_stiffness: PositiveNumber = 300.0
-    impedance_damping: PositiveNumber = 40.0
-    impedance_mass: PositiveNumber = 1.0
-    hybrid_force: PositiveNumber = 2.0
-    force_gain: PositiveNumber = 0.03
-    force_integral_gain: NonNegativeNumber = 0.3
-    force_axis: Vec3 | None = None
+    ee_gain: _range(0.0, 1e4, "1/s", strict_lo=True) = 20.0  # type: ignore[valid-type]
+    rcm_gain: _range(0.0, 1e4, "1/s", strict_lo=True) = 100.0  # type: ignore[valid-type]
+    joint_bandwidth: _range(0.0, 1e4, "rad/s", strict_lo=True) = 60.0  # type: ignore[valid-type]
+    wrist_balance_gain: _range(0.0, 1e4, "1/s") = 2.0  # type: ignore[valid-type]
+    posture_gain: _range(0.0, 1e4, "1/s") = 1.0  # type: ignore[valid-type]
+    length_scale: _range(0.0, 10.0, "m", strict_lo=True) = 0.05  # type: ignore[valid-type]
+    impedance_stiffness: _range(0.0, 1e5, "N/m", strict_lo=True) = 300.0  # type: ignore[valid-type]
+    impedance_damping: _range(0.0, 1e4, "N s/m", strict_lo=True) = 40.0  # type: ignore[valid-type]
+    impedance_mass: _range(1e-3, 100.0, "kg") = 1.0  # type: ignore[valid-type]
+    hybrid_force: _range(0.0, 1e3, "N", strict_lo=True) = 2.0  # type: ignore[valid-type]
+    force_gain: _range(0.0, 10.0, "m/(N s)", strict_lo=True) = 0.03  # type: ignore[valid-type]
+    force_integral_gain: _range(0.0, 1e3, "m/(N s^2)") = 0.3  # type: ignore[valid-type]
+    force_axis: Direction | None = None
 
     @field_validator("force_axis")
     @classmethod
@@ -573,7 +710,7 @@ class RcmControlSpec(_Spec):
 class ControllerSpec(_Spec):
     """``controller``: rate and QP solver of the online controller."""
 
-    rate_hz: PositiveNumber = 1000.0
+    rate_hz: _range(100.0, 1e4, "Hz") = 1000.0  # type: ignore[valid-type]
     qp_solver: Literal[QP_SOLVERS] = "proxqp"  # type: ignore[valid-type]
     rcm: RcmControlSpec = Field(default_factory=RcmControlSpec)
 
@@ -581,19 +718,19 @@ class ControllerSpec(_Spec):
 class ForcePulseSpec(_Spec):
     """``simulation.force_pulse``: an external force [N] on a frame for a while."""
 
-    t: NonNegativeNumber
-    duration: PositiveNumber
-    force: Vec3
+    t: _range(0.0, 3600.0, "s")  # type: ignore[valid-type]
+    duration: _range(0.0, 60.0, "s", strict_lo=True)  # type: ignore[valid-type]
+    force: _vector(1e4, "N")  # type: ignore[valid-type]
     frame: Text | None = None
 
 
 class TissueSpec(_Spec):
     """``simulation.tissue``: a compliant tissue surface acting on the tool tip."""
 
-    point: Vec3
-    normal: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
-    stiffness: PositiveNumber = 500.0
-    damping: NonNegativeNumber = 5.0
+    point: Position
+    normal: Direction = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+    stiffness: _range(0.0, 1e6, "N/m", strict_lo=True) = 500.0  # type: ignore[valid-type]
+    damping: _range(0.0, 1e4, "N s/m") = 5.0  # type: ignore[valid-type]
     frame: Text | None = None
 
     @field_validator("normal")
@@ -605,12 +742,12 @@ class TissueSpec(_Spec):
 class SimulationSpec(_Spec):
     """``simulation``: MuJoCo step, margin and disturbances."""
 
-    dt: PositiveNumber = 0.001
-    duration_margin: NonNegativeNumber = 1.0
+    dt: _range(1e-4, 0.01, "s") = 0.001  # type: ignore[valid-type]
+    duration_margin: _range(0.0, 60.0, "s") = 1.0  # type: ignore[valid-type]
     friction: StrictBool = False
     armature: StrictBool = False
-    joint_noise_std: NonNegativeNumber = 0.0
-    payload_kg: NonNegativeNumber = 0.0
+    joint_noise_std: _range(0.0, 0.1, "rad or m") = 0.0  # type: ignore[valid-type]
+    payload_kg: _range(0.0, 100.0, "kg") = 0.0  # type: ignore[valid-type]
     force_pulse: ForcePulseSpec | None = None
     tissue: TissueSpec | None = None
 
@@ -835,7 +972,8 @@ class Scenario:
 
         Raises:
             ScenarioError: Unknown waypoint name (lists the valid ones).
-            SafemotionError: IK did not converge.
+            IKError: IK did not converge: the message names the waypoint, its position and
+                the frame (a ``NoSolutionError``: the command line exits 1).
         """
         if name not in self.waypoints:
             raise ScenarioError(
@@ -851,14 +989,23 @@ class Scenario:
         if q_seed is None and name in self._ik_cache:
             return self._ik_cache[name].copy()
         seed = self.q_home if q_seed is None else np.asarray(q_seed, dtype=float)
-        q = solve_ik(
-            self.robot,
-            self.waypoints[name],
-            seed,
-            frame=self.task_frame,
-            q_posture=self.q_home,
-            posture_gain=IK_POSTURE_GAIN,
-        )
+        target = self.waypoints[name]
+        try:
+            q = solve_ik(
+                self.robot,
+                target,
+                seed,
+                frame=self.task_frame,
+                q_posture=self.q_home,
+                posture_gain=IK_POSTURE_GAIN,
+            )
+        except IKError as exc:
+            p = np.round(target.translation, 4).tolist()
+            raise IKError(
+                f"waypoint {name!r} (task.waypoints.{name}, position {p} m) is out of reach of "
+                f"robot {self.robot.name}: {exc} from "
+                f"{'robot.q_home' if q_seed is None else 'the given seed'}"
+            ) from None
         if q_seed is None:
             self._ik_cache[name] = q.copy()
         return q
@@ -987,8 +1134,6 @@ def _describe(err: Mapping[str, Any]) -> tuple[str, str]:
         }[kind]
         kind_text = "an integer" if _field_type(loc) is int else "a number"
         text = f"{kind_text} {op} {_bound(ctx.get(key))}"
-        if loc and str(loc[-1]).endswith("_scale"):
-            text = "a factor in (0, 1]"
         return got, text
     if kind in ("too_short", "too_long"):
         n = ctx.get("actual_length")
@@ -1019,18 +1164,123 @@ def _pydantic_problems(exc: ValidationError, source: str, prefix: str = "") -> l
 # YAML
 # ----------------------------------------------------------------------------------------
 
+#: Largest scenario file read [bytes] (the shipped ones are under 20 KiB).
+MAX_FILE_BYTES: int = 1 << 20
+#: Deepest nesting of collections in a scenario document, aliases expanded (the schema
+#: needs 6: ``task.waypoints.<name>.rotation[i][j]``).
+MAX_DEPTH: int = 32
+#: Most nodes (scalars and collections) of a scenario document with every alias expanded
+#: (the shipped ones have under 1,000).
+MAX_NODES: int = 100_000
+
+_STR_TAG = "tag:yaml.org,2002:str"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+class _LimitError(yaml.YAMLError):
+    """The document exceeds one of the loader's limits (depth, expanded size)."""
+
+    def __init__(self, what: str, expected: str, mark: Any) -> None:
+        super().__init__(what)
+        self.what, self.expected, self.mark = what, expected, mark
+
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that reads ``1e-3`` as a float and records duplicate keys."""
+    """SafeLoader with limits, names read as written, ``1e-3`` read as a float, and duplicate
+    keys recorded.
+
+    Limits: PyYAML has none (no bound on alias expansion, nesting depth or size; its
+    composer recurses once per nesting level), so a 10-line "billion laughs" file (aliases of
+    aliases, 9**9 nodes once expanded) or a 2000-deep ``[[[...`` would exhaust memory, time
+    or the Python stack further down (pydantic, error messages). The composer therefore
+    counts, while it builds the node graph, the nodes of the document with every alias
+    expanded (an alias costs the size of the node it names) and the nesting depth (through
+    aliases too), and stops at :data:`MAX_NODES` and :data:`MAX_DEPTH`; the file size is
+    bounded before parsing (:data:`MAX_FILE_BYTES`).
+
+    Names: a plain mapping key that YAML 1.1 would resolve to a boolean, a number or null
+    (``yes:``, ``no:``, ``on:``, ``010:`` (octal 8), ``1_000:``, ``1:30`` (base 60), ``~:``)
+    is kept as the text written, and so are such items of ``task.sequence`` and the
+    ``curve`` of a face: waypoint ``010`` is ``"010"``, not ``"8"``.
+    """
 
     def __init__(self, stream: str) -> None:
         super().__init__(stream)
         self.duplicates: list[tuple[str, int]] = []
+        self._depth = 0
+        self._nodes = 0
+        # per composed node: (expanded node count, expanded height); aliases reuse them
+        self._sizes: dict[int, tuple[int, int]] = {}
+        self._heights: list[int] = [0]
+
+    def _too_deep(self) -> _LimitError:
+        return _LimitError(
+            f"collections nested deeper than {MAX_DEPTH} levels",
+            f"at most {MAX_DEPTH} levels of nested lists and mappings",
+            self.get_mark(),
+        )
+
+    def fetch_flow_collection_start(self, TokenClass: Any) -> None:  # noqa: N803 - PyYAML's name
+        # the scanner looks ahead over every open "[" / "{" (possible simple keys): stop it
+        # before the composer's depth count would, or a 2000-deep "[[[" costs a second
+        if self.flow_level >= MAX_DEPTH:
+            raise self._too_deep()
+        super().fetch_flow_collection_start(TokenClass)  # type: ignore[misc]
+
+    def add_indent(self, column: int) -> bool:
+        added = bool(super().add_indent(column))  # type: ignore[misc]
+        if len(self.indents) > MAX_DEPTH:
+            raise self._too_deep()
+        return added
+
+    def _charge(self, count: int, height: int, mark: Any) -> None:
+        self._nodes += count
+        if self._nodes > MAX_NODES:
+            raise _LimitError(
+                f"the document expands to more than {MAX_NODES} nodes (aliases expanded)",
+                f"a scenario of at most {MAX_NODES} nodes; fewer or no aliases",
+                mark,
+            )
+        if self._depth + height > MAX_DEPTH:
+            raise _LimitError(
+                f"collections nested deeper than {MAX_DEPTH} levels"
+                + (" (aliases expanded)" if height else ""),
+                f"at most {MAX_DEPTH} levels of nested lists and mappings",
+                mark,
+            )
+        self._heights[-1] = max(self._heights[-1], height)
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        mark = self.peek_event().start_mark
+        if self.check_event(yaml.AliasEvent):
+            node = super().compose_node(parent, index)
+            if id(node) not in self._sizes:  # the alias names a node still being composed
+                raise _LimitError(
+                    "an alias inside the collection it names (a recursive structure)",
+                    "aliases of complete nodes only",
+                    mark,
+                )
+            count, height = self._sizes[id(node)]
+            self._charge(count, height, mark)
+            return node
+        self._depth += 1
+        self._heights.append(0)
+        before = self._nodes
+        try:
+            self._charge(1, 0, mark)
+            node = super().compose_node(parent, index)
+            height = 1 + self._heights[-1]
+        finally:
+            self._depth -= 1
+            self._heights.pop()
+        self._sizes[id(node)] = (self._nodes - before, height)
+        self._heights[-1] = max(self._heights[-1], height)
+        return node
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[Any] = set()
         for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":
+            if key_node.tag == _MERGE_TAG:
                 continue
             key = self.construct_object(key_node, deep=True)
             try:
@@ -1049,10 +1299,60 @@ _Loader.add_implicit_resolver(
 )
 
 
+def _as_written(node: Any) -> None:
+    """Retag a plain scalar that YAML 1.1 resolves to a non-string as the string written."""
+    if isinstance(node, yaml.ScalarNode) and node.style is None and node.tag != _MERGE_TAG:
+        node.tag = _STR_TAG
+
+
+def _child(node: Any, key: str) -> Any:
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            if isinstance(k, yaml.ScalarNode) and k.value == key:
+                return v
+    return None
+
+
+def _names_as_written(root: Any) -> None:
+    """Mapping keys everywhere, ``task.sequence`` items and faces' ``curve``: as written."""
+    stack, seen = [root], set()
+    while stack:
+        node = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                _as_written(k)
+                stack.append(v)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+    sequence = _child(_child(root, "task"), "sequence")
+    if isinstance(sequence, yaml.SequenceNode):
+        for item in sequence.value:
+            _as_written(item)
+    pois = _child(root, "pois")
+    for poi in pois.value if isinstance(pois, yaml.SequenceNode) else []:
+        faces = _child(poi, "faces")
+        for face in faces.value if isinstance(faces, yaml.SequenceNode) else []:
+            curve = _child(face, "curve")
+            if curve is not None:
+                _as_written(curve)
+
+
 def _parse_yaml(text: str, source: str) -> tuple[Any, list[str]]:
     loader = _Loader(text)
     try:
-        data = loader.get_single_data()
+        node = loader.get_single_node()
+        if node is None:
+            return None, []
+        _names_as_written(node)
+        data = loader.construct_document(node)
+    except _LimitError as exc:
+        where = f"line {exc.mark.line + 1}" if exc.mark is not None else "(file)"
+        return None, [_line(source, where, exc.what, exc.expected)]
+    except RecursionError:  # pragma: no cover - the depth limit comes first
+        return None, [_line(source, "(file)", "nested too deeply", "a flatter document")]
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "(file)"
@@ -1133,6 +1433,8 @@ class _Semantics:
                 )
             if bad:
                 return
+        if not self.params_in_range():
+            return
         try:
             robot = load_robot(rs.name, **rs.params)
         except (ModelError, ValueError, ArithmeticError) as exc:
@@ -1167,6 +1469,20 @@ class _Semantics:
                 robot.limits = robot.limits.replace(**overrides)
             except ModelError as exc:  # pragma: no cover - values are checked above
                 self.add("robot.limits", str(exc), "valid joint limits")
+
+    def params_in_range(self) -> bool:
+        """Every ``robot.params`` value within the range of its name ending (PARAM_RANGES)."""
+        ok = True
+        for key, value in self.spec.robot.params.items():
+            bounds = next((b for end, b in PARAM_RANGES.items() if key.endswith(end)), None)
+            if bounds is not None and not bounds[0] <= value <= bounds[1]:
+                self.add(
+                    f"robot.params.{key}",
+                    f"got {value:g}",
+                    f"a value in [{bounds[0]:g}, {bounds[1]:g}] (SI units)",
+                )
+                ok = False
+        return ok
 
     def limit_overrides(self, robot: RobotModel) -> dict[str, np.ndarray] | None:
         lim = self.spec.robot.limits
@@ -1209,11 +1525,34 @@ class _Semantics:
     def check_curves(self) -> None:
         for name, cspec in self.spec.curves.items():
             try:
-                self.curves[name] = curve_from_spec(cspec)
+                curve = curve_from_spec(cspec)
             except CurveError as exc:
                 self.add(
                     f"curves.{name}", str(exc), "a valid spec of safemotion.safety.curve_from_spec"
                 )
+                continue
+            if self.curve_feasible(name, curve):
+                self.curves[name] = curve
+
+    def curve_feasible(self, name: str, curve: SafetyCurve) -> bool:
+        """The curve gives at least MIN_SPEED over CURVE_MASS_RANGE (a safe speed <= 0 at a
+        reflected mass the robot may have leaves no safe motion: no planner or controller
+        can move there)."""
+        lo, hi = CURVE_MASS_RANGE
+        masses = np.geomspace(lo, hi, 61)
+        with np.errstate(all="ignore"):
+            speeds = np.array([float(curve(float(m))) for m in masses])
+        bad = ~np.isfinite(speeds) | (speeds < MIN_SPEED)
+        if not bad.any():
+            return True
+        k = int(np.flatnonzero(bad)[0])
+        self.add(
+            f"curves.{name}",
+            f"safe speed {speeds[k]:.3g} m/s at a reflected mass of {masses[k]:.3g} kg",
+            f"a curve of at least {MIN_SPEED:g} m/s for every reflected mass in "
+            f"[{lo:g}, {hi:g}] kg (check scale and offset)",
+        )
+        return False
 
     # ------------------------------------------------------------------------- pois
     def check_pois(self) -> None:
@@ -1269,6 +1608,33 @@ class _Semantics:
                 "task.dwell",
                 f"a pause of {ts.dwell:g} s while rest_at_waypoints is false",
                 "dwell 0, or rest_at_waypoints: true",
+            )
+        if all(name in self.waypoints for name in seq):
+            self.check_cycle()
+
+    def check_cycle(self) -> None:
+        """The nominal cycle (nominal time law over every segment, plus the dwells) is at
+        most MAX_CYCLE_S."""
+        ts = self.spec.task
+        seq = ts.sequence
+        moving = sum(
+            TimeLaw(
+                float(
+                    np.linalg.norm(self.waypoints[b].translation - self.waypoints[a].translation)
+                ),
+                float(ts.nominal_speed),
+                float(ts.nominal_acceleration),
+            ).duration
+            for a, b in zip(seq[:-1], seq[1:], strict=True)
+        )
+        cycle = moving + float(ts.dwell) * (len(seq) - 2)
+        if cycle > MAX_CYCLE_S:
+            self.add(
+                "task.nominal_speed",
+                f"the nominal cycle lasts {cycle:.4g} s ({moving:.4g} s moving at "
+                f"nominal_speed {ts.nominal_speed:g} m/s, nominal_acceleration "
+                f"{ts.nominal_acceleration:g} m/s^2, plus dwells)",
+                f"a nominal cycle of at most {MAX_CYCLE_S:g} s",
             )
 
     # ----------------------------------------------------------------------- trocar
@@ -1365,7 +1731,8 @@ def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     source = str(path)
     try:
-        raw = path.read_bytes()
+        with path.open("rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ScenarioError(
             [_line(source, "(file)", "no such file", "an existing scenario file")]
@@ -1374,6 +1741,17 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(
             [_line(source, "(file)", f"cannot read: {exc.strerror or exc}", "a readable file")]
         ) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(
+            [
+                _line(
+                    source,
+                    "(file)",
+                    f"larger than {MAX_FILE_BYTES} bytes",
+                    f"a scenario file of at most {MAX_FILE_BYTES // 1024} KiB",
+                )
+            ]
+        )
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

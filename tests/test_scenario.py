@@ -289,12 +289,12 @@ MALFORMED: list[tuple[str, Mutation, tuple[str, ...]]] = [
     (
         "negative_speed",
         _set("task", "nominal_speed", value=-0.5),
-        ("task.nominal_speed:", "-0.5", "> 0"),
+        ("task.nominal_speed:", "-0.5", "in [0.0001, 10] m/s"),
     ),
     (
         "zero_acceleration",
         _set("task", "nominal_acceleration", value=0),
-        ("task.nominal_acceleration:", "> 0"),
+        ("task.nominal_acceleration:", "in [0.001, 100] m/s^2"),
     ),
     (
         "nan_position",
@@ -379,7 +379,7 @@ MALFORMED: list[tuple[str, Mutation, tuple[str, ...]]] = [
     (
         "scale_above_one",
         _set("robot", "limits", value={"v_scale": 1.5}),
-        ("robot.limits.v_scale:", "(0, 1]"),
+        ("robot.limits.v_scale:", "in [0.0001, 1]"),
     ),
     (
         "trocar_depth_order",
@@ -397,7 +397,11 @@ MALFORMED: list[tuple[str, Mutation, tuple[str, ...]]] = [
     ("bad_name", _set("name", value="Pick Place"), ("name:", "[a-z0-9_]+")),
     ("bad_literal", _set("task", "path", value="spline"), ("task.path:", "'line'", "'free'")),
     ("float_for_int", _set("planner", "max_iter", value=2.5), ("planner.max_iter:", "an integer")),
-    ("zero_int", _set("planner", "multistart", value=0), ("planner.multistart:", "integer > 0")),
+    (
+        "zero_int",
+        _set("planner", "multistart", value=0),
+        ("planner.multistart:", "an integer in [1, 8]"),
+    ),
     ("bool_for_number", _set("seed", value=True), ("seed:", "True", "an integer")),
     (
         "string_for_bool",
@@ -422,7 +426,7 @@ MALFORMED: list[tuple[str, Mutation, tuple[str, ...]]] = [
     (
         "negative_pulse_duration",
         _set("simulation", "force_pulse", value={"t": 1.0, "duration": -0.1, "force": [0, 0, 1]}),
-        ("simulation.force_pulse.duration:", "> 0"),
+        ("simulation.force_pulse.duration:", "in (0, 60] s"),
     ),
     (
         "rate_not_simulation_rate",
