@@ -9,9 +9,16 @@
 and, one module each in :mod:`safemotion_app.commands`: ``plan``, ``track``, ``evaluate``,
 ``local``, ``rcm``, ``compare`` (see the README's command-line reference).
 
-Exit codes: 0 success, 2 invalid input (scenario file, names, arguments: one line per problem,
-no traceback, nothing written), 1 anything else. ``--json`` prints exactly one JSON object on
-stdout.
+Exit codes, one convention for every command (the README's command-line reference):
+
+* 0: done;
+* 1: the problem has no solution (:class:`~safemotion.exceptions.NoSolutionError`: a
+  waypoint out of reach, an infeasible plan, a run that does not finish), with the diagnosis;
+* 2: invalid input (scenario file, names, arguments, artifacts: one line per problem, no
+  traceback, nothing written);
+* 130: interrupted (Ctrl-C): one line, no traceback.
+
+``--json`` prints exactly one JSON object on stdout.
 """
 
 from __future__ import annotations
@@ -24,7 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from safemotion.exceptions import SafemotionError, ScenarioError
+from safemotion.exceptions import NoSolutionError, SafemotionError, ScenarioError
+
+#: Exit codes of every command (module docstring).
+EXIT_OK, EXIT_NO_SOLUTION, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def _print_json(obj: Any) -> None:
@@ -294,16 +304,22 @@ def _register_plugins(sub: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return int(args.func(args))
     except ScenarioError as e:
         for line in e.problems:
             print(line, file=sys.stderr)
-        return 2
+        return EXIT_INVALID
+    except NoSolutionError as e:
+        print(f"no solution: {e}", file=sys.stderr)
+        return EXIT_NO_SOLUTION
     except SafemotionError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_INVALID
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

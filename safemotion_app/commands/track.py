@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Any
+
+from safemotion.exceptions import SafemotionError
 
 
 def register(subparsers: Any) -> None:
@@ -48,6 +51,10 @@ def cmd_track(args: Any) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.summary import format_metrics
 
+    if not math.isfinite(args.mass_min) or args.mass_min < 0:
+        raise SafemotionError(
+            f"--mass-min: {args.mass_min!r} (expected a finite weight >= 0; 0: task off)"
+        )
     scenario = load_scenario(Path(args.file))
     plan = Plan.load(args.plan)
     if plan.joint_names != scenario.robot.joint_names:
