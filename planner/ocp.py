@@ -193,6 +193,8 @@ class OcpOptions:
             "regularisation": float(p.regularisation),
             "solver": str(p.solver),
             "between_nodes": str(p.between_nodes),
+            "start_time_limit_s": float(p.start_time_limit_s),
+            "start_patience": float(p.start_patience),
         }
         base.update(overrides)
         return cls(**base)

@@ -171,7 +171,11 @@ time in the planner's cost; ``control_margin`` [-] (default 0.05, in [0, 1)): th
 of the velocity and acceleration limits and of the safe speed that a plan leaves to the
 tracking controller (a time-optimal plan rides its limits; the controller needs headroom to
 correct friction, rotor inertia and payload); plans are still checked against the full
-limits, and every Plan records the margin it was made with.
+limits, and every Plan records the margin it was made with. ``start_time_limit_s`` [s]
+(default 600, in [1, 86400]): wall-time limit of one OCP start; ``start_patience`` [-]
+(default 4, in [1, 100]): once a start has converged after k iterations and t seconds, every
+other start ends at ``start_patience`` × k iterations or × t seconds (at least 100 iterations
+and 60 s), so that one diverging start cannot hold the plan (``planner.budget``).
 
 ``controller`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
@@ -238,7 +242,8 @@ outside it is a problem naming the field and the range. Beyond the signs given a
   ``lateral_damping`` [0, 1e4] N s/m;
 * ``planner``: ``nodes_per_segment`` [1, 500], ``max_iter`` [1, 100000], ``multistart``
   [1, 8], ``tube_radius`` [0, 0.1] m, ``orientation_tolerance`` [0, pi] rad,
-  ``regularisation`` [0, 10] s;
+  ``regularisation`` [0, 10] s, ``start_time_limit_s`` [1, 86400] s, ``start_patience``
+  [1, 100];
 * ``controller``: ``rate_hz`` [100, 10000] Hz; ``rcm`` gains (0, 1e4] (``wrist_balance_gain``,
   ``posture_gain`` from 0), ``length_scale`` (0, 10] m, ``impedance_stiffness`` (0, 1e5] N/m,
   ``impedance_damping`` (0, 1e4] N s/m, ``impedance_mass`` [1e-3, 100] kg, ``hybrid_force``

@@ -70,3 +70,16 @@ def test_time_limit_ends_every_start_with_a_diagnosis() -> None:
         plan_ocp(_two_starts(), parallel=False, start_time_limit_s=1e-3)
     for start in ("toppra", "min_mass"):
         assert f"{start}: stopped: time limit" in str(err.value)
+
+
+def test_budget_is_scenario_settable_and_validated() -> None:
+    from planner.ocp import OcpOptions
+    from safemotion.exceptions import ScenarioError
+
+    data = _small()
+    data["planner"].update(start_time_limit_s=30.0, start_patience=2.5)
+    opt = OcpOptions.from_scenario(load_scenario_dict(data, "small"))
+    assert (opt.start_time_limit_s, opt.start_patience) == (30.0, 2.5)
+    data["planner"]["start_patience"] = 0.5
+    with pytest.raises(ScenarioError, match="planner.start_patience"):
+        load_scenario_dict(data, "small")
