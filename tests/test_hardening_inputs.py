@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 import yaml
 
-from safemotion.exceptions import IKError, NoSolutionError
+from safemotion.exceptions import IKError, NoSolutionError, ScenarioError
 from safemotion.scenario import MAX_FILE_BYTES, _show, load_scenario
 from safemotion_app.cli import main
 
@@ -275,7 +275,7 @@ def test_unknown_names_are_reported_as_written(tmp_path: Path) -> None:
     )
     path = tmp_path / "names.yaml"
     path.write_text(text, encoding="utf-8")
-    with pytest.raises(Exception) as info:
+    with pytest.raises(ScenarioError) as info:
         load_scenario(path)
     msg = str(info.value)
     assert "task.sequence[2]: unknown waypoint 'on'" in msg
@@ -286,7 +286,7 @@ def test_boolean_keys_are_unknown_keys_by_their_text(tmp_path: Path) -> None:
     text = SCENARIO.read_text(encoding="utf-8").replace("seed: 0", "seed: 0\nyes: 1")
     path = tmp_path / "keys.yaml"
     path.write_text(text, encoding="utf-8")
-    with pytest.raises(Exception, match=r"\(top level\)|yes: unknown key 'yes'"):
+    with pytest.raises(ScenarioError, match=f"{path}: yes: unknown key 'yes'"):
         load_scenario(path)
 
 
