@@ -30,7 +30,7 @@ Top level
 ``version``
     Schema version; only ``1`` (default ``1``).
 ``name`` *(required)*
-    Scenario name, ``[a-z0-9_]+``; names the results folder.
+    Scenario name, ``[a-z0-9_]+``, at most 64 characters; names the results folder.
 ``description``
     Free text (default ``""``).
 ``seed``
@@ -761,7 +761,7 @@ class ScenarioSpec(_Spec):
     """The whole file, validated against the schema (pass 1); see the module docstring."""
 
     version: Literal[1] = 1
-    name: Annotated[str, Field(pattern=r"^[a-z0-9_]+$")]
+    name: Annotated[str, Field(pattern=r"^[a-z0-9_]+$", max_length=64)]
     description: str = ""
     seed: NonNegativeInt = 0
     robot: RobotSpec
@@ -1145,6 +1145,9 @@ def _describe(err: Mapping[str, Any]) -> tuple[str, str]:
         if kind == "too_short":
             return f"got {n} item(s)", f"at least {ctx.get('min_length')} item(s)"
         return f"got {n} item(s)", f"at most {ctx.get('max_length')} item(s)"
+    if kind == "string_too_long":
+        n = len(err["input"]) if isinstance(err.get("input"), str) else "too many"
+        return f"got {n} characters", f"at most {ctx.get('max_length')} characters"
     if kind == "string_pattern_mismatch":
         if tuple(loc) == ("name",):
             return got, "lower-case letters, digits and underscores ([a-z0-9_]+)"

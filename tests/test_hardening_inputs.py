@@ -169,6 +169,7 @@ RANGE_CASES = [
     ("sim_dt", _set("simulation.dt", 1e-300), "simulation.dt", "[0.0001, 0.01] s"),
     ("nodes", _set("planner.nodes_per_segment", 10**9), "planner.nodes_per_segment", "[1, 500]"),
     ("face_axis", _set("pois.0.faces.0.axis", [0, 0, 1e300]), "pois[0].faces[0].axis[2]", "1000"),
+    ("long_name", _set("name", "x" * 10**5), "name: got 100000 characters", "at most 64"),
 ]
 
 
