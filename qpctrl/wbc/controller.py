@@ -115,12 +115,12 @@ class WBCGains:
     # torque limits stay hard): the controller's bound is this factor times a_max
     acceleration_scale: float = 3.0
     # s, the disturbance-torque observer's filter (0: off). It also carries the rotor inertia
-    # the model does not know (armature · q̈, fed back one step late): on the iiwa's joint7
+    # the model does not know (armature · q̈, fed back one step late). On the iiwa's joint7
     # (armature 0.05 against ~0.002 kg m² link inertia) a 2 ms filter let the realised q̈ lag
-    # the command by ~0.1 s, the 6-D pose loop oscillated on joint7 and pick_place_iiwa ocp+qp
-    # went 87 samples over its velocity limit (0.12 rad/s; 4.6 mm max tracking error). 0.5 ms:
-    # 0 samples, 0.40 mm; on every tracked run of results/ 0.5 ms tracks better than 2 ms
-    # (also with 0.1 mrad joint noise; /tmp sweep of 2, 1, 0.5, 0.2 ms in session 12).
+    # the command by ~0.1 s and the 6-D pose loop oscillated on joint7: pick_place_iiwa ocp+qp
+    # went 87 samples over its velocity limit (4.6 mm tracking error); with 0.5 ms, 0 samples
+    # and 0.40 mm. Of 2, 1, 0.5 and 0.2 ms, every tracked run of results/ tracks better the
+    # shorter the filter (also with 0.1 mrad joint noise); 0.5 ms keeps some filtering.
     observer_time_constant: float = 0.0005
     observer_limit: float = 0.3  # fraction of tau_max the observer may compensate
     recovery_deceleration: float = 5.0  # m/s², POI deceleration asked for above the limit
