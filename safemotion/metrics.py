@@ -976,6 +976,13 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
 
     if mr == math.inf:
         notes.append("a POI moved while its safe speed was 0: max_speed_ratio is infinite (null)")
+    if isinstance(artifact, Log):
+        stops = [e for e in artifact.events if e.get("kind") == "hard stop"]
+        if stops:
+            notes.append(
+                f"the simulated robot reached a hard stop {len(stops)} times (first: "
+                f"{stops[0]['message']} at t = {float(stops[0]['time']):.3f} s)"
+            )
 
     unsafe_samples = int(s.unsafe.sum())
     if not s.consistency.consistent:

@@ -4,8 +4,8 @@ Each pinocchio joint becomes a MuJoCo body placed by the joint placement, carryi
 inertia exactly as pinocchio holds it (``inertiafromgeom="false"``) and one hinge or slide
 joint of the same name; each pinocchio frame becomes a site of the same name. Geoms are for
 looking only (no contact, no mass). Actuators are torque motors, one per joint, limited to the
-torque limits. Simulation realism (friction, damping, armature) is opt-in, so the default model
-is dynamically identical to the other two backends.
+torque limits. Simulation realism (friction, damping, armature, hard stops at the joint limits)
+is opt-in, so the default model is dynamically identical to the other two backends.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ def to_mjcf(
     damping: np.ndarray | None = None,
     frictionloss: np.ndarray | None = None,
     extra_worldbody: str = "",
+    joint_limits: bool = False,
 ) -> str:
     """MJCF text of ``robot``.
 
@@ -47,11 +48,21 @@ def to_mjcf(
         damping: viscous joint friction (n,) [N m s/rad or N s/m]; none by default.
         frictionloss: Coulomb joint friction (n,) [N m or N]; none by default.
         extra_worldbody: MJCF elements appended to the worldbody (e.g. a trocar, tissue).
+        joint_limits: hard stops at the position limits (MuJoCo's joint-limit constraint,
+            ``limited="true"``); off by default (then the model is the other backends').
     """
     from safemotion.model import joint_axis
 
     model = robot.model
     n = robot.n
+    limited = "true" if joint_limits else "false"
+    # a stiff stop: MuJoCo's default limit (solref 0.02 s) let a joint arriving at 10 rad/s
+    # sink 0.1 rad into it; the time constant 2 dt is the stiffest MuJoCo integrates stably
+    stop = (
+        f' solreflimit="{2 * timestep:.17g} 1" solimplimit="0.95 0.99 0.001"'
+        if joint_limits
+        else ""
+    )
     damping = np.zeros(n) if damping is None else np.asarray(damping, float)
     frictionloss = np.zeros(n) if frictionloss is None else np.asarray(frictionloss, float)
     children: list[list[int]] = [[] for _ in range(model.njoints)]
@@ -82,7 +93,8 @@ def to_mjcf(
             f'{pad}  <inertial pos="{_fmt(inertia.lever)}" mass="{inertia.mass:.17g}" '
             f'fullinertia="{_fmt([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])}"/>',
             f'{pad}  <joint name={quoteattr(name)} type="{jtype}" axis="{_fmt(axis)}"'
-            f' range="{robot.limits.q_min[k]:.17g} {robot.limits.q_max[k]:.17g}" limited="false"'
+            f' range="{robot.limits.q_min[k]:.17g} {robot.limits.q_max[k]:.17g}"'
+            f' limited="{limited}"{stop}'
             f' armature="{robot.armature[k] if armature else 0.0:.17g}"'
             f' damping="{damping[k]:.17g}" frictionloss="{frictionloss[k]:.17g}"/>',
         ]

@@ -200,7 +200,10 @@ world direction of force control, 3 numbers (default: the tissue normal).
 ``dt``: simulation step [s], > 0 (default 0.001); ``duration_margin``: time simulated
 after the plan ends [s], >= 0 (default 1.0); ``friction``: joint friction on (default
 ``false``); ``armature``: the robot's rotor inertia in the simulated robot only, unknown to
-the controllers' model (default ``false``); ``joint_noise_std``: standard deviation of the
+the controllers' model (default ``false``); ``hard_stops``: the simulated joints stop at
+their position limits (MuJoCo's joint limits, like a real arm's hard stops; default
+``true``; a run that reaches one records a ``hard stop`` event and the checker counts its
+samples at or past the limit); ``joint_noise_std``: standard deviation of the
 measured joint positions [rad or m], >= 0 (default 0); ``payload_kg``: extra mass at the TCP
 that the planner does not know [kg], >= 0 (default 0); ``force_pulse``: ``null`` (default)
 or ``{t, duration, force, frame}``, an external force ``force`` [N] (3 numbers, world)
@@ -751,6 +754,8 @@ class SimulationSpec(_Spec):
     duration_margin: _range(0.0, 60.0, "s") = 1.0  # type: ignore[valid-type]
     friction: StrictBool = False
     armature: StrictBool = False
+    #: Hard stops at the position limits in the simulated robot (MuJoCo joint limits).
+    hard_stops: StrictBool = True
     joint_noise_std: _range(0.0, 0.1, "rad or m") = 0.0  # type: ignore[valid-type]
     payload_kg: _range(0.0, 100.0, "kg") = 0.0  # type: ignore[valid-type]
     force_pulse: ForcePulseSpec | None = None

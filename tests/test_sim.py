@@ -74,3 +74,50 @@ def test_force_pulse_acts_on_its_frame(iiwa: RobotModel) -> None:
         }
         share[frame] = np.linalg.norm(d["link4"]) / np.linalg.norm(d["tcp"])
     assert share["link4"] > 2 * share[None]
+
+
+class Push(GravityHold):
+    """Gravity compensation plus a constant torque on one joint: drives it into its limit."""
+
+    def __init__(self, robot: RobotModel, joint: int, torque: float, t_end: float = 0.6):
+        super().__init__(robot, t_end=t_end)
+        self.joint, self.torque = joint, torque
+
+    def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
+        out = super().step(t, q, qd)
+        out.tau[self.joint] += self.torque
+        return out
+
+
+def test_hard_stops_hold_a_joint_at_its_limit_and_are_recorded(iiwa: RobotModel) -> None:
+    """The simulated robot has its joint ranges (MuJoCo's joint limits): a joint pushed into
+    its upper limit stays within a hair of it and the Log records the hard stop; without
+    them it runs far past."""
+    j = iiwa.joint_names.index("joint7")
+    q0 = iiwa.q_home.copy()
+    q0[j] = iiwa.limits.q_max[j] - 0.05
+    free = run_closed_loop(
+        iiwa, Simulator(iiwa, "tcp", SimOptions(hard_stops=False)), Push(iiwa, j, 2.0), q0, 1.0, []
+    )
+    held = run_closed_loop(iiwa, Simulator(iiwa, "tcp"), Push(iiwa, j, 2.0), q0, 1.0, [])
+    q_max = iiwa.limits.q_max[j]
+    assert free.q[:, j].max() > q_max + 0.5
+    assert held.q[:, j].max() < q_max + 0.02  # MuJoCo's soft constraint: a small penetration
+    stops = [e for e in held.events if e["kind"] == "hard stop"]
+    assert stops and "joint7 at its upper position limit" in stops[0]["message"]
+    assert not [e for e in free.events if e["kind"] == "hard stop"]
+
+
+def test_every_catalogue_robot_has_its_joint_ranges_in_the_simulation() -> None:
+    from safemotion.robots import load_robot, robot_names
+
+    for name in robot_names():
+        robot = load_robot(name)
+        sim = Simulator(robot, robot.tcp_frame)
+        m = sim.model
+        for k, joint in enumerate(robot.joint_names):
+            jid = m.joint(joint).id
+            assert m.jnt_limited[jid], (name, joint)
+            np.testing.assert_allclose(
+                m.jnt_range[jid], [robot.limits.q_min[k], robot.limits.q_max[k]]
+            )

@@ -8,6 +8,9 @@ The simulated robot is generated from the same description as the controller's m
   limit and viscous friction of 0.5 % of the torque limit per rad/s; the controller's model
   has none. (Paper 1: link-side friction makes the gradient scheme stall near extrema.)
 * ``armature``: the robot's rotor inertia in the simulation only.
+* ``hard_stops`` (on by default): the joints stop at their position limits (MuJoCo's
+  joint-limit constraint, as a real arm's hard stops); a run that reaches one records a
+  ``hard stop`` event (joint, side, time) each time a joint arrives at it.
 * ``payload_kg``: a point mass at the task frame that the controller does not know.
 * ``force_pulse``: an external force [N, world] on a frame (default: the task frame) for a
   time window.
@@ -58,6 +61,7 @@ class SimOptions:
     dt: float = 1e-3
     friction: bool = False
     armature: bool = False
+    hard_stops: bool = True
     payload_kg: float = 0.0
     force_pulse: ForcePulse | None = None
     joint_noise_std: float = 0.0
@@ -73,6 +77,7 @@ class SimOptions:
             "dt": spec.dt,
             "friction": spec.friction,
             "armature": spec.armature,
+            "hard_stops": spec.hard_stops,
             "payload_kg": spec.payload_kg,
             "joint_noise_std": spec.joint_noise_std,
         }
@@ -106,6 +111,7 @@ class Simulator:
             damping=VISCOUS_FRACTION * tau_max if o.friction else None,
             frictionloss=COULOMB_FRACTION * tau_max if o.friction else None,
             extra_worldbody=o.extra_worldbody,
+            joint_limits=o.hard_stops,
         )
         if o.payload_kg > 0:
             xml = _add_payload(xml, robot, task_frame, o.payload_kg)
@@ -296,6 +302,7 @@ def _loop(
     }
     values: dict[str, list[float]] = {}
     done_at: float | None = None
+    at_stop = np.zeros(robot.n, dtype=np.int8)  # -1 lower, +1 upper, 0 free
     for k in range(n_max):
         t = sim.t
         q, qd = sim.measure()
@@ -303,6 +310,8 @@ def _loop(
         out = controller.step(t, q, qd)
         STEP_US.append((time.perf_counter_ns() - t0) / 1e3)
         qt, qdt = sim.true_state()
+        if sim.options.hard_stops:
+            _record_hard_stops(robot, qt, t, at_stop, controller.events)
         T.append(t)
         Q.append(qt)
         QD.append(qdt)
@@ -357,6 +366,25 @@ def _loop(
     )
 
 
+def _record_hard_stops(
+    robot: RobotModel, q: np.ndarray, t: float, at_stop: np.ndarray, events: list[dict[str, Any]]
+) -> None:
+    """Append a ``hard stop`` event for every joint that arrives at a position limit now
+    (``at_stop``: each joint's side last step, updated in place)."""
+    lim = robot.limits
+    side = np.where(q >= lim.q_max, 1, np.where(q <= lim.q_min, -1, 0)).astype(np.int8)
+    for j in np.flatnonzero((side != 0) & (side != at_stop)):
+        which = "upper" if side[j] > 0 else "lower"
+        events.append(
+            {
+                "time": float(t),
+                "kind": "hard stop",
+                "message": f"{robot.joint_names[j]} at its {which} position limit",
+            }
+        )
+    at_stop[:] = side
+
+
 def _poi_state(
     robot: RobotModel, rm: ReflectedMass, poi: POI, q: np.ndarray, qd: np.ndarray
 ) -> dict[str, Any]:
@@ -382,6 +410,7 @@ def _options_meta(o: SimOptions, task_frame: str) -> dict[str, Any]:
         "dt": o.dt,
         "friction": o.friction,
         "armature": o.armature,
+        "hard_stops": o.hard_stops,
         "payload_kg": o.payload_kg,
         "payload_frame": task_frame,
         "force_pulse": pulse,
