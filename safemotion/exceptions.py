@@ -13,13 +13,15 @@ class SafemotionError(Exception):
 
 
 class NoSolutionError(SafemotionError):
-    """The input is valid but the problem it states has no solution (a waypoint out of reach,
-    an infeasible plan): the message is the diagnosis. The command line exits 1 (invalid
+    """The input is valid but the optimisation it states failed (an infeasible plan, a solver
+    that did not converge): the message is the diagnosis. The command line exits 1 (invalid
     input, every other :class:`SafemotionError`, exits 2)."""
 
 
-class IKError(NoSolutionError):
-    """Inverse kinematics found no configuration that puts a frame at a pose."""
+class IKError(SafemotionError):
+    """Inverse kinematics found no configuration that puts a frame at a pose. A waypoint out
+    of reach is invalid input (issue 19): the command line exits 2, like any other
+    :class:`SafemotionError` that is not a :class:`NoSolutionError`."""
 
 
 class ModelError(SafemotionError):

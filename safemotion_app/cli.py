@@ -1,7 +1,7 @@
 """The ``safemotion`` command line.
 
     safemotion robots [--json]
-    safemotion check FILE
+    safemotion check FILE [--json]
     safemotion curves [--scenario FILE] [--curve NAME ...] [--out PNG] [--json]
     safemotion massmap FILE [--waypoint NAME] [--direction X,Y,Z] [--poi NAME]
                             [--json] [--out PNG] [--grid]
@@ -12,10 +12,11 @@ and, one module each in :mod:`safemotion_app.commands`: ``plan``, ``track``, ``e
 Exit codes, one convention for every command (the README's command-line reference):
 
 * 0: done;
-* 1: the problem has no solution (:class:`~safemotion.exceptions.NoSolutionError`: a
-  waypoint out of reach, an infeasible plan, a run that does not finish), with the diagnosis;
-* 2: invalid input (scenario file, names, arguments, artifacts: one line per problem, no
-  traceback, nothing written);
+* 1: the problem has no solution (:class:`~safemotion.exceptions.NoSolutionError`: an
+  infeasible plan, a solver that did not converge, a run that does not finish), with the
+  diagnosis;
+* 2: invalid input (scenario file, a waypoint out of reach, names, arguments, artifacts, an
+  unusable or busy output path: one line per problem, no traceback, nothing written);
 * 130: interrupted (Ctrl-C): one line, no traceback.
 
 ``--json`` prints exactly one JSON object on stdout.
@@ -86,15 +87,41 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------------------- check
 def cmd_check(args: argparse.Namespace) -> int:
-    from safemotion.scenario import load_scenario
+    """The schema, then every waypoint's IK (:mod:`safemotion_app.reach`): exit 2 naming each
+    problem; ``--json``: ``{"ok", "file", "problems"}`` and, when ok, the scenario's summary."""
+    from safemotion_app.reach import load_reachable
 
-    sc = load_scenario(Path(args.file))
+    try:
+        sc = load_reachable(args.file)
+    except ScenarioError as e:
+        if args.json:
+            _print_json({"ok": False, "file": str(args.file), "problems": e.problems})
+        raise
+    segments = sc.segment_names()
+    if args.json:
+        _print_json(
+            {
+                "ok": True,
+                "file": str(args.file),
+                "problems": [],
+                "scenario": sc.name,
+                "robot": sc.robot.name,
+                "n_joints": sc.robot.n,
+                "pois": [p.name for p in sc.pois],
+                "waypoints": list(sc.waypoints),
+                "segments": segments,
+                "trocar": sc.trocar is not None,
+            }
+        )
+        return EXIT_OK
     print(
         f"OK {args.file}: scenario {sc.name!r}, robot {sc.robot.name} ({sc.robot.n} joints), "
-        f"{len(sc.pois)} POI(s), {len(sc.segments)} segment(s): "
-        f"{', '.join(sc.segment_names())}" + (", trocar" if sc.trocar is not None else "")
+        f"{len(sc.pois)} POI(s), {len(segments)} segment(s): "
+        f"{', '.join(segments)}"
+        + (", trocar" if sc.trocar is not None else "")
+        + "; every waypoint reachable"
     )
-    return 0
+    return EXIT_OK
 
 
 # --------------------------------------------------------------------------------- curves
@@ -267,8 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("robots", help="list the robot catalogue")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_robots)
-    s = sub.add_parser("check", help="validate a scenario file")
+    s = sub.add_parser("check", help="validate a scenario file (schema and waypoint IK)")
     s.add_argument("file")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_check)
     s = sub.add_parser("curves", help="tabulate and plot safety curves (paper 1, Fig. 1)")
     s.add_argument("--scenario", help="plot the curves of this scenario")

@@ -6,7 +6,6 @@ Each case is the shipped ``pick_place_iiwa`` with one change, run as a user runs
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -15,7 +14,7 @@ from typing import Any
 import pytest
 import yaml
 
-from safemotion.exceptions import IKError, NoSolutionError, ScenarioError
+from safemotion.exceptions import IKError, NoSolutionError, SafemotionError, ScenarioError
 from safemotion.scenario import MAX_FILE_BYTES, _show, load_scenario
 from safemotion_app.cli import build_parser, main
 
@@ -311,13 +310,15 @@ def test_ik_error_names_the_waypoint(unreachable: Path) -> None:
     sc = load_scenario(unreachable)  # valid: reachability is not a schema matter
     with pytest.raises(IKError) as info:
         sc.waypoint_configuration("2")
-    assert isinstance(info.value, NoSolutionError)
+    # invalid input (issue 19: exit 2), not a failed optimisation
+    assert isinstance(info.value, SafemotionError)
+    assert not isinstance(info.value, NoSolutionError)
     msg = str(info.value)
     assert "waypoint '2'" in msg and "task.waypoints.2" in msg and "'tcp'" in msg, msg
 
 
 @pytest.mark.parametrize("method", ["toppra", "ocp"])
-def test_unreachable_waypoint_exits_1_for_every_method(
+def test_unreachable_waypoint_exits_2_for_every_method(
     unreachable: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], method: str
 ) -> None:
     # the waypoints' IK runs before any method's work (no OCP is built or solved here)
@@ -325,19 +326,17 @@ def test_unreachable_waypoint_exits_1_for_every_method(
     code, out, err, elapsed = _run(
         capsys, "plan", str(unreachable), "--method", method, "--json", "--out", str(plan)
     )
-    assert code == 1 and not plan.exists()
-    result = json.loads(out)
-    assert result["status"] == "infeasible" and result["failing_groups"] == ["waypoint pose"]
-    assert "waypoint '2'" in result["error"] and "waypoint '2'" in err
+    assert code == 2 and not plan.exists() and not out
+    assert err.startswith(f"{unreachable}: task.waypoints.2: waypoint '2'"), err
     assert "Traceback" not in err
     assert elapsed < 1.9
 
 
-def test_massmap_at_an_unreachable_waypoint_exits_1(
+def test_massmap_at_an_unreachable_waypoint_exits_2(
     unreachable: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     code, out, err, _ = _run(capsys, "massmap", str(unreachable), "--waypoint", "2", "--json")
-    assert code == 1 and not out and err.startswith("no solution: waypoint '2'"), err
+    assert code == 2 and not out and err.startswith("error: waypoint '2'"), err
 
 
 def test_ctrl_c_exits_130_with_one_line(

@@ -1,8 +1,8 @@
-"""``safemotion plan``: an infeasible scenario exits non-zero, names the group, writes nothing."""
+"""``safemotion plan``: an unreachable waypoint is invalid input (exit 2), names the waypoint,
+writes nothing."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import yaml
@@ -12,7 +12,7 @@ from safemotion_app.cli import main
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
 
 
-def test_plan_infeasible_writes_no_plan(tmp_path, capsys):
+def test_plan_unreachable_writes_no_plan(tmp_path, capsys):
     data = yaml.safe_load(SCENARIO.read_text())
     data["task"]["waypoints"][2]["position"] = [2.5, -0.25, 0.33]  # out of reach
     data["task"]["sequence"] = [1, 2]
@@ -21,8 +21,8 @@ def test_plan_infeasible_writes_no_plan(tmp_path, capsys):
     path.write_text(yaml.safe_dump(data))
     out = tmp_path / "plan.npz"
     code = main(["plan", str(path), "--json", "--out", str(out), "--no-baseline"])
-    assert code == 1
+    assert code == 2
     assert not out.exists()
-    printed = json.loads(capsys.readouterr().out)
-    assert printed["status"] == "infeasible"
-    assert "waypoint pose" in printed["failing_groups"]
+    captured = capsys.readouterr()
+    assert not captured.out
+    assert f"{path}: task.waypoints.2: waypoint '2'" in captured.err

@@ -82,11 +82,13 @@ def figures(comp: Any, out_dir: Path) -> list[Path]:
 def cmd_compare(args: Any) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.compare import CONTROLLERS, run_comparison, save_artifacts
+    from safemotion_app.reach import require_reachable
     from safemotion_app.report import write_report
 
     scenario = load_scenario(Path(args.file)).with_planner(
         nodes_per_segment=args.nodes, multistart=args.multistart
     )
+    require_reachable(scenario)
     out_dir = Path(args.out) if args.out else Path("results") / scenario.name
     comp = run_comparison(
         scenario,

@@ -61,9 +61,10 @@ def load_trajectory(scenario: Scenario, path: Path, force: bool) -> Any:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
+    from safemotion_app.reach import require_reachable
     from safemotion_app.summary import format_metrics
 
-    scenario = load_scenario(Path(args.file))
+    scenario = require_reachable(load_scenario(Path(args.file)))
     artifact = load_trajectory(scenario, Path(args.trajectory), args.force)
     checked = evaluate(scenario, artifact)
     if args.json:

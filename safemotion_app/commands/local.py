@@ -51,10 +51,10 @@ def register(subparsers: Any) -> None:
 def cmd_local(args: argparse.Namespace) -> int:
     from qpctrl.local.scheme import path_deviation, run_local, stderr_progress
     from safemotion.metrics import metrics_from_series, series
-    from safemotion.scenario import load_scenario
+    from safemotion_app.reach import load_reachable
     from safemotion_app.summary import format_metrics
 
-    sc = load_scenario(Path(args.file))
+    sc = load_reachable(args.file)
     out_dir = Path(args.out) if args.out else Path("results") / sc.name
     progress = None if args.json else stderr_progress(f"{sc.name} {args.controller}")
     log = run_local(sc, args.controller, args.variant, progress=progress)

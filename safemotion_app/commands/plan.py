@@ -10,9 +10,9 @@ plus the planner's keys ``solve_time_s``, ``control_margin``,
 ``iterations``, ``status``, ``plan_path`` and, where computed, ``lower_bound_s`` and
 ``t_toppra_s``. IPOPT's progress goes to stderr unless ``--json``. An infeasible problem exits
 with code 1, names the constraint groups that were not met and writes no Plan. Every waypoint's
-inverse kinematics runs first, before any method's work (the same cached solution the
-planners start from): an unreachable waypoint exits 1 for every method, naming the waypoint
-(group ``waypoint pose``).
+inverse kinematics runs first, before any method's work (:mod:`safemotion_app.reach`: the
+same cached solution the planners start from; on a trocar scenario the planners' trocar
+path): an unreachable waypoint is invalid input, exit 2 for every method, naming it.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from safemotion.exceptions import IKError, NoSolutionError, PlannerError
+from safemotion.exceptions import NoSolutionError, PlannerError
 from safemotion.scenario import Scenario
 
 METHODS = ("ocp", "toppra", "nosafety", "oracle")
@@ -61,6 +61,7 @@ def _default(x: Any) -> Any:
 def run(args: argparse.Namespace) -> int:
     from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
+    from safemotion_app.reach import require_reachable
     from safemotion_app.summary import format_metrics
 
     sc = load_scenario(Path(args.file)).with_planner(
@@ -68,16 +69,13 @@ def run(args: argparse.Namespace) -> int:
         multistart=args.multistart,
         control_margin=args.control_margin,
     )
+    require_reachable(sc)
     verbose = not args.json
     try:
-        _reach_waypoints(sc)
         out = _plan(sc, args, verbose)
     except NoSolutionError as exc:
         print(f"safemotion plan: {exc}", file=sys.stderr)
-        if isinstance(exc, PlannerError):
-            groups = [g for g, _ in exc.groups]
-        else:
-            groups = ["waypoint pose"] if isinstance(exc, IKError) else []
+        groups = [g for g, _ in exc.groups] if isinstance(exc, PlannerError) else []
         if args.json:
             print(json.dumps({"status": "infeasible", "error": str(exc), "failing_groups": groups}))
         return 1
@@ -108,16 +106,6 @@ def run(args: argparse.Namespace) -> int:
             if k in result:
                 print(f"{k}: {result[k]}")
     return 0
-
-
-def _reach_waypoints(sc: Scenario) -> None:
-    """Every waypoint's IK (``Scenario.waypoint_configuration``, cached: the planners reuse
-    it) before any planning, so that an unreachable waypoint is reported the same way, naming
-    it, whatever the method. Trocar scenarios place their waypoints through the trocar
-    (the planners' own IK), not here."""
-    if sc.trocar is None:
-        for name in dict.fromkeys(sc.sequence):
-            sc.waypoint_configuration(name)
 
 
 def _plan(sc: Scenario, args: argparse.Namespace, verbose: bool) -> tuple[Any, dict[str, Any]]:

@@ -49,13 +49,14 @@ def cmd_track(args: Any) -> int:
     from safemotion.exceptions import ArtifactError
     from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
+    from safemotion_app.reach import require_reachable
     from safemotion_app.summary import format_metrics
 
     if not math.isfinite(args.mass_min) or args.mass_min < 0:
         raise SafemotionError(
             f"--mass-min: {args.mass_min!r} (expected a finite weight >= 0; 0: task off)"
         )
-    scenario = load_scenario(Path(args.file))
+    scenario = require_reachable(load_scenario(Path(args.file)))
     plan = Plan.load(args.plan)
     if plan.joint_names != scenario.robot.joint_names:
         raise ArtifactError(
