@@ -95,8 +95,10 @@ class _Ops:
     def prepare(self, x: Any) -> Any:
         """Convert an input to the backend's working type.
 
-        Floats become ``np.float64`` so that a division by zero yields ``inf`` (with a numpy
-        warning) instead of raising ``ZeroDivisionError``.
+        Floats become ``np.float64`` so that a division by zero yields ``inf`` instead of
+        raising ``ZeroDivisionError`` (:meth:`SafetyCurve.__call__` evaluates under
+        ``np.errstate(divide="ignore")``: ``v_safe(0) = inf`` is the curve's value at
+        ``m = 0``, not a fault to warn about).
         """
         if self.kind == "casadi":
             return x
@@ -244,7 +246,12 @@ class SafetyCurve(ABC):
             ``v_safe(m)`` [m/s] of the same kind (and shape) as ``m``.
         """
         ops = _ops(m)
-        return ops.finish(self._v(ops.prepare(m), ops))
+        if ops.kind == "casadi":
+            return ops.finish(self._v(ops.prepare(m), ops))
+        # 1/m at m = 0 is inf by IEEE arithmetic and v_safe(0) = inf is the curve's value
+        # there (a massless point limits nothing): no RuntimeWarning for it (issue 19).
+        with np.errstate(divide="ignore"):
+            return ops.finish(self._v(ops.prepare(m), ops))
 
     @abstractmethod
     def _v(self, m: Any, ops: _Ops) -> Any:
@@ -271,7 +278,10 @@ class SafetyCurve(ABC):
             The residual, of the kind of the inputs (casadi if either is casadi).
         """
         ops = _ops(s, w)
-        return ops.finish(self._residual(ops.prepare(s), ops.prepare(w), ops))
+        if ops.kind == "casadi":
+            return ops.finish(self._residual(ops.prepare(s), ops.prepare(w), ops))
+        with np.errstate(divide="ignore"):  # as in __call__: 1/0 = inf is the intended value
+            return ops.finish(self._residual(ops.prepare(s), ops.prepare(w), ops))
 
     def _residual(self, s: Any, w: Any, ops: _Ops) -> Any:
         m = ops.fmax(s / (w + self.RESIDUAL_EPS), self.RESIDUAL_MASS_FLOOR)
