@@ -224,14 +224,33 @@ def _bound_note(bound: LowerBound) -> str:
 
 
 def _controller_timing(log: Log) -> dict[str, Any]:
+    """Step-time statistics [µs] of a Log that records them, and its deadline misses: steps
+    whose measured time exceeds the control period (the simulator's ``dt`` from the Log's
+    ``sim_options``, else the Log's median sample step)."""
     import numpy as np
 
     us = log.controller_step_us
     if us is None or not len(us):
         return {}
-    return {
-        "controller_step_us": {"median": float(np.median(us)), "p99": float(np.percentile(us, 99))}
+    dt = (log.meta.get("sim_options") or {}).get("dt")
+    if dt is None and len(log.t) > 1:
+        dt = float(np.median(np.diff(log.t)))
+    out: dict[str, Any] = {
+        "controller_step_us": {
+            "median": float(np.median(us)),
+            "p95": float(np.percentile(us, 95)),
+            "p99": float(np.percentile(us, 99)),
+            "max": float(np.max(us)),
+        }
     }
+    if dt is not None:
+        period_us = float(dt) * 1e6
+        out["deadline_misses"] = {
+            "count": int(np.count_nonzero(np.asarray(us) > period_us)),
+            "steps": int(len(us)),
+            "period_us": period_us,
+        }
+    return out
 
 
 def save_artifacts(comp: Comparison, out_dir: Path) -> None:

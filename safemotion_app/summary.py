@@ -92,3 +92,22 @@ def format_metrics(m: Metrics) -> str:
     for note in m.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def format_step_time(extra: dict[str, Any]) -> str:
+    """The controller-timing part of a run's output line, from a run's added keys
+    (``controller_step_us``, ``deadline_misses``): median and p99 step time and the steps
+    longer than the control period, e.g. ``controller step: median 215 us, p99 396 us,
+    3 of 5012 steps over the 1000 us period``."""
+    step = extra.get("controller_step_us") or {}
+    text = (
+        f"controller step: median {_num(step.get('median'), '.0f')} us, "
+        f"p99 {_num(step.get('p99'), '.0f')} us"
+    )
+    dm = extra.get("deadline_misses")
+    if dm:
+        text += (
+            f", {dm['count']} of {dm['steps']} steps over the {dm['period_us']:.0f} us period"
+            " (deadline misses)"
+        )
+    return text

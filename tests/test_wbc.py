@@ -374,3 +374,10 @@ def test_tracks_the_committed_iiwa_ocp_plan_within_the_limits_of_the_simulated_r
     assert m.limit_violations_total == 0, m.limit_violations
     assert m.unsafe_samples == 0 and m.finished
     assert extra["tracking"]["max_m"] < 1e-3
+    us = log.controller_step_us
+    assert us is not None
+    assert extra["deadline_misses"] == {
+        "count": int(np.count_nonzero(us > 1e6 * sc.spec.simulation.dt)),
+        "steps": len(us),
+        "period_us": 1e6 * sc.spec.simulation.dt,
+    }

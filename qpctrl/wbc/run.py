@@ -84,6 +84,7 @@ def run_tracking(
     assert us is not None and log.qp_status is not None  # the QP controller logs both
     statuses, counts = np.unique(log.qp_status, return_counts=True)
     err = tracking_error(robot, scenario.task_frame, log, plan)
+    period_us = float(scenario.spec.simulation.dt) * 1e6
     extra = {
         "controller": "qp",
         "controller_step_us": {
@@ -91,6 +92,12 @@ def run_tracking(
             "p95": float(np.percentile(us, 95)),
             "p99": float(np.percentile(us, 99)),
             "max": float(us.max()),
+        },
+        # steps whose measured computation time exceeds the control period (issue 19)
+        "deadline_misses": {
+            "count": int(np.count_nonzero(us > period_us)),
+            "steps": int(us.size),
+            "period_us": period_us,
         },
         "qp_status_counts": {
             STATUS_NAMES.get(int(s), str(s)): int(c) for s, c in zip(statuses, counts, strict=True)

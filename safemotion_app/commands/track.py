@@ -50,7 +50,7 @@ def cmd_track(args: Any) -> int:
     from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
     from safemotion_app.reach import require_reachable
-    from safemotion_app.summary import format_metrics
+    from safemotion_app.summary import format_metrics, format_step_time
 
     if not math.isfinite(args.mass_min) or args.mass_min < 0:
         raise SafemotionError(
@@ -88,9 +88,8 @@ def cmd_track(args: Any) -> int:
         print(json.dumps(metrics, indent=2, allow_nan=False, default=float))
         return code
     print(format_metrics(checked))
-    step = extra["controller_step_us"]
     print(
-        f"controller step: median {step['median']:.0f} us, p99 {step['p99']:.0f} us; "
+        f"{format_step_time(extra)}; "
         f"QP status {extra['qp_status_counts']}; tracking rms "
         f"{extra['tracking']['rms_m'] * 1e3:.3f} mm, max {extra['tracking']['max_m'] * 1e3:.3f}"
         f" mm; log {path}"
