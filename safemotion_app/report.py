@@ -150,6 +150,88 @@ def plot_cycle_times(comp: Comparison, out_dir: Path) -> Path:
     return _save(fig, out_dir / "cycle_times.png")
 
 
+LIMIT_KINDS = ("position", "velocity", "acceleration", "torque")
+"""The checker's joint-limit kinds, in the order of the report's violation columns."""
+
+
+def violation_cell(block: dict[str, Any] | None, short: bool = False) -> str:
+    """One limit kind of one controller: ``n/a`` (not checked: a Log has no q̈), ``0``, or the
+    violating samples with the worst joint and its excess over the limit (joint units),
+    e.g. ``87 (joint7 +0.12)``; ``short``: ``87@joint7`` (the console)."""
+    if block is None:
+        return "n/a"
+    n = int(block.get("samples") or 0)
+    if not n:
+        return "0"
+    joint = block.get("max_excess_joint")
+    if short:
+        return f"{n}@{joint}"
+    return f"{n} ({joint} +{float(block.get('max_excess') or 0.0):.3g})"
+
+
+def deadline_cell(m: dict[str, Any], short: bool = False) -> str:
+    """Controller steps longer than the control period: ``3 / 5012 (> 1000 µs)``; ``–``
+    where the run logs no step times (plans)."""
+    dm = m.get("deadline_misses")
+    if not dm:
+        return "-" if short else "–"
+    if short:
+        return str(dm["count"])
+    return f"{dm['count']} / {dm['steps']} (> {dm['period_us']:.0f} µs)"
+
+
+def console_table(data: dict[str, Any]) -> str:
+    """The table ``compare`` prints (from ``metrics.json``'s object): per controller the
+    cycle time, its ratio to the lower bound, unsafe samples, the largest speed ratio and
+    every violation kind (samples@worst joint for position, velocity, acceleration, torque;
+    deadline misses of the controller step). Multi-line text, no trailing newline."""
+    lb = data.get("lower_bound_s")
+    kinds = ("pos", "vel", "acc", "tau")
+    head = (
+        f"{'controller':<14} {'cycle [s]':>9} {'/ bound':>8} {'unsafe':>7} {'max ratio':>9}  "
+        + " ".join(f"{k:>12}" for k in kinds)
+        + f" {'deadline':>8}"
+    )
+    lines = [head]
+    for label, m in data["controllers"].items():
+        cycle = m.get("cycle_time_s")
+        ratio = f"{cycle / lb:8.2f}" if (lb and cycle) else f"{'-':>8}"
+        cyc = f"{cycle:9.3f}" if cycle is not None else f"{'-':>9}"
+        lv = m.get("limit_violations") or {}
+        cells = " ".join(f"{violation_cell(lv.get(k), short=True):>12}" for k in LIMIT_KINDS)
+        lines.append(
+            f"{label:<14} {cyc} {ratio} {m.get('unsafe_samples', 0):7d} "
+            f"{m.get('max_speed_ratio') or 0:9.3f}  {cells} {deadline_cell(m, short=True):>8}"
+        )
+    lines.append(
+        "violations: samples@worst joint per limit kind (n/a: not checked, a Log has no "
+        "acceleration); deadline: controller steps longer than the control period"
+    )
+    return "\n".join(lines)
+
+
+def _violation_table(data: dict[str, Any]) -> list[str]:
+    """Every violation kind per controller: the checker's verdict, its four joint-limit
+    blocks (samples, worst joint and excess) and the controller's deadline misses."""
+    lines = [
+        "",
+        "## Violations",
+        "",
+        "Samples over each joint limit (worst joint and its largest excess over the limit, "
+        "joint units: rad, rad/s, rad/s², N m; m for a prismatic joint); n/a: not checked "
+        "(a Log has no accelerations). Deadline misses: controller steps whose measured time "
+        "exceeded the control period.",
+        "",
+        "| controller | verdict | position | velocity | acceleration | torque | deadline misses |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, m in data["controllers"].items():
+        lv = m.get("limit_violations") or {}
+        cells = " | ".join(violation_cell(lv.get(k)) for k in LIMIT_KINDS)
+        lines.append(f"| {label} | {m.get('verdict', '–')} | {cells} | {deadline_cell(m)} |")
+    return lines
+
+
 def write_report(comp: Comparison, out_dir: Path, figures: list[Path]) -> dict[str, Path]:
     """Write report.md, metrics.json and metrics.csv into ``out_dir``; return their paths."""
     out_dir = Path(out_dir)
@@ -169,19 +251,53 @@ ACTIVE = 0.92
 limit, 0.931, by less than the margins' spread)."""
 
 
-def _utilisation_table(data: dict[str, Any], seg_names: list[str]) -> list[str]:
+def poi_segment_ratios(
+    comp: Comparison, artifact: Any, segments: list[dict[str, Any]]
+) -> dict[str, dict[str, float]]:
+    """Per segment (metrics.json's ``segments``: name, ``t0_s``, ``t1_s``) and POI the
+    largest speed ratio ‖v‖/v_safe of the checker's series (the segment's ``safety``
+    utilisation is the maximum of these over the POIs)."""
+    sc = comp.scenario
+    s = series(sc, artifact)
+    t_end = max((seg["t1_s"] for seg in segments), default=0.0)
+    out: dict[str, dict[str, float]] = {}
+    for seg in segments:
+        sel = (s.t >= seg["t0_s"] - 1e-9) & (s.t < seg["t1_s"] - 1e-9)
+        if seg["t1_s"] >= t_end:
+            sel |= np.isclose(s.t, seg["t1_s"])
+        out[seg["name"]] = {
+            ps.name: float(np.nanmax(np.nan_to_num(ps.ratio[sel], nan=np.inf), initial=0.0))
+            for ps in s.pois
+        }
+    return out
+
+
+def _utilisation_table(
+    data: dict[str, Any], seg_names: list[str], comp: Comparison | None = None
+) -> list[str]:
     """Which limits are active where: per plan and segment, the largest value / limit of the
     safety ratio (S), joint velocity (v), acceleration (a) and torque (τ); bold from
-    ``ACTIVE`` on (every plan's own limit lies above it)."""
+    ``ACTIVE`` on (every plan's own limit lies above it). With several POIs (and ``comp``
+    given) S is split per POI, ``S[name]``, so the table says which POI binds where."""
     rows = []
+    several = comp is not None and len(comp.scenario.pois) > 1
     for label, m in data["controllers"].items():
         if not label.startswith("plan:"):
             continue
         by_name = {s["name"]: s.get("utilisation") or {} for s in m.get("segments", [])}
+        per_poi: dict[str, dict[str, float]] = {}
+        if several and comp is not None:
+            run = comp.plans.get(label.removeprefix("plan:"))
+            if run is not None:
+                per_poi = poi_segment_ratios(comp, run.artifact, m.get("segments", []))
         cells = []
         for n in seg_names:
             u = by_name.get(n, {})
-            vals = {"S": u.get("safety")}
+            vals: dict[str, float | None]
+            if n in per_poi:
+                vals = {f"S[{p}]": r for p, r in per_poi[n].items()}
+            else:
+                vals = {"S": u.get("safety")}
             vals.update(
                 {
                     k[0]: (u.get(key) or {}).get("max")
@@ -202,6 +318,15 @@ def _utilisation_table(data: dict[str, Any], seg_names: list[str]) -> list[str]:
         "",
         "## Active limits (largest value / limit per segment; S: ‖v‖/v_safe)",
         "",
+        *(
+            [
+                "S[POI]: the largest ‖v‖/v_safe of that POI in the segment (several POIs: "
+                "the bold one binds there).",
+                "",
+            ]
+            if several
+            else []
+        ),
         f"Bold: {ACTIVE:g} or more, i.e. at the limit the plan was made with (safety "
         "0.98 · 0.95 = 0.931; velocity and acceleration 0.95 for the OCP, 0.931 for toppra, "
         "which keeps its torque margin on them between its grid points; torque 0.98).",
@@ -243,7 +368,9 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
             f" | {_num(step.get('median'), '.0f')} / {_num(step.get('p99'), '.0f')}"
             f" | {_num(m.get('planner_solve_time_s'), '.1f')} |"
         )
-    lines += ["", f"Lower bound of the cycle time: {_num(lb)} s.", ""]
+    lines += ["", f"Lower bound of the cycle time: {_num(lb)} s."]
+    lines += _violation_table(data)
+    lines += [""]
     seg_names = sc.segment_names()
     lines += [
         "## Segment durations [s]",
@@ -255,7 +382,7 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
         by_name = {s["name"]: s for s in m.get("segments", [])}
         cells = [_num(by_name.get(n, {}).get("duration_s")) for n in seg_names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    lines += _utilisation_table(data, seg_names)
+    lines += _utilisation_table(data, seg_names, comp)
     if sc.trocar is not None:
         lines += [
             "",

@@ -10,11 +10,8 @@ stderr; ``--json`` prints ``metrics.json`` on stdout and nothing else.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 
 def register(subparsers: Any) -> None:
@@ -83,7 +80,7 @@ def cmd_compare(args: Any) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.compare import CONTROLLERS, run_comparison, save_artifacts
     from safemotion_app.reach import require_reachable
-    from safemotion_app.report import write_report
+    from safemotion_app.report import console_table, write_report
 
     scenario = load_scenario(Path(args.file)).with_planner(
         nodes_per_segment=args.nodes, multistart=args.multistart
@@ -103,18 +100,6 @@ def cmd_compare(args: Any) -> int:
     if args.json:
         print(paths["json"].read_text())
         return 0
-    data = json.loads(paths["json"].read_text())
-    lb = data["lower_bound_s"]
-    print(
-        f"{'controller':<14} {'cycle [s]':>9} {'/ bound':>8} {'unsafe':>7} {'max ratio':>9}",
-        file=sys.stdout,
-    )
-    for label, m in data["controllers"].items():
-        cycle = m.get("cycle_time_s")
-        ratio = f"{cycle / lb:8.2f}" if (lb and cycle) else f"{'-':>8}"
-        print(
-            f"{label:<14} {cycle if cycle is not None else np.nan:9.3f} {ratio} "
-            f"{m.get('unsafe_samples', 0):7d} {m.get('max_speed_ratio') or 0:9.3f}"
-        )
+    print(console_table(json.loads(paths["json"].read_text())))
     print(f"report: {paths['md']}")
     return 0

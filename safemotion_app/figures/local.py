@@ -1,9 +1,11 @@
 """Figures of the local scheme, drawn from Logs through the checker (never from controller
 beliefs):
 
-* :func:`plot_fig5`: paper 1's Fig. 5 layout with the controllers overlaid: task-frame y and z
-  position, speed with the safe speed, reflected mass in the current direction of motion, and
-  one classification bar per controller (:data:`safemotion.metrics.CLASSES`);
+* :func:`plot_fig5`: paper 1's Fig. 5 layout with the controllers overlaid: task-frame position
+  along every axis that moves, speed with the safe speed, reflected mass in the current
+  direction of motion, and one classification bar per controller
+  (:data:`safemotion.metrics.CLASSES`; the class ``nominal`` is labelled "unrestricted", see
+  :data:`CLASS_LABELS`) with that controller's own segment boundaries;
 * :func:`plot_fig6`: Fig. 6 for the linear axis: the m_u grid over (q_x, Δq3)
   (:func:`safemotion.selfmotion.mass_grid_linear_axis`) and m_u in y0 over time with and
   without minimisation.
@@ -13,6 +15,7 @@ PNG files are written atomically next to the Logs.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from safemotion.artifacts import Log  # noqa: E402
+from safemotion.artifacts import Log, Plan  # noqa: E402
 from safemotion.io import atomic_path  # noqa: E402
 from safemotion.metrics import CLASSES, series  # noqa: E402
 from safemotion.scenario import Scenario
@@ -39,44 +42,83 @@ COLOURS = {
     "toppra+qp": "tab:orange",
     "ocp+qp": "tab:red",
 }
-CLASS_COLOURS = {"idle": "white", "nominal": "tab:green", "slowed": "gold", "unsafe": "tab:red"}
+CLASS_COLOURS = {"idle": "0.82", "nominal": "tab:green", "slowed": "gold", "unsafe": "tab:red"}
+#: Legend labels of the checker's classes (:data:`safemotion.metrics.CLASSES`) in Fig. 5. The
+#: class ``nominal`` (the nominal speed is allowed) is shown as "unrestricted" so that it does
+#: not read as the controller ``nominal``; metrics.json keeps the checker's key ``nominal``.
+CLASS_LABELS = {
+    "idle": "idle",
+    "nominal": "unrestricted (nominal speed allowed)",
+    "slowed": "slowed (v_safe < nominal speed)",
+    "unsafe": "unsafe",
+}
+#: A world axis is plotted in Fig. 5 when the task's waypoints span more than this on it [m].
+MOVING_AXIS_M = 1e-3
+
+
+def task_axes(scenario: Scenario) -> list[int]:
+    """The world axes (0 x, 1 y, 2 z) along which the task moves: the waypoints of its
+    sequence span more than :data:`MOVING_AXIS_M` on them (z if none does)."""
+    p = np.array([scenario.waypoints[w].translation for w in scenario.sequence], dtype=float)
+    return [k for k in range(3) if np.ptp(p[:, k]) > MOVING_AXIS_M] or [2]
 
 
 def _save(fig: Any, out: Path) -> Path:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
+        fig.savefig(tmp, dpi=120, bbox_inches="tight", pad_inches=0.05, format="png")
     plt.close(fig)
     return out
 
 
-def plot_fig5(scenario: Scenario, logs: dict[str, Log], out: Path) -> Path:
-    """Fig. 5 layout for Logs by label (controller name); segments start at their own times."""
+def segment_marks(logs: Mapping[str, Log | Plan]) -> dict[str, list[tuple[str, float, float]]]:
+    """Each run's own segments as (name, t0, t1) [s], by label: Fig. 5 draws every run's
+    boundaries and labels at its own times (the runs' segment times differ)."""
+    return {
+        label: [(seg.name, float(seg.t0), float(seg.t1)) for seg in log.segments]
+        for label, log in logs.items()
+    }
+
+
+def fig5_figure(scenario: Scenario, logs: Mapping[str, Log | Plan]) -> Any:
+    """The Fig. 5 figure (not saved): task-frame position along every axis that moves, speed
+    of the first POI with its safe speed (dashed; the speed axis reaches every run's peak),
+    m_u in the current direction of motion, and one classification bar per run with that
+    run's own segment boundaries (black ticks, gid ``segment|<label>|<segment>``) and names.
+    """
     n = len(logs)
+    data = {label: series(scenario, log) for label, log in logs.items()}
+    moving = task_axes(scenario)
+    rows = len(moving) + 2
     fig, axes = plt.subplots(
-        4 + 1,
+        rows + 1,
         1,
-        figsize=(9, 10),
+        figsize=(9, 1.9 * rows + 0.38 * n + 0.9),
         sharex=True,
-        gridspec_kw={"height_ratios": [1, 1, 1, 1, 0.25 * n + 0.2]},
+        gridspec_kw={"height_ratios": [1.0] * rows + [0.38 * n + 0.15]},
+        layout="constrained",
     )
-    for row, (label, log) in enumerate(logs.items()):
-        s = series(scenario, log)
+    pos_axes, ax_v, ax_m, ax_c = axes[: len(moving)], axes[-3], axes[-2], axes[-1]
+    v_top = 1.3 * float(scenario.nominal_speed)
+    marks = segment_marks(logs)
+    for row, (label, s) in enumerate(data.items()):
         c = COLOURS.get(label)
         p = s.task_position
         poi = s.pois[0]
-        axes[0].plot(s.t, p[:, 1], color=c, label=label)
-        axes[1].plot(s.t, p[:, 2], color=c)
-        axes[2].plot(s.t, poi.speed, color=c)
+        for a, k in zip(pos_axes, moving, strict=True):
+            a.plot(s.t, p[:, k], color=c, label=label)
+        ax_v.plot(s.t, poi.speed, color=c)
         vs = np.where(np.isfinite(poi.v_safe), poi.v_safe, np.nan)
-        axes[2].plot(s.t, vs, color=c, ls="--", lw=0.8)
-        axes[3].plot(s.t, poi.m_u, color=c)
+        ax_v.plot(s.t, vs, color=c, ls="--", lw=0.8)
+        if len(s.t) and np.isfinite(poi.speed).any():
+            v_top = max(v_top, float(np.nanmax(poi.speed)))
+        ax_m.plot(s.t, poi.m_u, color=c)
         cls = s.classification
         for k, name in enumerate(CLASSES):
             sel = cls == k
             if sel.any():
-                axes[4].fill_between(
+                ax_c.fill_between(
                     s.t,
                     row,
                     row + 0.8,
@@ -84,25 +126,39 @@ def plot_fig5(scenario: Scenario, logs: dict[str, Log], out: Path) -> Path:
                     step="mid",
                     color=CLASS_COLOURS[name],
                     edgecolor="none",
-                    label=name if row == 0 else None,
+                    label=CLASS_LABELS[name] if row == 0 else None,
                 )
-        if row == 0:
-            for seg in log.segments:
-                axes[0].axvline(seg.t0, color="0.8", lw=0.5)
-                axes[0].text(seg.t0, np.nanmax(p[:, 1]), seg.name, fontsize=7, va="bottom")
-    axes[0].set_ylabel("$p_{EE,y}$ [m]")
-    axes[1].set_ylabel("$p_{EE,z}$ [m]")
-    axes[2].set_ylabel("speed [m/s]\n(dashed: $v_{safe}$)")
-    axes[2].set_ylim(0, max(0.8, 1.3 * scenario.nominal_speed))
-    axes[3].set_ylabel("$m_u$ [kg]\n(current u)")
-    axes[4].set_yticks(np.arange(n) + 0.4, list(logs), fontsize=7)
-    axes[4].set_xlabel("time [s]")
-    axes[4].legend(fontsize=7, ncol=4, loc="upper right", bbox_to_anchor=(1, -0.6))
-    axes[0].legend(fontsize=7)
-    for ax in axes[:4]:
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"{scenario.name}: {' | '.join(logs)} (checker values)")
-    return _save(fig, out)
+        for name, t0, t1 in marks[label]:
+            ax_c.plot(
+                [t0, t0], [row - 0.05, row + 0.85], color="k", lw=0.8, gid=f"segment|{label}|{name}"
+            )
+            ax_c.text(
+                0.5 * (t0 + t1), row + 0.4, name, fontsize=6, ha="center", va="center", clip_on=True
+            )
+        if marks[label]:
+            t_end = marks[label][-1][2]
+            ax_c.plot([t_end, t_end], [row - 0.05, row + 0.85], color="k", lw=0.8)
+    for a, k in zip(pos_axes, moving, strict=True):
+        a.set_ylabel(f"$p_{{{'xyz'[k]}}}$ [m]\n({scenario.task_frame})")
+    ax_v.set_ylabel(f"{scenario.pois[0].name}: speed [m/s]\n(dashed: $v_{{safe}}$)")
+    # up to every run's peak speed (a safe speed above it is cut at the top)
+    ax_v.set_ylim(0, 1.08 * v_top)
+    ax_m.set_ylabel("$m_u$ [kg]\n(current u)")
+    ax_c.set_yticks(np.arange(n) + 0.4, list(logs), fontsize=7)
+    ax_c.set_ylim(-0.15, n - 0.05)
+    ax_c.set_xlabel("time [s]   (black ticks: each run's own segment boundaries)", fontsize=9)
+    fig.legend(*ax_c.get_legend_handles_labels(), fontsize=7, ncol=4, loc="outside lower center")
+    pos_axes[0].legend(fontsize=7, ncol=min(n, 5), loc="best")
+    for a in axes[:-1]:
+        a.grid(alpha=0.3)
+    fig.suptitle(f"{scenario.name}: {' | '.join(logs)} (checker values)", fontsize=10)
+    return fig
+
+
+def plot_fig5(scenario: Scenario, logs: Mapping[str, Log | Plan], out: Path) -> Path:
+    """Fig. 5 layout for Logs (or Plans) by label (controller name), written to ``out``; see
+    :func:`fig5_figure`."""
+    return _save(fig5_figure(scenario, logs), out)
 
 
 def plot_fig6(

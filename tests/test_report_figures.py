@@ -1,0 +1,197 @@
+"""Issue 19, reports and figures: the report's violation columns (every kind, per controller),
+Fig. 5's segment boundaries from each run's own segments, deadline misses of the controller
+step, and no RuntimeWarning from the safety curves at m = 0. Small fake Logs or committed
+data; each test well under 5 s."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from safemotion.artifacts import Log, Plan, Segment
+from safemotion.scenario import load_scenario
+from safemotion_app.compare import _controller_timing
+from safemotion_app.report import _violation_table, console_table, violation_cell
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "pick_place_iiwa.yaml"
+
+
+def _block(samples: int, joint: str | None = None, excess: float = 0.0) -> dict[str, Any]:
+    return {
+        "samples": samples,
+        "max_excess": excess,
+        "max_excess_joint": joint,
+        "max_excess_time_s": 1.0 if samples else None,
+        "first_time_s": 0.5 if samples else None,
+        "joints": [joint] if joint else [],
+    }
+
+
+def _data() -> dict[str, Any]:
+    log_like = {
+        "verdict": "limit violations",
+        "cycle_time_s": 5.0,
+        "unsafe_samples": 0,
+        "max_speed_ratio": 0.95,
+        "limit_violations": {
+            "position": _block(3, "joint2", 0.01),
+            "velocity": _block(87, "joint7", 0.12),
+            "acceleration": None,
+            "torque": _block(5, "joint4", 2.5),
+        },
+        "deadline_misses": {"count": 4, "steps": 5000, "period_us": 1000.0},
+    }
+    plan_like = {
+        "verdict": "safe",
+        "cycle_time_s": 4.9,
+        "unsafe_samples": 0,
+        "max_speed_ratio": 0.931,
+        "limit_violations": {k: _block(0) for k in ("position", "velocity", "acceleration")}
+        | {"torque": _block(2, "joint1", 0.3)},
+    }
+    return {
+        "lower_bound_s": 4.0,
+        "controllers": {"ocp+qp": log_like, "plan:ocp": plan_like},
+    }
+
+
+def test_report_has_every_violation_kind_per_controller() -> None:
+    lines = _violation_table(_data())
+    header = next(line for line in lines if line.startswith("| controller |"))
+    for kind in ("position", "velocity", "acceleration", "torque", "deadline misses"):
+        assert kind in header
+    row = next(line for line in lines if line.startswith("| ocp+qp |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells == [
+        "ocp+qp",
+        "limit violations",
+        "3 (joint2 +0.01)",
+        "87 (joint7 +0.12)",
+        "n/a",
+        "5 (joint4 +2.5)",
+        "4 / 5000 (> 1000 µs)",
+    ]
+    plan_row = next(line for line in lines if line.startswith("| plan:ocp |"))
+    assert [c.strip() for c in plan_row.strip("|").split("|")][2:] == [
+        "0",
+        "0",
+        "0",
+        "2 (joint1 +0.3)",
+        "–",
+    ]
+
+
+def test_console_table_has_every_violation_kind() -> None:
+    text = console_table(_data())
+    head, ocp, plan = text.splitlines()[:3]
+    assert head.split()[-5:] == ["pos", "vel", "acc", "tau", "deadline"]
+    assert ocp.split()[-5:] == ["3@joint2", "87@joint7", "n/a", "5@joint4", "4"]
+    assert plan.split()[-5:] == ["0", "0", "0", "2@joint1", "-"]
+    assert violation_cell(None) == "n/a" and violation_cell(_block(0)) == "0"
+
+
+def test_report_md_from_committed_data_has_the_violation_section(tmp_path: Path) -> None:
+    from safemotion.metrics import evaluate
+    from safemotion_app.compare import Comparison, Run
+    from safemotion_app.report import write_report
+
+    sc = load_scenario(ROOT / "scenarios" / "linear_axis_iiwa.yaml")
+    res = ROOT / "results" / "linear_axis_iiwa"
+    plan = Plan.load(res / "plan_toppra.npz")
+    comp = Comparison(sc)
+    comp.plans["toppra"] = Run("plan:toppra", plan, evaluate(sc, plan))
+    md = write_report(comp, tmp_path, [])["md"].read_text()
+    section = md.split("## Violations", 1)[1].split("\n## ", 1)[0]
+    assert "| position | velocity | acceleration | torque | deadline misses |" in section
+    assert "| plan:toppra | safe | 0 | 0 | 0 | 0 | – |" in section
+
+
+def _fake_log(sc: Any, times: list[float], step_us: np.ndarray | None = None) -> Log:
+    """A robot resting at the first waypoint's configuration, with the scenario's first
+    two segments at the given boundaries [s]."""
+    q0 = sc.waypoint_configuration(sc.sequence[0])
+    t = np.arange(0.0, times[-1] + 1e-9, 1e-3)
+    n = sc.robot.n
+    segs = [
+        Segment.between(sc.sequence[i], sc.sequence[i + 1], times[i], times[i + 1])
+        for i in range(len(times) - 1)
+    ]
+    return Log(
+        t=t,
+        q=np.tile(q0, (len(t), 1)),
+        qd=np.zeros((len(t), n)),
+        tau=np.zeros((len(t), n)),
+        joint_names=list(sc.robot.joint_names),
+        segments=segs,
+        meta={"sim_options": {"dt": 1e-3}},
+        controller_step_us=step_us,
+    )
+
+
+def test_fig5_segment_boundaries_come_from_each_runs_own_segments(tmp_path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    from safemotion_app.figures.local import fig5_figure, plot_fig5, segment_marks
+
+    sc = load_scenario(SCENARIO)
+    logs = {"nominal": _fake_log(sc, [0.0, 0.2, 0.3]), "ocp+qp": _fake_log(sc, [0.0, 0.1, 0.25])}
+    marks = segment_marks(logs)
+    assert [m[1] for m in marks["nominal"]] == [0.0, 0.2]
+    assert [m[1] for m in marks["ocp+qp"]] == [0.0, 0.1]
+    fig = fig5_figure(sc, logs)
+    drawn: dict[str, dict[str, float]] = {}
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            gid = line.get_gid() or ""
+            if gid.startswith("segment|"):
+                _, label, name = gid.split("|")
+                drawn.setdefault(label, {})[name] = float(line.get_xdata()[0])
+    plt.close(fig)
+    for label, log in logs.items():
+        assert drawn[label] == {seg.name: seg.t0 for seg in log.segments}
+    assert drawn["nominal"] != drawn["ocp+qp"]
+    out = plot_fig5(sc, logs, tmp_path / "fig5.png")
+    assert out.stat().st_size > 5000
+
+
+def test_deadline_misses_are_counted_against_the_control_period() -> None:
+    sc = load_scenario(SCENARIO)
+    us = np.full(301, 200.0)
+    us[[3, 50, 51]] = [1000.5, 4276.0, 1500.0]
+    us[100] = 1000.0  # exactly the period: not a miss
+    timing = _controller_timing(_fake_log(sc, [0.0, 0.2, 0.3], step_us=us))
+    assert timing["deadline_misses"] == {"count": 3, "steps": 301, "period_us": 1000.0}
+    assert timing["controller_step_us"]["max"] == 4276.0
+
+
+def test_format_step_time_reports_deadline_misses() -> None:
+    from safemotion_app.summary import format_step_time
+
+    text = format_step_time(
+        {
+            "controller_step_us": {"median": 215.0, "p99": 396.0},
+            "deadline_misses": {"count": 3, "steps": 5012, "period_us": 1000.0},
+        }
+    )
+    assert "3 of 5012 steps over the 1000 us period" in text
+
+
+def test_curves_do_not_warn_at_zero_mass_and_keep_their_values() -> None:
+    from safemotion.safety.curves import builtin_curve, builtin_curve_names
+
+    for name in builtin_curve_names():
+        curve = builtin_curve(name)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            at_zero = curve(0.0)
+            arr = curve(np.array([0.0, 1.0, 5.0]))
+            res = curve.speed_residual(np.array([0.0, 0.01]), np.array([0.0, 0.002]))
+        assert at_zero == np.inf or np.isfinite(at_zero)
+        assert arr[0] == at_zero
+        assert arr[1:] == pytest.approx([curve(1.0), curve(5.0)])
+        assert np.all(np.isfinite(res))
