@@ -282,6 +282,8 @@ class QPTrackingController:
     # ------------------------------------------------------------------ protocol
     def reset(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
         self.stopped = False
+        self._stop_d: np.ndarray | None = None  # the safe stop's disturbance estimate
+        self._q_hold: np.ndarray | None = None  # where the safe stop holds the arm
         self.t_ref = 0.0
         self._seg = 0
         self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
@@ -313,7 +315,7 @@ class QPTrackingController:
         tau: np.ndarray | None
         recorded = False  # the observer's record of the step written (by the check)
         if self.stopped:
-            tau, status = self.safe_stop(q, qd, problem)
+            tau, status = self.safe_stop(t, q, qd, problem)
         else:
             if self._fast_check:
                 sol, tau = self._solve_checked(problem)
@@ -339,7 +341,7 @@ class QPTrackingController:
                         f"{sol.residual:.2e}): safe stop, reference frozen",
                     }
                 )
-                tau, status = self.safe_stop(q, qd, problem)
+                tau, status = self.safe_stop(t, q, qd, problem)
         if not recorded:  # for the observer of the next step: q̇, M/dt and h − τ of this one
             self._qd_prev[:] = qd
             np.multiply(self.M, 1.0 / self.dt, out=self._M_prev)
@@ -629,29 +631,52 @@ class QPTrackingController:
 
     # --------------------------------------------------------------- fallback
     def safe_stop(
-        self, q: np.ndarray, qd: np.ndarray, problem: QPProblem
+        self, t: float, q: np.ndarray, qd: np.ndarray, problem: QPProblem
     ) -> tuple[np.ndarray, int]:
-        """Brake: q̈ = −q̇ / T_stop within torque limits and safety rows; else damping."""
-        n = self.robot.n
+        """Brake at time ``t`` [s] and hold: q̈ = −2 q̇ / T − (q − q_hold) / T² (T = T_stop,
+        critically damped, q_hold the configuration where the stop began) within the torque
+        limits and the safety rows; else gravity + damping, declared in the Log.
+
+        The torque the arm needs is the model's plus a disturbance estimate of its own: the
+        observer's update without the cap the tracking observer has (``observer_limit``
+        guards the tracking loop against wind-up; a stop must carry an unknown payload with
+        all the torque there is). With 20 kg at the iiwa's flange (47.5 % of the torque
+        limits) the capped estimate let the arm fold onto joint 4's stop."""
+        n, lay = self.robot.n, self.layout
+        if self._stop_d is None or self._q_hold is None:
+            self._stop_d, self._q_hold = self.d_hat.copy(), q.copy()
+        elif self._has_prev:
+            self._stop_d = observe(
+                self._stop_d, self._prev, qd, lay.observer_alpha, self.lim.tau_max, NUMPY
+            )
+        shift = self.d_hat - self._stop_d  # h_stop = nle − d_stop = h + shift
+        h_stop = self.h + shift
+        T = self.gains.t_stop
+        target = -2.0 * qd / T - (q - self._q_hold) / T**2
         stop = problem.copy()
         stop.H = np.eye(n)
-        stop.g = qd / self.gains.t_stop
+        stop.g = -target
         stop.lb = np.full(n, -BIG)
         stop.ub = np.full(n, BIG)
+        for c in self.constraints:
+            if c.name == "torque":
+                stop.l[c.row_slice] -= shift
+                stop.u[c.row_slice] -= shift
         sol = ProxQPSolver(n, stop.b.shape[0], stop.l.shape[0]).solve(stop)
-        tau = self._tau(sol) if sol.ok else None
-        if tau is None:
+        tau = self.M @ sol.x + h_stop if sol.ok else None
+        if tau is None or not (np.abs(tau) <= self._tau_tol).all():
             tau = np.clip(
-                self.robot.gravity(q) - 2.0 * self.lim.tau_max / self.lim.v_max * qd,
+                h_stop - 2.0 * self.lim.tau_max / self.lim.v_max * qd,
                 -self.lim.tau_max,
                 self.lim.tau_max,
             )
             if not self.events or self.events[-1]["kind"] != "safe_stop_damping":
                 self.events.append(
                     {
-                        "time": float("nan"),
+                        "time": float(t),
                         "kind": "safe_stop_damping",
-                        "message": "braking QP infeasible: gravity + damping",
+                        "message": "braking QP infeasible (the torque limits cannot brake and "
+                        "hold the arm): gravity and disturbance estimate + damping",
                     }
                 )
         return tau, FALLBACK
