@@ -80,22 +80,61 @@ def _save(fig: Any, out: Path) -> Path:
     return out
 
 
+MASS_CLIP_FACTOR = 3.0
+"""The m_u axis of ``speed_mass_*`` is clipped at this many times the 99th percentile of the
+moving samples' m_u when the peak exceeds it (a near-singular direction can reach hundreds of
+kg and squash the useful range); the axis label says so and triangles mark the clipped
+samples."""
+
+
+def mass_axis_top(m_u: np.ndarray) -> float | None:
+    """Upper limit [kg] of the m_u axis, or None when the peak needs no clipping: the peak
+    above :data:`MASS_CLIP_FACTOR` × the 99th percentile of the finite values."""
+    m = np.asarray(m_u, dtype=float)
+    m = m[np.isfinite(m)]
+    if not m.size:
+        return None
+    top = MASS_CLIP_FACTOR * float(np.percentile(m, 99))
+    return top if float(m.max()) > top > 0 else None
+
+
 def plot_speed_and_mass(comp: Comparison, out_dir: Path) -> list[Path]:
-    """Speed against safe speed and reflected mass over time, per POI, all controllers."""
+    """Speed against safe speed and reflected mass over time, per POI, all controllers (the
+    m_u axis clipped, and labelled so, when a spike would squash it: :func:`mass_axis_top`)."""
     sc = comp.scenario
     paths = []
+    runs = {label: series(sc, run.artifact) for label, run in comp.runs.items()}
     for i, poi in enumerate(sc.pois):
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-        for label, run in comp.runs.items():
-            s = series(sc, run.artifact)
+        for label, s in runs.items():
             ps = s.pois[i]
             c = COLOURS.get(label)
             a1.plot(s.t, ps.speed, color=c, lw=1.2, label=f"{label}: ‖v‖")
             vs = np.where(np.isfinite(ps.v_safe), ps.v_safe, np.nan)
             a1.plot(s.t, vs, color=c, lw=0.8, ls="--")
             a2.plot(s.t, ps.m_u, color=c, lw=1.2, label=label)
+        m_label = f"{poi.name}: m_u in direction\nof motion [kg]"
+        m_cat = np.concatenate([s.pois[i].m_u for s in runs.values()] or [np.zeros(0)])
+        top = mass_axis_top(m_cat)
+        if top is not None:
+            a2.set_ylim(0, top)
+            peak = float(np.nanmax(m_cat))
+            m_label += f"\n(clipped at {top:.3g} kg, ▲; peak {peak:.4g} kg)"
+            for label, s in runs.items():
+                m_u = s.pois[i].m_u
+                over = np.isfinite(m_u) & (m_u > top)
+                if over.any():
+                    a2.scatter(
+                        s.t[over],
+                        np.full(int(over.sum()), top),
+                        marker="^",
+                        s=12,
+                        color=COLOURS.get(label),
+                        clip_on=False,
+                        zorder=5,
+                    )
         a1.set_ylabel(f"{poi.name}: speed [m/s]\n(dashed: safe speed)")
-        a2.set_ylabel(f"{poi.name}: m_u in direction\nof motion [kg]")
+        a2.set_ylabel(m_label)
         a2.set_xlabel("time [s]")
         a1.legend(fontsize=7, ncol=2)
         a2.legend(fontsize=7, ncol=3)
@@ -131,7 +170,8 @@ def plot_rcm(comp: Comparison, out_dir: Path) -> Path:
 
 
 def plot_cycle_times(comp: Comparison, out_dir: Path) -> Path:
-    """Bar chart: cycle time per controller, unsafe ones hatched, lower bound as a line."""
+    """Bar chart: cycle time per controller (value on each bar), unsafe ones hatched, lower
+    bound as a line."""
     labels = list(comp.runs)
     times = [comp.runs[k].metrics.cycle_time_s or 0.0 for k in labels]
     unsafe = [comp.runs[k].metrics.unsafe_samples > 0 for k in labels]
@@ -141,6 +181,16 @@ def plot_cycle_times(comp: Comparison, out_dir: Path) -> Path:
         if u:
             b.set_hatch("//")
             b.set_edgecolor("white")
+    ax.bar_label(
+        bars,
+        labels=[
+            f"{t:.3f} s" if comp.runs[k].metrics.cycle_time_s is not None else "not finished"
+            for k, t in zip(labels, times, strict=True)
+        ],
+        fontsize=8,
+        padding=2,
+    )
+    ax.margins(y=0.12)
     if comp.lower_bound_s:
         ax.axhline(comp.lower_bound_s, color="k", ls=":", label="lower bound")
         ax.legend()

@@ -195,3 +195,52 @@ def test_curves_do_not_warn_at_zero_mass_and_keep_their_values() -> None:
         assert arr[0] == at_zero
         assert arr[1:] == pytest.approx([curve(1.0), curve(5.0)])
         assert np.all(np.isfinite(res))
+
+
+def test_mass_axis_is_clipped_only_for_a_spike() -> None:
+    from safemotion_app.report import MASS_CLIP_FACTOR, mass_axis_top
+
+    rng = np.random.default_rng(0)
+    useful = rng.uniform(5.0, 15.0, 2000)
+    assert mass_axis_top(useful) is None
+    spiked = np.concatenate([useful, [730.0, np.nan]])
+    top = mass_axis_top(spiked)
+    assert top is not None
+    assert top == pytest.approx(MASS_CLIP_FACTOR * np.percentile(spiked[:-1], 99))
+    assert 15.0 < top < 730.0
+
+
+def test_fig2b_is_drawn_at_the_pick_pose() -> None:
+    from safemotion_app.figures.kernel import pick_pose
+
+    sc = load_scenario(SCENARIO)
+    wp, seg = pick_pose(sc)
+    # the README's pick pose: the low end of the first downward segment (1->2, z = 0.15 m)
+    assert sc.segment_names()[seg] == f"{sc.sequence[seg]}->{wp}"
+    assert sc.segment_direction(seg)[2] < -0.5
+    assert sc.waypoints[wp].translation[2] == pytest.approx(0.15)
+
+
+def test_cycle_time_bars_carry_their_values(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from types import SimpleNamespace
+
+    import safemotion_app.report as report
+
+    sc = load_scenario(SCENARIO)
+    runs = {
+        "smu": SimpleNamespace(metrics=SimpleNamespace(cycle_time_s=8.088, unsafe_samples=0)),
+        "ocp+qp": SimpleNamespace(metrics=SimpleNamespace(cycle_time_s=5.012, unsafe_samples=0)),
+    }
+    comp = SimpleNamespace(scenario=sc, runs=runs, lower_bound_s=4.38)
+    texts: list[str] = []
+    save = report._save
+
+    def keep(fig: Any, out: Path) -> Path:
+        texts.extend(t.get_text() for ax in fig.axes for t in ax.texts)
+        return save(fig, out)
+
+    monkeypatch.setattr(report, "_save", keep)
+    report.plot_cycle_times(comp, tmp_path)  # type: ignore[arg-type]
+    assert texts == ["8.088 s", "5.012 s"]

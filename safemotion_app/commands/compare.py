@@ -3,7 +3,7 @@
 on one scenario (see :mod:`safemotion_app.compare`), check them all, and write the report into
 ``DIR`` (default ``results/<scenario>/``): ``report.md``, ``metrics.json``, ``metrics.csv``,
 the Logs and Plans, and the figures (Fig. 5 layout, speed vs safe speed and reflected mass per
-POI, cycle times, Fig. 2b at the first waypoint, Fig. 6 for the linear axis). Progress goes to
+POI, cycle times, Fig. 2b at the pick pose, Fig. 6 for the linear axis). Progress goes to
 stderr; ``--json`` prints ``metrics.json`` on stdout and nothing else.
 """
 
@@ -34,8 +34,7 @@ def register(subparsers: Any) -> None:
 
 def figures(comp: Any, out_dir: Path) -> list[Path]:
     """Every figure of the report (files in ``out_dir``)."""
-    from safemotion.selfmotion import trace_self_motion
-    from safemotion_app.figures.kernel import plot_self_motion
+    from safemotion_app.figures.kernel import plot_fig2b
     from safemotion_app.figures.local import plot_fig5, plot_fig6
     from safemotion_app.report import plot_cycle_times, plot_rcm, plot_speed_and_mass
 
@@ -48,27 +47,9 @@ def figures(comp: Any, out_dir: Path) -> list[Path]:
         paths.append(plot_rcm(comp, out_dir))
     robot = sc.robot
     leading = robot.n - 7
-    if leading in (0, 1) and (leading == 0 or robot.joint_kind(0) == "prismatic"):
-        wp = sc.sequence[0]
-        sm = trace_self_motion(
-            robot,
-            sc.waypoint_configuration(wp),
-            sc.segment_direction(0),
-            frame=sc.task_frame,
-            poi_frame=sc.pois[0].frame,
-            fixed=tuple(range(leading)),
-            coordinate=leading + 2,
-            with_armature=sc.with_armature,
-        )
-        u = sc.segment_direction(0)
-        paths.append(
-            plot_self_motion(
-                sm,
-                out_dir / "fig2b_first_waypoint.png",
-                f"{robot.name}: m_u of {sc.pois[0].name} at waypoint {wp}, "
-                f"u = [{u[0]:.2f}, {u[1]:.2f}, {u[2]:.2f}]",
-            )
-        )
+    fig2b = plot_fig2b(sc, out_dir)  # at the pick pose (figures.kernel.pick_pose)
+    if fig2b is not None:
+        paths.append(fig2b)
     if leading == 1 and robot.joint_kind(0) == "prismatic":
         pair = {k: v for k, v in logs.items() if k in ("smu", "smu+massmin")}
         if pair:

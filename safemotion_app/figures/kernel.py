@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from safemotion.io import atomic_path  # noqa: E402
 from safemotion.safety import SafetyCurve  # noqa: E402
+from safemotion.scenario import Scenario  # noqa: E402
 from safemotion.selfmotion import MassGrid, SelfMotion  # noqa: E402
 
 
@@ -49,14 +50,15 @@ def plot_curves(
 def plot_self_motion(sm: SelfMotion, out: Path, title: str) -> Path:
     """m_u over Δq3 along one self-motion loop (like paper 1, Fig. 2b).
 
-    Reachable samples in blue, samples outside the joint limits in red; minima green dots,
-    maxima red dots.
+    Reachable samples in blue, samples outside the joint limits in grey; minima green dots,
+    maxima red dots (hollow: outside the joint limits); the nominal posture (the loop's start,
+    Δq3 = 0: the waypoint's own IK solution) a black star and a dotted line.
     """
     fig, ax = plt.subplots(figsize=(7, 4.5))
     m_reach = np.where(sm.reachable, sm.m_u, np.nan)
     m_out = np.where(~sm.reachable, sm.m_u, np.nan)
-    ax.plot(sm.dq3, m_reach, color="tab:blue", lw=2, label="reachable")
-    ax.plot(sm.dq3, m_out, color="tab:red", lw=2, label="outside joint limits")
+    ax.plot(sm.dq3, m_reach, color="tab:blue", lw=2, label="within the joint limits")
+    ax.plot(sm.dq3, m_out, color="0.65", lw=2, ls="--", label="outside the joint limits")
     for kind, color in (("min", "tab:green"), ("max", "tab:red")):
         pts = [e for e in sm.extrema if e.kind == kind]
         if pts:
@@ -67,20 +69,76 @@ def plot_self_motion(sm: SelfMotion, out: Path, title: str) -> Path:
                 color=color,
                 edgecolor="k",
                 zorder=5,
-                label=f"{'minimum' if kind == 'min' else 'maximum'} (hollow: unreachable)",
+                label=f"{'minimum' if kind == 'min' else 'maximum'} (hollow: outside the limits)",
             )
             for e in pts:
                 if not e.reachable:
                     ax.scatter(
                         [e.dq3], [e.m_u_kg], s=60, facecolor="white", edgecolor=color, zorder=6
                     )
-    ax.set_xlabel(r"$\Delta q_3 = q_3 - q_{3,0}$ [rad]")
+    if len(sm.dq3):
+        ax.axvline(float(sm.dq3[0]), color="k", ls=":", lw=1)
+        ax.scatter(
+            [float(sm.dq3[0])],
+            [float(sm.m_u[0])],
+            marker="*",
+            s=160,
+            color="k",
+            zorder=7,
+            clip_on=False,
+            label=f"nominal posture (waypoint IK), {float(sm.m_u[0]):.2f} kg",
+        )
+    ax.set_xlabel(r"$\Delta q_3 = q_3 - q_{3,0}$ [rad]  ($q_{3,0}$: nominal posture)")
     ax.set_ylabel("reflected mass $m_u$ [kg]")
-    ax.set_xlim(0, 2 * np.pi)
-    ax.set_title(title)
+    ax.set_xlim(-0.05, 2 * np.pi + 0.05)
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, out)
+
+
+def pick_pose(scenario: Scenario) -> tuple[str, int]:
+    """The pose Fig. 2b shows: the low waypoint of the task's first downward segment (its end
+    waypoint, the pick pose, where the arm arrives moving down) and that segment's index;
+    without a downward segment, the first waypoint and segment 0. "Downward": the segment's
+    direction has a negative z component larger than half its length."""
+    for i in range(len(scenario.segments)):
+        if float(scenario.segment_direction(i)[2]) < -0.5:
+            return scenario.sequence[i + 1], i
+    return scenario.sequence[0], 0
+
+
+def plot_fig2b(scenario: Scenario, out_dir: Path) -> Path | None:
+    """Fig. 2b at the scenario's pick pose (:func:`pick_pose`): m_u of the first POI in the
+    direction of that segment along the self-motion, written to ``fig2b_pick_pose.png``;
+    None for a robot without a one-dimensional self-motion of a 7-joint arm (with at most
+    one leading prismatic axis, held fixed)."""
+    from safemotion.selfmotion import trace_self_motion
+
+    robot = scenario.robot
+    leading = robot.n - 7
+    if leading not in (0, 1) or (leading == 1 and robot.joint_kind(0) != "prismatic"):
+        return None
+    wp, seg = pick_pose(scenario)
+    u = scenario.segment_direction(seg)
+    sm = trace_self_motion(
+        robot,
+        scenario.waypoint_configuration(wp),
+        u,
+        frame=scenario.task_frame,
+        poi_frame=scenario.pois[0].frame,
+        fixed=tuple(range(leading)),
+        coordinate=leading + 2,
+        with_armature=scenario.with_armature,
+    )
+    p = scenario.waypoints[wp].translation
+    return plot_self_motion(
+        sm,
+        Path(out_dir) / "fig2b_pick_pose.png",
+        f"{robot.name}: m_u of {scenario.pois[0].name} at waypoint {wp} "
+        f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m, end of segment "
+        f"{scenario.segment_names()[seg]}, u = [{u[0]:.2f}, {u[1]:.2f}, {u[2]:.2f}]",
+    )
 
 
 def plot_mass_grid(grid: MassGrid, out: Path, title: str) -> Path:

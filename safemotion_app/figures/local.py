@@ -94,9 +94,9 @@ def fig5_figure(scenario: Scenario, logs: Mapping[str, Log | Plan]) -> Any:
     fig, axes = plt.subplots(
         rows + 1,
         1,
-        figsize=(9, 1.9 * rows + 0.38 * n + 0.9),
+        figsize=(9, 1.9 * rows + 0.25 * n + 0.9),
         sharex=True,
-        gridspec_kw={"height_ratios": [1.0] * rows + [0.38 * n + 0.15]},
+        gridspec_kw={"height_ratios": [1.0] * rows + [0.22 * n + 0.15]},
         layout="constrained",
     )
     pos_axes, ax_v, ax_m, ax_c = axes[: len(moving)], axes[-3], axes[-2], axes[-1]
