@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from typing import Any
@@ -103,6 +104,12 @@ def plan_from_result(scenario: Scenario, res: OcpResult, method: str, meta: dict
 _OCP: TaskOcp | None = None  # the problem the forked workers solve (inherited by fork)
 
 
+def _ignore_sigint() -> None:
+    """Pool initializer: Ctrl-C goes to the parent only, which terminates the pool (the
+    ``with`` block), so no worker prints a traceback or outlives the command."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _solve_one(name: str, x0: np.ndarray) -> OcpResult:
     assert _OCP is not None
     return _OCP.solve(x0, name)
@@ -135,7 +142,7 @@ def _solve_all(
         return out
     _OCP = ocp
     try:
-        with mp.get_context("fork").Pool(workers) as pool:
+        with mp.get_context("fork").Pool(workers, initializer=_ignore_sigint) as pool:
             pending = [pool.apply_async(_solve_one, start) for start in starts]
             results: list[OcpResult | None] = [None] * len(starts)
             while any(r is None for r in results):

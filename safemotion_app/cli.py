@@ -332,6 +332,9 @@ def _register_plugins(sub: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from safemotion_app.outputs import quiet_mujoco_log
+
+    quiet_mujoco_log()  # no MUJOCO_LOG.TXT in the user's working directory
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args))

@@ -62,6 +62,16 @@ class Comparison:
     #: the bound and its parts (planner.lower_bound)
     lower_bound: LowerBound | None = None
     notes: list[str] = field(default_factory=list)
+    #: steps that raised (a bug, a simulation that broke down): also in ``notes``; the runs
+    #: that finished are kept, and ``compare`` exits 1 after writing them
+    failures: list[str] = field(default_factory=list)
+
+    def fail(self, step: str, exc: BaseException) -> str:
+        """Record that ``step`` raised ``exc`` (a note and a failure); returns the text."""
+        text = f"{step} FAILED: {type(exc).__name__}: {exc}"
+        self.failures.append(text)
+        self.notes.append(text)
+        return text
 
     def as_json(self) -> dict[str, Any]:
         """The documented ``metrics.json`` object (schema ``safemotion.comparison/1``)."""
@@ -135,6 +145,9 @@ def run_comparison(
             comp.notes.append(f"{c} omitted: {e}")
             _say(quiet, f"\r  {c}: not applicable: {e}")
             continue
+        except Exception as e:  # any other failure: keep the runs that finished
+            _say(quiet, f"\r  {comp.fail(c, e)}")
+            continue
         _say(quiet, f"\r  {c}: done in {time.perf_counter() - t0:.1f} s")
         comp.runs[c] = Run(c, log, evaluate(scenario, log), _controller_timing(log))
     from planner.api import cached_plan, lower_bound, make_plan
@@ -167,6 +180,9 @@ def run_comparison(
             comp.notes.append(f"{label} omitted: the {method} planner failed: {e}")
             _say(quiet, f"  {method}: FAILED: {e}")
             continue
+        except Exception as e:  # keep the runs that finished
+            _say(quiet, f"  {comp.fail(f'{label} (planning, {method})', e)}")
+            continue
         pm = evaluate(scenario, plan)
         solve_time = float(plan.meta["solve_time_s"])
         status = str(plan.meta.get("planner_stats", {}).get("status", ""))
@@ -181,7 +197,11 @@ def run_comparison(
             f"  {method}: T = {pm.cycle_time_s or float('nan'):.3f} s, solved in "
             f"{solve_time:.1f} s; tracking with the QP controller",
         )
-        log, extra = run_tracking(scenario, plan, progress=not quiet)
+        try:
+            log, extra = run_tracking(scenario, plan, progress=not quiet)
+        except Exception as e:  # the plan is kept; the failure is reported
+            _say(quiet, f"  {comp.fail(f'{label} (tracking)', e)}")
+            continue
         comp.runs[label] = Run(
             label, log, evaluate(scenario, log), {**extra, "planner_solve_time_s": solve_time}
         )
@@ -201,6 +221,8 @@ def run_comparison(
         comp.notes.append(_bound_note(bound))
     except SafemotionError as e:
         comp.notes.append(f"lower bound not available: {e}")
+    except Exception as e:
+        comp.fail("lower bound", e)
     return comp
 
 

@@ -133,3 +133,293 @@ def test_trocar_waypoint_out_of_reach_through_the_trocar(
     assert err.startswith(f"{bad}: task.waypoints: not reachable through the trocar"), err
     assert "segment c2->c3" in err
     assert elapsed < 4
+
+
+# ----------------------------------------------------------------------------------------
+# B1. The output path is checked before any work
+# ----------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    import planner.api
+    import qpctrl.local.scheme
+    import qpctrl.rcm.control
+    import qpctrl.wbc
+    import safemotion_app.compare
+
+    for mod, name in (
+        (planner.api, "make_plan"),
+        (planner.api, "lower_bound"),
+        (qpctrl.local.scheme, "run_local"),
+        (qpctrl.wbc, "run_tracking"),
+        (qpctrl.rcm.control, "simulate"),
+        (safemotion_app.compare, "run_comparison"),
+    ):
+        monkeypatch.setattr(mod, name, _never)
+
+
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["plan", "{f}", "--method", "toppra", "--out", "{file}/p.npz"], "is a file"),
+        (["plan", "{f}", "--method", "ocp", "--out", "{dir}"], "is a folder"),
+        (["plan", "{f}", "--method", "oracle", "--out", "{dir}"], "is a folder"),
+        (["compare", "{f}", "--out", "{file}/cmp"], "is a file"),
+        (["compare", "{f}", "--out", "{file}"], "is a file"),
+        (["local", "{f}", "--out", "{file}/x"], "is a file"),
+        (["track", "{f}", "--plan", "{file}", "--out", "{dir}"], "is a folder"),
+        (["rcm", "{trocar}", "--out", "{file}/x"], "is a file"),
+    ],
+    ids=lambda a: "-".join(a[:3:2]) if isinstance(a, list) else a,
+)
+def test_unusable_out_exits_2_before_any_work(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    no_work: None,
+    argv: list[str],
+    expected: str,
+) -> None:
+    regular = tmp_path / "regular.txt"
+    regular.write_text("not a folder\n")
+    folder = tmp_path / "existing"
+    folder.mkdir()
+    args = [a.format(f=SCENARIO, trocar=TROCAR, file=regular, dir=folder) for a in argv]
+    code, out, err, _ = _run(capsys, *args)
+    assert code == 2 and not out, err
+    assert err.startswith("error: --out: ") and expected in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["existing", "regular.txt"]
+    assert not list(folder.iterdir())
+
+
+# ----------------------------------------------------------------------------------------
+# B2. compare writes a complete folder or none; one writer per output
+# ----------------------------------------------------------------------------------------
+
+
+class _FakeComparison:
+    def __init__(self, failures: list[str] | None = None) -> None:
+        self.failures = list(failures or [])
+        self.notes = list(self.failures)
+
+
+@pytest.fixture
+def fake_compare(monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
+    """``compare``'s steps replaced by file writers (no simulation); ``state`` steers them."""
+    import safemotion_app.commands.compare as cmd
+    import safemotion_app.compare
+    import safemotion_app.report
+
+    state: dict[str, Any] = {"interrupt_after_save": False, "failures": []}
+
+    def run_comparison(scenario: Any, **kw: Any) -> Any:
+        state["plan_dir"] = kw["plan_dir"]
+        return _FakeComparison(state["failures"])
+
+    def save_artifacts(comp: Any, out_dir: Path) -> None:
+        state["stage"] = out_dir
+        (out_dir / "nominal.npz").write_text("new\n")
+        if state["interrupt_after_save"]:
+            raise KeyboardInterrupt
+
+    def write_report(comp: Any, out_dir: Path, figs: list[Path]) -> dict[str, Path]:
+        (out_dir / "metrics.json").write_text(json.dumps({"run": "new", "notes": comp.notes}))
+        (out_dir / "report.md").write_text("# new\n")
+        return {"json": out_dir / "metrics.json", "md": out_dir / "report.md"}
+
+    monkeypatch.setattr(safemotion_app.compare, "run_comparison", run_comparison)
+    monkeypatch.setattr(safemotion_app.compare, "save_artifacts", save_artifacts)
+    monkeypatch.setattr(safemotion_app.report, "write_report", write_report)
+    monkeypatch.setattr(safemotion_app.report, "console_table", lambda d: "table", raising=False)
+    monkeypatch.setattr(cmd, "figures", lambda comp, out: [])
+    return state
+
+
+def _old_results(tmp_path: Path) -> Path:
+    out = tmp_path / "results" / "x"
+    out.mkdir(parents=True)
+    (out / "metrics.json").write_text('{"run": "old"}')
+    (out / "nominal.npz").write_text("old\n")
+    (out / "local_smu.npz").write_text("another command's Log\n")
+    return out
+
+
+def test_compare_interrupted_leaves_the_old_folder_and_no_partial_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], fake_compare: dict[str, Any]
+) -> None:
+    out = _old_results(tmp_path)
+    fake_compare["interrupt_after_save"] = True
+    code, stdout, err, _ = _run(capsys, "compare", str(SCENARIO), "--out", str(out))
+    assert code == 130 and err == "interrupted\n" and not stdout
+    assert fake_compare["stage"] != out and fake_compare["stage"].parent == out.parent
+    assert (out / "metrics.json").read_text() == '{"run": "old"}'
+    assert (out / "nominal.npz").read_text() == "old\n"
+    assert sorted(p.name for p in out.parent.iterdir()) == [".x.lock", "x"]
+
+
+def test_compare_replaces_the_folder_when_complete(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], fake_compare: dict[str, Any]
+) -> None:
+    out = _old_results(tmp_path)
+    code, stdout, err, _ = _run(capsys, "compare", str(SCENARIO), "--out", str(out))
+    assert code == 0, err
+    assert fake_compare["plan_dir"] == out  # plans are reused from the real folder
+    assert json.loads((out / "metrics.json").read_text())["run"] == "new"
+    assert (out / "nominal.npz").read_text() == "new\n"
+    assert (out / "local_smu.npz").read_text() == "another command's Log\n"  # carried over
+    assert f"report: {out / 'report.md'}" in stdout
+    assert sorted(p.name for p in out.parent.iterdir()) == [".x.lock", "x"]
+    # a fresh folder (nothing to replace)
+    fresh = tmp_path / "fresh"
+    assert _run(capsys, "compare", str(SCENARIO), "--out", str(fresh))[0] == 0
+    assert sorted(p.name for p in fresh.iterdir()) == ["metrics.json", "nominal.npz", "report.md"]
+
+
+def test_a_second_writer_of_the_same_out_fails_at_once(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    fake_compare: dict[str, Any],
+) -> None:
+    import planner.api
+
+    monkeypatch.setattr(planner.api, "make_plan", _never)
+    from safemotion_app.outputs import locked_dir, locked_file
+
+    out = _old_results(tmp_path)
+    with locked_dir(out):  # a compare running on results/x
+        code, _, err, elapsed = _run(capsys, "compare", str(SCENARIO), "--out", str(out))
+        assert code == 2 and "being written by another safemotion command" in err, err
+        assert str(out) in err and elapsed < 3
+        # a plan into the same folder waits for nothing either
+        code, _, err, _ = _run(
+            capsys, "plan", str(SCENARIO), "--method", "toppra", "--out", str(out / "p.npz")
+        )
+        assert code == 2 and "being written by another" in err
+    assert json.loads((out / "metrics.json").read_text())["run"] == "old"
+    with locked_file(out / "plan_toppra.npz"):  # a plan writing into results/x
+        code, _, err, _ = _run(capsys, "compare", str(SCENARIO), "--out", str(out))
+        assert code == 2 and "being written by another" in err
+        with locked_file(out / "plan_ocp.npz"):  # two plans into one folder: fine
+            pass
+    # released on exit: the next compare runs
+    assert _run(capsys, "compare", str(SCENARIO), "--out", str(out))[0] == 0
+
+
+# ----------------------------------------------------------------------------------------
+# B3. Ctrl-C: exit 130, one line, no orphan worker
+# ----------------------------------------------------------------------------------------
+
+
+def test_ctrl_c_in_plan_exits_130_with_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import planner.api
+
+    def interrupted(*_: Any, **__: Any) -> Any:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(planner.api, "make_plan", interrupted)
+    out = tmp_path / "p.npz"
+    code, stdout, err, _ = _run(
+        capsys, "plan", str(SCENARIO), "--method", "toppra", "--out", str(out)
+    )
+    assert code == 130 and err == "interrupted\n" and not stdout and not out.exists()
+
+
+class _SlowOcp:
+    """Just enough of a TaskOcp for planner.solve._solve_all: every start sleeps."""
+
+    class caps:  # noqa: N801
+        @staticmethod
+        def reset() -> None: ...
+
+    class opt:  # noqa: N801
+        start_patience = 1.0
+
+    def solve(self, x0: Any, name: str) -> Any:
+        time.sleep(60)
+
+
+def test_ctrl_c_terminates_the_forked_start_pool() -> None:
+    import multiprocessing as mp
+    import os
+    import signal
+    import threading
+
+    import planner.solve
+
+    if "fork" not in mp.get_all_start_methods() or (os.cpu_count() or 1) < 2:
+        pytest.skip("the starts run in a forked pool only with fork and >= 2 cores")
+    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        planner.solve._solve_all(_SlowOcp(), [("a", None), ("b", None)], parallel=True)  # type: ignore[arg-type]
+    assert time.perf_counter() - t0 < 4
+    deadline = time.time() + 2
+    while mp.active_children() and time.time() < deadline:
+        time.sleep(0.05)
+    assert not mp.active_children()
+
+
+# ----------------------------------------------------------------------------------------
+# B4. A failed compare step keeps the controllers that finished
+# ----------------------------------------------------------------------------------------
+
+
+def test_run_comparison_keeps_the_runs_that_finished(monkeypatch: pytest.MonkeyPatch) -> None:
+    import qpctrl.local.scheme
+    import safemotion_app.compare as compare
+    from safemotion.scenario import load_scenario
+
+    def run_local(scenario: Any, c: str, variant: str, progress: Any = None) -> Any:
+        if c == "smu":
+            raise RuntimeError("the simulation broke down")
+        return f"log of {c}"
+
+    monkeypatch.setattr(qpctrl.local.scheme, "run_local", run_local)
+    monkeypatch.setattr(compare, "evaluate", lambda sc, log: f"metrics of {log}")
+    monkeypatch.setattr(compare, "_controller_timing", lambda log: {})
+    comp = compare.run_comparison(
+        load_scenario(SCENARIO), quiet=True, controllers=("nominal", "smu", "smu+massmin")
+    )
+    assert list(comp.runs) == ["nominal", "smu+massmin"]
+    assert comp.failures == ["smu FAILED: RuntimeError: the simulation broke down"]
+    assert comp.failures[0] in comp.notes  # the report's notes say it
+
+
+def test_compare_with_a_failed_step_writes_the_rest_and_exits_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], fake_compare: dict[str, Any]
+) -> None:
+    fake_compare["failures"] = ["smu FAILED: RuntimeError: boom"]
+    out = tmp_path / "cmp"
+    code, _, err, _ = _run(capsys, "compare", str(SCENARIO), "--out", str(out))
+    assert code == 1 and "safemotion compare: smu FAILED: RuntimeError: boom" in err
+    assert json.loads((out / "metrics.json").read_text())["notes"] == fake_compare["failures"]
+    assert (out / "nominal.npz").exists()
+
+
+# ----------------------------------------------------------------------------------------
+# B5. No MUJOCO_LOG.TXT in the working directory
+# ----------------------------------------------------------------------------------------
+
+
+def test_mujoco_warnings_write_no_log_file_in_the_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import mujoco
+    import numpy as np
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["robots", "--json"]) == 0  # every command configures MuJoCo's log first
+    capsys.readouterr()
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><joint type='hinge'/><geom size='.1'/></body>"
+        "</worldbody></mujoco>"
+    )
+    data = mujoco.MjData(model)
+    data.qvel[:] = np.nan  # MuJoCo warns: "Nan, Inf or huge value in QVEL"
+    mujoco.mj_step(model, data)
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert list(tmp_path.iterdir()) == []

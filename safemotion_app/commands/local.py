@@ -51,16 +51,19 @@ def register(subparsers: Any) -> None:
 def cmd_local(args: argparse.Namespace) -> int:
     from qpctrl.local.scheme import path_deviation, run_local, stderr_progress
     from safemotion.metrics import metrics_from_series, series
+    from safemotion_app.outputs import check_out_dir, check_out_file, locked_file
     from safemotion_app.reach import load_reachable
     from safemotion_app.summary import format_metrics
 
     sc = load_reachable(args.file)
-    out_dir = Path(args.out) if args.out else Path("results") / sc.name
-    progress = None if args.json else stderr_progress(f"{sc.name} {args.controller}")
-    log = run_local(sc, args.controller, args.variant, progress=progress)
-    if progress is not None:
-        print(file=sys.stderr)
-    path = log.save(out_dir / log_name(args.controller, args.variant))
+    out_dir = check_out_dir(Path(args.out) if args.out else Path("results") / sc.name)
+    target = check_out_file(out_dir / log_name(args.controller, args.variant))
+    with locked_file(target):
+        progress = None if args.json else stderr_progress(f"{sc.name} {args.controller}")
+        log = run_local(sc, args.controller, args.variant, progress=progress)
+        if progress is not None:
+            print(file=sys.stderr)
+        path = log.save(target)
     s = series(sc, log)
     checked = metrics_from_series(sc, log, s)
     deviation = path_deviation(sc, log, s.task_position)

@@ -62,12 +62,20 @@ def _violations(summary: dict[str, Any]) -> list[str]:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from qpctrl.rcm.control import simulate
-    from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
-    from safemotion_app.summary import format_metrics
+    from safemotion_app.outputs import check_out_dir, check_out_file, locked_file
 
     sc = load_scenario(Path(args.file))
+    out_dir = check_out_dir(Path(args.out) if args.out else Path("results") / sc.name)
+    with locked_file(check_out_file(out_dir / f"rcm_{args.controller}.npz")):
+        return _handle(args, sc, out_dir)
+
+
+def _handle(args: argparse.Namespace, sc: Any, out_dir: Path) -> int:
+    from qpctrl.rcm.control import simulate
+    from safemotion.metrics import evaluate
+    from safemotion_app.summary import format_metrics
+
     quiet = bool(args.json)
 
     def progress(t: float, t_max: float) -> None:
@@ -77,7 +85,6 @@ def handle(args: argparse.Namespace) -> int:
     run = simulate(sc, args.controller, progress=progress)
     if not quiet:
         print(file=sys.stderr)
-    out_dir = Path(args.out) if args.out else Path("results") / sc.name
     log_path = run.log.save(out_dir / f"rcm_{args.controller}.npz")
     figures: list[str] = []
     if not args.no_figures:

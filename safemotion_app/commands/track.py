@@ -49,6 +49,7 @@ def cmd_track(args: Any) -> int:
     from safemotion.exceptions import ArtifactError
     from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
+    from safemotion_app.outputs import check_out_file, locked_file
     from safemotion_app.reach import require_reachable
     from safemotion_app.summary import format_metrics, format_step_time
 
@@ -56,7 +57,13 @@ def cmd_track(args: Any) -> int:
         raise SafemotionError(
             f"--mass-min: {args.mass_min!r} (expected a finite weight >= 0; 0: task off)"
         )
-    scenario = require_reachable(load_scenario(Path(args.file)))
+    scenario = load_scenario(Path(args.file))
+    out = check_out_file(
+        Path(args.out)
+        if args.out
+        else (Path("results") / scenario.name / f"track_{Path(args.plan).stem}.npz")
+    )
+    require_reachable(scenario)
     plan = Plan.load(args.plan)
     if plan.joint_names != scenario.robot.joint_names:
         raise ArtifactError(
@@ -69,15 +76,11 @@ def cmd_track(args: Any) -> int:
             f"{args.plan} was not made for {args.file} (--force to track it anyway):\n  "
             + "\n  ".join(mismatch)
         )
-    log, extra = run_tracking(scenario, plan, args.mass_min, progress=not args.json)
-    if mismatch:
-        log = dataclasses.replace(log, meta={**log.meta, "forced_plan_mismatch": mismatch})
-    out = (
-        Path(args.out)
-        if args.out
-        else (Path("results") / scenario.name / f"track_{Path(args.plan).stem}.npz")
-    )
-    path = log.save(out)
+    with locked_file(out):
+        log, extra = run_tracking(scenario, plan, args.mass_min, progress=not args.json)
+        if mismatch:
+            log = dataclasses.replace(log, meta={**log.meta, "forced_plan_mismatch": mismatch})
+        path = log.save(out)
     checked = evaluate(scenario, log)
     metrics = {**checked.to_json(), **extra, "log": str(path)}
     cycle = checked.cycle_time_s
