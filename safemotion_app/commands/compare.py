@@ -10,6 +10,7 @@ stderr; ``--json`` prints ``metrics.json`` on stdout and nothing else.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -60,27 +61,38 @@ def figures(comp: Any, out_dir: Path) -> list[Path]:
 def cmd_compare(args: Any) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.compare import CONTROLLERS, run_comparison, save_artifacts
+    from safemotion_app.outputs import check_out_dir, locked_dir, staged_dir
     from safemotion_app.reach import require_reachable
     from safemotion_app.report import console_table, write_report
 
     scenario = load_scenario(Path(args.file)).with_planner(
         nodes_per_segment=args.nodes, multistart=args.multistart
     )
+    out_dir = check_out_dir(Path(args.out) if args.out else Path("results") / scenario.name)
     require_reachable(scenario)
-    out_dir = Path(args.out) if args.out else Path("results") / scenario.name
-    comp = run_comparison(
-        scenario,
-        quiet=args.json,
-        controllers=tuple(args.only or CONTROLLERS),
-        plan_dir=out_dir,
-        replan=args.replan,
-    )
-    save_artifacts(comp, out_dir)
-    figs = figures(comp, out_dir)
-    paths = write_report(comp, out_dir, figs)
+    # one writer per folder; the run is written next to it and moved into place when complete
+    with locked_dir(out_dir), staged_dir(out_dir) as stage:
+        comp = run_comparison(
+            scenario,
+            quiet=args.json,
+            controllers=tuple(args.only or CONTROLLERS),
+            plan_dir=out_dir,
+            replan=args.replan,
+        )
+        save_artifacts(comp, stage)
+        try:
+            figs = figures(comp, stage)
+        except Exception as e:  # the runs and the report are written all the same
+            comp.fail("figures", e)
+            figs = []
+        written = write_report(comp, stage, figs)
+    paths = {key: out_dir / p.name for key, p in written.items()}
+    code = 1 if comp.failures else 0
+    for failure in comp.failures:
+        print(f"safemotion compare: {failure}", file=sys.stderr)
     if args.json:
         print(paths["json"].read_text())
-        return 0
+        return code
     print(console_table(json.loads(paths["json"].read_text())))
     print(f"report: {paths['md']}")
-    return 0
+    return code
