@@ -134,9 +134,7 @@ def _fake_log(sc: Any, times: list[float], step_us: np.ndarray | None = None) ->
 
 
 def test_fig5_segment_boundaries_come_from_each_runs_own_segments(tmp_path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    from safemotion_app.figures.local import fig5_figure, plot_fig5, segment_marks
+    from safemotion_app.figures.local import _save, fig5_figure, segment_marks
 
     sc = load_scenario(SCENARIO)
     logs = {"nominal": _fake_log(sc, [0.0, 0.2, 0.3]), "ocp+qp": _fake_log(sc, [0.0, 0.1, 0.25])}
@@ -151,11 +149,10 @@ def test_fig5_segment_boundaries_come_from_each_runs_own_segments(tmp_path: Path
             if gid.startswith("segment|"):
                 _, label, name = gid.split("|")
                 drawn.setdefault(label, {})[name] = float(line.get_xdata()[0])
-    plt.close(fig)
+    out = _save(fig, tmp_path / "fig5.png")  # what plot_fig5 writes
     for label, log in logs.items():
         assert drawn[label] == {seg.name: seg.t0 for seg in log.segments}
     assert drawn["nominal"] != drawn["ocp+qp"]
-    out = plot_fig5(sc, logs, tmp_path / "fig5.png")
     assert out.stat().st_size > 5000
 
 
@@ -244,3 +241,30 @@ def test_cycle_time_bars_carry_their_values(
     monkeypatch.setattr(report, "_save", keep)
     report.plot_cycle_times(comp, tmp_path)  # type: ignore[arg-type]
     assert texts == ["8.088 s", "5.012 s"]
+
+
+def test_active_limits_say_which_poi_binds_with_several_pois() -> None:
+    """rcm_panda has two POIs: the table gives S per POI, and their maximum is the checker's
+    segment safety utilisation (the old single "S", committed metrics.json of the same plan)."""
+    import json
+    from types import SimpleNamespace
+
+    from safemotion_app.compare import Comparison
+    from safemotion_app.report import _utilisation_table, poi_segment_ratios
+
+    sc = load_scenario(ROOT / "scenarios" / "rcm_panda.yaml")
+    res = ROOT / "results" / "rcm_panda"
+    plan = Plan.load(res / "plan_ocp.npz")
+    m = json.loads((res / "metrics.json").read_text())["controllers"]["plan:ocp"]
+    comp = Comparison(sc)
+    comp.plans["ocp"] = SimpleNamespace(artifact=plan)  # type: ignore[assignment]
+    per_poi = poi_segment_ratios(comp, plan, m["segments"])
+    for seg in m["segments"]:
+        assert set(per_poi[seg["name"]]) == {p.name for p in sc.pois}
+        assert max(per_poi[seg["name"]].values()) == pytest.approx(seg["utilisation"]["safety"])
+    lines = _utilisation_table({"controllers": {"plan:ocp": m}}, sc.segment_names(), comp)
+    row = next(line for line in lines if line.startswith("| plan:ocp |"))
+    cells = [c.strip() for c in row.strip("|").split("|")][1:]
+    assert len(cells) == len(sc.segments)
+    for cell in cells:
+        assert "S[tool_tip]" in cell and "S[elbow]" in cell and "S " not in cell
