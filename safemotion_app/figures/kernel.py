@@ -132,11 +132,12 @@ def plot_fig2b(scenario: Scenario, out_dir: Path) -> Path | None:
         with_armature=scenario.with_armature,
     )
     p = scenario.waypoints[wp].translation
+    where = "end" if wp == scenario.sequence[seg + 1] else "start"  # no downward segment: start
     return plot_self_motion(
         sm,
         Path(out_dir) / "fig2b_pick_pose.png",
         f"{robot.name}: m_u of {scenario.pois[0].name} at waypoint {wp} "
-        f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m, end of segment "
+        f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m, {where} of segment "
         f"{scenario.segment_names()[seg]}, u = [{u[0]:.2f}, {u[1]:.2f}, {u[2]:.2f}]",
     )
 
