@@ -247,6 +247,26 @@ def _perp_basis(d: FloatArray) -> tuple[FloatArray, FloatArray]:
     return e1, np.cross(d, e1)
 
 
+#: Every segment may take at least this long [s] (:func:`duration_caps`).
+MIN_DURATION_CAP: float = 60.0
+#: A segment may take this many times the time it needs at the slowest speed the scenario
+#: allows (:func:`duration_caps`).
+DURATION_CAP_FACTOR: float = 10.0
+
+
+def duration_caps(scenario: Scenario) -> FloatArray:
+    """Upper bound of every segment's duration T_i [s] (S,), from the scenario: the segment
+    at the slowest speed the task allows, ``L_i / min(nominal speed, every face's curve at
+    100 kg)``, times :data:`DURATION_CAP_FACTOR`, and at least :data:`MIN_DURATION_CAP`
+    (a fixed 60 s cap made a scenario whose safe speed is low run for 600 s undiagnosed)."""
+    speeds = [float(scenario.spec.task.nominal_speed)]
+    for poi in scenario.pois:
+        speeds += [float(face.curve(100.0)) for face in poi.faces]
+    slow = max(min(speeds), 1e-6)
+    lengths = np.array([scenario.segment_length(i) for i in range(len(scenario.segments))])
+    return np.maximum(MIN_DURATION_CAP, DURATION_CAP_FACTOR * lengths / slow)
+
+
 def exposure_table(scenario: Scenario, grazing_cos: float = 0.05) -> list[list[list[str]]]:
     """Exposure of every face per segment: ``table[i][p][f]`` in {exposed, hidden, grazing}.
 
@@ -329,6 +349,7 @@ class TaskOcp:
         self.n = self.robot.n
         self.K = self.S * self.N + 1
         self.exposure = exposure_table(scenario, options.grazing_cos)
+        self.duration_caps = duration_caps(scenario)
         self.use_safety = options.safety and len(scenario.pois) > 0
         groups = [*default_groups(), *options.extra_groups]
         names = [grp.name for grp in groups]
@@ -557,7 +578,7 @@ class TaskOcp:
             np.tile(lim.q_max, K),
             vmax.reshape(-1, order="F"),
             np.ones(n * S * N),
-            np.full(S, 60.0),
+            self.duration_caps,
         ]
         # the lifted y = M⁻¹ Jvᵀ Jv v are fixed by their equalities: unbounded (a box of ±1e3
         # capped the speed of the light trocar wrists, whose y reach 3e3 at toppra's speed)

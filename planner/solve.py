@@ -24,7 +24,14 @@ from typing import Any
 import numpy as np
 
 from planner.guesses import guess_from_plan, guesses
-from planner.ocp import OcpOptions, OcpResult, TaskOcp, raise_infeasible
+from planner.ocp import (
+    DURATION_CAP_FACTOR,
+    OcpOptions,
+    OcpResult,
+    TaskOcp,
+    duration_caps,
+    raise_infeasible,
+)
 from planner.stats import PlanStats, StartRecord
 from safemotion.artifacts import Plan, Segment, standard_meta
 from safemotion.exceptions import PlannerError
@@ -164,7 +171,8 @@ def diagnose(
     * torque limits: the gravity torque at rest at a waypoint configuration exceeds
       ``(1 - torque_margin) tau_max`` (value: largest ratio - 1);
     * segment durations: even at the joint velocity limits the task frame cannot cover a
-      segment within the longest allowed duration (60 s): ``L / (Σ_j |J_j| v_max_j) > 60 s``.
+      segment within its longest allowed duration (:func:`planner.ocp.duration_caps`):
+      ``L / (Σ_j |J_j| v_max_j) > cap``.
     """
     robot = scenario.robot
     lim = robot.limits
@@ -175,14 +183,24 @@ def diagnose(
         worst = max(worst, float(np.max(np.abs(g) / ((1 - opt.torque_margin) * lim.tau_max))))
     if worst > 1.0:
         out.append(("torque limits", worst - 1.0))
+    caps = duration_caps(scenario)
     for i, (a, _b) in enumerate(scenario.segments):
         J = robot.frame_jacobian(waypoint_q[a], scenario.task_frame)[:3]
         v_cap = float(np.sum(np.linalg.norm(J, axis=0) * lim.v_max))
         t_min = scenario.segment_length(i) / max(v_cap, 1e-12)
-        if t_min > 60.0:
-            out.append(("segment durations", t_min - 60.0))
+        if t_min > caps[i]:
+            out.append(("segment durations", t_min - float(caps[i])))
             break
     return out
+
+
+def _capped(scenario: Scenario, res: OcpResult, ocp: TaskOcp, tol: float = 1e-6) -> list[str]:
+    """The segments whose duration in ``res`` is at its cap (:func:`planner.ocp.duration_caps`)."""
+    return [
+        scenario.segment_names()[i]
+        for i, (T, cap) in enumerate(zip(res.durations, ocp.duration_caps, strict=True))
+        if T / cap >= 1 - tol
+    ]
 
 
 def plan_ocp(
@@ -261,6 +279,9 @@ def plan_ocp(
     if not feasible:
         best = min(runs, key=lambda nr: max([v for _, v in nr[1].worst_groups()] or [0.0]))
         diag = diagnose(scenario, starts[0].waypoint_q, ocp.opt)
+        at_cap = _capped(scenario, best[1], ocp, tol=0.01)
+        if at_cap:
+            diag.insert(0, (f"segment durations (at their cap: {', '.join(at_cap)})", 0.0))
         if diag:
             best[1].violations = {**best[1].violations, **dict(diag)}
         raise_infeasible(
@@ -271,6 +292,14 @@ def plan_ocp(
             first=[g for g, _ in diag],
         )
     name, res = min(feasible, key=lambda nr: nr[1].total_time)
+    capped = _capped(scenario, res, ocp)
+    if capped:
+        raise PlannerError(
+            f"OCP of {scenario.name!r}: segments {', '.join(capped)} reached their duration cap "
+            f"(planner.ocp.duration_caps: {DURATION_CAP_FACTOR:g} x the segment at the slowest "
+            "speed the scenario allows): the task is slower than the planner's time bound",
+            [("segment durations", 0.0)],
+        )
     method = "ocp" if safety else "nosafety"
     rounds: list[dict[str, Any]] = []
     if opt.between_nodes == "refine":

@@ -83,3 +83,25 @@ def test_budget_is_scenario_settable_and_validated() -> None:
     data["planner"]["start_patience"] = 0.5
     with pytest.raises(ScenarioError, match="planner.start_patience"):
         load_scenario_dict(data, "small")
+
+
+def test_duration_caps_come_from_the_scenario_and_a_binding_cap_is_diagnosed() -> None:
+    import planner.ocp as ocp_module
+    import planner.solve as solve_module
+    from planner.ocp import duration_caps
+
+    sc = _two_starts()
+    assert np.all(duration_caps(sc) >= ocp_module.MIN_DURATION_CAP)
+    slow = _small()
+    slow["task"]["nominal_speed"] = 1e-3  # 0.12 m at 1 mm/s: 120 s, times 10
+    np.testing.assert_allclose(duration_caps(load_scenario_dict(slow, "slow")), [1200.0], rtol=1e-6)
+    # a solution at its cap is named, not returned as an optimum
+    from types import SimpleNamespace
+
+    two = load_scenario_dict(slow, "slow")
+    ocp = SimpleNamespace(duration_caps=duration_caps(two))
+    at_cap = SimpleNamespace(durations=np.array([1200.0]))
+    below = SimpleNamespace(durations=np.array([1100.0]))
+    assert solve_module._capped(two, at_cap, ocp) == two.segment_names()
+    assert solve_module._capped(two, below, ocp) == []
+    assert solve_module._capped(two, below, ocp, tol=0.1) == two.segment_names()
