@@ -4,7 +4,8 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 DEMO_SCENARIO := scenarios/pick_place_iiwa.yaml
-DEMO_OUT := results/pick_place_iiwa
+DEMO_OUT := results/demo/pick_place_iiwa
+DEMO_PLANS := results/pick_place_iiwa
 
 SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
 
@@ -18,9 +19,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-# The demo: every controller on the pick-and-place of paper 1, report in results/pick_place_iiwa/
+# The demo: every controller on the pick-and-place of paper 1, report in results/demo/ (git-ignored:
+# the committed results/pick_place_iiwa/ stays as it is); the committed plans are reused when
+# the scenario file and the planner code match (else solved again).
 demo: $(STAMP)
-	$(VENV)/bin/safemotion compare $(DEMO_SCENARIO)
+	mkdir -p $(DEMO_OUT)
+	cp -n $(DEMO_PLANS)/plan_*.npz $(DEMO_OUT)/ 2>/dev/null || true
+	$(VENV)/bin/safemotion compare $(DEMO_SCENARIO) --out $(DEMO_OUT)
 
 # Regenerate the committed reference outputs of every shipped scenario (report.md, metrics.json,
 # metrics.csv, figures; Logs and Plans are written too but not committed).

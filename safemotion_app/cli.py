@@ -75,14 +75,37 @@ def cmd_robots(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title="safemotion robot catalogue")
-    for col in ("name", "joints", "tcp frame", "description", "parameters (defaults)"):
+    table = Table(
+        title="safemotion robot catalogue",
+        caption="limits: range over the joints of |q̇| max, |q̈| max [rad or m per s, s²] and "
+        "|τ| max [N m or N]; per joint: safemotion robots --json",
+    )
+    cols = ("name", "joints", "tcp frame", "description", "parameters (defaults)", "limits")
+    for col in cols:
         table.add_column(col)
     for r in rows:
         params = ", ".join(f"{k}={v:g}" for k, v in r["params"].items()) or "-"
-        table.add_row(r["name"], str(r["n_joints"]), r["tcp_frame"], r["description"], params)
-    Console(width=160).print(table)
+        table.add_row(
+            r["name"],
+            str(r["n_joints"]),
+            r["tcp_frame"],
+            r["description"],
+            params,
+            _limits_text(r["limits"]),
+        )
+    Console(width=190).print(table)
     return 0
+
+
+def _limits_text(limits: dict[str, Any]) -> str:
+    """``v 1.48-1.75, a 10, τ 40-320``: each limit's range over the joints."""
+
+    def span(key: str) -> str:
+        x = np.abs(np.asarray(limits[key], dtype=float))
+        lo, hi = float(x.min()), float(x.max())
+        return f"{lo:.3g}" if np.isclose(lo, hi) else f"{lo:.3g}-{hi:.3g}"
+
+    return f"v {span('v_max')}, a {span('a_max')}, τ {span('tau_max')}"
 
 
 # ---------------------------------------------------------------------------------- check
@@ -128,8 +151,40 @@ def cmd_check(args: argparse.Namespace) -> int:
 DEFAULT_CURVES = ("sphere_surrogate", "iso_force:hand_fingers", "iso_force:chest")
 
 
-def cmd_curves(args: argparse.Namespace) -> int:
+def _curve_by_name(name: str) -> Any:
+    """A builtin curve by its short name (``iso_force:chest``) or by the name its table shows
+    (``iso_force[chest, transient]``, ``sphere_12_5mm_surrogate``,
+    ``energy[<body>/<geometry>]``)."""
+    import re
+
+    from safemotion.exceptions import CurveError
     from safemotion.safety import builtin_curve, curve_from_spec
+    from safemotion.safety.curves import builtin_curve_names
+
+    short = builtin_curve_names()
+    if name in short:
+        return builtin_curve(name)
+    for n in short:
+        curve = builtin_curve(n)
+        if curve.name == name:
+            return curve
+    m = re.fullmatch(r"energy\[([^/\]]+)/([^/\]]+)\]", name)
+    if m:
+        try:
+            return curve_from_spec(
+                {"type": "energy_geometry", "body": m.group(1), "geometry": m.group(2)}
+            )
+        except (CurveError, ValueError) as exc:
+            raise SafemotionError(f"--curve {name!r}: {exc}") from None
+    raise SafemotionError(
+        f"--curve: unknown curve {name!r}; valid: {', '.join(short)}, the names the table "
+        "shows (e.g. sphere_12_5mm_surrogate, iso_force[chest, transient]) or "
+        "energy[<body>/<geometry>] (e.g. energy[unconstrained_hand_forearm/edge])"
+    )
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    from safemotion.safety import curve_from_spec
     from safemotion_app.figures.kernel import plot_curves
 
     curves = []
@@ -138,7 +193,7 @@ def cmd_curves(args: argparse.Namespace) -> int:
 
         curves += list(load_scenario(Path(args.scenario)).curves.values())
     for name in args.curve or ([] if args.scenario else DEFAULT_CURVES):
-        curves.append(builtin_curve(name))
+        curves.append(_curve_by_name(name))
     if not args.scenario and not args.curve:
         curves.append(
             curve_from_spec(
@@ -303,7 +358,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--curve",
         action="append",
-        help="builtin curve name (repeatable), e.g. iso_force:hand_fingers",
+        help="curve (repeatable): a builtin short name (iso_force:hand_fingers) or a name "
+        "the table shows (iso_force[chest, transient], energy[unconstrained_hand_forearm/edge])",
     )
     s.add_argument("--out", help="PNG file")
     s.add_argument("--json", action="store_true")

@@ -423,3 +423,100 @@ def test_mujoco_warnings_write_no_log_file_in_the_working_directory(
     mujoco.mj_step(model, data)
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
     assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------------------
+# C. Command line
+# ----------------------------------------------------------------------------------------
+
+
+def _fake_bound() -> Any:
+    from planner.lower_bound import LowerBound
+
+    return LowerBound(
+        a_kinematic_s=1.2345,
+        a_segments_s=[0.5, 0.7346],
+        a_v_safe_max_m_s=[[0.8], [0.9]],
+        b_nosafety_s=2.5,
+        c_separated_s=2.75,
+        c_segments_s=[1.25, 1.5],
+        b_segments_s=[1.25, 1.5],
+        c_failed_segments=[],
+        lower_bound_s=2.75,
+        time_s=12.345678901,
+    )
+
+
+def test_plan_oracle_out_writes_the_bound_and_prints_its_parts(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import planner.api
+
+    monkeypatch.setattr(planner.api, "lower_bound", lambda sc, verbose=False: _fake_bound())
+    out = tmp_path / "bound.json"
+    code, stdout, err, _ = _run(
+        capsys, "plan", str(SCENARIO), "--method", "oracle", "--out", str(out)
+    )
+    assert code == 0, err
+    written = json.loads(out.read_text())
+    assert written["lower_bound_s"] == 2.75 and written["a_segments_s"] == [0.5, 0.7346]
+    assert "lower bound 2.750 s = max of" in stdout
+    assert "(a) kinematic safety bound 1.234 s (per segment: 0.500, 0.735 s)" in stdout
+    assert "(b) no-safety optimum      2.500 s" in stdout
+    assert "(c) segments separated     2.750 s" in stdout
+    assert "solve_time_s: 12.3\n" in stdout  # rounded
+    assert f"bound_path: {out}" in stdout
+    code, stdout, _, _ = _run(capsys, "plan", str(SCENARIO), "--method", "oracle", "--json")
+    assert code == 0 and json.loads(stdout)["c_separated_s"] == 2.75
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "sphere_surrogate",
+        "sphere_12_5mm_surrogate",
+        "iso_force:chest",
+        "iso_force[chest, transient]",
+        "energy[unconstrained_hand_forearm/edge]",
+    ],
+)
+def test_curves_accepts_the_names_its_table_shows(
+    capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    code, out, err, _ = _run(capsys, "curves", "--curve", name, "--json")
+    assert code == 0, err
+    (curve,) = json.loads(out)["curves"]
+    # the table's name picks the same curve again
+    code, out2, _, _ = _run(capsys, "curves", "--curve", curve["name"], "--json")
+    assert code == 0 and json.loads(out2)["curves"][0]["v_safe_m_s"] == curve["v_safe_m_s"]
+
+
+def test_curves_unknown_name_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err, _ = _run(capsys, "curves", "--curve", "energy[nobody/edge]")
+    assert code == 2 and not out and "nobody" in err
+    code, _, err, _ = _run(capsys, "curves", "--curve", "bogus")
+    assert code == 2 and "energy[<body>/<geometry>]" in err
+
+
+def test_robots_table_shows_limits(capsys: pytest.CaptureFixture[str]) -> None:
+    from safemotion_app.cli import _limits_text
+
+    code, out, _, _ = _run(capsys, "robots")
+    assert code == 0 and "limits" in out and "τ " in out
+    text = _limits_text({"v_max": [1.0, 2.0], "a_max": [10.0, 10.0], "tau_max": [5.0, 50.0]})
+    assert text == "v 1-2, a 10, τ 5-50"
+
+
+def test_make_demo_writes_into_an_ignored_folder() -> None:
+    import re
+    import subprocess
+
+    makefile = (ROOT / "Makefile").read_text()
+    out = re.search(r"^DEMO_OUT := (\S+)$", makefile, re.M)
+    assert out is not None and out.group(1).startswith("results/demo/")
+    demo = makefile[makefile.index("\ndemo:") :].split("\n\n")[0]
+    assert "compare $(DEMO_SCENARIO) --out $(DEMO_OUT)" in demo
+    ignored = subprocess.run(
+        ["git", "check-ignore", "-q", f"{out.group(1)}/metrics.json"], cwd=ROOT, check=False
+    )
+    assert ignored.returncode == 0  # a fresh clone stays clean after make demo

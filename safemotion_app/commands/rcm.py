@@ -122,11 +122,19 @@ def _handle(args: argparse.Namespace, sc: Any, out_dir: Path) -> int:
             )
         )
         return 1 if violations else 0
-    print(format_metrics(metrics))
+    # one RCM line: the checker's summary line ("max force" to 0.01 N) is replaced by it
+    print("\n".join(ln for ln in format_metrics(metrics).splitlines() if not ln.startswith("RCM:")))
+    checker_force = metrics.rcm_max_force_n
     print(
         f"RCM ({args.controller}): max lateral error {s['max_lateral_error_m'] * 1e3:.4f} mm "
-        f"(tolerance {s['lateral_error_tolerance_m'] * 1e3:g} mm), max trocar force "
-        f"{s['max_trocar_force_n']:.4f} N (k = {s['trocar_stiffness_n_m']:g} N/m)"
+        f"(tolerance {s['lateral_error_tolerance_m'] * 1e3:g} mm); max trocar force "
+        f"{s['max_trocar_force_n']:.4f} N simulated (body wall k = "
+        f"{s['trocar_stiffness_n_m']:g} N/m), "
+        + (
+            "-"
+            if checker_force is None
+            else f"{checker_force:.4f} N by the checker (trocar lateral stiffness x max error)"
+        )
     )
     free = s["ee_tracking_rms_free_m"]
     print(
