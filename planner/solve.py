@@ -18,6 +18,7 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
 from typing import Any
 
@@ -117,6 +118,29 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _solve_here(ocp: TaskOcp, x0: np.ndarray, name: str = "start") -> OcpResult:
+    """``ocp.solve`` in this process, Ctrl-C kept: CasADi turns a SIGINT during IPOPT into a
+    failed solve (``NonIpopt_Exception_Thrown``), which would read as a start that did not
+    converge; a flag set by our handler raises KeyboardInterrupt once the solve returns."""
+    if threading.current_thread() is not threading.main_thread():
+        return ocp.solve(x0, name)
+    hit: list[int] = []
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum: int, frame: Any) -> None:
+        hit.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        res = ocp.solve(x0, name)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if hit:
+        raise KeyboardInterrupt
+    return res
+
+
 def _solve_one(name: str, x0: np.ndarray) -> OcpResult:
     assert _OCP is not None
     return _OCP.solve(x0, name)
@@ -144,7 +168,7 @@ def _solve_all(
     if not parallel or workers < 2 or "fork" not in mp.get_all_start_methods():
         out = []
         for name, x0 in starts:
-            out.append(ocp.solve(x0, name))
+            out.append(_solve_here(ocp, x0, name))
             note(out[-1])
         return out
     _OCP = ocp
@@ -393,7 +417,7 @@ def _refine(
         finer = dataclasses.replace(opt, nodes_per_segment=2 * opt.nodes_per_segment)
         ocp = TaskOcp(scenario, finer)
         q, qd, qdd, durations = finer_start(res, 2)
-        new = ocp.solve(ocp.pack(q, durations, qd=qd, qdd=qdd))
+        new = _solve_here(ocp, ocp.pack(q, durations, qd=qd, qdd=qdd))
         if not new.success or new.worst_groups(1e-6):
             rounds[-1]["refine_failed"] = {
                 "nodes_per_segment": finer.nodes_per_segment,

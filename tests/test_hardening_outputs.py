@@ -520,3 +520,29 @@ def test_make_demo_writes_into_an_ignored_folder() -> None:
         ["git", "check-ignore", "-q", f"{out.group(1)}/metrics.json"], cwd=ROOT, check=False
     )
     assert ignored.returncode == 0  # a fresh clone stays clean after make demo
+
+
+class _IpoptLikeOcp:
+    """Its solve swallows Ctrl-C the way CasADi's IPOPT interface does (a failed solve)."""
+
+    def solve(self, x0: Any, name: str = "start") -> str:
+        import os
+        import signal
+
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)
+        except KeyboardInterrupt:
+            return "NonIpopt_Exception_Thrown"
+        return "converged"
+
+
+def test_ctrl_c_during_an_in_process_solve_is_not_a_failed_start() -> None:
+    import signal
+
+    import planner.solve
+
+    before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        planner.solve._solve_here(_IpoptLikeOcp(), None)  # type: ignore[arg-type]
+    assert signal.getsignal(signal.SIGINT) is before
