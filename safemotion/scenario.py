@@ -983,7 +983,7 @@ class Scenario:
         Raises:
             ScenarioError: Unknown waypoint name (lists the valid ones).
             IKError: IK did not converge: the message names the waypoint, its position and
-                the frame (a ``NoSolutionError``: the command line exits 1).
+                the frame (invalid input: the command line exits 2).
         """
         if name not in self.waypoints:
             raise ScenarioError(
