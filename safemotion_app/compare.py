@@ -150,6 +150,14 @@ def run_comparison(
             continue
         _say(quiet, f"\r  {c}: done in {time.perf_counter() - t0:.1f} s")
         comp.runs[c] = Run(c, log, evaluate(scenario, log), _controller_timing(log))
+    if scenario.trocar is not None and any(c in comp.runs for c in LOCAL):
+        comp.notes.append(
+            "the local scheme (nominal, smu, smu+massmin) is paper 1's: a Cartesian impedance "
+            "at the task frame with no trocar constraint and no joint-limit avoidance, so on a "
+            "trocar scenario the shaft leaves the trocar (RCM error) and the joints the task "
+            "leaves free run into their hard stops (limit violations, not finished); paper 2's "
+            "controllers (safemotion rcm) and ocp+qp keep the trocar"
+        )
     from planner.api import cached_plan, lower_bound, make_plan
 
     def plan_for(method: str, start_from: Plan | None = None) -> Plan:
