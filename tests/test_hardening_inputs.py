@@ -13,10 +13,11 @@ from typing import Any
 
 import pytest
 import yaml
+from cli_run import run_cli
 
 from safemotion.exceptions import IKError, NoSolutionError, SafemotionError, ScenarioError
 from safemotion.scenario import MAX_FILE_BYTES, _show, load_scenario
-from safemotion_app.cli import build_parser, main
+from safemotion_app.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "pick_place_iiwa.yaml"
@@ -29,12 +30,7 @@ def _commands_imported() -> None:
     build_parser()
 
 
-def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str, float]:
-    t0 = time.perf_counter()
-    code = main(list(argv))
-    elapsed = time.perf_counter() - t0
-    out, err = capsys.readouterr()
-    return code, out, err, elapsed
+_run = run_cli
 
 
 def _variant(tmp_path: Path, edit: Callable[[dict[str, Any]], Any]) -> Path:

@@ -13,6 +13,7 @@ from typing import Any
 
 import pytest
 import yaml
+from cli_run import run_cli
 
 from safemotion_app.cli import build_parser, main
 
@@ -26,12 +27,7 @@ def _commands_imported() -> None:
     build_parser()  # imports every command module once (timings below exclude it)
 
 
-def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str, float]:
-    t0 = time.perf_counter()
-    code = main(list(argv))
-    elapsed = time.perf_counter() - t0
-    out, err = capsys.readouterr()
-    return code, out, err, elapsed
+_run = run_cli
 
 
 def _variant(
