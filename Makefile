@@ -9,7 +9,7 @@ DEMO_PLANS := results/pick_place_iiwa
 
 SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
 
-.PHONY: demo results readme test bench lint venv clean
+.PHONY: demo results readme claims test bench lint venv clean
 
 venv: $(STAMP)
 
@@ -36,6 +36,11 @@ results: $(STAMP)
 # Rewrite the README's generated results sections from results/*/metrics.json
 readme: $(STAMP)
 	$(PY) -m safemotion_app.readme
+
+# Check the papers' claims (results/claims/claims.md and claims.json; claims 4-5 read the
+# committed results/*/metrics.json, the others are computed live, about a minute in all)
+claims: $(STAMP)
+	$(VENV)/bin/safemotion reproduce
 
 test: $(STAMP)
 	$(PY) -m pytest
