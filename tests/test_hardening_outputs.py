@@ -347,11 +347,19 @@ def test_ctrl_c_terminates_the_forked_start_pool() -> None:
 
     if "fork" not in mp.get_all_start_methods() or (os.cpu_count() or 1) < 2:
         pytest.skip("the starts run in a forked pool only with fork and >= 2 cores")
+    # Python's Ctrl-C handler, also when the suite was started with SIGINT ignored (a
+    # background job of a non-interactive shell inherits SIG_IGN: then no KeyboardInterrupt)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT])
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     t0 = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        planner.solve._solve_all(_SlowOcp(), [("a", None), ("b", None)], parallel=True)  # type: ignore[arg-type]
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            planner.solve._solve_all(_SlowOcp(), [("a", None), ("b", None)], parallel=True)  # type: ignore[arg-type]
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     assert time.perf_counter() - t0 < 4
     deadline = time.time() + 2
     while mp.active_children() and time.time() < deadline:
