@@ -274,11 +274,7 @@ def claim_goal_search() -> Record:
 # ----------------------------------------------------------------------------- claim 3
 def claim_friction() -> Record:
     """P1 §III-A/B: under joint friction the gradient scheme stalls at a maximum."""
-    import pinocchio as pin
-
-    from qpctrl.local.impedance import CartesianImpedance
-    from qpctrl.local.massmin import MassMinimizer
-    from qpctrl.sim.simulator import SimOptions, Simulator
+    from qpctrl.local.scheme import hold_minimising
 
     robot, rm, sm, _ = _pick_landscape()
     top = max((e for e in sm.extrema if e.kind == "max" and e.reachable), key=lambda e: e.m_u_kg)
@@ -287,19 +283,7 @@ def claim_friction() -> Record:
     seconds = 1.5
 
     def hold(variant: str) -> np.ndarray:
-        sim = Simulator(robot, "tcp", SimOptions(friction=True))
-        sim.reset(q0)
-        imp = CartesianImpedance(robot, "tcp")
-        mm = MassMinimizer(robot, "tcp", "tcp", rm, variant)
-        pose = pin.SE3(*robot.frame_pose(q0, "tcp")[::-1])
-        q, qd = sim.measure()
-        mm.restart(q, U_DOWN, pose)
-        for _ in range(int(seconds / sim.options.dt)):
-            q, qd = sim.measure()
-            tau, terms = imp.terms(q, qd, pose, np.zeros(6), np.zeros(6))
-            target = pin.SE3(terms.rotation, terms.position)
-            sim.step(tau + mm.torque(q, qd, U_DOWN, target, terms.project))
-        return np.asarray(sim.true_state()[0])
+        return hold_minimising(robot, rm, variant, q0, U_DOWN, seconds, friction=True)
 
     m0 = rm.mass(q0, "tcp", U_DOWN)
     q_grad, q_pot = hold("gradient"), hold("potential")

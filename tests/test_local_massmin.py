@@ -10,8 +10,8 @@ import pinocchio as pin
 import pytest
 
 from qpctrl.local.impedance import CartesianImpedance
-from qpctrl.local.massmin import GoalSearch, MassMinimizer, SearchConfig
-from qpctrl.sim.simulator import SimOptions, Simulator
+from qpctrl.local.massmin import GoalSearch, SearchConfig
+from qpctrl.local.scheme import hold_minimising
 from safemotion.reflected_mass import ReflectedMass
 from safemotion.scenario import load_scenario
 from safemotion.selfmotion import trace_self_motion
@@ -148,20 +148,7 @@ def _hold_with(
     robot, rm, variant: str, q0: np.ndarray, seconds: float, friction: bool = True
 ) -> np.ndarray:
     """Hold the tcp pose of q0 (friction in the simulation or not); minimise m_u in -z0."""
-    sim = Simulator(robot, "tcp", SimOptions(friction=friction))
-    sim.reset(q0)
-    imp = CartesianImpedance(robot, "tcp")
-    mm = MassMinimizer(robot, "tcp", "tcp", rm, variant)
-    pose = pin.SE3(*robot.frame_pose(q0, "tcp")[::-1])
-    q, qd = sim.measure()
-    mm.restart(q, U, pose)
-    for _ in range(int(seconds / sim.options.dt)):
-        q, qd = sim.measure()
-        tau, terms = imp.terms(q, qd, pose, np.zeros(6), np.zeros(6))
-        target = pin.SE3(terms.rotation, terms.position)
-        tau = tau + mm.torque(q, qd, U, target, terms.project)
-        sim.step(tau)
-    return sim.true_state()[0]
+    return hold_minimising(robot, rm, variant, q0, U, seconds, friction)
 
 
 def test_friction_stalls_the_gradient_scheme_but_not_the_potential(landscape) -> None:

@@ -36,7 +36,7 @@ from qpctrl.local.reference import CartesianReference
 from qpctrl.sim.simulator import SimOptions, Simulator, StepOutput, run_closed_loop
 from safemotion.artifacts import Log, Segment, standard_meta
 from safemotion.exceptions import SafemotionError, unknown_choice
-from safemotion.model import LWA
+from safemotion.model import LWA, RobotModel
 from safemotion.reflected_mass import ReflectedMass
 from safemotion.scenario import Scenario
 
@@ -210,6 +210,34 @@ class LocalController:
             tau = np.clip(tau, -self.tau_max, self.tau_max)
         values["tau_saturated"] = float(saturated)
         return StepOutput(tau=tau, done=ref.done, poi=smu.poi, values=values)
+
+
+def hold_minimising(
+    robot: RobotModel,
+    rm: ReflectedMass,
+    variant: str,
+    q0: np.ndarray,
+    u: np.ndarray,
+    seconds: float,
+    friction: bool = True,
+) -> np.ndarray:
+    """Hold the tcp pose of ``q0`` with the Cartesian impedance while the null-space
+    reflected-mass minimisation (``variant``: gradient or potential) lowers m_u in the world
+    direction ``u`` (3,), for ``seconds`` [s] in MuJoCo (joint friction on or off); the
+    final configuration (n,) (paper 1 §III: the gradient stalls under friction)."""
+    sim = Simulator(robot, "tcp", SimOptions(friction=friction))
+    sim.reset(q0)
+    imp = CartesianImpedance(robot, "tcp")
+    mm = MassMinimizer(robot, "tcp", "tcp", rm, variant)
+    pose = pin.SE3(*robot.frame_pose(q0, "tcp")[::-1])
+    q, qd = sim.measure()
+    mm.restart(q, u, pose)
+    for _ in range(int(seconds / sim.options.dt)):
+        q, qd = sim.measure()
+        tau, terms = imp.terms(q, qd, pose, np.zeros(6), np.zeros(6))
+        target = pin.SE3(terms.rotation, terms.position)
+        sim.step(tau + mm.torque(q, qd, u, target, terms.project))
+    return np.asarray(sim.true_state()[0])
 
 
 def nominal_duration(scenario: Scenario) -> float:
