@@ -2,7 +2,9 @@
 
 Layout: a header row ``t,q_1,...,q_n`` and optionally ``qd_1,...,qd_n`` and
 ``qdd_1,...,qdd_n`` (1-based, in the robot's joint order as ``safemotion robots --json``
-lists it), then one row per sample; time [s] strictly increasing, SI units.
+lists it), then one row per sample; time [s] strictly increasing, SI units. Lines whose
+first non-blank character is ``#`` are comments (``safemotion export`` puts the joint
+names, the scenario and the checker's verdict there) and are skipped by the reader.
 
 :func:`read_csv` turns such a file into a :class:`~safemotion.artifacts.Plan` the checker
 can judge: ``linear`` interpolation between rows; derivatives that are absent are
@@ -18,10 +20,12 @@ from __future__ import annotations
 import csv
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import NDArray
 
 from safemotion.artifacts import Plan, Segment
 from safemotion.exceptions import ArtifactError
@@ -30,11 +34,20 @@ from safemotion.metrics import accelerations_from_velocities, velocities_from_po
 from safemotion.model import RobotModel
 from safemotion.scenario import Scenario
 
-__all__ = ["header", "infer_segments", "read_csv", "write_csv"]
+FloatArray = NDArray[np.float64]
+
+__all__ = ["COMMENT", "header", "infer_segments", "read_csv", "sample_times", "write_csv"]
 
 #: A waypoint is reached at the first sample within this distance [m] of the closest
 #: approach inside its arrival window (and left at the last such sample).
 CLOSEST_APPROACH_TOL = 1e-9
+
+#: A line whose first non-blank character is this is a comment.
+COMMENT = "#"
+
+#: Grid instants closer than this [s] to a segment boundary or to the final time are
+#: replaced by that instant (one row per instant, the waypoint times exact).
+SAME_INSTANT_TOL = 1e-9
 
 
 def header(n: int, derivatives: bool = True) -> list[str]:
@@ -45,23 +58,46 @@ def header(n: int, derivatives: bool = True) -> list[str]:
     return cols
 
 
+def sample_times(plan: Plan, dt: float | None = None) -> FloatArray:
+    """The instants [s], shape (M,), at which :func:`write_csv` samples ``plan``: with
+    ``dt`` [s] the grid ``t[0] + k dt`` (``k = 0, 1, ...`` while before ``t[-1]``), the
+    segment boundaries and the final time ``t[-1]``, exactly (so that the waypoint times
+    survive; a grid instant within :data:`SAME_INSTANT_TOL` of one of them gives way to it);
+    without ``dt`` the plan's knots."""
+    if dt is None:
+        return np.array(plan.t, dtype=np.float64)
+    grid = np.arange(0.0, plan.duration, dt) + plan.t[0]
+    bounds = np.unique([float(plan.t[-1])] + [x for s in plan.segments for x in (s.t0, s.t1)])
+    fence = np.concatenate([[-np.inf], bounds, [np.inf]])
+    i = np.searchsorted(fence, grid)  # fence[i - 1] < grid <= fence[i]
+    near = np.minimum(grid - fence[i - 1], fence[i] - grid) <= SAME_INSTANT_TOL
+    t = np.unique(np.concatenate([grid[~near], bounds]))
+    keep = np.concatenate([[True], np.diff(t) > SAME_INSTANT_TOL])  # one row per instant
+    return np.asarray(t[keep], dtype=np.float64)
+
+
 def write_csv(
-    plan: Plan, path: str | os.PathLike[str], robot: RobotModel, dt: float | None = None
+    plan: Plan,
+    path: str | os.PathLike[str],
+    robot: RobotModel,
+    dt: float | None = None,
+    comments: Sequence[str] = (),
 ) -> Path:
     """Write ``plan`` (robot joint order) as CSV, atomically; returns the path. ``dt`` [s]:
-    sample it every ``dt`` plus at its segment boundaries (exactly, so that the waypoint
-    times survive), else write its knots."""
+    sample it every ``dt`` plus at its segment boundaries and its final time
+    (:func:`sample_times`), else write its knots. ``comments``: lines written first, each
+    prefixed with ``# `` (one line each: no newlines)."""
+    for line in comments:
+        if "\n" in line or "\r" in line:
+            raise ArtifactError(f"write_csv: a comment line holds a line break: {line!r}")
     idx = [plan.joint_names.index(name) for name in robot.joint_names]
-    t = plan.t
-    if dt is not None:
-        grid = np.arange(0.0, plan.duration, dt) + plan.t[0]
-        bounds = [x for s in plan.segments for x in (s.t0, s.t1)]
-        t = np.unique(np.concatenate([grid, [plan.t[-1]], bounds]))
-        t = t[np.concatenate([[True], np.diff(t) > 1e-9])]  # one row per instant
+    t = sample_times(plan, dt)
     q, qd, qdd = plan.sample(t)
     rows = np.column_stack((t, q[:, idx], qd[:, idx], qdd[:, idx]))
     out = Path(path)
     with atomic_path(out) as tmp, open(tmp, "w", newline="") as f:
+        for line in comments:
+            f.write(f"{COMMENT} {line}\r\n")  # the csv module's line ending
         w = csv.writer(f)
         w.writerow(header(robot.n))
         w.writerows([[repr(float(x)) for x in row] for row in rows])
@@ -71,6 +107,9 @@ def write_csv(
 def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
     """Read a trajectory CSV (module docstring) for ``robot``.
 
+    Comment lines (first non-blank character ``#``) are skipped wherever they are; line
+    numbers in the errors are the file's.
+
     Raises:
         ArtifactError: unreadable file, a header that is not ``t,q_1..q_n[,qd_..][,qdd_..]``
             for the robot's n joints, a value that is not a finite number, fewer than two
@@ -79,9 +118,12 @@ def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
     p = Path(path)
     try:
         with open(p, newline="") as f:
-            rows = list(csv.reader(f))
+            lines = f.read().splitlines()
     except (OSError, UnicodeDecodeError) as exc:
         raise ArtifactError(f"{p}: cannot read the trajectory CSV: {exc}") from None
+    numbered = [(i, s) for i, s in enumerate(lines, start=1) if not _is_comment(s)]
+    rows = list(csv.reader([s for _, s in numbered]))
+    line_no = [i for i, _ in numbered]  # the file line of each row
     if not rows:
         raise ArtifactError(f"{p}: empty file; expected a header row {','.join(header(1, False))}")
     head = [c.strip() for c in rows[0]]
@@ -96,21 +138,22 @@ def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
             f"{robot.joint_names}: expected t,q_1..q_{n} [,qd_1..qd_{n} [,qdd_1..qdd_{n}]]"
         )
     data = np.empty((len(rows) - 1, len(head)))
-    for i, row in enumerate(rows[1:], start=2):
+    for k, row in enumerate(rows[1:]):
+        i = line_no[k + 1]
         if len(row) != len(head):
             raise ArtifactError(f"{p}: line {i} has {len(row)} values, the header {len(head)}")
         try:
-            data[i - 2] = [float(x) for x in row]
+            data[k] = [float(x) for x in row]
         except ValueError:
             raise ArtifactError(f"{p}: line {i}: a value is not a number") from None
     if data.shape[0] < 2:
         raise ArtifactError(f"{p}: {data.shape[0]} samples; a trajectory needs at least two")
     if not np.all(np.isfinite(data)):
-        i = int(np.argwhere(~np.isfinite(data))[0, 0]) + 2
+        i = line_no[int(np.argwhere(~np.isfinite(data))[0, 0]) + 1]
         raise ArtifactError(f"{p}: line {i}: a value is not finite")
     t = data[:, 0]
     if np.any(np.diff(t) <= 0):
-        i = int(np.argmax(np.diff(t) <= 0)) + 3
+        i = line_no[int(np.argmax(np.diff(t) <= 0)) + 2]
         raise ArtifactError(f"{p}: line {i}: time does not increase (t must strictly increase)")
     q = data[:, 1 : n + 1]
     derived = []
@@ -137,6 +180,10 @@ def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
         interpolation="linear",
         meta={"source": str(p), "reconstructed": derived, "tau": "inverse dynamics"},
     )
+
+
+def _is_comment(line: str) -> bool:
+    return line.lstrip().startswith(COMMENT)
 
 
 def infer_segments(scenario: Scenario, plan: Plan) -> list[Segment]:
