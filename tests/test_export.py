@@ -16,9 +16,10 @@ from cli_run import run_cli
 from plans import joint_plan
 
 from safemotion.artifacts import Plan, Segment
+from safemotion.exceptions import ArtifactError
 from safemotion.export import sample_plan
 from safemotion.scenario import Scenario, load_scenario
-from safemotion.trajectory_csv import read_csv, sample_times
+from safemotion.trajectory_csv import header, read_csv, sample_times
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "pick_place_iiwa.yaml"
@@ -66,7 +67,7 @@ def case(tmp_path_factory: pytest.TempPathFactory) -> Case:
     path.write_text(yaml.safe_dump(data))
     sc = load_scenario(path)
     qs = [sc.waypoint_configuration(name) for name in sc.sequence]
-    plan = joint_plan(sc.robot, qs, sc.sequence, [3.0], dt=0.01)
+    plan = joint_plan(sc.robot, qs, sc.sequence, [2.5], dt=0.01)
     rev = slice(None, None, -1)  # the export must put the robot's joint order back
     plan = dataclasses.replace(
         plan,
@@ -146,7 +147,7 @@ def test_json_reads_back(case: Case, capsys: pytest.CaptureFixture[str], tmp_pat
     assert h["limits"]["v_max"] == case.scenario.robot.limits.as_dict()["v_max"]
     assert h["limits"]["control_margin"] == 0.05
     t = np.array(doc["t"])
-    assert np.array_equal(t, sample_times(Plan.load(case.safe), 1 / 500)) and len(t) == 1501
+    assert np.array_equal(t, sample_times(Plan.load(case.safe), 1 / 500)) and len(t) == 1251
     for key, want in zip(("q", "qd", "qdd"), _expected(case, t), strict=True):
         got = np.array(doc[key])
         assert got.shape == (len(t), case.scenario.robot.n)
@@ -268,12 +269,12 @@ def test_bad_out_exits_2_before_any_work(
 
 def test_read_csv_skips_comment_lines(case: Case, tmp_path: Path) -> None:
     n = case.scenario.robot.n
-    head = ",".join(["t"] + [f"q_{j}" for j in range(1, n + 1)])
-    row = ",".join(["0"] * (n + 1))
+    head = ",".join(header(n))  # with derivatives: nothing to reconstruct
+    row = ",".join(["0"] * (3 * n + 1))
     path = tmp_path / "c.csv"
     path.write_text(f"# one\n  # two\n{head}\n{row}\n# between\n1{row[1:]}\n")
     plan = read_csv(path, case.scenario.robot)
     assert plan.t.tolist() == [0.0, 1.0]
     path.write_text(f"# one\n{head}\n{row}\n# between\n0{row[1:]}\n")
-    with pytest.raises(Exception, match="line 5: time does not increase"):
+    with pytest.raises(ArtifactError, match="line 5: time does not increase"):
         read_csv(path, case.scenario.robot)

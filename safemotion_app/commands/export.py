@@ -113,6 +113,11 @@ def cmd_export(args: argparse.Namespace) -> int:
     mismatch = scenario.mismatch(plan.meta)
     if mismatch:
         reasons.append(f"made for another scenario than {scenario.path}: " + "; ".join(mismatch))
+    if reasons and not args.force:  # refused before the checker's work
+        raise ExportError(
+            f"{plan_path}: not exported: {reasons[0]} (--force to export it anyway; the file "
+            "then says so)"
+        )
     checked = evaluate(scenario, plan)
     why = refusal(checked)
     if why:
