@@ -54,18 +54,21 @@ accelerations (box), durations. The rows of ``g`` are *constraint groups*
 A violated row is reported under its group's label (``OcpResult.violations``,
 :func:`raise_infeasible`).
 
-Face exposure: fixed per segment from the scenario's direction of motion. For a POI at the
-task frame, the frame moves along the segment direction ``d`` (tube) with its orientation held,
-so a face with world axis ``a`` is *exposed* when ``d·a > grazing_cos``, *hidden* when
-``d·a < −grazing_cos`` and *grazing* otherwise. Hidden faces get no speed limit but the
-prediction is enforced: ``v·a <= −hidden_slope |v|²`` at the same evaluation points (a margin
-of ``hidden_slope`` [s/m] on the cosine, so the sign of ``v·a`` cannot flip between points).
-Grazing faces (a horizontal move with a downward edge) are treated as exposed: with a dense
-checker that counts a face as exposed at a cosine of 1e-9, a grazing face *is* exposed by
-rounding alone, so anything else would be a plan that only looks safe. POIs at other frames
-move in directions the task does not prescribe: all their faces count as exposed. A smooth
-exposure weighting was rejected because it makes the safety constraint non-smooth at the
-switching cosine and either exposes too much or admits exposures the checker counts.
+Face exposure: fixed per segment from the scenario's direction of motion, by the checker's
+rule (:mod:`safemotion.safety.poi`: a face is exposed when the motion lies in its cone,
+``cos(angle(v, a)) > c_f`` with ``c_f = face.exposure_cos``). For a POI at the task frame, the
+frame moves along the segment direction ``d`` (tube) with its orientation held, so a face with
+world axis ``a`` is *exposed* when ``d·a > c_f + grazing_cos``, *hidden* when
+``d·a < c_f − grazing_cos`` and *grazing* otherwise. Hidden faces get no speed limit but the
+prediction is enforced: ``v·a <= (c_f − grazing_cos) n(v)`` at the same evaluation points, with
+``n(v)`` a smooth bound of ``|v|`` from the safe side (``sqrt(|v|² + ε²) − ε`` below it when
+the factor is positive, ``sqrt(|v|² + ε²)`` above it when negative; ε = 1 mm/s), so the
+motion stays ``grazing_cos`` outside the cone, the controller's margin. Grazing faces are
+treated as exposed: a motion that close to the cone's edge may enter it by tracking error
+alone, so anything else would be a plan that only looks safe. POIs at other frames move in
+directions the task does not prescribe: all their faces count as exposed. A smooth exposure
+weighting was rejected because it makes the safety constraint non-smooth at the switching
+cosine and either exposes too much or admits exposures the checker counts.
 
 Cost: ``Σ T_i + regularisation · Σ_i h_i Σ_k |q̈_k / a_max|² / n`` (small, documented: it
 removes the acceleration chattering of a pure minimum-time problem on the singular arcs where
@@ -126,8 +129,8 @@ class OcpOptions:
         solver: The NLP solver (CasADi ``nlpsol`` plugin; ``ipopt``).
         between_nodes: ``check`` or ``refine`` (:func:`planner.solve.plan_ocp`).
         safety: Enforce the safety constraints (False: the no-safety optimum).
-        grazing_cos: Cosine [-] below which a face counts as grazing (treated as exposed).
-        hidden_slope: Margin [s/m] of the hidden-face condition ``v·a <= -slope |v|²``.
+        grazing_cos: Margin [-] in cosine around a face's cone edge: grazing (treated as
+            exposed) within it, and a hidden face's motion is kept this far outside the cone.
         midpoints: Intermediate checks between the nodes (safety, cone, RCM; positions at
             the interval midpoints).
         checks_per_interval: Check points per interval (at fractions j / (m + 1)).
@@ -161,7 +164,6 @@ class OcpOptions:
     between_nodes: str
     safety: bool = True
     grazing_cos: float = 0.05
-    hidden_slope: float = 0.05
     midpoints: bool = True
     checks_per_interval: int = 3
     jerk_regularisation: float = 1e-3
@@ -283,7 +285,7 @@ def exposure_table(scenario: Scenario, grazing_cos: float = 0.05) -> list[list[l
                 if face.axis is None or poi.frame != scenario.task_frame:
                     faces.append("exposed")
                     continue
-                c = float(d @ (R_task @ face.axis))
+                c = float(d @ (R_task @ face.axis)) - face.exposure_cos
                 faces.append(
                     "exposed" if c > grazing_cos else "hidden" if c < -grazing_cos else "grazing"
                 )

@@ -78,11 +78,14 @@ List (at least one) of points of interest, names unique:
 ``frame`` *(required)*
     A frame of the robot; the point is its origin.
 ``faces`` *(required)*
-    List (at least one) of ``{axis, curve, name}``: ``axis`` is the outward direction of the
-    face in the POI frame (3 numbers, non-zero, normalised by the loader; ``null`` or omitted:
-    a face exposed in every direction); ``curve`` *(required)* is a name from ``curves``;
-    ``name`` an optional label. A face is exposed when the point moves with a positive
-    component along its axis; the safe speed is the lowest curve of the exposed faces.
+    List (at least one) of ``{axis, curve, name, cone_deg}``: ``axis`` is the outward direction
+    of the face in the POI frame (3 numbers, non-zero, normalised by the loader; ``null`` or
+    omitted: a face exposed in every direction); ``curve`` *(required)* is a name from
+    ``curves``; ``name`` an optional label; ``cone_deg`` [deg] (85, in (0, 90]) the half-angle
+    of the face's exposure cone. A face is exposed when the point moves inside its cone (angle
+    between the velocity and the axis below ``cone_deg``; 90: any positive component along the
+    axis); the safe speed is the lowest curve of the exposed faces. Why a cone and why 85°:
+    :mod:`safemotion.safety.poi`.
 
 ``task`` *(required)*
 ~~~~~~~~~~~~~~~~~~~~~
@@ -296,7 +299,7 @@ from safemotion.ik import solve_ik
 from safemotion.model import RobotModel
 from safemotion.path import TimeLaw
 from safemotion.robots import DEFAULT_PARAMS, load_robot, robot_names
-from safemotion.safety import POI, Face, SafetyCurve, curve_from_spec
+from safemotion.safety import DEFAULT_CONE_DEG, POI, Face, SafetyCurve, curve_from_spec
 
 __all__ = [
     "BETWEEN_NODES",
@@ -542,6 +545,7 @@ class FaceSpec(_Spec):
     axis: Direction | None = None
     curve: Name
     name: str = ""
+    cone_deg: _range(0.0, 90.0, "deg", strict_lo=True) = DEFAULT_CONE_DEG  # type: ignore[valid-type]
 
     @field_validator("axis")
     @classmethod
@@ -1579,7 +1583,9 @@ class _Semantics:
             for j, fs in enumerate(ps.faces):
                 path = f"pois[{i}].faces[{j}].curve"
                 if fs.curve in self.curves:
-                    faces.append(Face(fs.axis, self.curves[fs.curve], name=fs.name))
+                    faces.append(
+                        Face(fs.axis, self.curves[fs.curve], name=fs.name, cone_deg=fs.cone_deg)
+                    )
                 elif fs.curve not in self.spec.curves:
                     valid = ", ".join(self.spec.curves)
                     self.add(path, f"unknown curve {fs.curve!r}", f"a name from curves: {valid}")

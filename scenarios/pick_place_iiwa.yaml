@@ -52,16 +52,17 @@ curves:
     geometry: edge
 
 # Points of interest: robot points that may hit a person. A face is "exposed" when the point
-# moves with a positive component along the face's axis (given in the POI frame); only exposed
-# faces limit the speed.
+# moves inside its exposure cone: within cone_deg (default 85) of the face's axis, given in the
+# POI frame; only exposed faces limit the speed. A motion outside the cone approaches with less
+# than cos(85 deg) = 8.7 % of its speed along the axis (README: "The exposure cone").
 pois:
   - name: gripper_tip
     frame: tcp                     # a frame of the robot; the point is its origin
     faces:
       # The gripper's fingertips form a sharp edge along +z of the tcp frame (the tool axis).
       # With the gripper pointing down, the face is exposed on the downward moves 1->2 and
-      # 3->4; on the upward and horizontal moves it is not (a blunt face could be added with
-      # axis: null, exposed in every direction).
+      # 3->4; on the upward and horizontal moves (90 deg or more from the axis) it is not (a
+      # blunt face could be added with axis: null, exposed in every direction).
       - {axis: [0, 0, 1], curve: edge_upper_arm, name: fingertip_edge}
 
 # The task: waypoints of the tcp frame in the world, and the order in which they are visited.

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import types
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,15 +162,62 @@ def test_poi_from_spec() -> None:
         POI.from_spec({"name": "x", "frame": "f", "faces": [], "colour": 1})
 
 
-def test_grazing_tolerance_only_adds_exposure() -> None:
-    """A controller's grazing tolerance counts a face perpendicular to the motion as exposed;
-    with tolerance 0 the rule is the checker's."""
-    from safemotion.safety import POI, Face, curve_from_spec
+def _cos_direction(c: float) -> np.ndarray:
+    """Unit direction in the x-z plane whose cosine with +z is ``c``."""
+    return np.array([math.sqrt(1.0 - c * c), 0.0, c])
 
-    curve = curve_from_spec({"type": "energy", "E_max_J": 0.2, "m_H_kg": 40.0})
-    poi = POI("tip", "tcp", [Face([0.0, 0.0, 1.0], curve)])
-    R = np.eye(3)
-    sideways = np.array([1.0, 0.0, -1e-3])  # almost perpendicular, slightly away from +z
-    assert poi.safe_speed(5.0, R, sideways) == float("inf")
-    assert poi.safe_speed(5.0, R, sideways, grazing_cos=0.05) == pytest.approx(curve(5.0))
-    assert poi.safe_speed(5.0, R, -sideways, grazing_cos=0.05) == pytest.approx(curve(5.0))
+
+@pytest.mark.parametrize(
+    ("angle_deg", "checker", "controller"),
+    [
+        (0.0, True, True),
+        (84.0, True, True),  # inside the 85° cone
+        (86.0, False, True),  # outside it, but within the controller's 0.05 margin
+        (88.5, False, False),  # beyond the margin too
+        (89.99, False, False),  # a sideways plan that deviates by 0.01°: not exposed
+        (90.0, False, False),
+        (95.0, False, False),
+    ],
+)
+def test_exposure_cone_at_small_angles(angle_deg: float, checker: bool, controller: bool) -> None:
+    """Issue 19: the exposure rule is a cone (85° by default), not a knife edge at cos = 0; the
+    checker (``exposed``, ``safe_speed``), the controller (``poi_safe_speed`` with its grazing
+    margin, the rule the compiled step uses too) agree on it and the controller is the stricter."""
+    from qpctrl.wbc.step import NUMPY, PoiData, poi_safe_speed
+
+    poi = POI("tip", "tcp", [Face([0.0, 0.0, 1.0], SHARP)])
+    u = _cos_direction(math.cos(math.radians(angle_deg)))
+    assert poi.exposed(I3, u).tolist() == [checker]
+    assert poi.safe_speed(3.0, I3, 0.7 * u) == (pytest.approx(SHARP(3.0)) if checker else math.inf)
+    frame = types.SimpleNamespace(R=I3)
+    data = PoiData(poi=poi, frame=frame, u=u, m_u=3.0)  # type: ignore[arg-type]
+    poi_safe_speed(data, 0.05, NUMPY)
+    assert np.isfinite(data.v_safe) == controller
+    assert poi.safe_speed(3.0, I3, u, grazing_cos=0.05) == float(data.v_safe)
+
+
+def test_cone_of_90_degrees_is_the_knife_edge() -> None:
+    """``cone_deg: 90`` exposes a face at any positive cosine (above EXPOSURE_TOL); the cone
+    is validated."""
+    edge = POI("tip", "tcp", [Face([0.0, 0.0, 1.0], SHARP, cone_deg=90.0)])
+    assert edge.exposed(I3, _cos_direction(1e-6)).tolist() == [True]
+    assert edge.exposed(I3, _cos_direction(0.0)).tolist() == [False]
+    narrow = POI("tip", "tcp", [Face([0.0, 0.0, 1.0], SHARP, cone_deg=30.0)])
+    assert narrow.exposed(I3, _cos_direction(math.cos(math.radians(31.0)))).tolist() == [False]
+    for bad in (0.0, -5.0, 90.5, float("nan")):
+        with pytest.raises(CurveError, match="cone_deg"):
+            Face([0.0, 0.0, 1.0], SHARP, cone_deg=bad)
+
+
+def test_planner_exposure_table_uses_the_cone() -> None:
+    """The planner's exposure table classifies by the same cone: on pick_place_iiwa the
+    fingertip edge (axis down) is exposed on the downward moves, hidden on the upward and the
+    sideways ones (at 90° from the axis, 5° outside the 85° cone: beyond the 0.05 margin)."""
+    from planner.ocp import exposure_table
+    from safemotion.scenario import load_scenario
+
+    sc = load_scenario(Path(__file__).parents[1] / "scenarios" / "pick_place_iiwa.yaml")
+    kinds = [seg[0][0] for seg in exposure_table(sc)]
+    dz = [float(sc.segment_direction(i)[2]) for i in range(len(sc.segments))]
+    for kind, z in zip(kinds, dz, strict=True):
+        assert kind == ("exposed" if z < -0.5 else "hidden"), (kinds, dz)

@@ -70,7 +70,7 @@ def test_safe_speed_row_is_the_speed_after_one_step() -> None:
     ctrl, q0 = _controller("pick_place_iiwa")
     robot, dt = ctrl.robot, ctrl.dt
     checked = 0
-    for q, qd, acc in _random_states(q0, 0.1, 10, seed=8):
+    for q, qd, acc in _random_states(q0, 0.1, 20, seed=8):
         d = ctrl.step_data(q, qd, 0)
         for i, poi in enumerate(d.pois):
             rows = SafeSpeed(i, margin=1.0, recovery_deceleration=0.0, dt=dt).rows(d, NUMPY)

@@ -5,8 +5,9 @@ For POI p and face f with curve c: ``c.speed_residual(k s, k w) <= 0`` with ``s 
 ``w = (Jvᵀ v)ᵀ y``, ``M(q) y = Jvᵀ v`` and ``k = (1 − safety_margin)⁻²`` (the curve's
 condition at speed ``|v| / (1 − margin)``). ``M y`` is ``RNEA(q, 0, y)`` without gravity
 (O(n), much smaller than the twin's mass matrix). Hidden faces (exposure table of
-:mod:`planner.ocp`) get no speed limit but ``v·a + hidden_slope |v|² <= 0``. At rest nodes
-both are off: the residual's gradient vanishes there and it holds trivially.
+:mod:`planner.ocp`) get no speed limit but ``v·a − (c_f − grazing_cos) n(v) <= 0``: the motion
+stays outside the face's exposure cone by the controller's margin (``n``: :func:`hidden_row`).
+At rest nodes both are off: the residual's gradient vanishes there and it holds trivially.
 """
 
 from __future__ import annotations
@@ -23,6 +24,18 @@ if TYPE_CHECKING:
 
 RESIDUAL_SCALE = 0.0625
 """The residual in units of (0.5 m/s)⁴ (O(1) near the limit)."""
+
+SPEED_SMOOTHING = 1e-3
+"""ε [m/s] of the smooth speed bounds ``sqrt(|v|² + ε²) (− ε)`` of the hidden-face row."""
+
+
+def hidden_row(va: Any, s: Any, factor: float) -> Any:
+    """Hidden-face row ``v·a − factor · n(v)`` (<= 0 enforced) for ``va = v·a`` [m/s] and
+    ``s = |v|²`` [m²/s²]: ``n(v) <= |v|`` for ``factor >= 0`` and ``>= |v|`` otherwise, so the
+    row implies ``v·a <= factor |v|`` (cosine at most ``factor``) and is smooth at rest."""
+    root = ca.sqrt(s + SPEED_SMOOTHING**2)
+    n = root - SPEED_SMOOTHING if factor >= 0 else root
+    return va - factor * n
 
 
 def _names(poi: str) -> tuple[str, str, str]:
@@ -60,7 +73,9 @@ class Safety(ConstraintGroup):
                     if face.axis is None:
                         dots.append(ca.SX(0))
                     else:
-                        dots.append(ca.dot(vp, Rp @ ca.DM(face.axis)) + ocp.opt.hidden_slope * s)
+                        va = ca.dot(vp, Rp @ ca.DM(face.axis))
+                        factor = face.exposure_cos - ocp.opt.grazing_cos
+                        dots.append(hidden_row(va, s, factor))
                 lifted, safety, exposure = _names(poi.name)
                 out[lifted] = My - f
                 out[safety] = ca.vertcat(*res)

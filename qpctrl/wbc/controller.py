@@ -129,7 +129,7 @@ class WBCGains:
     # step's m_u at every step. On pick_place_iiwa (w_mass = 1) 10 instead of 1 changes the
     # mean reflected mass by 0.04 % and neither the cycle time nor the tracking error.
     mass_gradient_period: int = 10
-    grazing_cos: float = 0.05  # faces within ~3° of perpendicular to the motion: exposed
+    grazing_cos: float = 0.05  # faces within ~3° outside their exposure cone count as exposed
     safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the
     # linearisation: direction and reflected mass change within the step)
 

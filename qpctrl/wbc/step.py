@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from safemotion.safety import EXPOSURE_TOL, POI
+from safemotion.safety import POI
 
 BIG = 1e20  # "no bound" for the QP (not inf)
 
@@ -305,9 +305,9 @@ def poi_direction(poi: PoiData, qd: Any, v_ref: Any, ops: Ops) -> None:
 
 def poi_safe_speed(poi: PoiData, grazing_cos: float, ops: Ops) -> None:
     """Fill ``v_safe`` of ``poi`` from m_u and u: the minimum of the curves of the exposed
-    faces (a face is exposed when a · (Rᵀ u) > EXPOSURE_TOL − grazing_cos; omnidirectional
-    faces always are), ``POI.safe_speed_along``'s rule; inf with no exposed face."""
-    threshold = EXPOSURE_TOL - grazing_cos
+    faces (a face is exposed when a · (Rᵀ u) > face.exposure_cos − grazing_cos;
+    omnidirectional faces always are), ``POI.safe_speed_along``'s rule; inf with no exposed
+    face."""
     u_local = poi.frame.R.T @ poi.u
     v_safe: Any = ca.SX(ca.inf) if ops.casadi else np.inf
     for face in poi.poi.faces:
@@ -316,7 +316,8 @@ def poi_safe_speed(poi: PoiData, grazing_cos: float, ops: Ops) -> None:
             v_safe = ops.fmin(v_safe, vj)
         else:
             cos = ops.dot(ops.const(face.axis), u_local)
-            v_safe = ops.if_else(cos > threshold, ops.fmin(v_safe, vj), v_safe)
+            exposed = cos > face.exposure_cos - grazing_cos
+            v_safe = ops.if_else(exposed, ops.fmin(v_safe, vj), v_safe)
     poi.v_safe = v_safe
 
 

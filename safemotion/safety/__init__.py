@@ -22,10 +22,11 @@ from safemotion.safety.curves import (
     iso_pressure_limit,
     sphere_12_5mm_surrogate,
 )
-from safemotion.safety.poi import EXPOSURE_TOL, POI, ZERO_SPEED_THRESHOLD, Face
+from safemotion.safety.poi import DEFAULT_CONE_DEG, EXPOSURE_TOL, POI, ZERO_SPEED_THRESHOLD, Face
 
 __all__ = [
     "CURVE_TYPES",
+    "DEFAULT_CONE_DEG",
     "EXPOSURE_TOL",
     "GEOMETRY_BODY_M_H_KG",
     "POI",

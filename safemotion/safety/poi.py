@@ -1,17 +1,30 @@
 """Points of interest (POIs): robot points that may hit a human, with directional faces.
 
 A POI sits at a frame of a robot model. Its surface is described by :class:`Face` objects:
-each has an outward axis in the POI frame and a safety curve (a sharp edge gets a lower curve
-than a blunt flange). A face is *exposed* when the point moves with a positive component along
-the face's world axis -- only an exposed face can be driven into a human. The safe speed of the
-POI is the minimum of the exposed faces' curves at the reflected mass in the direction of
-motion, and ``+inf`` if no face is exposed.
+each has an outward axis in the POI frame, a safety curve (a sharp edge gets a lower curve
+than a blunt flange) and an exposure cone. A face is *exposed* when the direction of motion
+lies inside its cone, within ``cone_deg`` of the face's world axis -- only then is the face
+driven into a human. The safe speed of the POI is the minimum of the exposed faces' curves at
+the reflected mass in the direction of motion, and ``+inf`` if no face is exposed.
+
+The exposure cone (issue 19). A knife edge at 90° (exposed for any cosine > 0) counted a
+sideways move that deviates by 0.001° toward the face's axis as a motion *into* the human with
+the face's curve, although the face then approaches at 1.7e-5 of the speed: the checker and
+the plans disagreed with the scenario's words ("not exposed on the horizontal moves") by
+rounding. The cone makes the rule physical: a motion at angle θ from the axis approaches with
+the normal speed ``|v| cos θ``; outside the default cone of ``DEFAULT_CONE_DEG`` = 85° that is
+below cos 85° = 8.7 % of the speed, i.e. below 0.8 % of the kinetic energy in the face's
+normal direction -- a glancing, sliding contact, which is what the non-edge curve of the POI
+(an omnidirectional face, if the scenario gives one) is for. ``cone_deg: 90`` restores the
+knife edge. The same rule, with the same per-face cosine, is applied by the planner (the
+exposure table and the hidden faces' prediction of :mod:`planner.ocp`), the controller
+(:func:`qpctrl.wbc.step.poi_safe_speed`, stricter by its grazing margin) and the checker.
 
 Conventions:
     * ``R_world_frame`` [(3, 3)] rotates POI-frame vectors into the world frame
       (``a_world = R @ a_local``).
-    * A face is exposed iff ``u . (R a_local) > EXPOSURE_TOL`` with ``u = v / ||v||``; a face
-      exactly perpendicular to the motion (grazing) is not exposed, also not under rounding.
+    * A face is exposed iff ``u . (R a_local) > face.exposure_cos`` with ``u = v / ||v||`` and
+      ``exposure_cos = max(cos(cone_deg), EXPOSURE_TOL)``.
     * Below ``ZERO_SPEED_THRESHOLD`` [m/s] the direction of motion is undefined and every face
       counts as exposed (conservative).
     * A face with ``axis=None`` is exposed in every direction (a blunt all-round face).
@@ -29,12 +42,15 @@ from numpy.typing import ArrayLike
 from safemotion.exceptions import CurveError
 from safemotion.safety.curves import SafetyCurve, curve_from_spec
 
-__all__ = ["Face", "POI", "ZERO_SPEED_THRESHOLD", "EXPOSURE_TOL"]
+__all__ = ["Face", "POI", "ZERO_SPEED_THRESHOLD", "EXPOSURE_TOL", "DEFAULT_CONE_DEG"]
 
 #: Below this speed ||v|| [m/s] every face counts as exposed (direction undefined).
 ZERO_SPEED_THRESHOLD: float = 1e-9
-#: A face is exposed iff ``u . a_world > EXPOSURE_TOL`` [-] (cosine of the angle).
+#: Smallest exposure cosine [-]: with ``cone_deg = 90`` a face is exposed iff
+#: ``u . a_world > EXPOSURE_TOL`` (a face exactly perpendicular to the motion is not).
 EXPOSURE_TOL: float = 1e-9
+#: Default half-angle [deg] of a face's exposure cone (module docstring).
+DEFAULT_CONE_DEG: float = 85.0
 
 
 class Face:
@@ -45,17 +61,29 @@ class Face:
             is exposed in every direction.
         curve: Safety curve of a contact with this face.
         name: Optional label (e.g. ``"edge"``).
+        cone_deg: Half-angle [deg] of the exposure cone around the axis, in (0, 90].
 
     Raises:
-        CurveError: ``axis`` is not a finite 3-vector or has (near) zero length, or ``curve``
-            is not a :class:`SafetyCurve`.
+        CurveError: ``axis`` is not a finite 3-vector or has (near) zero length, ``curve``
+            is not a :class:`SafetyCurve`, or ``cone_deg`` is outside (0, 90].
     """
 
-    def __init__(self, axis: ArrayLike | None, curve: SafetyCurve, name: str = "") -> None:
+    def __init__(
+        self,
+        axis: ArrayLike | None,
+        curve: SafetyCurve,
+        name: str = "",
+        cone_deg: float = DEFAULT_CONE_DEG,
+    ) -> None:
         if not isinstance(curve, SafetyCurve):
             raise CurveError(f"a face needs a SafetyCurve, got {type(curve).__name__}")
+        cone = float(cone_deg)
+        if not 0.0 < cone <= 90.0:
+            raise CurveError(f"face cone_deg must be in (0, 90], got {cone_deg!r}")
         self._curve = curve
         self._name = str(name)
+        self._cone_deg = cone
+        self._exposure_cos = max(math.cos(math.radians(cone)), EXPOSURE_TOL)
         if axis is None:
             self._axis: np.ndarray | None = None
             return
@@ -80,6 +108,16 @@ class Face:
         return self._axis
 
     @property
+    def cone_deg(self) -> float:
+        """Half-angle [deg] of the exposure cone around the axis."""
+        return self._cone_deg
+
+    @property
+    def exposure_cos(self) -> float:
+        """The face is exposed iff ``cos(angle(motion, world axis)) > exposure_cos`` [-]."""
+        return self._exposure_cos
+
+    @property
     def curve(self) -> SafetyCurve:
         """Safety curve of this face."""
         return self._curve
@@ -96,26 +134,33 @@ class Face:
 
     @classmethod
     def from_spec(cls, spec: Mapping[str, Any]) -> Face:
-        """Build a face from ``{axis: [x, y, z] | null, curve: {...}, name: str}``.
+        """Build a face from ``{axis: [x, y, z] | null, curve: {...}, name: str, cone_deg}``.
 
         Raises:
             CurveError: Missing ``curve``, unknown keys or invalid values.
         """
         if not isinstance(spec, Mapping):
             raise CurveError(f"a face spec must be a mapping, got {type(spec).__name__}")
-        extra = sorted(str(k) for k in spec if k not in ("axis", "curve", "name"))
+        keys = ("axis", "curve", "name", "cone_deg")
+        extra = sorted(str(k) for k in spec if k not in keys)
         if extra:
             raise CurveError(
-                f"face spec has unknown key(s) {', '.join(extra)}; valid keys: axis, curve, name"
+                f"face spec has unknown key(s) {', '.join(extra)}; valid keys: {', '.join(keys)}"
             )
         if "curve" not in spec:
             raise CurveError("face spec needs a 'curve'")
-        return cls(spec.get("axis"), curve_from_spec(spec["curve"]), name=spec.get("name", ""))
+        return cls(
+            spec.get("axis"),
+            curve_from_spec(spec["curve"]),
+            name=spec.get("name", ""),
+            cone_deg=spec.get("cone_deg", DEFAULT_CONE_DEG),
+        )
 
     def __repr__(self) -> str:
         axis = "None" if self._axis is None else np.array2string(self._axis, precision=4)
         label = f", name={self._name!r}" if self._name else ""
-        return f"Face(axis={axis}, curve={self._curve.name!r}{label})"
+        cone = "" if self._cone_deg == DEFAULT_CONE_DEG else f", cone_deg={self._cone_deg:g}"
+        return f"Face(axis={axis}, curve={self._curve.name!r}{label}{cone})"
 
 
 class POI:
@@ -149,6 +194,7 @@ class POI:
             [np.zeros(3) if f.axis is None else f.axis for f in faces], dtype=float
         )
         self._omni = np.array([f.omnidirectional for f in faces], dtype=bool)
+        self._exposure_cos = np.array([f.exposure_cos for f in faces], dtype=float)  # (F,)
 
     @property
     def name(self) -> str:
@@ -218,7 +264,7 @@ class POI:
         # cos between u and world axis R a:  u . (R a) = (R^T u) . a
         u_local = np.einsum("tji,tj->ti", R, u)  # (T, 3)
         cos = u_local @ self._axes.T  # (T, F)
-        return (cos > EXPOSURE_TOL) | self._omni[None, :] | ~moving[:, None]
+        return (cos > self._exposure_cos[None, :]) | self._omni[None, :] | ~moving[:, None]
 
     def safe_speed(
         self, m_u: float, R_world_frame: ArrayLike, v_world: ArrayLike, grazing_cos: float = 0.0
@@ -230,8 +276,9 @@ class POI:
             R_world_frame: Orientation of the POI frame in the world [(3, 3)].
             v_world: Velocity of the POI in the world [(3,)] [m/s]; only its direction is
                 used (below ``ZERO_SPEED_THRESHOLD`` every face counts as exposed).
-            grazing_cos: Also count a face as exposed when the motion is within this cosine of
-                perpendicular to it (0: the checker's rule; a controller may be stricter).
+            grazing_cos: Also count a face as exposed when the motion's cosine is within this
+                margin below the face's ``exposure_cos`` (0: the checker's rule; a controller
+                may be stricter).
 
         Returns:
             ``min`` over exposed faces of ``face.curve(m_u)`` [m/s]; ``inf`` if none is
@@ -250,13 +297,12 @@ class POI:
     ) -> float:
         """:meth:`safe_speed` for a unit direction of motion ``u_world`` (3,), without input
         checks: the scalar path of the exposure rule of ``_exposed_series``, run every control
-        step (a face is exposed when ``cos(angle(R a, u)) = a · (Rᵀ u) > EXPOSURE_TOL −
+        step (a face is exposed when ``cos(angle(R a, u)) = a · (Rᵀ u) > face.exposure_cos −
         grazing_cos``; omnidirectional faces always are)."""
-        threshold = EXPOSURE_TOL - grazing_cos
         best = math.inf
         cosines = (self._axes @ (R_world_frame.T @ u_world)).tolist()
         for cos, omni, face in zip(cosines, self._omni.tolist(), self._faces, strict=True):
-            if omni or cos > threshold:
+            if omni or cos > face.exposure_cos - grazing_cos:
                 best = min(best, float(face.curve(m_u)))
         return best
 
