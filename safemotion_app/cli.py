@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -244,8 +245,14 @@ def _parse_direction(text: str) -> np.ndarray:
     return u / np.linalg.norm(u)
 
 
+def _finite_or_none(x: float) -> float | None:
+    """JSON has no inf or NaN: ``None`` stands for them (no exposed face, no reachable sample)."""
+    return float(x) if math.isfinite(x) else None
+
+
 def cmd_massmap(args: argparse.Namespace) -> int:
     from safemotion.exceptions import unknown_choice
+    from safemotion.reflected_mass import reflected_mass
     from safemotion.scenario import load_scenario
     from safemotion.selfmotion import mass_grid_linear_axis, trace_self_motion
     from safemotion_app.figures.kernel import plot_mass_grid, plot_self_motion
@@ -290,6 +297,15 @@ def cmd_massmap(args: argparse.Namespace) -> int:
         coordinate=leading + 2,
         with_armature=sc.with_armature,
     )
+    # the POI's safe speed in direction u at the nominal posture (the waypoint's IK solution)
+    # and at the self-motion's reachable minimum of m_u: the speed range that null-space
+    # motion can open at this waypoint (paper 1's idea; issue 16's Fig. 5 rule uses it)
+    _, R_poi = robot.frame_pose(q0, poi.frame)
+    m_nominal = reflected_mass(robot, q0, poi.frame, u, with_armature=sc.with_armature)
+    m_reach = sm.m_u[sm.reachable]
+    m_min = float(m_reach.min()) if m_reach.size else math.nan
+    v_nominal = poi.safe_speed(m_nominal, R_poi, u)
+    v_min = poi.safe_speed(m_min, R_poi, u) if m_reach.size else math.nan
     result: dict[str, Any] = {
         "scenario": sc.name,
         "robot": robot.name,
@@ -305,6 +321,8 @@ def cmd_massmap(args: argparse.Namespace) -> int:
         "m_u_range_kg": [float(sm.m_u.min()), float(sm.m_u.max())],
         "reachable_fraction": float(sm.reachable.mean()),
         "extrema": [e.as_dict() for e in sm.extrema],
+        "nominal": {"m_u_kg": m_nominal, "v_safe_m_s": _finite_or_none(v_nominal)},
+        "reachable_min": {"m_u_kg": _finite_or_none(m_min), "v_safe_m_s": _finite_or_none(v_min)},
         "figure": None,
     }
     if args.out:
@@ -336,6 +354,8 @@ def cmd_massmap(args: argparse.Namespace) -> int:
             f"  {e.kind}: m_u = {e.m_u_kg:6.3f} kg at Δq3 = {e.dq3:5.2f} rad "
             f"({'reachable' if e.reachable else 'outside joint limits'})"
         )
+    for label, m, v in (("nominal posture", m_nominal, v_nominal), ("reachable min", m_min, v_min)):
+        print(f"  {label}: m_u = {m:6.3f} kg, v_safe = {v:.4f} m/s (POI {poi.name}, along u)")
     for key in ("figure", "grid_figure"):
         if result.get(key):
             print(f"figure: {result[key]}")
