@@ -11,8 +11,10 @@ numbers, verdict, reason}``:
 
 Claims 1, 2, 3, 6 and 7 are computed live in seconds (:data:`FAST`); claims 4 and 5 read the
 committed ``results/pick_place_iiwa/metrics.json`` (made by ``make results``; its scenario hash
-is compared with the scenario file's); claim 8 runs paper 2's three RCM controllers on a short
-``rcm_ur5`` task (about 30 s). The thresholds are written next to each check.
+is compared with the scenario file's), claim 9 ``results/paper1_fig5_iiwa/metrics.json``
+likewise (paper 1's Fig. 5 in the set-up where its effect can show); claim 8 runs paper 2's
+three RCM controllers on a short ``rcm_ur5`` task (about 30 s). The thresholds are written
+next to each check.
 """
 
 from __future__ import annotations
@@ -446,6 +448,56 @@ def claim_fig5_quantitative(
     )
 
 
+#: The controllers of ``compare`` whose Fig. 5 segment times claim 9 reports.
+FIG5_CONTROLLERS = ("nominal", "smu", "smu+massmin", "toppra+qp", "ocp+qp")
+
+
+def claim_fig5_visible(data: dict[str, Any] | None = None) -> Record:
+    """P1 Fig. 5 on ``paper1_fig5_iiwa``: the published curve, the nominal speed set by the
+    rule in the scenario file (0.97 v_safe(m_min) at the pick pose), from committed metrics."""
+    source = "data passed in"
+    if data is None:
+        data, source = _committed_metrics("paper1_fig5_iiwa")
+    seg = {c: _segments(data, c) for c in FIG5_CONTROLLERS if c in data["controllers"]}
+    dur = {c: {k: s["duration_s"] for k, s in v.items()} for c, v in seg.items()}
+    checks = []
+    for s in ("1->2", "3->4"):
+        checks += [
+            check(f"{s}: nominal unsafe samples", seg["nominal"][s]["unsafe_samples"], ">", 0),
+            check(
+                f"{s}: smu+massmin shorter than smu: T_smu - T_smu+massmin [s]",
+                dur["smu"][s] - dur["smu+massmin"][s],
+                ">",
+                0.0,
+            ),  # fmt: skip
+        ]
+    for c in ("smu", "smu+massmin"):
+        total = data["controllers"][c]["unsafe_samples"]
+        checks.append(check(f"{c}: unsafe samples (whole cycle)", total, "==", 0))
+    numbers = {
+        "duration_s": {c: {s: d[s] for s in ("1->2", "3->4")} for c, d in dur.items()},
+        "cycle_time_s": {c: data["controllers"][c]["cycle_time_s"] for c in seg},
+        "unsafe_samples": {c: data["controllers"][c]["unsafe_samples"] for c in seg},
+        "saved_by_massmin_s": {s: dur["smu"][s] - dur["smu+massmin"][s] for s in ("1->2", "3->4")},
+    }
+    return record(
+        9,
+        PAPER1,
+        "§IV, Fig. 5 (where the effect can show)",
+        "With a nominal speed between the safe speeds at the nominal posture's and at the "
+        "self-motion minimum's reflected mass: the nominal controller is unsafe in 1->2 and "
+        "3->4, the SMU and SMU + mass minimisation are safe, and mass minimisation makes 1->2 "
+        "and 3->4 shorter than the SMU alone.",
+        source,
+        numbers,
+        checks,
+        note="Set-up: scenarios/paper1_fig5_iiwa.yaml (pick_place_iiwa with nominal_speed "
+        "0.97 v_safe(m_min) = 0.2785 m/s, measured with safemotion massmap; the curve as "
+        "published). The gain is bounded by sqrt(m_nominal/m_min) = 1.11 in speed and is only "
+        "needed near the low pose",
+    )
+
+
 # ----------------------------------------------------------------------------- claim 6
 def claim_fig6() -> Record:
     """P1 §V, Fig. 6: the minimisation lowers m_u in y0 along the 1.5 m linear-axis motion."""
@@ -620,7 +672,7 @@ def claim_rcm_control() -> Record:
     )
 
 
-#: The claims in order: (id, function, fast). Fast ones run in seconds (CI); 4, 5 read
+#: The claims in order: (id, function, fast). Fast ones run in seconds (CI); 4, 5 and 9 read
 #: committed results; 8 simulates ~15 s of three controllers.
 CLAIMS: list[tuple[int, Callable[[], Record], bool]] = [
     (1, claim_fig2b, True),
@@ -631,6 +683,7 @@ CLAIMS: list[tuple[int, Callable[[], Record], bool]] = [
     (6, claim_fig6, True),
     (7, claim_jep_m, True),
     (8, claim_rcm_control, False),
+    (9, claim_fig5_visible, False),
 ]
 FAST = tuple(cid for cid, _, fast in CLAIMS if fast)
 KEYS = ("id", "paper", "section", "statement", "computed", "numbers", "verdict", "reason")

@@ -68,7 +68,7 @@ def test_committed_table_matches_a_fresh_run(fast: dict, committed: dict) -> Non
 
 
 def test_committed_metrics_claims_read_the_current_scenario(committed: dict) -> None:
-    for cid in (4, 5):
+    for cid in (4, 5, 9):
         assert "DIFFERS" not in committed[cid]["computed"], committed[cid]["computed"]
         assert "matches" in committed[cid]["computed"]
 
@@ -84,6 +84,17 @@ def test_fig5_claim_fed_bad_data_is_not_reproduced() -> None:
     assert "nominal unsafe samples" in bad["reason"]
     failed = [c["check"] for c in bad["numbers"]["checks"] if not c["passed"]]
     assert len(failed) > len([c for c in good["numbers"]["checks"] if not c["passed"]])
+
+
+def test_fig5_visible_claim_fails_when_massmin_is_not_faster() -> None:
+    """Claim 9 can fail: SMU + minimisation no faster than the SMU is not reproduced."""
+    data, _ = claims._committed_metrics("paper1_fig5_iiwa")
+    assert claims.claim_fig5_visible(copy.deepcopy(data))["verdict"] == "reproduced"
+    smu = {s["name"]: s for s in data["controllers"]["smu"]["segments"]}
+    for s in data["controllers"]["smu+massmin"]["segments"]:
+        s["duration_s"] = smu[s["name"]]["duration_s"]
+    bad = claims.claim_fig5_visible(data)
+    assert bad["verdict"] == "not reproduced" and "shorter than smu" in bad["reason"]
 
 
 def test_fig5_ratio_passes_when_the_data_show_the_papers_effect() -> None:
