@@ -68,3 +68,8 @@ class PlannerError(NoSolutionError):
     def __init__(self, message: str, groups: list[tuple[str, float]] | None = None):
         self.groups = list(groups or [])
         super().__init__(message)
+
+
+class ExportError(SafemotionError):
+    """A plan cannot be exported as asked (a rate out of range, too many samples, a plan the
+    checker does not call safe without ``force``): invalid input, the command line exits 2."""

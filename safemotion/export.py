@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from safemotion.artifacts import Plan
-from safemotion.exceptions import SafemotionError, unknown_choice
+from safemotion.exceptions import ExportError, unknown_choice
 from safemotion.io import atomic_path
 from safemotion.metric_types import Metrics
 from safemotion.model import RobotModel
@@ -88,11 +88,6 @@ MAX_SAMPLES = 1_000_000
 #: ``format`` and ``format_version`` of the JSON export.
 EXPORT_FORMAT = "safemotion.trajectory"
 EXPORT_FORMAT_VERSION = 1
-
-
-class ExportError(SafemotionError):
-    """A plan cannot be exported as asked (a rate out of range, too many samples, a plan the
-    checker does not call safe without ``force``): invalid input, the command line exits 2."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -89,6 +89,9 @@ def check_out_file(path: str | Path, flag: str = "--out", suffix: str = ".npz") 
 
 
 def _lock_path(target: Path) -> Path:
+    # absolute first: the folder lock of a bare file name ("x.csv", parent ".") is then named
+    # after the folder, not "..lock"
+    target = Path(os.path.abspath(target))
     return target.parent / f".{target.name}{LOCK_SUFFIX}"
 
 
