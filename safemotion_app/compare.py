@@ -289,3 +289,6 @@ def save_artifacts(comp: Comparison, out_dir: Path) -> None:
         run.artifact.save(Path(out_dir) / f"{label.replace('+', '_')}.npz")
     for method, run in comp.plans.items():
         run.artifact.save(Path(out_dir) / f"plan_{method}.npz")
+    from safemotion_app.view import write_comparison_view
+
+    write_comparison_view(comp, Path(out_dir))  # view.html: the 3D view (a failure: comp.fail)

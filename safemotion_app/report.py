@@ -450,6 +450,8 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
     if comp.notes:
         lines += ["", "## Notes", "", *[f"- {n}" for n in comp.notes]]
     lines += ["", "## Figures", ""]
+    if (out_dir / "view.html").is_file():  # written by compare (safemotion_app.view)
+        lines += ["3D view of every run (opens offline in a browser): [view.html](view.html)", ""]
     for f in figures:
         lines.append(f"![{f.stem}]({Path(f).relative_to(out_dir)})")
         lines.append("")

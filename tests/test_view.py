@@ -437,3 +437,30 @@ def test_the_page_shows_the_robot_moving_offline_without_console_errors(
     assert browser.errors() == []
     outside = [u for u in browser.requests() if not u.startswith(("file:", "data:", "about:"))]
     assert outside == []
+
+
+def test_compare_writes_view_html_next_to_the_report_and_links_it(
+    tiny: Tiny, tmp_path: Path
+) -> None:
+    from safemotion.metrics import evaluate
+    from safemotion_app.compare import Comparison, Run, save_artifacts
+    from safemotion_app.report import write_report
+
+    comp = Comparison(tiny.scenario)
+    comp.runs["ocp+qp"] = Run("ocp+qp", tiny.plan, evaluate(tiny.scenario, tiny.plan))
+    save_artifacts(comp, tmp_path)
+    paths = write_report(comp, tmp_path, [])
+    assert (tmp_path / "view.html").is_file() and not comp.failures
+    assert "[view.html](view.html)" in paths["md"].read_text()
+    assert _page_data((tmp_path / "view.html").read_text())["runs"][0]["label"] == "ocp+qp"
+    # a view that cannot be made is a failure of the comparison, not a lost run
+    broken = Comparison(tiny.scenario)
+    names = [f"other_{n}" for n in tiny.plan.joint_names]  # not this robot's joints
+    bad = dataclasses.replace(tiny.plan, joint_names=names)
+    broken.runs["x"] = Run("x", bad, evaluate(tiny.scenario, tiny.plan))
+    out = tmp_path / "broken"
+    out.mkdir()
+    save_artifacts(broken, out)
+    assert (out / "x.npz").is_file()
+    assert not (out / "view.html").exists() and broken.failures
+    assert "[view.html]" not in write_report(broken, out, [])["md"].read_text()
