@@ -624,19 +624,40 @@ def build_view_html(
         )
         lo = np.minimum(lo, pts.min(axis=0) + offset)
         hi = np.maximum(hi, pts.max(axis=0) + offset)
-        # POI trails, coloured by the checker's ratio (the page grows them with the time)
+        # POI trails, coloured by the checker's ratio (the page grows them with the time);
+        # where passes overlap (down and back up the same line) the samples at half the
+        # safe speed or more are drawn again over the others, and the unsafe ones larger
+        # over everything (the page draws trails without depth test, in this order: never
+        # hidden by a robot)
+        trails: list[dict[str, Any]] = []
         for name, pos in f.poi_positions.items():
             xyz = (pos + offset).T.astype(np.float32)
-            col = ratio_colours(f.ratio_max[name]).T.astype(np.float32)
+            worst = f.ratio_max[name]
+            col = ratio_colours(worst).T.astype(np.float32)
             trail = ("meshcat", "runs", node, "trails", name)
             scene.set_object(
                 (*trail, "line"),
                 g.Line(g.PointsGeometry(xyz, col), g.LineBasicMaterial(vertexColors=True)),
             )
-            scene.set_object(
-                (*trail, "points"),
-                g.Points(g.PointsGeometry(xyz, col), g.PointsMaterial(size=0.02)),
-            )
+            trails.append({"path": [*trail, "line"], "frames": None})
+            unsafe = np.isnan(worst) | (np.nan_to_num(worst) > 1.0 + UNSAFE_TOL)
+            for part, keep, size in (
+                ("points", None, 0.02),
+                ("high", np.isnan(worst) | (np.nan_to_num(worst) >= 0.5), 0.02),
+                ("unsafe", unsafe, 0.035),
+            ):
+                idx = np.arange(len(worst)) if keep is None else np.flatnonzero(keep)
+                if not len(idx):
+                    continue
+                scene.set_object(
+                    (*trail, part),
+                    g.Points(
+                        g.PointsGeometry(np.ascontiguousarray(xyz[:, idx]), col[:, idx]),
+                        g.PointsMaterial(size=size),
+                    ),
+                )
+                frames_ = None if keep is None else idx.tolist()
+                trails.append({"path": [*trail, part], "frames": frames_})
         # the trocar and this robot's shaft line
         trocar = scenario.trocar
         if trocar is not None and f.shaft_pose is not None:
@@ -678,6 +699,7 @@ def build_view_html(
                     for name in f.poi_positions
                 ],
                 "rcm_mm": None if f.rcm_error is None else _json_series(f.rcm_error * 1e3),
+                "trails": trails,
             }
         )
     scene.set_property(("meshcat", "library"), "visible", False)
@@ -859,12 +881,22 @@ _SCRIPT = r"""
   }
   const trails = [];
   for (const run of data.runs) {
-    for (const p of run.pois) {
-      for (const part of ["line", "points"]) {
-        trails.push({run: run, obj: tree.find(["meshcat", "runs", run.node, "trails", p.name,
-                                                part, "<object>"]).object});
-      }
+    for (const tr of run.trails) {
+      const obj = tree.find(tr.path.concat(["<object>"])).object;
+      // trails are drawn over the scene, in order: later layers win where passes overlap
+      obj.renderOrder = 1 + trails.length;
+      obj.material.depthTest = false;
+      trails.push({run: run, obj: obj, frames: tr.frames});
     }
+  }
+  function count(tr, i) {  // the trail's points up to frame i
+    if (tr.frames === null) return i + 1;
+    let lo = 0, hi = tr.frames.length;
+    while (lo < hi) {
+      const mid = (lo + hi) >> 1;
+      if (tr.frames[mid] <= i) lo = mid + 1; else hi = mid;
+    }
+    return lo;
   }
   let last = null;
   function tick() {
@@ -880,7 +912,7 @@ _SCRIPT = r"""
     if (t === last) return;
     last = t;
     for (const tr of trails) {
-      if (tr.obj && tr.obj.geometry) tr.obj.geometry.setDrawRange(0, index(tr.run, t) + 1);
+      if (tr.obj && tr.obj.geometry) tr.obj.geometry.setDrawRange(0, count(tr, index(tr.run, t)));
     }
     render(t);
     viewer.set_dirty();

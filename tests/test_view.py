@@ -148,9 +148,15 @@ def test_page_is_self_contained_with_one_frame_per_step_and_the_checkers_ratio(
     assert all(p.startswith("/meshcat/runs/tiny/robot/") for p in paths)
     assert len(paths) == tiny.scenario.robot.n  # every joint's body moves
     trails = [c["path"] for c in cmds if c["type"] == "set_object" and "/trails/" in c["path"]]
-    assert trails == ["/meshcat/runs/tiny/trails/gripper_tip/line"] + [
-        "/meshcat/runs/tiny/trails/gripper_tip/points"
-    ]
+    prefix = "/meshcat/runs/tiny/trails/gripper_tip/"
+    assert trails[:2] == [prefix + "line", prefix + "points"]
+    assert set(trails) <= {prefix + p for p in ("line", "points", "high", "unsafe")}
+    # the page's list of trail layers: the extra layers name their frames
+    layers = {"/".join(tr["path"]): tr["frames"] for tr in run["trails"]}
+    assert layers["meshcat/runs/tiny/trails/gripper_tip/points"] is None
+    high = layers.get("meshcat/runs/tiny/trails/gripper_tip/high")
+    if high is not None:
+        assert high == sorted(high)
 
 
 def test_a_spike_between_two_frames_colours_its_frame_red() -> None:
