@@ -16,7 +16,11 @@ from tests.test_planner_ocp import _small
 
 def test_refine_adds_nodes_until_the_dense_check_passes():
     # few nodes, no checks between them and a thin margin: the dense check fails at N = 3
-    sc = load_scenario_dict(_small(planner__between_nodes="refine"), "small_refine")
+    # (with the knife-edge exposure rule, cone_deg 90: the 3-node plan's tcp swings off the
+    # vertical near the waypoints, where the 85° cone no longer counts the edge as exposed)
+    data = _small(planner__between_nodes="refine")
+    data["pois"][0]["faces"][0]["cone_deg"] = 90.0
+    sc = load_scenario_dict(data, "small_refine")
     plan, st = plan_ocp(sc, nodes_per_segment=3, midpoints=False, safety_margin=0.005)
     rounds = st.refine
     assert st.between_nodes == "refine"
