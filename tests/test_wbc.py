@@ -385,9 +385,10 @@ def test_tracks_the_committed_iiwa_ocp_plan_within_the_limits_of_the_simulated_r
 
 def test_the_safe_stop_holds_an_arm_with_a_heavy_unknown_payload() -> None:
     """20 kg the model does not know at the iiwa's flange (gravity needs 47.5 % of the torque
-    limits): the QP fails and the safe stop takes over. It used to fold the arm onto joint
-    4's stop (its disturbance estimate was capped at 30 % of τ_max); it now brakes, holds the
-    configuration where it began within the joint limits and comes to rest."""
+    limits): the QP fails or the disturbance estimate stays at its cap (the overload monitor)
+    and the safe stop takes over. It used to fold the arm onto joint 4's stop (its disturbance
+    estimate was capped at 30 % of τ_max); it now brakes, holds the configuration where it
+    began within the joint limits and comes to rest."""
     import dataclasses
 
     from qpctrl.wbc.run import run_tracking
@@ -398,8 +399,9 @@ def test_the_safe_stop_holds_an_arm_with_a_heavy_unknown_payload() -> None:
     plan = Plan.load(SCENARIO.parents[1] / "results" / "pick_place_iiwa" / "plan_ocp.npz")
     log, _ = run_tracking(sc, plan)
     kinds = [e["kind"] for e in log.events]
-    assert "qp_failure" in kinds and "hard stop" not in kinds, log.events
-    t_stop = next(e["time"] for e in log.events if e["kind"] == "qp_failure")
+    stops = [e for e in log.events if e["kind"] in ("qp_failure", "overload")]
+    assert stops and "hard stop" not in kinds, log.events
+    t_stop = stops[0]["time"]
     k = int(np.searchsorted(log.t, t_stop))
     lim = sc.robot.limits
     assert np.all(log.q >= lim.q_min) and np.all(log.q <= lim.q_max)

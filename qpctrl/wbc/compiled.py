@@ -208,7 +208,9 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
     # the POI beliefs: direction, reflected mass (one Cholesky factorisation), safe speed
     for poi in d.pois:
         poi_direction(poi, qd, d.v_ref, CASADI)
-    for poi, y in zip(d.pois, _cholesky_solve(M, [poi.f for poi in d.pois]), strict=True):
+    # the reflected mass is link-side: M less the armature the controller's dynamics include
+    M_link = M - ca.DM(np.diag(ctrl._armature))
+    for poi, y in zip(d.pois, _cholesky_solve(M_link, [poi.f for poi in d.pois]), strict=True):
         poi.y, poi.m_u = y, 1.0 / ca.dot(poi.f, y)
         poi_safe_speed(poi, lay.grazing_cos, CASADI)
     # the tasks: H, g and their memories

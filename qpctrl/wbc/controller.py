@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
 
 from qpctrl.sim.simulator import StepOutput
 from qpctrl.wbc.constraints.base import BOUNDS, EQUALITY, INEQUALITY, Constraint
@@ -108,6 +109,12 @@ class WBCGains:
     w_posture: float = 1e-3
     kd_posture: float = 10.0
     t_stop: float = 0.15  # braking time constant of the safe stop [s]
+    # s, overload monitor (0: off): a disturbance estimate held at the observer's cap
+    # (observer_limit) on some joint for this long is a load the controller cannot carry (a
+    # payload, a push, a collision; the momentum-observer detection of the literature), and
+    # the safe stop takes over. 20 kg unknown at the flange held it from the first move; the
+    # pushes of the disturbance matrix (up to 100 N for 0.1 s) do not reach it for this long.
+    overload_time: float = 0.05
     viability_horizon: float = 0.05  # s, look-ahead of the position bounds
     # the position bounds' braking curve decelerates with this factor times a_max
     braking_scale: float = 1.0
@@ -122,6 +129,14 @@ class WBCGains:
     # and 0.40 mm. Of 2, 1, 0.5 and 0.2 ms, every tracked run of results/ tracks better the
     # shorter the filter (also with 0.1 mrad joint noise); 0.5 ms keeps some filtering.
     observer_time_constant: float = 0.0005
+    # the controller's dynamics include the rotor inertia (armature) the catalogue lists for
+    # the robot, as an industrial controller knows its motors (run_tracking sets it when the
+    # simulated robot has them, simulation.armature); the reflected mass stays link-side
+    # (paper 1, footnote 1) unless the scenario says with_armature. Without it the observer
+    # alone carried armature · q̈ (one step late): tracking pick_place_iiwa's OCP plan of
+    # session 13 (joints 1 and 7 at 0.95 of v_max on the sideways moves) the arm lagged by
+    # 0.03 rad, passed waypoint 3 5 mm off and went 0.18 rad/s over joint 7's velocity limit.
+    model_armature: bool = False
     observer_limit: float = 0.3  # fraction of tau_max the observer may compensate
     recovery_deceleration: float = 5.0  # m/s², POI deceleration asked for above the limit
     # the mass task's gradient ∇m_u is recomputed every this many steps (10: 100 Hz, against
@@ -182,6 +197,12 @@ class QPTrackingController:
 
         r, g_ = self.robot, self.gains
         self.model = r.model
+        # the link-side part of M is M − diag(armature): the POI beliefs' reflected mass
+        self._armature = np.zeros(r.n)
+        if g_.model_armature and np.any(r.armature):
+            self.model = r.model.copy()
+            self.model.armature = np.asarray(r.armature, dtype=float)
+            self._armature = np.asarray(r.armature, dtype=float).copy()
         self.data = self.model.createData()
         self.fid = r.frame_id(self.task_frame)
         self.rm = ReflectedMass(r, self.with_armature)
@@ -191,8 +212,8 @@ class QPTrackingController:
             from safemotion.rcm import RcmConstraint
 
             self.rcm = RcmConstraint.from_trocar(r, self.trocar)
-        # the fast reflected mass shares this step's M (no armature in it)
-        self.fast_mass = not self.with_armature and not np.any(self.model.armature)
+        # the fast reflected mass uses this step's M less the armature (link side)
+        self.fast_mass = not self.with_armature
         self.tasks: list[Task] = [t for make in TASKS.values() for t in make(self)]
         self.constraints: list[Constraint] = [
             c for make in CONSTRAINTS.values() for c in make(self)
@@ -285,6 +306,8 @@ class QPTrackingController:
         self._stop_d: np.ndarray | None = None  # the safe stop's disturbance estimate
         self._q_hold: np.ndarray | None = None  # where the safe stop holds the arm
         self.t_ref = 0.0
+        self._delay = 0.0  # [s] the reference's wait at waypoints not yet reached
+        self._overload_steps = 0  # consecutive steps with the disturbance estimate at its cap
         self._seg = 0
         self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
         self.segments = []
@@ -307,8 +330,10 @@ class QPTrackingController:
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> StepOutput:
         if not self.stopped:
-            self.t_ref = t
+            self.t_ref = self._reference_time(t)
         problem, poi_info = self.build(q, qd, self._ref_index(self.t_ref))
+        if not self.stopped:
+            self._monitor_overload(t)
         if self.record_qps:
             self.recorded.append(problem.copy())
         status: int
@@ -351,7 +376,7 @@ class QPTrackingController:
         if self.stopped:
             done = float(np.abs(qd).max()) < 1e-3
         else:
-            done = t >= self._t_end and len(self.segments) == len(self.plan.segments)
+            done = t >= self._t_end + self._delay and len(self.segments) == len(self.plan.segments)
         return StepOutput(
             tau=tau, done=bool(done), qp_status=status, poi=poi_info, values={"t_ref": self.t_ref}
         )
@@ -370,6 +395,10 @@ class QPTrackingController:
         self._ref_p, self._ref_R = p, R
         self._ref_len = len(t)
         self._t_end = float(plan.t[-1])
+        ends = np.array([seg.t1 for seg in plan.segments])
+        self._rest_at_end = (
+            np.abs(plan.sample(ends)[1]).max(axis=1) < 1e-9 if ends.size else np.zeros(0, bool)
+        )
         columns = [v[:, :3], *(task.reference(samples) for task in self.tasks)]
         self._ref_table = np.ascontiguousarray(np.hstack(columns))
         assert self._ref_table.shape[1] == self.layout.ref_width
@@ -440,11 +469,12 @@ class QPTrackingController:
                     poi.m_u, poi.v_safe = np.nan, np.inf
                     continue
                 if self.fast_mass:
-                    # m_u = 1 / (fᵀ M⁻¹ f), f = Jvᵀ u, with this step's M (Cholesky, once)
+                    # m_u = 1 / (fᵀ M⁻¹ f), f = Jvᵀ u, with this step's link-side M
+                    # (M − diag(armature); one Cholesky factorisation per step)
                     if not factored:
-                        pin.cholesky.decompose(model, data)
+                        chol = scipy.linalg.cho_factor(data.M - np.diag(self._armature))
                         factored = True
-                    poi.y = pin.cholesky.solve(model, data, poi.f)
+                    poi.y = scipy.linalg.cho_solve(chol, poi.f)
                     poi.m_u = 1.0 / float(poi.f @ poi.y)
                 else:
                     poi.m_u = self.rm.mass_unchecked(q, poi.fid, poi.u)
@@ -681,7 +711,44 @@ class QPTrackingController:
                 )
         return tau, FALLBACK
 
+    def _monitor_overload(self, t: float) -> None:
+        """Safe stop when the disturbance estimate (this step's, written by :meth:`build`) has
+        been at the observer's cap on some joint for ``overload_time``."""
+        hold = self.gains.overload_time
+        if hold <= 0 or self.gains.observer_time_constant <= 0:
+            return
+        cap = self.layout.observer_limit
+        at_cap = np.abs(self.d_hat) >= cap * (1.0 - 1e-9)
+        self._overload_steps = self._overload_steps + 1 if at_cap.any() else 0
+        if self._overload_steps * self.dt >= hold:
+            j = int(np.argmax(np.abs(self.d_hat) / cap))
+            self.stopped = True
+            self.events.append(
+                {
+                    "time": t,
+                    "kind": "overload",
+                    "message": f"disturbance torque at the observer's cap on "
+                    f"{self.robot.joint_names[j]} ({self.d_hat[j]:+.1f} N m) for "
+                    f"{1e3 * hold:.0f} ms: a load the controller cannot carry; safe stop, "
+                    "reference frozen",
+                }
+            )
+
     # ----------------------------------------------------------- segments
+    def _reference_time(self, t: float) -> float:
+        """The plan time the reference is at: ``t`` less the waits so far. At a waypoint where
+        the plan rests, the reference waits (at rest, on the waypoint) until the task frame
+        has arrived within ``arrive_tol``, as a cell controller waits for "in position";
+        where the plan does not rest it goes on (a moving reference cannot wait)."""
+        segs = self.plan.segments
+        t_ref = t - self._delay
+        if self._seg < len(segs):
+            s = segs[self._seg]
+            if t_ref > s.t1 and self._rest_at_end[self._seg]:
+                self._delay = t - s.t1
+                t_ref = s.t1
+        return t_ref
+
     def _bookkeeping(self, t: float, q: np.ndarray) -> None:
         """A segment ends once its planned end time has passed and the task frame is within
         ``arrive_tol`` of the segment's end waypoint (honest: not copied from the plan)."""

@@ -19,8 +19,12 @@ from safemotion.scenario import Scenario
 
 
 def tracking_error(robot: RobotModel, frame: str, log: Log, plan: Plan) -> np.ndarray:
-    """Task-frame position error [m] of each Log sample against the plan at the same time."""
-    q_plan = plan.sample(np.clip(log.t, plan.t[0], plan.t[-1]))[0]
+    """Task-frame position error [m] of each Log sample against the plan at the reference
+    time the controller tracked (its ``t_ref`` series: the time less the waits at waypoints
+    not yet reached; the Log's own time where it records none)."""
+    t_ref = log.series.get("t_ref") if log.series else None
+    t = log.t if t_ref is None else np.where(np.isfinite(t_ref), t_ref, log.t)
+    q_plan = plan.sample(np.clip(t, plan.t[0], plan.t[-1]))[0]
     return np.array(
         [
             np.linalg.norm(robot.frame_pose(a, frame)[0] - robot.frame_pose(b, frame)[0])
@@ -38,7 +42,9 @@ def run_tracking(
     scenario validator requires ``controller.rate_hz`` = 1/dt) with the QP solver
     ``scenario.spec.controller.qp_solver``."""
     robot = scenario.robot
-    gains = WBCGains(w_mass=mass_weight)
+    # the controller is configured for the robot it drives: its rotor inertia when the robot
+    # has one (simulation.armature); its joint friction stays unknown to it
+    gains = WBCGains(w_mass=mass_weight, model_armature=bool(scenario.spec.simulation.armature))
     ctrl = QPTrackingController(
         robot,
         plan,
