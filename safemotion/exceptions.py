@@ -28,6 +28,18 @@ class ModelError(SafemotionError):
     """A robot model cannot be built or a name (robot, frame, joint) is unknown."""
 
 
+class UrdfError(ModelError):
+    """A URDF robot (scenario ``robot.urdf`` or ``robot.example_robot_data``) cannot be built:
+    the file does not parse, names an unsupported joint type, a missing mesh, a moving link
+    without inertia, a closed chain, ... The message names the URDF element; ``field`` is the
+    scenario field under ``robot`` that the problem is reported at (``urdf``, ``tcp.link``,
+    ``limits.a_max``, ...)."""
+
+    def __init__(self, message: str, field: str = "urdf"):
+        self.field = field
+        super().__init__(message)
+
+
 class ScenarioError(SafemotionError):
     """A scenario file is invalid. ``problems`` holds one line per problem."""
 

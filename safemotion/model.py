@@ -14,8 +14,9 @@ coordinates). Joint order is the pinocchio order; exchange with other backends g
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -99,6 +100,11 @@ class RobotModel:
         params: the build parameters (dimensions and masses of added parts).
         description: one line for ``safemotion robots``.
         extra_frames: names of frames that matter (flange, shaft, wrist, ee, ...).
+        urdf_path: the URDF file a robot of the scenario file (``robot.urdf`` or
+            ``robot.example_robot_data``) was built from; None for catalogue robots.
+        package_dirs: where that URDF's ``package://`` meshes are looked up.
+        source_sha256: sha256 of the URDF's bytes ("" for catalogue robots): part of the
+            scenario's hash, so that a Plan is made again when the URDF changes.
     """
 
     name: str
@@ -110,6 +116,9 @@ class RobotModel:
     params: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     extra_frames: tuple[str, ...] = ()
+    urdf_path: Path | None = None
+    package_dirs: tuple[Path, ...] = ()
+    source_sha256: str = ""
 
     def __post_init__(self) -> None:
         if self.model.nq != self.model.nv:
@@ -162,16 +171,12 @@ class RobotModel:
             payload_inertia(mass_kg) * np.eye(3),
         )
         model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + body
-        return RobotModel(
+        return replace(
+            self,
             name=f"{self.name}+payload",
             model=model,
-            limits=self.limits,
-            q_home=self.q_home,
-            tcp_frame=self.tcp_frame,
-            armature=self.armature,
             params={**self.params, "payload_kg": float(mass_kg), "payload_frame": frame},
             description=f"{self.description} carrying {mass_kg:g} kg at {frame}",
-            extra_frames=self.extra_frames,
         )
 
     # ----------------------------------------------------------------------------- names

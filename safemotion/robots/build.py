@@ -6,6 +6,7 @@ that model only (see :mod:`safemotion.model`).
 
 from __future__ import annotations
 
+import copy
 import sys
 import xml.etree.ElementTree as ET
 from importlib import resources
@@ -114,15 +115,20 @@ def add_gripper(
     length: float,
     radius: float,
     tcp_frame: str = "tcp",
+    com: np.ndarray | None = None,
 ) -> None:
     """A gripper-like tool: a solid cylinder along the flange z axis, TCP at its far end.
 
     Args:
         flange: placement of the flange in the joint frame.
         mass: tool mass [kg]; length: flange to TCP [m]; radius: cylinder radius [m].
+        tcp_frame: name of the frame added at the TCP.
+        com: centre of mass in the flange frame [(3,)] [m] (default: the cylinder's middle,
+            ``length / 2`` along z); the rotational inertia is the cylinder's about it.
     """
-    com = flange * pin.SE3(np.eye(3), np.array([0.0, 0.0, length / 2]))
-    add_body(model, joint_id, pin.Inertia.FromCylinder(mass, radius, length), com)
+    c = np.array([0.0, 0.0, length / 2]) if com is None else np.asarray(com, dtype=float)
+    com_placement = flange * pin.SE3(np.eye(3), c)
+    add_body(model, joint_id, pin.Inertia.FromCylinder(mass, radius, length), com_placement)
     add_frame(model, tcp_frame, joint_id, flange * pin.SE3(np.eye(3), np.array([0, 0, length])))
 
 
@@ -174,8 +180,14 @@ def urdf_model(relative_path: str, drop_links: tuple[str, ...] = ()) -> pin.Mode
     Visual and collision meshes are irrelevant here: only kinematics and inertia are read.
     """
     path = example_robot_data_dir() / relative_path
-    tree = ET.parse(path)
-    root = tree.getroot()
+    return model_from_urdf_root(ET.parse(path).getroot(), drop_links)
+
+
+def model_from_urdf_root(root: ET.Element, drop_links: tuple[str, ...] = ()) -> pin.Model:
+    """Pinocchio model of a parsed URDF (``<robot>`` element, not modified), without some
+    links (and their joints), visual and collision geometry stripped (only kinematics and
+    inertia are read)."""
+    root = copy.deepcopy(root)
     for link in list(root.findall("link")):
         if link.get("name") in drop_links:
             root.remove(link)
@@ -195,7 +207,7 @@ def lock_joints(model: pin.Model, names: list[str], values: list[float]) -> pin.
     q_ref = pin.neutral(model)
     ids = []
     for name, value in zip(names, values, strict=True):
-        jid = model.getJointId(name)
+        jid = find_joint(model, name)
         q_ref[model.idx_qs[jid]] = value
         ids.append(jid)
     return pin.buildReducedModel(model, ids, q_ref)
