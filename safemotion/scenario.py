@@ -42,15 +42,63 @@ Top level
 
 ``robot``
 ~~~~~~~~~
-``name`` *(required)*
+Exactly one of ``name``, ``urdf`` and ``example_robot_data`` *(required)*:
+
+``name``
     A catalogue robot (:func:`safemotion.robots.robot_names`).
+``urdf``
+    A URDF file, relative to the scenario file (or absolute). What it must be and how it is
+    read (joint types, one tree, inertias, meshes, limits): :mod:`safemotion.robots.urdf`;
+    a problem names the URDF element and exits 2.
+``example_robot_data``
+    An arm of the installed ``example-robot-data`` package, by the names of its loader
+    (:data:`safemotion.robots.urdf.EXAMPLE_ROBOT_DATA`: ``ur3``, ``ur5``, ``ur10`` and their
+    ``_limited`` / ``_gripper`` variants, ``kinova``, ``panda``, ``z1``, ``xarm7``), read
+    like a ``urdf`` (meshes from the package).
+
+Only for ``name``:
+
 ``params``
     Mapping of build parameters -> number, passed to :func:`~safemotion.robots.load_robot`
     (e.g. ``tool_mass`` [kg], ``tool_length`` [m]); an unknown parameter is a problem that
     lists the valid ones. Default: none (the catalogue defaults).
+
+Only for ``urdf`` and ``example_robot_data`` (the URDF's file content is part of the
+scenario's ``hash``, so editing the URDF makes plans again):
+
+``package_dirs``
+    Folders (relative to the scenario file) that ``package://NAME/...`` mesh URIs are looked
+    up in, as ``DIR/NAME/...`` (default: none; ``example_robot_data`` adds its own).
+``tcp``
+    The tool centre point, or where a ``tool`` or ``shaft`` is mounted: ``{frame: NAME}``, an
+    existing frame (a link or joint of the URDF), or ``{link: NAME, offset: [x, y, z],
+    rpy: [r, p, y], name: NEW}``, a new frame (default name ``tcp``, or ``flange`` when a tool
+    or shaft is mounted on it) at ``offset`` [m] (default 0) and ``rpy`` [rad] (default 0)
+    in the link's frame. Required for ``urdf``; default for ``example_robot_data``: the arm's
+    flange or hand frame (``tool0`` on the URs).
+``tool``
+    ``{mass, length, com, radius, frame}``: a solid cylinder of ``mass`` [kg] along the
+    mount's z axis, ``length`` [m] from the mount to the new TCP frame ``frame`` (default
+    ``tcp``) at its tip, centre of mass ``com`` [m] in the mount frame (default: half-way),
+    ``radius`` [m] (default 0.04). Default: none.
+``shaft``
+    ``true`` or a mapping of overrides of the trocar robots' shaft and wrist parameters
+    (:data:`safemotion.robots.SHAFT_AND_WRIST`: ``shaft_length``, ``shaft_mass``, ``l7``,
+    ``wrist_range``, ...): the tool shaft along the mount's z axis (at the tool's tip when
+    there is a tool) with the 2-DoF wrist of ``ur5_rcm``, adding joints ``wrist_q7``,
+    ``wrist_q8`` and frames ``shaft``, ``wrist``, ``ee`` (the TCP). Default: none.
+``lock_joints``
+    Joints held fixed (fingers): a list of names (each at 0, or the nearest end of its
+    range), or a mapping name -> position [rad or m]. Default: none. A ``<mimic>`` joint
+    must be locked.
+
+For every robot:
+
 ``q_home``
     n joint positions [rad, or m for prismatic joints], inside the joint limits: the seed
-    and posture of inverse kinematics. Default: the catalogue's home configuration.
+    and posture of inverse kinematics. Default: the catalogue's home configuration (a URDF
+    robot: 0 in each joint's range, else the middle of the range; an example-robot-data arm:
+    its reference posture).
 ``with_armature``
     ``true``: reflected mass includes the rotor inertia reflected through the gears;
     default ``false``: link-side inertia (paper 1, footnote 1).
@@ -58,7 +106,10 @@ Top level
     Overrides of the catalogue's joint limits. For each of ``v_max`` [rad/s or m/s],
     ``a_max`` [rad/s^2 or m/s^2] and ``tau_max`` [N m or N], give either a list of n positive
     numbers or a factor ``v_scale`` / ``a_scale`` / ``tau_scale`` in (0, 1] applied to the
-    catalogue value, not both. Default: no override.
+    catalogue value, not both. Default: no override. A URDF robot's limits are its URDF's
+    (position, velocity, effort; the shaft's wrist joints: the ``shaft`` parameters); a URDF
+    has no acceleration limits, so ``a_max`` (n numbers, wrist joints included) is required,
+    and ``v_max`` / ``tau_max`` are where a joint of the URDF has none.
 
 ``curves`` *(required)*
 ~~~~~~~~~~~~~~~~~~~~~~~
@@ -289,16 +340,31 @@ from pydantic import (
     Field,
     StrictBool,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
 
-from safemotion.exceptions import CurveError, IKError, ModelError, SafemotionError, ScenarioError
+from safemotion.exceptions import (
+    CurveError,
+    IKError,
+    ModelError,
+    SafemotionError,
+    ScenarioError,
+    UrdfError,
+)
 from safemotion.ik import solve_ik
 from safemotion.model import RobotModel
 from safemotion.path import TimeLaw
 from safemotion.robots import DEFAULT_PARAMS, load_robot, robot_names
+from safemotion.robots.urdf import (
+    TcpMount,
+    Tool,
+    UrdfOptions,
+    build_example_robot_data,
+    build_urdf_robot,
+)
 from safemotion.safety import DEFAULT_CONE_DEG, POI, Face, SafetyCurve, curve_from_spec
 
 __all__ = [
@@ -529,14 +595,115 @@ class LimitsSpec(_Spec):
     tau_scale: LimitFactor | None = None
 
 
-class RobotSpec(_Spec):
-    """``robot``: catalogue name, build parameters, home posture, limit overrides."""
+class TcpSpec(_Spec):
+    """``robot.tcp`` of a URDF robot: an existing ``frame``, or a new frame ``name`` at
+    ``offset`` [m] / ``rpy`` [rad] from a ``link``."""
 
-    name: Text
+    frame: Text | None = None
+    link: Text | None = None
+    offset: _vector(10.0, "m") | None = None  # type: ignore[valid-type]
+    rpy: Angles | None = None
+    name: Text | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> TcpSpec:
+        if (self.frame is None) == (self.link is None):
+            what = "both frame and link given" if self.frame is not None else "no frame or link"
+            raise _fail(
+                what,
+                "exactly one of frame (an existing frame) or link (a new frame at offset, "
+                "rpy from that link)",
+            )
+        extra = [k for k in ("offset", "rpy", "name") if getattr(self, k) is not None]
+        if self.frame is not None and extra:
+            raise _fail(
+                f"{', '.join(extra)} given with frame",
+                "offset, rpy and name only with link (a new frame)",
+            )
+        return self
+
+
+class ToolSpec(_Spec):
+    """``robot.tool`` of a URDF robot: a cylinder on the TCP mount, its tip the new TCP."""
+
+    mass: _range(0.0, 100.0, "kg")  # type: ignore[valid-type]
+    length: _range(0.0, 10.0, "m")  # type: ignore[valid-type]
+    com: _vector(10.0, "m") | None = None  # type: ignore[valid-type]
+    radius: _range(0.0, 10.0, "m", strict_lo=True) = 0.04  # type: ignore[valid-type]
+    frame: Text = "tcp"
+
+
+def _shaft_input(value: Any) -> Any:
+    """``robot.shaft``: ``true`` -> the defaults ({}), ``false`` -> none, or a mapping."""
+    if value is None or value is False:
+        return None
+    if value is True:
+        return {}
+    if isinstance(value, Mapping):
+        return dict(value)
+    raise _fail(
+        f"got {_show(value)}",
+        "true, false or a mapping of shaft and wrist parameters (e.g. {shaft_length: 0.3})",
+    )
+
+
+def _lock_input(value: Any) -> Any:
+    """``robot.lock_joints``: a list of names (each locked at 0, or the nearest end of its
+    range) or a mapping name -> position."""
+    if value is None:
+        return None
+    if isinstance(value, (list, tuple)):
+        names = [_name_input(v) for v in value]
+        if len(set(map(str, names))) != len(names):
+            raise _fail("a joint is named twice", "each joint once")
+        return {n: None for n in names}
+    if isinstance(value, Mapping):
+        return {_name_input(k): v for k, v in value.items()}
+    raise _fail(f"got {_show(value)}", "a list of joint names, or a mapping joint name -> position")
+
+
+#: ``robot`` fields of a robot described in the scenario (``urdf`` / ``example_robot_data``).
+DESCRIBED_ROBOT_FIELDS: tuple[str, ...] = (
+    "urdf",
+    "example_robot_data",
+    "package_dirs",
+    "tcp",
+    "tool",
+    "shaft",
+    "lock_joints",
+)
+_ROBOT_SOURCES = "exactly one of name (a catalogue robot), urdf (a URDF file), example_robot_data"
+
+
+class RobotSpec(_Spec):
+    """``robot``: a catalogue name, a URDF file or an example-robot-data arm; build
+    parameters, TCP, tool, shaft, locked joints, home posture, limit overrides."""
+
+    urdf: Text | None = None
+    example_robot_data: Text | None = None
+    name: Annotated[Text | None, Field(validate_default=True)] = None
+    package_dirs: Annotated[list[Text], Field(max_length=32)] | None = None
+    tcp: TcpSpec | None = None
+    tool: ToolSpec | None = None
+    shaft: Annotated[dict[Text, Number] | None, BeforeValidator(_shaft_input)] = None
+    lock_joints: Annotated[dict[Text, Number | None] | None, BeforeValidator(_lock_input)] = None
     params: dict[Text, Number] = Field(default_factory=dict)
     q_home: Annotated[list[Number], Field(min_length=1)] | None = None
     with_armature: StrictBool = False
     limits: LimitsSpec = Field(default_factory=LimitsSpec)
+
+    @field_validator("name")
+    @classmethod
+    def _one_source(cls, v: str | None, info: ValidationInfo) -> str | None:
+        given = ["name"] if v is not None else []
+        given += [k for k in ("urdf", "example_robot_data") if info.data.get(k) is not None]
+        if not given:
+            raise _fail(
+                "missing required field (no name, urdf or example_robot_data)", _ROBOT_SOURCES
+            )
+        if len(given) > 1:
+            raise _fail(f"{' and '.join(given)} given", _ROBOT_SOURCES)
+        return v
 
 
 class FaceSpec(_Spec):
@@ -855,7 +1022,9 @@ class Scenario:
     Attributes:
         name: Scenario name.
         path: The file it was read from (None when built from a dict).
-        hash: sha256 hex digest of the file's bytes ("" when built from a dict).
+        hash: sha256 hex digest of the file's bytes ("" when built from a dict); for a
+            robot built from a URDF, of the file's digest and the URDF's
+            (:func:`scenario_hash`).
         spec: The validated schema model (planner, controller, simulation settings, ...).
         robot: The robot, built with ``robot.params``; limit overrides and ``q_home``
             applied.
@@ -930,8 +1099,18 @@ class Scenario:
 
     def plan_relevant_spec(self) -> dict[str, Any]:
         """The parts of the file a Plan depends on (robot, curves, POIs, task, trocar), as
-        JSON: stored in every Plan, compared by :meth:`differences_from`."""
-        return self.spec.model_dump(mode="json", include=set(PLAN_RELEVANT))
+        JSON: stored in every Plan, compared by :meth:`differences_from`. The robot fields a
+        catalogue robot leaves unset are left out (its record is what it was before robots
+        could be described in the file); a robot built from a URDF adds ``urdf_sha256``, the
+        sha256 of the URDF's bytes."""
+        out = self.spec.model_dump(mode="json", include=set(PLAN_RELEVANT))
+        robot = out["robot"]
+        for key in (*DESCRIBED_ROBOT_FIELDS, "name"):
+            if robot.get(key) is None:
+                robot.pop(key, None)
+        if self.robot.source_sha256:
+            robot["urdf_sha256"] = self.robot.source_sha256
+        return out
 
     def differences_from(self, stored: dict[str, Any]) -> list[str]:
         """Where :meth:`plan_relevant_spec` differs from ``stored`` (a Plan's record), one
@@ -1408,9 +1587,10 @@ def _frame_hint(robot: RobotModel, name: str) -> str:
 class _Semantics:
     """Pass 2: checks that need the robot or cross-references between blocks."""
 
-    def __init__(self, spec: ScenarioSpec, source: str) -> None:
+    def __init__(self, spec: ScenarioSpec, source: str, base_dir: Path) -> None:
         self.spec = spec
         self.source = source
+        self.base_dir = base_dir
         self.problems: list[str] = []
         self.robot: RobotModel | None = None
         self.curves: dict[str, SafetyCurve] = {}
@@ -1432,42 +1612,21 @@ class _Semantics:
     # ------------------------------------------------------------------------ robot
     def build_robot(self) -> None:
         rs = self.spec.robot
-        names = robot_names()
-        if rs.name not in names:
-            self.add("robot.name", f"unknown robot {rs.name!r}", f"one of {', '.join(names)}")
-            return
-        valid = DEFAULT_PARAMS.get(rs.name)
-        if valid is not None:
-            bad = [k for k in rs.params if k not in valid]
-            for k in bad:
-                expected = (
-                    f"one of {', '.join(sorted(valid))}"
-                    if valid
-                    else f"no params: robot {rs.name} takes none"
-                )
-                self.add(
-                    f"robot.params.{k}", f"unknown parameter {k!r} of robot {rs.name}", expected
-                )
-            if bad:
-                return
-        if not self.params_in_range():
-            return
-        try:
-            robot = load_robot(rs.name, **rs.params)
-        except (ModelError, ValueError, ArithmeticError) as exc:
-            self.add("robot.params", str(exc), f"parameters that build robot {rs.name}")
+        robot = self.catalogue_robot() if rs.name is not None else self.described_robot()
+        if robot is None:
             return
         # Kept even if the overrides below are wrong, so that frames can still be checked;
         # any problem makes the whole load fail, so a half-applied robot never escapes.
         self.robot = robot
         n = robot.n
+        robot_label = rs.name or robot.name
         if rs.q_home is not None:
             q = np.asarray(rs.q_home, dtype=float)
             if q.shape != (n,):
                 self.add(
                     "robot.q_home",
                     f"got {len(q)} values",
-                    f"{n} joint positions (robot {rs.name} has n = {n} joints)",
+                    f"{n} joint positions (robot {robot_label} has n = {n} joints)",
                 )
             else:
                 lo, hi = robot.limits.q_min, robot.limits.q_max
@@ -1487,14 +1646,105 @@ class _Semantics:
             except ModelError as exc:  # pragma: no cover - values are checked above
                 self.add("robot.limits", str(exc), "valid joint limits")
 
-    def params_in_range(self) -> bool:
-        """Every ``robot.params`` value within the range of its name ending (PARAM_RANGES)."""
+    def described_robot(self) -> RobotModel | None:
+        """The robot of ``robot.urdf`` or ``robot.example_robot_data``, or None (problems
+        added: the URDF's, at the field they concern)."""
+        rs = self.spec.robot
+        if rs.params:
+            self.add(
+                "robot.params",
+                "build parameters given for a URDF robot",
+                "robot.tool and robot.shaft (robot.params is for catalogue robots)",
+            )
+            return None
+        if rs.shaft and not self.numbers_in_range("robot.shaft", rs.shaft):
+            return None
+        tcp = None
+        if rs.tcp is not None:
+            tcp = TcpMount(
+                frame=rs.tcp.frame,
+                link=rs.tcp.link,
+                offset=tuple(rs.tcp.offset or (0.0, 0.0, 0.0)),  # type: ignore[arg-type]
+                rpy=tuple(rs.tcp.rpy or (0.0, 0.0, 0.0)),  # type: ignore[arg-type]
+                name=rs.tcp.name,
+            )
+        tool = None
+        if rs.tool is not None:
+            t = rs.tool
+            com = None if t.com is None else tuple(t.com)
+            tool = Tool(t.mass, t.length, com, t.radius, t.frame)  # type: ignore[arg-type]
+        lim = rs.limits
+        options = UrdfOptions(
+            package_dirs=tuple(self.base_dir / d for d in rs.package_dirs or ()),
+            tcp=tcp,
+            tool=tool,
+            shaft=rs.shaft,
+            lock_joints=dict(rs.lock_joints or {}),
+            v_max=lim.v_max,
+            a_max=lim.a_max,
+            tau_max=lim.tau_max,
+        )
+        try:
+            if rs.urdf is not None:
+                return build_urdf_robot(self.base_dir / rs.urdf, options)
+            assert rs.example_robot_data is not None
+            return build_example_robot_data(rs.example_robot_data, options)
+        except UrdfError as exc:
+            self.problems.append(f"{self.source}: robot.{exc.field}: {exc}")
+        except (ModelError, ValueError, ArithmeticError) as exc:
+            where = "robot.urdf" if rs.urdf is not None else "robot.example_robot_data"
+            self.problems.append(f"{self.source}: {where}: {exc}")
+        return None
+
+    def catalogue_robot(self) -> RobotModel | None:
+        """The catalogue robot ``robot.name`` with ``robot.params``, or None (problems added)."""
+        rs = self.spec.robot
+        assert rs.name is not None
+        given = [k for k in DESCRIBED_ROBOT_FIELDS if getattr(rs, k) is not None]
+        for k in given:
+            self.add(
+                f"robot.{k}",
+                f"given for the catalogue robot {rs.name}",
+                "robot.urdf or robot.example_robot_data in place of robot.name (a catalogue "
+                "robot takes robot.params)",
+            )
+        if given:
+            return None
+        names = robot_names()
+        if rs.name not in names:
+            self.add("robot.name", f"unknown robot {rs.name!r}", f"one of {', '.join(names)}")
+            return None
+        valid = DEFAULT_PARAMS.get(rs.name)
+        if valid is not None:
+            bad = [k for k in rs.params if k not in valid]
+            for k in bad:
+                expected = (
+                    f"one of {', '.join(sorted(valid))}"
+                    if valid
+                    else f"no params: robot {rs.name} takes none"
+                )
+                self.add(
+                    f"robot.params.{k}", f"unknown parameter {k!r} of robot {rs.name}", expected
+                )
+            if bad:
+                return None
+        if not self.numbers_in_range("robot.params", rs.params):
+            return None
+        try:
+            return load_robot(rs.name, **rs.params)
+        except (ModelError, ValueError, ArithmeticError) as exc:
+            self.add("robot.params", str(exc), f"parameters that build robot {rs.name}")
+            return None
+
+    def numbers_in_range(self, path: str, values: Mapping[str, float]) -> bool:
+        """Every value of ``robot.params`` (or ``robot.shaft``) within the range of its name
+        ending (PARAM_RANGES)."""
         ok = True
-        for key, value in self.spec.robot.params.items():
+        for key, value in values.items():
             bounds = next((b for end, b in PARAM_RANGES.items() if key.endswith(end)), None)
             if bounds is not None and not bounds[0] <= value <= bounds[1]:
                 self.add(
-                    f"robot.params.{key}",
+                    f"{path}.{key}",
                     f"got {value:g}",
                     f"a value in [{bounds[0]:g}, {bounds[1]:g}] (SI units)",
                 )
@@ -1694,7 +1944,18 @@ class _Semantics:
 # ----------------------------------------------------------------------------------------
 
 
-def _build(data: Any, source: str, path: Path | None, digest: str) -> Scenario:
+def scenario_hash(file_sha256: str, robot: RobotModel) -> str:
+    """The scenario's ``hash``: the sha256 of the file's bytes, and for a robot built from a
+    URDF (``robot.urdf``, ``robot.example_robot_data``) the sha256 of the file's digest and the
+    URDF's, so that editing either makes plans again ("" stays "": not a file)."""
+    if not file_sha256 or not robot.source_sha256:
+        return file_sha256
+    return hashlib.sha256(f"{file_sha256} urdf {robot.source_sha256}".encode()).hexdigest()
+
+
+def _build(
+    data: Any, source: str, path: Path | None, digest: str, base_dir: Path | None = None
+) -> Scenario:
     if not isinstance(data, Mapping):
         what = "the document is empty" if data is None else f"got a {type(data).__name__}"
         raise ScenarioError(
@@ -1704,7 +1965,9 @@ def _build(data: Any, source: str, path: Path | None, digest: str) -> Scenario:
         spec = ScenarioSpec.model_validate(dict(data))
     except ValidationError as exc:
         raise ScenarioError(_pydantic_problems(exc, source)) from None
-    sem = _Semantics(spec, source)
+    if base_dir is None:
+        base_dir = path.parent if path is not None else Path.cwd()
+    sem = _Semantics(spec, source, base_dir)
     sem.run()
     if sem.problems:
         raise ScenarioError(sem.problems)
@@ -1715,7 +1978,7 @@ def _build(data: Any, source: str, path: Path | None, digest: str) -> Scenario:
     return Scenario(
         name=spec.name,
         path=path,
-        hash=digest,
+        hash=scenario_hash(digest, robot),
         spec=spec,
         robot=robot,
         curves=sem.curves,
@@ -1783,12 +2046,16 @@ def load_scenario(path: str | Path) -> Scenario:
     return _build(data, source, path, hashlib.sha256(raw).hexdigest())
 
 
-def load_scenario_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
+def load_scenario_dict(
+    data: Mapping[str, Any], source: str = "<dict>", base_dir: str | Path | None = None
+) -> Scenario:
     """Validate and build a scenario from an already parsed mapping (same checks as a file).
 
     Args:
         data: The mapping (as ``yaml.safe_load`` of a scenario file would give).
         source: Name used in place of the file name in problem lines.
+        base_dir: The folder that relative paths (``robot.urdf``, ``robot.package_dirs``) are
+            relative to (default: the working directory).
 
     Returns:
         The scenario (``path`` None, ``hash`` "").
@@ -1796,7 +2063,7 @@ def load_scenario_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
     Raises:
         ScenarioError: As :func:`load_scenario`.
     """
-    return _build(data, source, None, "")
+    return _build(data, source, None, "", None if base_dir is None else Path(base_dir))
 
 
 def scenario_problems(path: str | Path) -> list[str]:
