@@ -41,7 +41,8 @@ strings), so what you see is exactly what a save/load round trip gives back.
 =====================  =====================================================
 ``scenario``           scenario name
 ``scenario_file``      path of the scenario file
-``scenario_sha256``    sha256 hex digest of the scenario file's bytes
+``scenario_sha256``    sha256 hex digest of the scenario file's bytes (``Scenario.hash``:
+                       with a URDF robot, of the file's and the URDF's digests)
 ``created_utc``        creation time, UTC ISO-8601 (``2025-01-31T12:00:00+00:00``)
 ``software_versions``  ``{"python": ..., "safemotion": ..., "numpy": ..., ...}``
 ``controller``         controller name (Logs)
@@ -175,6 +176,7 @@ def standard_meta(
     scenario_path: str | os.PathLike[str] | None = None,
     controller: str | None = None,
     solver_stats: Mapping[str, Any] | None = None,
+    scenario_sha256: str | None = None,
     **extra: Any,
 ) -> dict[str, Any]:
     """Build free metadata with the conventional keys (see the module docstring).
@@ -187,6 +189,8 @@ def standard_meta(
         scenario_path: Scenario file; its path and the sha256 of its bytes are recorded.
         controller: Controller name.
         solver_stats: Solver statistics (iterations, wall time [s], status, ...).
+        scenario_sha256: The scenario's hash (``Scenario.hash``), recorded in place of the
+            file's digest when given: for a robot built from a URDF it covers the URDF too.
         **extra: Further JSON-compatible entries.
 
     Returns:
@@ -197,7 +201,7 @@ def standard_meta(
         meta["scenario"] = scenario
     if scenario_path is not None:
         meta["scenario_file"] = str(scenario_path)
-        meta["scenario_sha256"] = sha256_file(scenario_path)
+        meta["scenario_sha256"] = scenario_sha256 or sha256_file(scenario_path)
     if controller is not None:
         meta["controller"] = controller
     if solver_stats is not None:

@@ -276,7 +276,12 @@ def run_local(
     sim = Simulator(scenario.robot, scenario.task_frame, sim_opts)
     q_start = scenario.waypoint_configuration(scenario.sequence[0]) if q0 is None else q0
     t_lim = t_max if t_max is not None else 4.0 * nominal_duration(scenario) + 2.0
-    meta = standard_meta(scenario=scenario.name, scenario_path=scenario.path, controller=ctrl.name)
+    meta = standard_meta(
+        scenario=scenario.name,
+        scenario_path=scenario.path,
+        scenario_sha256=scenario.hash or None,
+        controller=ctrl.name,
+    )
     meta["local_options"] = {
         "controller": controller,
         "variant": variant if opts.massmin else None,
