@@ -26,7 +26,8 @@ paused at that time (the browser test uses this); otherwise it plays in a loop.
 
 Robots. The catalogue builds its pinocchio models without visual geometry
 (:func:`safemotion.robots.build.urdf_model` drops it). For robots built from an
-example-robot-data URDF (``panda``, ``panda_rcm``, ``ur5_rcm``), the URDF's *collision*
+example-robot-data URDF (``panda``, ``panda_rcm``, ``ur5_rcm``) or from a URDF named in the
+scenario file (``robot.urdf``, ``robot.example_robot_data``), the URDF's *collision*
 meshes (binary STL, about 140 KB for the Panda and 270 KB for the UR5, where the visual
 ``.dae`` meshes are 11 MB and 6.7 MB) are placed on the links of the same name; each mesh is
 stored once in the page and copied for every run. A robot with no mesh (``iiwa14`` and
@@ -161,12 +162,14 @@ def _segment(joint: int, a: np.ndarray, b: np.ndarray, radius: float) -> Visual 
     )
 
 
-def _urdf_meshes(robot: RobotModel, urdf: Path) -> tuple[list[Visual], set[str]]:
-    """The URDF's collision meshes on the robot's links of the same name, and the names of
-    the links found (links the catalogue dropped are left out)."""
-    from safemotion.robots.build import example_robot_data_dir
+def _urdf_meshes(
+    robot: RobotModel, urdf: Path, package_dirs: tuple[Path, ...]
+) -> tuple[list[Visual], set[str]]:
+    """The URDF's collision meshes (STL) and primitives on the robot's links of the same
+    name, and the names of the links found (links the catalogue dropped are left out);
+    ``package://`` meshes are looked up in ``package_dirs``."""
+    from safemotion.robots.urdf import resolve_mesh
 
-    share = example_robot_data_dir().parent  # .../share/example-robot-data
     model = robot.model
     out: list[Visual] = []
     found: set[str] = set()
@@ -184,10 +187,8 @@ def _urdf_meshes(robot: RobotModel, urdf: Path) -> tuple[list[Visual], set[str]]
             mesh, box = col.find("geometry/mesh"), col.find("geometry/box")
             cyl, sphere = col.find("geometry/cylinder"), col.find("geometry/sphere")
             if mesh is not None:
-                filename = mesh.get("filename", "")
-                prefix = "package://example-robot-data/"
-                path = share / filename.removeprefix(prefix)
-                if path.suffix.lower() != ".stl" or not path.is_file():
+                path = resolve_mesh(mesh.get("filename", ""), urdf.parent, package_dirs)
+                if path is None or path.suffix.lower() != ".stl":
                     continue
                 scale = tuple(_numbers(mesh.get("scale"), 1.0))
                 out.append(Visual(joint, placement, "mesh", scale, path))
@@ -215,7 +216,8 @@ def _numbers(text: str | None, default: float) -> np.ndarray:
 def robot_visuals(robot: RobotModel) -> list[Visual]:
     """The pieces that draw ``robot`` (see the module docstring).
 
-    Robots built from an example-robot-data URDF get its collision meshes on their links;
+    Robots built from a URDF (an example-robot-data one, or the scenario's ``robot.urdf``) get
+    its collision meshes and primitives on their links;
     the rest of the robot, and every robot without a visual model, is drawn as cylinders
     between joint frames: for each joint, from its parent joint's origin to its own (in the
     parent's body), spheres at the joints (robots without meshes), from the TCP's joint to
@@ -231,13 +233,17 @@ def robot_visuals(robot: RobotModel) -> list[Visual]:
     urdf_rel = URDF_OF.get(robot.name)
     visuals: list[Visual] = []
     urdf_joints: set[str] = set()
-    if urdf_rel is not None:
+    urdf, package_dirs = robot.urdf_path, robot.package_dirs  # a robot of the scenario file
+    if urdf is None and urdf_rel is not None:
         from safemotion.robots.build import example_robot_data_dir
 
         urdf = example_robot_data_dir() / urdf_rel
-        meshes, _ = _urdf_meshes(robot, urdf)
+        package_dirs = (example_robot_data_dir().parent.parent,)  # holds example-robot-data
+    if urdf is not None:
+        meshes, _ = _urdf_meshes(robot, urdf, package_dirs)
         visuals += meshes
-        urdf_joints = {j.get("name", "") for j in ET.parse(urdf).getroot().findall("joint")}
+        if meshes:  # a URDF without collision geometry is drawn as cylinders
+            urdf_joints = {j.get("name", "") for j in ET.parse(urdf).getroot().findall("joint")}
     has_meshes = bool(visuals)
     radius = _PART_RADIUS if has_meshes else _LINK_RADIUS
     shaft_r = max(float(robot.params.get("shaft_radius", 0.0)), _SHAFT_RADIUS_MIN)
@@ -270,8 +276,9 @@ def robot_visuals(robot: RobotModel) -> list[Visual]:
     tcp = model.frames[robot.frame_id(robot.tcp_frame)]
     tool_r = float(robot.params.get("tool_radius", radius))
     seg = _segment(int(tcp.parentJoint), np.zeros(3), tcp.placement.translation, tool_r)
-    if seg is not None and str(model.names[tcp.parentJoint]) not in urdf_joints:
-        visuals.append(seg)  # a tool the catalogue added (the URDF's own hand is a mesh)
+    added_tool = "tool_length" in robot.params  # a tool the catalogue or the scenario added
+    if seg is not None and (added_tool or str(model.names[tcp.parentJoint]) not in urdf_joints):
+        visuals.append(seg)  # (the URDF's own hand is a mesh)
     return visuals
 
 
