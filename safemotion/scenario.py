@@ -378,6 +378,7 @@ __all__ = [
     "load_scenario",
     "load_scenario_dict",
     "scenario_problems",
+    "with_absolute_paths",
 ]
 
 #: The schema version this loader reads.
@@ -2064,6 +2065,25 @@ def load_scenario_dict(
         ScenarioError: As :func:`load_scenario`.
     """
     return _build(data, source, None, "", None if base_dir is None else Path(base_dir))
+
+
+def with_absolute_paths(data: Mapping[str, Any], base_dir: str | Path) -> dict[str, Any]:
+    """A copy of a scenario mapping whose relative ``robot.urdf`` and ``robot.package_dirs``
+    are made absolute against ``base_dir`` (the scenario file's folder): for a mapping that is
+    loaded elsewhere (a study's points, :func:`load_scenario_dict` in a worker)."""
+    out = dict(data)
+    robot = out.get("robot")
+    if not isinstance(robot, Mapping):
+        return out
+    robot = dict(robot)
+    base = Path(base_dir)
+    if isinstance(robot.get("urdf"), str):
+        robot["urdf"] = str(base / robot["urdf"])
+    dirs = robot.get("package_dirs")
+    if isinstance(dirs, list):
+        robot["package_dirs"] = [str(base / d) if isinstance(d, str) else d for d in dirs]
+    out["robot"] = robot
+    return out
 
 
 def scenario_problems(path: str | Path) -> list[str]:

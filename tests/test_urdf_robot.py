@@ -469,6 +469,26 @@ def test_malformed_urdf_exits_2_naming_the_element(
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
 
 
+def test_a_study_of_a_urdf_scenario_finds_the_urdf_next_to_its_base(tmp_path: Path) -> None:
+    """A study's points are loaded as mappings (elsewhere: a Dask worker): the base's relative
+    ``robot.urdf`` is made absolute against the base scenario's folder."""
+    from safemotion_app.sweep import load_study
+    from safemotion_app.sweep.study import expand
+
+    (tmp_path / "scenarios").mkdir()
+    _write(tmp_path / "scenarios", _scenario())
+    study = tmp_path / "study.yaml"
+    study.write_text(
+        "name: urdf_study\nbase: scenarios/s.yaml\nmethods: [toppra]\n"
+        "axes:\n  - {path: task.nominal_speed, values: [0.3, 0.5]}\n"
+    )
+    points = expand(load_study(study))
+    assert len(points) == 2
+    assert points[0].data["robot"]["urdf"] == str(tmp_path / "scenarios" / "arm7.urdf")
+    sc = load_scenario_dict(points[1].data, "point")  # from any working directory
+    assert sc.robot.name == "urdf:arm7" and sc.nominal_speed == 0.5
+
+
 def test_missing_urdf_file(tmp_path: Path) -> None:
     (line,) = _problems(_scenario(urdf="no_such.urdf"), tmp_path)
     assert "robot.urdf:" in line and "no_such.urdf: no such URDF file" in line

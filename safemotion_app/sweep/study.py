@@ -420,7 +420,7 @@ def load_study(path: str | Path) -> Study:
     Raises:
         StudyFileError: One line per problem (``<file>: <field.path>: ... (expected ...)``).
     """
-    from safemotion.scenario import load_scenario_dict
+    from safemotion.scenario import load_scenario_dict, with_absolute_paths
 
     path = Path(path)
     source = str(path)
@@ -440,6 +440,7 @@ def load_study(path: str | Path) -> Study:
         raise StudyFileError(
             [_line(source, "base", f"{spec.base} is not a mapping", "a scenario file")]
         )
+    base = with_absolute_paths(base, base_path.parent)  # a URDF next to the base scenario
     for key, value in spec.overrides.items():
         try:
             substitute(base, key, value)
