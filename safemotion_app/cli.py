@@ -70,8 +70,11 @@ def cmd_robots(args: argparse.Namespace) -> int:
                 "limits": robot.limits.as_dict(),
             }
         )
+    from safemotion.robots.urdf import example_robot_data_names
+
+    arms = example_robot_data_names()
     if args.json:
-        _print_json({"robots": rows})
+        _print_json({"robots": rows, "example_robot_data": arms})
         return 0
     from rich.console import Console
     from rich.table import Table
@@ -95,6 +98,10 @@ def cmd_robots(args: argparse.Namespace) -> int:
             _limits_text(r["limits"]),
         )
     Console(width=190).print(table)
+    print(
+        "Any URDF: robot: {urdf: PATH, tcp: ...} in the scenario; or an arm of "
+        f"example-robot-data, robot: {{example_robot_data: NAME}}: {', '.join(arms)}"
+    )
     return 0
 
 

@@ -228,6 +228,14 @@ def _write(tmp_path: Path, data: dict[str, Any], urdf_text: str | None = None) -
     return path
 
 
+def test_robots_command_lists_the_example_robot_data_arms(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    code, out, _, _ = run_cli(capsys, "robots", "--json")
+    assert code == 0
+    assert json.loads(out)["example_robot_data"] == sorted(EXAMPLE_ROBOT_DATA)
+
+
 def test_docs_example_checks(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err, _ = run_cli(capsys, "check", str(EXAMPLE))
     assert code == 0, err
