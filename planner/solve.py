@@ -103,7 +103,6 @@ def plan_from_result(scenario: Scenario, res: OcpResult, method: str, meta: dict
         meta=standard_meta(
             scenario=scenario.name,
             scenario_path=scenario.path,
-            scenario_sha256=scenario.hash or None,
             solver_stats=meta,
             planner=method,
         ),

@@ -250,7 +250,6 @@ def plan_toppra(
         meta=standard_meta(
             scenario=scenario.name,
             scenario_path=scenario.path,
-            scenario_sha256=scenario.hash or None,
             solver_stats=stats.to_json(),
             planner="toppra",
         ),
