@@ -10,8 +10,9 @@ the client, atomically, under a key of the scenario, the method and the code), s
 ``retries=2``; a worker that dies mid-task has its task rescheduled on another worker by the
 scheduler; a task that never returns (its workers died more often than the scheduler allows,
 ``distributed.scheduler.allowed-failures``) is recorded ``lost`` and submitted again by the
-next run. A point's own failure is its record (:mod:`safemotion_app.sweep.tasks`), never an
-exception of the study.
+next run, like a solve stopped by its time limit
+(:func:`~safemotion_app.sweep.records.reusable`). A point's own failure is its record
+(:mod:`safemotion_app.sweep.tasks`), never an exception of the study.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import logging
 import os
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -104,22 +106,36 @@ def jobs_of(study: Study, fingerprint: str | None = None) -> list[Job]:
 
 
 class Progress:
-    """One ``\\r`` line on stderr: done / failed / total and the ETA of the tasks left."""
+    """One ``\r`` line on stderr: done / failed / total and the ETA of the tasks left (each
+    left task at the mean wall time of its method's finished ones, else of all finished ones,
+    over the workers)."""
 
-    def __init__(self, label: str, total: int, stream: TextIO | None = None) -> None:
-        self.label, self.total, self.stream = label, total, stream or sys.stderr
+    def __init__(
+        self, label: str, methods: list[str], workers: int, stream: TextIO | None = None
+    ) -> None:
+        self.label, self.stream = label, stream or sys.stderr
+        self.left = Counter(methods)
+        self.total, self.workers = len(methods), max(1, workers)
         self.done = self.failed = 0
+        self.times: dict[str, list[float]] = {}
         self.t0 = time.perf_counter()
 
-    def update(self, failed: bool) -> None:
+    def update(self, method: str, failed: bool, wall_time_s: float | None) -> None:
         self.done += 1
         self.failed += int(failed)
+        self.left[method] -= 1
+        if wall_time_s is not None:
+            self.times.setdefault(method, []).append(wall_time_s)
         elapsed = time.perf_counter() - self.t0
-        left = self.total - self.done
-        eta = _duration(elapsed / self.done * left) if left else "0s"
+        every = [t for ts in self.times.values() for t in ts]
+        mean_all = sum(every) / len(every) if every else elapsed / self.done
+        work = sum(
+            n * (sum(self.times[m]) / len(self.times[m]) if self.times.get(m) else mean_all)
+            for m, n in self.left.items()
+        )
         print(
             f"\r[sweep {self.label}] {self.done}/{self.total} done, {self.failed} failed, "
-            f"elapsed {_duration(elapsed)}, ETA {eta}   ",
+            f"elapsed {_duration(elapsed)}, ETA {_duration(work / self.workers)}   ",
             end="",
             file=self.stream,
             flush=True,
@@ -271,7 +287,7 @@ def _submit_all(
         rec.write_record(out_dir, record)
         records[job.key] = record
         if progress is not None:
-            progress.update(record["status"] != "ok")
+            progress.update(job.method, record["status"] != "ok", record.get("wall_time_s"))
         if (job.point.index, job.method) not in needed:
             fut.release()
 
@@ -318,7 +334,7 @@ def run_study(
     pending: list[Job] = []
     for job in jobs:
         old = rec.read_record(out_dir, job.key)
-        if old is not None and old["status"] in rec.FINAL:
+        if old is not None and rec.reusable(old):
             records[job.key] = old
         elif job.point.data is None:  # the substitution itself failed: no task
             records[job.key] = _invalid(job, study, fingerprint)
@@ -339,7 +355,9 @@ def run_study(
                     file=sys.stderr,
                     flush=True,
                 )
-            progress = None if quiet else Progress(study.name, len(pending))
+            n_workers = len(client.scheduler_info().get("workers", {}))
+            methods = [j.method for j in pending]
+            progress = None if quiet else Progress(study.name, methods, n_workers)
             try:
                 _submit_all(
                     client, study, pending, records, out_dir, work, retries, fingerprint, progress

@@ -11,7 +11,9 @@ for the same scenario, method and code, and the tidy table built from them.
   the method's own numbers), ``diagnosis`` (null, or ``{type, message, ...}``), ``wall_time_s``,
   ``worker`` (``host``, ``pid``, ``address``).
 * A ``lost`` record (the task never returned: its workers died more often than the scheduler
-  allows) is written for the report but is not reused: the next run submits it again.
+  allows) is written for the report but is not reused: the next run submits it again; so is an
+  ``infeasible`` one whose solver stopped at its time limit (``diagnosis.time_limit``: the
+  outcome depends on the machine's load, not only on the scenario and the code).
 * :func:`table_rows` / :func:`write_table`: one row per (point, method), Parquet and CSV.
 """
 
@@ -43,6 +45,13 @@ CORE = (
     "finished",
 )
 _TAIL = ("diagnosis", "key", "worker")
+
+
+def reusable(record: dict[str, Any] | None) -> bool:
+    """Whether a later run keeps ``record`` instead of running its task again."""
+    if record is None or record.get("status") not in FINAL:
+        return False
+    return not (record.get("diagnosis") or {}).get("time_limit")
 
 
 def record_key(digest: str, method: str, fingerprint: str) -> str:

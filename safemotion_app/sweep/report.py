@@ -36,15 +36,26 @@ def _hours(s: float) -> str:
     return f"{s / 3600:.1f} h"
 
 
-def _cell(row: dict[str, Any] | None) -> str:
-    if row is None:
+def _cell(record: dict[str, Any] | None) -> str:
+    """A record in the results table: its cycle time (verdict when not safe), the self-motion's
+    mass range, or its status."""
+    if record is None:
         return ""
-    if row["status"] != "ok":
-        return row["status"]
-    t = row.get("cycle_time_s")
+    if record["status"] != "ok":
+        return record["status"]
+    extra = record.get("extra") or {}
+    if record["method"] == "selfmotion":
+        return (
+            f"m_u {extra['m_min_kg']:.2f}-{extra['m_max_kg']:.2f} kg, nominal "
+            f"{extra['m_nominal_kg']:.2f}; gain {_fmt(extra.get('v_safe_gain'), 3)}"
+        )
+    if record["method"] == "oracle":
+        return f"{extra['lower_bound_s']:.3f} s"
+    metrics = record.get("metrics") or {}
+    t = metrics.get("cycle_time_s")
     text = "-" if t is None else f"{t:.3f} s"
-    if row.get("verdict") not in (None, "safe"):
-        text += f" ({row['verdict']})"
+    if metrics.get("verdict") not in (None, "safe"):
+        text += f" ({metrics['verdict']})"
     return text
 
 
@@ -99,11 +110,17 @@ def write_report(
         lines.append(
             f"| `{m}` | " + " | ".join(map(str, counts)) + f" | {_fmt(med, 3)} | {sum(times):.1f} |"
         )
+    longest = max((r["wall_time_s"] for r in records if r.get("wall_time_s")), default=0.0)
+
+    def on(n: int) -> str:  # no better than perfect scaling, no faster than the longest task
+        return _hours(max(total / n, longest))
+
     lines += [
         "",
-        f"Compute time of all tasks: {_hours(total)} on one worker, so about "
-        f"{_hours(total / 2)} on 2 and {_hours(total / 64)} on 64 with perfect scaling (each "
-        "task's wall time as measured on the worker that ran it, under that machine's load).",
+        f"Compute time of all tasks: {_hours(total)}, so about {on(1)} on one worker, {on(2)} "
+        f"on 2 and {on(64)} on 64 (perfect scaling, but never less than the longest task, "
+        f"{_hours(longest)}; each task's wall time as measured on the worker that ran it, "
+        "under that machine's load; add the workers' start, about 10 s).",
     ]
     if stale:
         lines += [
@@ -115,8 +132,10 @@ def write_report(
         "",
         "## Results",
         "",
-        "Cycle time per point and method (the oracle's is the lower bound; the verdict when "
-        "not safe); the status where the method did not run to a result.",
+        "Cycle time per point and method (the oracle's: the lower bound; the verdict when "
+        "not safe; selfmotion: the reflected mass within the joint limits over the "
+        "self-motion at the pick pose, at the nominal posture, and the safe-speed gain "
+        "v_safe(m_min) / v_safe(m_nominal)); the status where the method gave no result.",
         "",
     ]
     ratios = [p for p in spec.plot if RATIO.match(p)]
@@ -124,11 +143,12 @@ def write_report(
     head = ["point", *study.columns, *spec.methods, *ratios]
     lines += ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
     by = {(r["point"], r["method"]): r for r in rows}
+    recs = {(r["point"], r["method"]): r for r in records}
     points = sorted({r["point"] for r in rows})
     for p in points[:MAX_ROWS]:
         first = by[(p, spec.methods[0])]
         cells = [str(p), *(_fmt(first[c]) for c in study.columns)]
-        cells += [_cell(by.get((p, m))) for m in spec.methods]
+        cells += [_cell(recs.get((p, m))) for m in spec.methods]
         cells += [_fmt(ratio_vals[x].get(p)) for x in ratios]
         lines.append("| " + " | ".join(cells) + " |")
     if len(points) > MAX_ROWS:

@@ -228,6 +228,8 @@ def _diagnose(exc: BaseException) -> tuple[str, dict[str, Any]]:
     if isinstance(exc, NoSolutionError):
         if isinstance(exc, PlannerError):
             diagnosis["failing_groups"] = [g for g, _ in exc.groups]
+        if "time limit" in str(exc):  # depends on the machine's load: run again next time
+            diagnosis["time_limit"] = True
         return "infeasible", diagnosis
     if isinstance(exc, ScenarioError):
         diagnosis["problems"] = list(exc.problems)
