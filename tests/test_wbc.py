@@ -407,3 +407,26 @@ def test_the_safe_stop_holds_an_arm_with_a_heavy_unknown_payload() -> None:
     assert np.all(log.q >= lim.q_min) and np.all(log.q <= lim.q_max)
     assert np.abs(log.q[-1] - log.q[k]).max() < 0.05  # held where the stop began
     assert np.abs(log.qd[-1]).max() < 1e-3  # at rest
+
+
+def test_safe_speed_rows_hold_under_a_curve_scaled_by_a_tenth() -> None:
+    """Issue 18: with the edge curve scaled by 0.1 (v_safe ≈ 0.03 m/s), tracking the safe
+    toppra plan of the downward move gave 6 unsafe samples; the controller's safe-speed rows
+    must hold whatever the plan does (measured on the whole cycle with ×0.1 and ×0.01 in
+    session 13: 0 unsafe samples)."""
+    import yaml
+
+    from planner.toppra_baseline import plan_toppra
+    from qpctrl.wbc.run import run_tracking
+    from safemotion.scenario import load_scenario_dict
+
+    data = yaml.safe_load(SCENARIO.read_text())
+    data["curves"]["edge_upper_arm"]["scale"] = 0.1
+    data["task"]["sequence"] = [1, 2]
+    sc = load_scenario_dict(data, "scaled_curve")
+    plan, _ = plan_toppra(sc)
+    assert evaluate(sc, plan).unsafe_samples == 0
+    log, _ = run_tracking(sc, plan)
+    m = evaluate(sc, log)
+    assert m.finished and m.unsafe_samples == 0 and m.limit_violations_total == 0
+    assert 0.9 < m.max_speed_ratio <= 1.0  # the curve binds, and holds
