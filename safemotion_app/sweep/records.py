@@ -8,8 +8,9 @@ for the same scenario, method and code, and the tidy table built from them.
   ``point``, ``params``, ``method``, ``status`` (``ok``, ``infeasible``, ``invalid``,
   ``error``, ``lost``), ``scenario_sha256``, ``code_fingerprint``, ``metrics`` (the checker's
   :meth:`~safemotion.metric_types.Metrics.to_json`, or null), ``extra`` (solve statistics and
-  the method's own numbers), ``diagnosis`` (null, or ``{type, message, ...}``), ``wall_time_s``,
-  ``worker`` (``host``, ``pid``, ``address``).
+  the method's own numbers), ``diagnosis`` (null, or ``{type, message, ...}``),
+  ``wall_time_s``, ``cpu_time_s`` (the worker process and its finished children), ``worker``
+  (``host``, ``pid``, ``address``).
 * A ``lost`` record (the task never returned: its workers died more often than the scheduler
   allows) is written for the report but is not reused: the next run submits it again; so is an
   ``infeasible`` one whose solver stopped at its time limit (``diagnosis.time_limit``: the
@@ -41,6 +42,7 @@ CORE = (
     "limit_violations_total",
     "solve_time_s",
     "wall_time_s",
+    "cpu_time_s",
     "verdict",
     "finished",
 )
@@ -104,8 +106,8 @@ def _scalar(x: Any) -> Any:
 def _core(record: dict[str, Any], name: str) -> Any:
     if name == "cycle_time_s" and record.get("method") == "oracle":
         return lookup(record, "lower_bound_s")
-    if name == "wall_time_s":
-        return record.get("wall_time_s")
+    if name in ("wall_time_s", "cpu_time_s"):
+        return record.get(name)
     return lookup(record, name)
 
 

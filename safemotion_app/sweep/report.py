@@ -97,18 +97,27 @@ def write_report(
         lines += [f"* `{p}`: [{lo:g}, {hi:g}]" for p, (lo, hi) in rnd.ranges.items()]
     lines += ["", "## Tasks", ""]
     lines += [
-        "| method | " + " | ".join(STATUSES) + " | median wall time per task [s] | total [s] |"
+        "| method | "
+        + " | ".join(STATUSES)
+        + " | median wall time per task [s] | median CPU time per task [s] | total wall [s] |"
     ]
-    lines += ["|---" * (len(STATUSES) + 3) + "|"]
+    lines += ["|---" * (len(STATUSES) + 4) + "|"]
     total = 0.0
+
+    def times(rs: list[dict[str, Any]], key: str) -> list[float]:
+        return [float(r[key]) for r in rs if isinstance(r.get(key), (int, float))]
+
     for m in spec.methods:
         mine = [r for r in records if r["method"] == m]
         counts = [sum(1 for r in mine if r["status"] == s) for s in STATUSES]
-        times = [r["wall_time_s"] for r in mine if isinstance(r.get("wall_time_s"), (int, float))]
-        total += sum(times)
-        med = statistics.median(times) if times else None
+        wall, cpu = times(mine, "wall_time_s"), times(mine, "cpu_time_s")
+        total += sum(wall)
+        med_wall = statistics.median(wall) if wall else None
+        med_cpu = statistics.median(cpu) if cpu else None
         lines.append(
-            f"| `{m}` | " + " | ".join(map(str, counts)) + f" | {_fmt(med, 3)} | {sum(times):.1f} |"
+            f"| `{m}` | "
+            + " | ".join(map(str, counts))
+            + f" | {_fmt(med_wall, 3)} | {_fmt(med_cpu, 3)} | {sum(wall):.1f} |"
         )
     longest = max((r["wall_time_s"] for r in records if r.get("wall_time_s")), default=0.0)
 

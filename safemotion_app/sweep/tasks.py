@@ -175,6 +175,18 @@ def _worker_info() -> dict[str, Any]:
     return {"host": socket.gethostname(), "pid": os.getpid(), "address": address}
 
 
+def _cpu_time() -> float:
+    """User + system CPU time [s] of this process and of its children that have ended (the
+    OCP's forked starts): a task's cost independent of the machine's load."""
+    import resource
+
+    own, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _jsonable(x: Any) -> Any:
     """Numpy scalars and arrays to Python, non-finite floats to None (records are strict JSON)."""
     if isinstance(x, dict):
@@ -196,7 +208,7 @@ def run_task(spec: TaskSpec, upstream: TaskResult | None = None) -> TaskResult:
     """Run ``spec.method`` on the point's scenario; the record of the outcome (never raises
     for the point: see the module docstring). ``upstream``: the point's plan task result, for
     a tracked method."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu_time()
     record: dict[str, Any] = {
         "key": spec.key,
         "study": spec.study,
@@ -216,6 +228,7 @@ def run_task(spec: TaskSpec, upstream: TaskResult | None = None) -> TaskResult:
     except Exception as exc:  # noqa: BLE001 - every failure of a point is its record
         record["status"], record["diagnosis"] = _diagnose(exc)
     record["wall_time_s"] = time.perf_counter() - t0
+    record["cpu_time_s"] = _cpu_time() - cpu0  # this process and its finished children
     record["worker"] = _worker_info()
     record["worker_code_fingerprint"] = code_fingerprint()
     return TaskResult(_jsonable(record), plan if spec.keep_plan else None)
