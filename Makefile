@@ -9,7 +9,7 @@ DEMO_PLANS := results/pick_place_iiwa
 
 SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
 
-.PHONY: demo results readme claims test bench lint venv clean
+.PHONY: demo results readme claims studies test bench lint venv clean
 
 venv: $(STAMP)
 
@@ -41,6 +41,12 @@ readme: $(STAMP)
 # committed results/*/metrics.json, the others are computed live, about a minute in all)
 claims: $(STAMP)
 	$(VENV)/bin/safemotion reproduce
+
+# Run the shipped parameter studies on Dask (results/<study>/: records, table, figures,
+# report.md); long: hours on this 2-core machine at full size (README: Studies). Resumable.
+STUDIES := $(sort $(wildcard studies/*.yaml))
+studies: $(STAMP)
+	@for f in $(STUDIES); do echo "== $$f"; $(VENV)/bin/safemotion sweep $$f --workers 1 || exit 1; done
 
 test: $(STAMP)
 	$(PY) -m pytest
