@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 
 from safemotion.artifacts import Plan, Segment
 from safemotion.model import RobotModel
+from safemotion.scenario import Scenario
 
 
 def joint_plan(
@@ -49,3 +53,15 @@ def joint_plan(
         joint_names=robot.joint_names,
         segments=segments,
     )
+
+
+def recorded(plan: Plan, sc: Scenario, path: Path, **meta: object) -> Plan:
+    """``plan`` with the scenario metadata ``safemotion plan`` records (plus ``meta``)."""
+    base = {
+        "scenario": sc.name,
+        "scenario_file": str(path),
+        "scenario_sha256": sc.hash,
+        "scenario_spec": sc.plan_relevant_spec(),
+        "method": "test",
+    }
+    return dataclasses.replace(plan, meta={**base, **meta})

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 from cli_run import run_cli
-from plans import joint_plan
+from plans import joint_plan, recorded
 
 from safemotion.artifacts import Plan, Segment
 from safemotion.exceptions import ArtifactError
@@ -35,16 +35,7 @@ class Case:
 
 
 def _recorded(plan: Plan, sc: Scenario, path: Path) -> Plan:
-    """``plan`` with the scenario metadata ``safemotion plan`` records."""
-    meta = {
-        "scenario": sc.name,
-        "scenario_file": str(path),
-        "scenario_sha256": sc.hash,
-        "scenario_spec": sc.plan_relevant_spec(),
-        "method": "test",
-        "control_margin": 0.05,
-    }
-    return dataclasses.replace(plan, meta=meta)
+    return recorded(plan, sc, path, control_margin=0.05)
 
 
 def _faster(plan: Plan, k: float) -> Plan:

@@ -32,7 +32,7 @@ import pytest
 import umsgpack
 import yaml
 from cli_run import run_cli
-from plans import joint_plan
+from plans import joint_plan, recorded
 
 from safemotion.artifacts import Plan
 from safemotion.scenario import Scenario, load_scenario, load_scenario_dict
@@ -47,18 +47,6 @@ from safemotion_app.view import (
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "pick_place_iiwa.yaml"
 FPS = 40.0
-
-
-def _recorded(plan: Plan, sc: Scenario, path: Path) -> Plan:
-    """``plan`` with the scenario metadata ``safemotion plan`` records."""
-    meta = {
-        "scenario": sc.name,
-        "scenario_file": str(path),
-        "scenario_sha256": sc.hash,
-        "scenario_spec": sc.plan_relevant_spec(),
-        "method": "test",
-    }
-    return dataclasses.replace(plan, meta=meta)
 
 
 @dataclasses.dataclass
@@ -82,7 +70,7 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> Tiny:
     q2 = q1.copy()
     q2[0] += 1.2  # the whole arm swings about the base: a posture visibly different
     q2[3] += 0.4
-    plan = _recorded(joint_plan(sc.robot, [q1, q2], ["1", "2"], [0.6], dt=0.005), sc, path)
+    plan = recorded(joint_plan(sc.robot, [q1, q2], ["1", "2"], [0.6], dt=0.005), sc, path)
     plan_path = plan.save(tmp / "plan_tiny.npz")
     html = write_view(sc, {"tiny": plan}, tmp / "view.html", fps=FPS)
     return Tiny(sc, path, plan, plan_path, html)
