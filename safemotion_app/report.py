@@ -282,10 +282,23 @@ def _violation_table(data: dict[str, Any]) -> list[str]:
     return lines
 
 
+def finite_json(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by ``None`` (JSON has no inf or NaN: in
+    metrics.json ``null`` stands for "no bound" or "not computed"; e.g. the kinematic bound's
+    safe speed where the self-motion could not be traced, counted as unbounded)."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_json(v) for v in obj]
+    return obj
+
+
 def write_report(comp: Comparison, out_dir: Path, figures: list[Path]) -> dict[str, Path]:
     """Write report.md, metrics.json and metrics.csv into ``out_dir``; return their paths."""
     out_dir = Path(out_dir)
-    data = comp.as_json()
+    data = finite_json(comp.as_json())
     paths = {
         "json": atomic_write_text(
             out_dir / "metrics.json", json.dumps(data, indent=2, allow_nan=False, default=float)

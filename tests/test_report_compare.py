@@ -77,3 +77,18 @@ def test_csv_loads_in_pandas(short_comparison: Comparison, tmp_path: Path) -> No
     assert list(df.columns) == ["scenario", "controller", "metric", "value"]
     assert df["value"].dtype.kind == "f"
     assert not df.duplicated(["controller", "metric"]).any()
+
+
+def test_metrics_json_never_meets_a_non_finite_number() -> None:
+    """A kinematic bound whose self-motion could not be traced records an unbounded safe speed
+    (inf); metrics.json writes it as null instead of failing the whole comparison (seen on
+    issue 19's Panda task: compare ran 4 minutes, then json.dumps raised)."""
+    import json
+
+    import numpy as np
+
+    from safemotion_app.report import finite_json
+
+    data = {"lower_bound": {"v_safe_max_m_s": [[0.3, float("inf")], []]}, "x": np.float64("nan")}
+    out = json.loads(json.dumps(finite_json(data), allow_nan=False))
+    assert out == {"lower_bound": {"v_safe_max_m_s": [[0.3, None], []]}, "x": None}
