@@ -84,8 +84,15 @@ def test_locked_null_space_reproduces_toppra(small):
     point (0.84 s), N = 40 agreed to 1e-4 in 48 s (bench/crosscheck_locked.py, README)."""
     paths = tuple(nominal_paths(small, 10))
     _, tst = plan_toppra(small, samples=10)
+    # CasADi's own derivatives (compiled=False): on this locked NLP they solve in 53 s against
+    # 135 s with the compiled ones (measured in session 13, both from a warm C cache)
     opt = OcpOptions.from_scenario(
-        small, nodes_per_segment=24, lock_path=paths, tube_radius=0.0, orientation_tolerance=0.0
+        small,
+        nodes_per_segment=24,
+        lock_path=paths,
+        tube_radius=0.0,
+        orientation_tolerance=0.0,
+        compiled=False,
     )
     ocp = TaskOcp(small, opt)
     q0 = paths[0][np.round(np.linspace(0, 10, 25)).astype(int)]
@@ -126,7 +133,7 @@ def test_separated_bound_lies_below_the_optimum():
             "waypoint pose",
         ),
         ({"robot__limits": {"tau_scale": 0.01}}, "torque limits"),
-        ({"robot__limits": {"v_scale": 0.0001}}, "segment durations"),
+        ({"robot__limits": {"v_scale": 0.0003}}, "segment durations"),
     ],
     ids=["unreachable_waypoint", "torque_cannot_hold_gravity", "too_slow_for_time_bound"],
 )
