@@ -527,6 +527,22 @@ def _metrics(text: str) -> dict[str, Any]:
     return out
 
 
+def _plan_and_track(capsys: pytest.CaptureFixture[str], path: Path, tmp: Path) -> dict[str, Any]:
+    """``plan --method toppra`` then ``track`` on scenario ``path``: both exit 0, the plan has
+    no unsafe sample; the tracked run's metrics."""
+    plan = tmp / "plan_toppra.npz"
+    code, out, err, _ = run_cli(
+        capsys, "plan", str(path), "--method", "toppra", "--out", str(plan), "--json"
+    )
+    assert code == 0, err
+    assert _metrics(out)["unsafe_samples"] == 0
+    code, out, err, _ = run_cli(
+        capsys, "track", str(path), "--plan", str(plan), "--out", str(tmp / "t.npz"), "--json"
+    )
+    assert code == 0, err
+    return _metrics(out)
+
+
 def test_urdf_arm_check_plan_track_compare(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -538,17 +554,7 @@ def test_urdf_arm_check_plan_track_compare(
     code, out, err, _ = run_cli(capsys, "check", str(path), "--json")
     assert code == 0, err
     assert _metrics(out)["robot"] == "urdf:arm7"
-    plan = tmp_path / "plan_toppra.npz"
-    code, out, err, _ = run_cli(
-        capsys, "plan", str(path), "--method", "toppra", "--out", str(plan), "--json"
-    )
-    assert code == 0, err
-    assert _metrics(out)["unsafe_samples"] == 0
-    code, out, err, _ = run_cli(
-        capsys, "track", str(path), "--plan", str(plan), "--out", str(tmp_path / "t.npz"), "--json"
-    )
-    assert code == 0, err
-    tracked = _metrics(out)
+    tracked = _plan_and_track(capsys, path, tmp_path)
     assert tracked["unsafe_samples"] == 0 and tracked["finished"]
     code, out, err, elapsed = run_cli(
         capsys,
@@ -631,17 +637,7 @@ def test_example_robot_data_ur10_with_shaft_through_a_trocar(
     code, out, err, _ = run_cli(capsys, "check", str(path))
     assert code == 0, err
     assert "example_robot_data:ur10 (8 joints)" in out and "trocar" in out
-    plan = tmp_path / "plan.npz"
-    code, out, err, _ = run_cli(
-        capsys, "plan", str(path), "--method", "toppra", "--out", str(plan), "--json"
-    )
-    assert code == 0, err
-    assert _metrics(out)["unsafe_samples"] == 0
-    code, out, err, _ = run_cli(
-        capsys, "track", str(path), "--plan", str(plan), "--out", str(tmp_path / "t.npz"), "--json"
-    )
-    assert code == 0, err
-    m = _metrics(out)
+    m = _plan_and_track(capsys, path, tmp_path)
     assert m["unsafe_samples"] == 0 and m["finished"]
     assert m["rcm_max_lateral_error_m"] < 1e-4  # 0.1 mm
 

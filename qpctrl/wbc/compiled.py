@@ -209,7 +209,7 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
     for poi in d.pois:
         poi_direction(poi, qd, d.v_ref, CASADI)
     # the reflected mass is link-side: M less the armature the controller's dynamics include
-    M_link = M - ca.DM(np.diag(ctrl._armature))
+    M_link = M - ca.DM(ctrl._armature_M)
     for poi, y in zip(d.pois, _cholesky_solve(M_link, [poi.f for poi in d.pois]), strict=True):
         poi.y, poi.m_u = y, 1.0 / ca.dot(poi.f, y)
         poi_safe_speed(poi, lay.grazing_cos, CASADI)

@@ -198,11 +198,11 @@ class QPTrackingController:
         r, g_ = self.robot, self.gains
         self.model = r.model
         # the link-side part of M is M − diag(armature): the POI beliefs' reflected mass
-        self._armature = np.zeros(r.n)
+        self._armature_M = np.zeros((r.n, r.n))  # diag(armature) of the model's dynamics
         if g_.model_armature and np.any(r.armature):
             self.model = r.model.copy()
             self.model.armature = np.asarray(r.armature, dtype=float)
-            self._armature = np.asarray(r.armature, dtype=float).copy()
+            self._armature_M = np.diag(self.model.armature)
         self.data = self.model.createData()
         self.fid = r.frame_id(self.task_frame)
         self.rm = ReflectedMass(r, self.with_armature)
@@ -253,6 +253,7 @@ class QPTrackingController:
             tau_tol=self._tau_tol,
             grazing_cos=g_.grazing_cos,
         )
+        self._overload_at = self.layout.observer_limit * (1.0 - 1e-9)  # d̂ clipped at its cap
         if self.qp_solver not in QP_SOLVERS:
             raise QPError(f"unknown QP solver {self.qp_solver!r}; valid: {', '.join(QP_SOLVERS)}")
         self.solver = make_solver(self.qp_solver, n, n_eq, m_in)
@@ -472,7 +473,7 @@ class QPTrackingController:
                     # m_u = 1 / (fᵀ M⁻¹ f), f = Jvᵀ u, with this step's link-side M
                     # (M − diag(armature); one Cholesky factorisation per step)
                     if not factored:
-                        chol = scipy.linalg.cho_factor(data.M - np.diag(self._armature))
+                        chol = scipy.linalg.cho_factor(data.M - self._armature_M)
                         factored = True
                     poi.y = scipy.linalg.cho_solve(chol, poi.f)
                     poi.m_u = 1.0 / float(poi.f @ poi.y)
@@ -718,7 +719,7 @@ class QPTrackingController:
         if hold <= 0 or self.gains.observer_time_constant <= 0:
             return
         cap = self.layout.observer_limit
-        at_cap = np.abs(self.d_hat) >= cap * (1.0 - 1e-9)
+        at_cap = np.abs(self.d_hat) >= self._overload_at
         self._overload_steps = self._overload_steps + 1 if at_cap.any() else 0
         if self._overload_steps * self.dt >= hold:
             j = int(np.argmax(np.abs(self.d_hat) / cap))
