@@ -339,13 +339,16 @@ def judged_robot(scenario: Scenario, artifact: Plan | Log, notes: list[str]) -> 
     A payload changes the reflected mass, so a Log is judged on the scenario's robot plus
     the payload its simulation recorded (``meta["sim_options"]``: ``payload_kg`` at
     ``payload_frame``), or, for a Log that records none, the scenario's
-    ``simulation.payload_kg`` at the task frame. A Plan is judged on the scenario's robot
-    (the planner's model). The rotor inertia a simulation adds (``armature``) is on the motor
+    ``simulation.payload_kg`` at the task frame, added to the robot without the task's
+    payload (``Scenario.bare_robot``: the simulated robot carries what it actually carries).
+    A Plan is judged on the scenario's robot, the planner's model (which carries
+    ``task.payload_kg``, the heaviest load, so a safe Plan is safe for any lighter one). The
+    rotor inertia a simulation adds (``armature``) is on the motor
     side and does not enter the link-side reflected mass (paper 1, footnote 1).
     """
-    robot = scenario.robot
     if not isinstance(artifact, Log):
-        return robot
+        return scenario.robot
+    robot = scenario.bare_robot
     sim = artifact.meta.get("sim_options")
     if isinstance(sim, dict) and "payload_kg" in sim:
         mass = float(sim["payload_kg"])

@@ -178,6 +178,14 @@ List (at least one) of points of interest, names unique:
     no cycle time.
 ``dwell``
     Pause at each waypoint [s], >= 0 (default 0); > 0 needs ``rest_at_waypoints: true``.
+``payload_kg``
+    The heaviest load the task frame carries [kg], in [0, 100] (default 0): ISO/TS 15066's
+    effective payload m_L beyond the tool. The planner, the controllers and the checker of
+    a Plan use the robot carrying it (a point mass at the task frame): every reflected mass
+    grows with an added mass, so a plan and a controller safe for it are safe for any
+    lighter load. What the simulated robot actually carries is ``simulation.payload_kg``
+    (the controllers do not know it); a Log is judged on that robot, and the QP controller
+    stops safely when its disturbance observer sees more than ``payload_kg`` at the frame.
 
 ``trocar`` (default: none)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~
@@ -258,11 +266,12 @@ the controllers' model (default ``false``); ``hard_stops``: the simulated joints
 their position limits (MuJoCo's joint limits, like a real arm's hard stops; default
 ``true``; a run that reaches one records a ``hard stop`` event and the checker counts its
 samples at or past the limit); ``joint_noise_std``: standard deviation of the
-measured joint positions [rad or m], >= 0 (default 0); ``payload_kg``: extra mass at the TCP
-that the planner does not know [kg], >= 0 (default 0); ``force_pulse``: ``null`` (default)
-or ``{t, duration, force, frame}``, an external force ``force`` [N] (3 numbers, world)
-applied from time ``t`` [s] (>= 0) for ``duration`` [s] (> 0) at the origin of ``frame``
-(default: the task frame);
+measured joint positions [rad or m], >= 0 (default 0); ``payload_kg``: the mass the simulated
+robot actually carries at the task frame, which the planner and the controllers do not know
+(they know ``task.payload_kg``, the heaviest load) [kg], >= 0 (default 0); ``force_pulse``:
+``null`` (default) or ``{t, duration, force, frame}``, an external force ``force`` [N]
+(3 numbers, world) applied from time ``t`` [s] (>= 0) for ``duration`` [s] (> 0) at the
+origin of ``frame`` (default: the task frame);
 ``tissue``: ``null`` (default) or ``{point, normal, stiffness, damping, frame}``, a compliant
 frictionless tissue half-space below the plane through ``point`` [m] with outward
 ``normal`` (default ``[0, 0, 1]``), pushing on the origin of ``frame`` (default: the task
@@ -286,8 +295,9 @@ outside it is a problem naming the field and the range. Beyond the signs given a
   +-100 m; ``rpy`` angles within +-2 pi; components of directions (face axes,
   ``shaft_axis``, ``normal``, ``force_axis``) and quaternions within +-1000;
 * ``task``: ``nominal_speed`` [1e-4, 10] m/s, ``nominal_acceleration`` [1e-3, 100] m/s^2,
-  ``dwell`` [0, 60] s, ``arrival_tolerance`` [1e-6, 0.1] m; and the nominal cycle (the
-  nominal time law over every segment plus the dwells) at most 600 s (:data:`MAX_CYCLE_S`);
+  ``dwell`` [0, 60] s, ``arrival_tolerance`` [1e-6, 0.1] m, ``payload_kg`` [0, 100] kg; and
+  the nominal cycle (the nominal time law over every segment plus the dwells) at most 600 s
+  (:data:`MAX_CYCLE_S`);
 * ``curves``: every curve must give at least 1e-4 m/s for every reflected mass in
   [0.1, 100] kg (a scale or offset that makes the safe speed <= 0 leaves no safe motion);
 * ``robot.params`` by name ending: ``*_mass`` [0, 100] kg; ``*_length``, ``*_radius``,
@@ -804,6 +814,8 @@ class TaskSpec(_Spec):
     #: A segment is complete when the task frame comes within this distance [m] of its end
     #: waypoint (controllers' bookkeeping and the checker's ``finished``).
     arrival_tolerance: _range(1e-6, 0.1, "m") = 1e-3  # type: ignore[valid-type]
+    #: The heaviest load at the task frame [kg] (ISO/TS 15066 m_L), in every model's robot.
+    payload_kg: _range(0.0, 100.0, "kg") = 0.0  # type: ignore[valid-type]
 
 
 class DepthRange(_Spec):
@@ -1028,7 +1040,8 @@ class Scenario:
             (:func:`scenario_hash`).
         spec: The validated schema model (planner, controller, simulation settings, ...).
         robot: The robot, built with ``robot.params``; limit overrides and ``q_home``
-            applied.
+            applied; carrying ``task.payload_kg`` at the task frame (the model of the
+            planner, the controllers and the checker of Plans).
         curves: Safety curves by name.
         pois: Points of interest with their faces.
         task_frame: Frame that visits the waypoints.
@@ -1041,6 +1054,8 @@ class Scenario:
         seed: Seed of all randomness.
         trocar: The trocar, or None.
         q_home: IK seed and posture [(n,)] (``robot.q_home``).
+        unloaded_robot: ``robot`` without ``task.payload_kg`` (None: the same robot): the
+            robot a simulation starts from (it adds ``simulation.payload_kg``).
     """
 
     name: str
@@ -1060,6 +1075,7 @@ class Scenario:
     seed: int
     trocar: Trocar | None = None
     q_home: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    unloaded_robot: RobotModel | None = None
     _ik_cache: dict[str, np.ndarray] = field(default_factory=dict, init=False)
 
     def __repr__(self) -> str:
@@ -1068,6 +1084,12 @@ class Scenario:
             f"sequence={'-'.join(self.sequence)}, pois={[p.name for p in self.pois]}, "
             f"v_nominal={self.nominal_speed:g} m/s, source={str(self.path or '<dict>')!r})"
         )
+
+    @property
+    def bare_robot(self) -> RobotModel:
+        """The robot without ``task.payload_kg``: what a simulation starts from (it adds
+        the load the simulated robot actually carries, ``simulation.payload_kg``)."""
+        return self.unloaded_robot if self.unloaded_robot is not None else self.robot
 
     def segment_scenario(self, i: int) -> Scenario:
         """The one-segment scenario of segment ``i`` (sequence ``[a, b]``; everything else,
@@ -1111,6 +1133,8 @@ class Scenario:
                 robot.pop(key, None)
         if self.robot.source_sha256:
             robot["urdf_sha256"] = self.robot.source_sha256
+        if not out["task"].get("payload_kg"):  # likewise, before task.payload_kg existed
+            out["task"].pop("payload_kg", None)
         return out
 
     def differences_from(self, stored: dict[str, Any]) -> list[str]:
@@ -1973,18 +1997,20 @@ def _build(
     if sem.problems:
         raise ScenarioError(sem.problems)
     assert sem.robot is not None
-    robot = sem.robot
+    unloaded = sem.robot
     task = spec.task
+    task_frame = task.frame or unloaded.tcp_frame
+    robot = unloaded.with_payload(task_frame, float(task.payload_kg))
     seq = list(task.sequence)
     return Scenario(
         name=spec.name,
         path=path,
-        hash=scenario_hash(digest, robot),
+        hash=scenario_hash(digest, unloaded),
         spec=spec,
         robot=robot,
         curves=sem.curves,
         pois=sem.pois,
-        task_frame=task.frame or robot.tcp_frame,
+        task_frame=task_frame,
         waypoints=sem.waypoints,
         sequence=seq,
         segments=list(zip(seq[:-1], seq[1:], strict=True)),
@@ -1994,6 +2020,7 @@ def _build(
         seed=int(spec.seed),
         trocar=sem.trocar,
         q_home=np.asarray(robot.q_home, dtype=float).copy(),
+        unloaded_robot=unloaded if robot is not unloaded else None,
     )
 
 

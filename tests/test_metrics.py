@@ -91,6 +91,10 @@ class StandIn:
     )
 
     @property
+    def bare_robot(self) -> RobotModel:
+        return self.robot
+
+    @property
     def segments(self) -> list[tuple[str, str]]:
         return list(zip(self.sequence[:-1], self.sequence[1:], strict=True))
 

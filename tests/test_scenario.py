@@ -595,3 +595,31 @@ def test_loader_writes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     assert _snapshot(tmp_path) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "good.yaml", "work"]
     assert list(work.iterdir()) == []
+
+
+def test_a_declared_payload_is_in_the_model_and_adds_its_mass_to_the_reflected_mass() -> None:
+    """task.payload_kg: the scenario's robot carries it at the task frame (planner, controller
+    and the checker of Plans), the bare robot (a simulation's start) does not. A point mass m
+    at the frame makes its translational operational-space inertia Λ + m I (Woodbury), so
+    the reflected mass 1 / (uᵀ Λ⁻¹ u) grows by m along Λ's eigenvectors and by more in any
+    other direction (the harmonic mean is superadditive): ISO/TS 15066's m_R + m_L is the
+    least it can be."""
+    from safemotion.reflected_mass import ReflectedMass
+
+    data = yaml.safe_load((ROOT / "scenarios" / "pick_place_iiwa.yaml").read_text())
+    bare = load_scenario_dict(data)
+    data["task"]["payload_kg"] = 2.0
+    sc = load_scenario_dict(data)
+    assert bare.unloaded_robot is None and sc.bare_robot.name == bare.robot.name
+    assert sc.robot.name.endswith("+payload")
+    q = bare.waypoint_configuration(bare.sequence[0])
+    rm0, rm2 = ReflectedMass(bare.robot), ReflectedMass(sc.robot)
+    frame = bare.task_frame
+    J = bare.robot.frame_jacobian(q, frame)[:3]
+    lam = np.linalg.inv(J @ np.linalg.solve(bare.robot.mass_matrix(q), J.T))
+    for e in np.linalg.eigh(lam)[1].T:  # within 0.5 %: the sphere has 3e-4 kg m² of inertia
+        assert rm2.mass(q, frame, e) - rm0.mass(q, frame, e) == pytest.approx(2.0, rel=5e-3)
+    u = np.array([0.3, -0.2, -0.9]) / np.linalg.norm([0.3, -0.2, -0.9])
+    assert rm2.mass(q, frame, u) - rm0.mass(q, frame, u) > 2.0
+    assert "payload_kg" not in bare.plan_relevant_spec()["task"]  # old Plans stay valid
+    assert sc.plan_relevant_spec()["task"]["payload_kg"] == 2.0

@@ -430,3 +430,42 @@ def test_safe_speed_rows_hold_under_a_curve_scaled_by_a_tenth() -> None:
     m = evaluate(sc, log)
     assert m.finished and m.unsafe_samples == 0 and m.limit_violations_total == 0
     assert 0.9 < m.max_speed_ratio <= 1.0  # the curve binds, and holds
+
+
+def _declared_payload_scenario(declared: float, carried: float) -> Scenario:
+    """pick_place_iiwa's downward move 1 -> 2 (the curve binds) with ``task.payload_kg =
+    declared`` and a simulated robot carrying ``carried`` kg."""
+    import yaml
+
+    from safemotion.scenario import load_scenario_dict
+
+    data = yaml.safe_load(SCENARIO.read_text())
+    data["task"]["sequence"] = [1, 2]
+    data["task"]["payload_kg"] = declared
+    data["simulation"]["payload_kg"] = carried
+    return load_scenario_dict(data, "declared_payload", base_dir=SCENARIO.parent)
+
+
+def test_a_declared_payload_keeps_a_heavier_robot_safe_and_an_excess_stops_it() -> None:
+    """Issue 18's payload target. With task.payload_kg = 2 the planner and the controller model
+    the heaviest load: a robot carrying 2 kg it does not otherwise know moves safely and
+    finishes (undeclared, 2 kg gave 2168 unsafe samples over the cycle). Carrying 5 kg the
+    excess-load monitor reads more than the declared load and stops the arm, declared in the
+    Log, inside the position limits."""
+    from planner.toppra_baseline import plan_toppra
+    from qpctrl.wbc.run import run_tracking
+
+    sc = _declared_payload_scenario(2.0, 2.0)
+    plan, _ = plan_toppra(sc)
+    log, _ = run_tracking(sc, plan)
+    m = evaluate(sc, log)
+    assert m.finished and m.unsafe_samples == 0 and m.limit_violations_total == 0
+    assert m.judged_robot.endswith("+payload") and m.max_speed_ratio > 0.8  # the curve binds
+    heavy = _declared_payload_scenario(2.0, 5.0)
+    log, _ = run_tracking(heavy, plan)
+    stops = [e for e in log.events if e["kind"] == "overload"]
+    assert stops and "kg above the model's" in stops[0]["message"], log.events
+    lim = heavy.robot.limits
+    assert np.all(log.q >= lim.q_min) and np.all(log.q <= lim.q_max)
+    assert np.abs(log.qd[-1]).max() < 1e-3  # at rest
+    assert not evaluate(heavy, log).finished

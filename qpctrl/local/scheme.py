@@ -273,7 +273,7 @@ def run_local(
     option_overrides.setdefault("dt", sim_opts.dt)
     opts = LocalOptions.for_controller(controller, variant, **option_overrides)
     ctrl = LocalController(scenario, opts)
-    sim = Simulator(scenario.robot, scenario.task_frame, sim_opts)
+    sim = Simulator(scenario.bare_robot, scenario.task_frame, sim_opts)
     q_start = scenario.waypoint_configuration(scenario.sequence[0]) if q0 is None else q0
     t_lim = t_max if t_max is not None else 4.0 * nominal_duration(scenario) + 2.0
     meta = standard_meta(

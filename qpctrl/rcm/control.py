@@ -676,7 +676,7 @@ def simulate(
     q0 = qs[scenario.sequence[0]]
     path = RcmPath(scenario)
     options = SimOptions.from_scenario(scenario)
-    sim = Simulator(robot, scenario.task_frame, options)
+    sim = Simulator(scenario.bare_robot, scenario.task_frame, options)
     for j in (paper.i7, paper.i8):
         sim.model.dof_armature[sim.dadr[j]] += WRIST_ARMATURE
     tspec = scenario.spec.trocar

@@ -115,6 +115,16 @@ class WBCGains:
     # the safe stop takes over. 20 kg unknown at the flange held it from the first move; the
     # pushes of the disturbance matrix (up to 100 N for 0.1 s) do not reach it for this long.
     overload_time: float = 0.05
+    # excess-load monitor (load_time 0: off): the load at the task frame that the observer
+    # sees beyond the model's (which carries task.payload_kg, the heaviest load the scenario
+    # declares), read as a point mass from d̂'s gravity component, above load_margin [kg]
+    # for load_time [s]: every reflected mass is then larger than the safety rows assume, so
+    # the safe stop takes over. The margin covers the reading's bias by the joint friction
+    # the model does not know (pick_place_iiwa: -0.8 to +1.0 kg with no load; 1.46 kg of
+    # 2 kg, static friction holding the rest); the time lets a push pass (50 N for 0.1 s
+    # reads as 5 kg while it lasts).
+    load_margin: float = 1.5
+    load_time: float = 0.25
     viability_horizon: float = 0.05  # s, look-ahead of the position bounds
     # the position bounds' braking curve decelerates with this factor times a_max
     braking_scale: float = 1.0
@@ -309,6 +319,8 @@ class QPTrackingController:
         self.t_ref = 0.0
         self._delay = 0.0  # [s] the reference's wait at waypoints not yet reached
         self._overload_steps = 0  # consecutive steps with the disturbance estimate at its cap
+        self._load_steps = 0  # consecutive steps with an excess load above load_margin
+        self.load_estimate = 0.0  # [kg] the excess load at the task frame d̂ reads (last step)
         self._seg = 0
         self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
         self.segments = []
@@ -714,9 +726,13 @@ class QPTrackingController:
 
     def _monitor_overload(self, t: float) -> None:
         """Safe stop when the disturbance estimate (this step's, written by :meth:`build`) has
-        been at the observer's cap on some joint for ``overload_time``."""
+        been at the observer's cap on some joint for ``overload_time``, or has read a load at
+        the task frame beyond the model's by more than ``load_margin`` for ``load_time``."""
+        if self.gains.observer_time_constant <= 0:
+            return
+        self._monitor_load(t)
         hold = self.gains.overload_time
-        if hold <= 0 or self.gains.observer_time_constant <= 0:
+        if hold <= 0 or self.stopped:
             return
         cap = self.layout.observer_limit
         at_cap = np.abs(self.d_hat) >= self._overload_at
@@ -732,6 +748,33 @@ class QPTrackingController:
                     f"{self.robot.joint_names[j]} ({self.d_hat[j]:+.1f} N m) for "
                     f"{1e3 * hold:.0f} ms: a load the controller cannot carry; safe stop, "
                     "reference frozen",
+                }
+            )
+
+    def _monitor_load(self, t: float) -> None:
+        """The excess-load monitor (``WBCGains.load_margin``): a point mass m at the task
+        frame adds the torque −m Jᵥᵀ g that the model lacks, which the observer reads as
+        d̂ ≈ m Jᵥᵀ g; m̂ is its least-squares value along r = Jᵥᵀ g."""
+        hold = self.gains.load_time
+        if hold <= 0:
+            return
+        J = pin.getFrameJacobian(self.model, self.data, self.fid, LWA)[:3]
+        r = J.T @ self.model.gravity.linear
+        rr = float(r @ r)
+        self.load_estimate = float(r @ self.d_hat) / rr if rr > 1e-6 else 0.0
+        self._load_steps = (
+            self._load_steps + 1 if self.load_estimate > self.gains.load_margin else 0
+        )
+        if self._load_steps * self.dt >= hold:
+            self.stopped = True
+            self.events.append(
+                {
+                    "time": t,
+                    "kind": "overload",
+                    "message": f"the load at {self.task_frame!r} reads {self.load_estimate:.1f} "
+                    f"kg above the model's (task.payload_kg, the heaviest declared) for "
+                    f"{1e3 * hold:.0f} ms: every reflected mass is larger than the safety rows "
+                    "assume; safe stop, reference frozen",
                 }
             )
 

@@ -59,7 +59,7 @@ def run_tracking(
         arrive_tol=scenario.spec.task.arrival_tolerance,
     )
     options = SimOptions.from_scenario(scenario)
-    sim = Simulator(robot, scenario.task_frame, options)
+    sim = Simulator(scenario.bare_robot, scenario.task_frame, options)
     margin = float(scenario.spec.simulation.duration_margin)
 
     def report(t: float, t_max: float) -> None:
