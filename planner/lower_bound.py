@@ -28,7 +28,16 @@
     counts where different limits bind on different segments (the curve while approaching the
     table, the joint limits while moving up or sideways), which (a) and (b) each miss.
 
-``lower_bound_s = max(a, b, c)``.
+(d) The separated bound with safety: as (c), each segment's one-segment problem, now with the
+    safety curves too (everything the cycle has but the coupling at shared waypoints). Its
+    optimum s_i is at least max(a_i, b_i) wherever IPOPT finds it (a relaxation of it is
+    each of those), so d_i = max(a_i, b_i, s_i) and ``T >= Σ_i d_i + dwell``. Same caveat
+    as (b) and (c): s_i is IPOPT's best of the scenario's starts (its toppra start on the
+    nominal branch and its minimum-mass start on the waypoints' low-mass branch), a local
+    optimum. This is the bound that sees the safe approach's acceleration and braking,
+    which (a) takes as instantaneous.
+
+``lower_bound_s = max(a, b, c, d)``.
 """
 
 from __future__ import annotations
@@ -61,7 +70,10 @@ class LowerBound:
             and the one-segment no-safety optima b_i; None when the robot does not rest at
             the waypoints.
         c_failed_segments: segments whose no-safety solve did not converge (b_i = 0).
-        lower_bound_s: ``max(a, b, c)``.
+        d_separated_safe_s, d_segments_s, s_segments_s, d_failed_segments: bound (d), its
+            per-segment max(a_i, b_i, s_i), the one-segment safe optima s_i and the segments
+            whose safe solve did not converge (s_i = 0); None when (c) is.
+        lower_bound_s: ``max(a, b, c, d)``.
         time_s: wall time of the computation.
     """
 
@@ -73,6 +85,10 @@ class LowerBound:
     c_segments_s: list[float] | None
     b_segments_s: list[float] | None
     c_failed_segments: list[str] | None
+    d_separated_safe_s: float | None
+    d_segments_s: list[float] | None
+    s_segments_s: list[float] | None
+    d_failed_segments: list[str] | None
     lower_bound_s: float
     time_s: float
 
@@ -133,27 +149,28 @@ def kinematic_bound(scenario: Scenario, samples: int = 7, step: float = 0.02) ->
 
 
 def separated_bound(
-    scenario: Scenario, a_segments: list[float], **kw: Any
+    scenario: Scenario, floors: list[float], safety: bool = False, **kw: Any
 ) -> dict[str, Any] | None:
-    """Bound (c) (module docstring): per segment the one-segment no-safety optimum b_i and
-    ``max(a_i, b_i)`` [s]; None when the robot does not rest at the waypoints (then a segment
-    alone is not a relaxation of the cycle). ``kw``: :func:`planner.solve.plan_ocp` options."""
+    """Bound (c) (``safety`` False) or (d) (module docstring): per segment the one-segment
+    optimum and its max with ``floors`` (a_i for (c), max(a_i, b_i) for (d)) [s]; None when
+    the robot does not rest at the waypoints (then a segment alone is not a relaxation of
+    the cycle). ``kw``: :func:`planner.solve.plan_ocp` options."""
     from planner.solve import plan_ocp
 
     if not scenario.spec.task.rest_at_waypoints:
         return None
-    b: list[float] = []
+    opt: list[float] = []
     failed: list[str] = []
     for i, name in enumerate(scenario.segment_names()):
         try:
-            b.append(float(plan_ocp(scenario.segment_scenario(i), safety=False, **kw)[1].T_s))
-        except PlannerError:  # no converged start: b_i = 0 keeps the bound valid (weaker)
-            b.append(0.0)
+            opt.append(float(plan_ocp(scenario.segment_scenario(i), safety=safety, **kw)[1].T_s))
+        except PlannerError:  # no converged start: 0 keeps the bound valid (weaker)
+            opt.append(0.0)
             failed.append(name)
-    per = [max(ai, bi) for ai, bi in zip(a_segments, b, strict=True)]
+    per = [max(f, x) for f, x in zip(floors, opt, strict=True)]
     dwell = float(scenario.spec.task.dwell) * (len(scenario.segments) - 1)
     return {
-        "b_segments_s": b,
+        "optima_s": opt,
         "segments_s": per,
         "total_s": float(sum(per) + dwell),
         "failed_segments": failed,
@@ -161,8 +178,8 @@ def separated_bound(
 
 
 def lower_bound(scenario: Scenario, nosafety_T: float | None = None, **kw: Any) -> LowerBound:
-    """The largest of bounds (a), (b) and (c) (module docstring). ``kw``:
-    :func:`planner.solve.plan_ocp` options of the no-safety solves."""
+    """The largest of bounds (a)-(d) (module docstring). ``kw``: :func:`planner.solve.plan_ocp`
+    options of the one-segment and no-safety solves."""
     from planner.solve import plan_ocp
 
     t0 = time.perf_counter()
@@ -171,16 +188,22 @@ def lower_bound(scenario: Scenario, nosafety_T: float | None = None, **kw: Any) 
         _, st = plan_ocp(scenario, safety=False, **kw)
         nosafety_T = st.T_s
     c = separated_bound(scenario, a["segments_s"], **kw)
-    c_total = c["total_s"] if c else 0.0
+    d = separated_bound(scenario, c["segments_s"], safety=True, **kw) if c else None
     return LowerBound(
         a_kinematic_s=float(a["total_s"]),
         a_segments_s=[float(x) for x in a["segments_s"]],
         a_v_safe_max_m_s=a["v_safe_max_m_s"],
         b_nosafety_s=float(nosafety_T),
-        c_separated_s=c_total if c else None,
+        c_separated_s=c["total_s"] if c else None,
         c_segments_s=c["segments_s"] if c else None,
-        b_segments_s=c["b_segments_s"] if c else None,
+        b_segments_s=c["optima_s"] if c else None,
         c_failed_segments=c["failed_segments"] if c else None,
-        lower_bound_s=max(a["total_s"], float(nosafety_T), c_total),
+        d_separated_safe_s=d["total_s"] if d else None,
+        d_segments_s=d["segments_s"] if d else None,
+        s_segments_s=d["optima_s"] if d else None,
+        d_failed_segments=d["failed_segments"] if d else None,
+        lower_bound_s=max(
+            a["total_s"], float(nosafety_T), c["total_s"] if c else 0.0, d["total_s"] if d else 0.0
+        ),
         time_s=time.perf_counter() - t0,
     )

@@ -235,7 +235,7 @@ def run_comparison(
 
 
 def _bound_note(bound: LowerBound) -> str:
-    """The report's line on the lower bound: its three parts (planner/lower_bound.py)."""
+    """The report's line on the lower bound: its four parts (planner/lower_bound.py)."""
     parts = [
         f"kinematic safety bound {bound.a_kinematic_s:.3f} s",
         f"no-safety optimum {bound.b_nosafety_s:.3f} s",
@@ -246,10 +246,19 @@ def _bound_note(bound: LowerBound) -> str:
             f"segments separated {bound.c_separated_s:.3f} s (per segment the larger of the "
             f"kinematic bound and the segment's own no-safety optimum: {per} s)"
         )
+    if bound.d_separated_safe_s is not None and bound.d_segments_s is not None:
+        per = ", ".join(f"{x:.3f}" for x in bound.d_segments_s)
+        parts.append(
+            f"segments separated with safety {bound.d_separated_safe_s:.3f} s (per segment "
+            f"the larger of that and the segment's own safe optimum: {per} s)"
+        )
     note = f"lower bound = max({'; '.join(parts)}) (planner/lower_bound.py)"
     if bound.c_failed_segments:
         failed = ", ".join(bound.c_failed_segments)
         note += f"; segments without a converged no-safety solve (counted as 0 s): {failed}"
+    if bound.d_failed_segments:
+        failed = ", ".join(bound.d_failed_segments)
+        note += f"; segments without a converged safe solve (counted as 0 s): {failed}"
     return note
 
 

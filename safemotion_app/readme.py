@@ -105,9 +105,9 @@ def planner_table(results: dict[str, dict[str, Any]]) -> str:
     plans and tracked logs, solve time."""
     head = (
         "| scenario | T_ocp / T_toppra | T_ocp / bound | bound: (a) kinematic, (b) no safety, "
-        "(c) separated [s] | price of safety | max speed ratio (ocp plan) | tracked / plan "
-        "(ocp, toppra) | over limits: plans | over limits: tracked ocp+qp, toppra+qp | OCP "
-        "solve [s] |"
+        "(c) separated, (d) separated with safety [s] | price of safety | max speed ratio "
+        "(ocp plan) | tracked / plan (ocp, toppra) | over limits: plans | over limits: "
+        "tracked ocp+qp, toppra+qp | OCP solve [s] |"
     )
     lines = [head, "|---" * 10 + "|"]
     for name, d in results.items():
@@ -115,7 +115,10 @@ def planner_table(results: dict[str, dict[str, Any]]) -> str:
         t_ocp, t_top = _cycle(d, "plan:ocp"), _cycle(d, "plan:toppra")
         t_free = _cycle(d, "plan:nosafety")
         lb = d.get("lower_bound") or {}
-        parts = ", ".join(_s(lb.get(k)) for k in ("a_kinematic_s", "b_nosafety_s", "c_separated_s"))
+        parts = ", ".join(
+            _s(lb.get(k))
+            for k in ("a_kinematic_s", "b_nosafety_s", "c_separated_s", "d_separated_safe_s")
+        )
         tracked = ", ".join(
             _percent(_cycle(d, run), _cycle(d, plan))
             for run, plan in (("ocp+qp", "plan:ocp"), ("toppra+qp", "plan:toppra"))

@@ -446,6 +446,10 @@ def _fake_bound() -> Any:
         c_segments_s=[1.25, 1.5],
         b_segments_s=[1.25, 1.5],
         c_failed_segments=[],
+        d_separated_safe_s=2.75,
+        d_segments_s=[1.25, 1.5],
+        s_segments_s=[1.2, 1.5],
+        d_failed_segments=[],
         lower_bound_s=2.75,
         time_s=12.345678901,
     )

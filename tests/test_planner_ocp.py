@@ -101,9 +101,11 @@ def test_locked_null_space_reproduces_toppra(small):
     assert abs(res.total_time - tst.T_s) <= 0.02 * tst.T_s, (res.total_time, tst.T_s)
 
 
-def test_separated_bound_lies_below_the_optimum():
-    """Bound (c) on a two-segment cycle (down, up): at least (a) per segment, and below the
-    safe optimum of the whole cycle (it relaxes only the coupling of the segments)."""
+def test_separated_bounds_lie_below_the_optimum():
+    """Bounds (c) and (d) on a two-segment cycle (down, up): (c) at least (a) per segment, (d)
+    at least (c), and both below the safe optimum of the whole cycle (they relax only the
+    coupling of the segments). On the way down the curve binds: the safe segment alone is
+    slower than its no-safety optimum and than (a), which takes no time to accelerate."""
     from planner.lower_bound import kinematic_bound, separated_bound
 
     sc = load_scenario_dict(_small(task__sequence=[1, 2, 1]), "small2")
@@ -115,9 +117,13 @@ def test_separated_bound_lies_below_the_optimum():
     c = separated_bound(sc, a["segments_s"])
     assert c is not None and not c["failed_segments"]
     assert all(ci >= ai for ci, ai in zip(c["segments_s"], a["segments_s"], strict=True))
-    assert c["b_segments_s"][1] > 0.0  # moving up: no curve, the joint limits bind
+    assert c["optima_s"][1] > 0.0  # moving up: no curve, the joint limits bind
+    d = separated_bound(sc, c["segments_s"], safety=True)
+    assert d is not None and not d["failed_segments"]
+    assert all(di >= ci for di, ci in zip(d["segments_s"], c["segments_s"], strict=True))
+    assert d["optima_s"][0] > 1.02 * c["segments_s"][0], (d, c)
     _, st = plan_ocp(sc)
-    assert c["total_s"] <= st.T_s + 1e-6, (c, st.T_s)
+    assert c["total_s"] <= d["total_s"] <= st.T_s + 1e-6, (c, d, st.T_s)
 
 
 @pytest.mark.parametrize(

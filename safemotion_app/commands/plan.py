@@ -141,7 +141,7 @@ def _rounded(key: str, value: Any) -> str:
 
 
 def format_bound(b: dict[str, Any]) -> str:
-    """The lower bound and its parts (a), (b), (c) (:mod:`planner.lower_bound`), one a line."""
+    """The lower bound and its parts (a)-(d) (:mod:`planner.lower_bound`), one a line."""
 
     def per(xs: list[float] | None) -> str:
         return "" if not xs else f" (per segment: {', '.join(f'{x:.3f}' for x in xs)} s)"
@@ -162,6 +162,15 @@ def format_bound(b: dict[str, Any]) -> str:
         lines.append(
             "      no converged no-safety solve (counted as 0 s): "
             + ", ".join(b["c_failed_segments"])
+        )
+    if b.get("d_separated_safe_s") is not None:
+        lines.append(
+            f"  (d) separated, with safety {b['d_separated_safe_s']:.3f} s, per segment "
+            f"max(a_i, b_i, s_i){per(b.get('d_segments_s'))}"
+        )
+    if b.get("d_failed_segments"):
+        lines.append(
+            "      no converged safe solve (counted as 0 s): " + ", ".join(b["d_failed_segments"])
         )
     return "\n".join(lines)
 
