@@ -184,9 +184,8 @@ def lower_bound(scenario: Scenario, nosafety_T: float | None = None, **kw: Any) 
 
     t0 = time.perf_counter()
     a = kinematic_bound(scenario)
-    if nosafety_T is None:
-        _, st = plan_ocp(scenario, safety=False, **kw)
-        nosafety_T = st.T_s
+    if nosafety_T is None:  # the cycle: motion (PlanStats.T_s) and the dwells
+        nosafety_T = plan_ocp(scenario, safety=False, **kw)[0].duration
     c = separated_bound(scenario, a["segments_s"], **kw)
     d = separated_bound(scenario, c["segments_s"], safety=True, **kw) if c else None
     return LowerBound(

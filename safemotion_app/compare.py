@@ -216,7 +216,7 @@ def run_comparison(
     if "ocp+qp" not in comp.runs:
         comp.notes.append("no OCP plan: no lower bound computed (it needs the OCP)")
         return comp
-    _say(quiet, "[lower bound] kinematic safety bound, no-safety optimum, segments separated")
+    _say(quiet, "[lower bound] kinematic bound, no-safety optimum, segments separated (± safety)")
     try:
         # the safe plan is feasible for the relaxed problem: one more start for it
         ocp_plan = comp.plans["ocp"].artifact
