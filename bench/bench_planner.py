@@ -3,9 +3,10 @@
     .venv/bin/python bench/bench_planner.py [--quick]
 
 * whole cycle: ``plan_ocp`` of ``pick_place_iiwa`` and ``pick_place_panda`` as the CLI runs
-  it (build, guesses, the scenario's multistart in parallel workers): the issue's 60 s target;
+  it (build, guesses, the scenario's multistart in parallel workers): issue 14's 10 s target;
 * vs N: ``pick_place_iiwa`` (whole cycle, nominal start) at N in (10, 20, 40, 80)
-  (``--nodes``; ``--quick``: (8, 12));
+  (``--nodes``; ``--quick``: (8, 12)), and the default N's discretisation error: its cycle
+  time against the finest N's (issue 14: within 0.5 %);
 * vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a
   9-joint robot when the catalogue has one, at N = 10.
 
@@ -87,7 +88,7 @@ def main() -> None:
                 "T_s": st.T_s,
                 "best_guess": st.best_guess,
                 "starts": st.to_json()["starts"],
-                "target_s": 60.0,
+                "target_s": 10.0,
             }
         )
         print(f"{name}: whole cycle {whole[-1]['wall_s']:.1f} s, T = {st.T_s:.3f} s", flush=True)
@@ -127,9 +128,21 @@ def main() -> None:
             f"n={r['n']}: solve {r['solve_s']:.1f} s, {r['per_iteration_s'] * 1e3:.0f} ms/it",
             flush=True,
         )
+    default_N = int(sc.spec.planner.nodes_per_segment)
+    finest = max(vs_n, key=lambda r: r["N"])
+    at_default = next((r for r in vs_n if r["N"] == default_N), None)
+    error = at_default["T_s"] / finest["T_s"] - 1.0 if at_default else None
+    if error is not None:
+        print(f"discretisation: T(N={default_N}) / T(N={finest['N']}) - 1 = {100 * error:+.3f} %")
     out = {
         "whole_cycle": whole,
         "vs_N": vs_n,
+        "discretisation": {
+            "default_N": default_N,
+            "finest_N": finest["N"],
+            "relative_error": error,
+            "target": 0.005,
+        },
         "growth_exponent_N": exponent([r["N"] for r in vs_n], [r["per_iteration_s"] for r in vs_n]),
         "vs_dof": vs_dof,
         "growth_exponent_dof": exponent(
