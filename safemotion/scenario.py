@@ -185,7 +185,8 @@ List (at least one) of points of interest, names unique:
     grows with an added mass, so a plan and a controller safe for it are safe for any
     lighter load. What the simulated robot actually carries is ``simulation.payload_kg``
     (the controllers do not know it); a Log is judged on that robot, and the QP controller
-    stops safely when its disturbance observer sees more than ``payload_kg`` at the frame.
+    stops safely when its disturbance observer reads more than ``payload_kg`` + 1.5 kg at
+    the frame (``WBCGains.load_margin``).
 
 ``trocar`` (default: none)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~
