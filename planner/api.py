@@ -133,16 +133,23 @@ def make_plan(
 
 
 def lower_bound(
-    scenario: Scenario, nosafety_T: float | None = None, verbose: bool = False
+    scenario: Scenario,
+    nosafety_T: float | None = None,
+    verbose: bool = False,
+    cycle: Plan | None = None,
 ) -> LowerBound:
     """The cycle-time lower bound of plans made with ``planner.control_margin`` (as
-    :func:`make_plan` makes them; :class:`planner.lower_bound.LowerBound`)."""
+    :func:`make_plan` makes them; :class:`planner.lower_bound.LowerBound`). ``cycle``: the
+    OCP's Plan of the scenario (made here when not given): every relaxation is started from
+    it too, so that no part of the bound is a worse local optimum than the plan it bounds."""
     from planner.lower_bound import lower_bound as bound
 
+    if cycle is None:
+        cycle, _ = make_plan(scenario, "ocp", quiet=not verbose)
     control_margin = float(scenario.spec.planner.control_margin)
     if control_margin:
         scenario = with_control_margin(scenario, control_margin)
-    return bound(scenario, nosafety_T=nosafety_T, verbose=verbose)
+    return bound(scenario, nosafety_T=nosafety_T, cycle=cycle, verbose=verbose)
 
 
 def _jsonable(stats: dict[str, Any]) -> dict[str, Any]:

@@ -46,6 +46,7 @@ from safemotion.selfmotion import trace_self_motion, wrap_into_limits
 __all__ = [
     "Guess",
     "branch_configurations",
+    "guess_from_blocks",
     "guess_from_plan",
     "guesses",
     "line_path",
@@ -420,18 +421,58 @@ def toppra_guess(scenario: Scenario, N: int) -> Guess | None:
     return guess_from_plan(plan, N, "toppra")
 
 
-def guess_from_plan(plan: Any, N: int, name: str) -> Guess:
+def guess_from_plan(plan: Any, N: int, name: str, segments: slice = slice(None)) -> Guess:
     """A Plan of the same task sampled at N equal time steps per segment (its moving
-    segments: a dwell between them is skipped)."""
+    segments: a dwell between them is skipped); ``segments``: only these of the plan's
+    segments (a start of :meth:`Scenario.segments_scenario`)."""
     rows: list[np.ndarray] = []
     wq: dict[str, np.ndarray] = {}
-    for i, seg in enumerate(plan.segments):
+    for i, seg in enumerate(plan.segments[segments]):
         q = plan.sample(seg.t0 + np.arange(N + 1) * seg.duration / N)[0]
         wq.setdefault(seg.start, q[0].copy())
         wq.setdefault(seg.end, q[-1].copy())
         rows.append(q if i == 0 else q[1:])
-    durations = np.array([seg.duration for seg in plan.segments])
+    durations = np.array([seg.duration for seg in plan.segments[segments]])
     return Guess(name, np.vstack(rows), durations, wq)
+
+
+def guess_from_blocks(scenario: Scenario, blocks: dict[int, Any], N: int, name: str) -> Guess:
+    """A start of the whole task from solutions of some of its consecutive segments.
+
+    ``blocks`` maps a segment index to a Plan of the scenario's segments from that index on
+    (:meth:`Scenario.segments_scenario`), non-overlapping. Their nodes are kept; a segment no
+    block covers follows the line from the configuration its neighbours end and start at (the
+    waypoint's nominal IK where neither is solved); where two blocks meet, the first one's
+    end configuration is kept and the second's start is moved to it (IPOPT repairs the jump).
+    Durations: the blocks' and the nominal time law's.
+    """
+    S = len(scenario.segments)
+    seg_q: list[np.ndarray | None] = [None] * S
+    durations = nominal_durations(scenario)
+    for first, plan in blocks.items():
+        for j, seg in enumerate(plan.segments):
+            seg_q[first + j] = plan.sample(seg.t0 + np.arange(N + 1) * seg.duration / N)[0]
+            durations[first + j] = seg.duration
+    nominal = {w: scenario.waypoint_configuration(w) for w in dict.fromkeys(scenario.sequence)}
+    rows: list[np.ndarray] = []
+    for i, (a, b) in enumerate(scenario.segments):
+        qa = rows[-1][-1] if rows else None
+        q = seg_q[i]
+        if q is None:
+            nxt = seg_q[i + 1] if i + 1 < S else None
+            qa = nominal[a] if qa is None else qa
+            qb = nominal[b] if nxt is None else nxt[0]
+            q = line_path(scenario, i, qa, qb, N)
+        elif qa is not None:
+            q = q.copy()
+            q[0] = qa
+        rows.append(q if i == 0 else q[1:])
+    q_all = np.vstack(rows)
+    ends = np.cumsum([0] + [N] * S)
+    wq: dict[str, np.ndarray] = {}
+    for k, w in zip(ends, scenario.sequence, strict=True):
+        wq.setdefault(w, q_all[k].copy())
+    return Guess(name, q_all, durations, wq)
 
 
 def guesses(scenario: Scenario, exposure: list[list[list[str]]], N: int, count: int) -> list[Guess]:

@@ -37,6 +37,15 @@
     optimum. This is the bound that sees the safe approach's acceleration and braking,
     which (a) takes as instantaneous.
 
+Every solve of (b)-(d) also starts from the planner's safe cycle (its restriction to the
+segment for (c), (d)), which is feasible for the relaxation: each relaxed optimum kept is at
+most the plan's own time, so no part of the bound is a worse local optimum than the plan it
+bounds. Why, measured on pick_place_panda (no control margin): from the segment's own two
+starts, segment 1->2 alone stopped at 1.017 s, while the cycle started from its detours
+(``planner.solve.detour_blocks``) runs it in 0.969 s; a one-segment local optimum is not a
+lower bound, and a bound built from such optima measured the plan against the wrong number.
+The bounds stay what IPOPT finds: a local optimum of each relaxation, the lowest of its starts.
+
 ``lower_bound_s = max(a, b, c, d)``.
 """
 
@@ -149,23 +158,37 @@ def kinematic_bound(scenario: Scenario, samples: int = 7, step: float = 0.02) ->
 
 
 def separated_bound(
-    scenario: Scenario, floors: list[float], safety: bool = False, **kw: Any
+    scenario: Scenario,
+    floors: list[float],
+    safety: bool = False,
+    cycle: Any = None,
+    **kw: Any,
 ) -> dict[str, Any] | None:
     """Bound (c) (``safety`` False) or (d) (module docstring): per segment the one-segment
     optimum and its max with ``floors`` (a_i for (c), max(a_i, b_i) for (d)) [s]; None when
     the robot does not rest at the waypoints (then a segment alone is not a relaxation of
-    the cycle). ``kw``: :func:`planner.solve.plan_ocp` options."""
+    the cycle). ``cycle``: a safe Plan of the whole cycle (the planner's), whose restriction
+    to segment i is one more start of segment i and a feasible point of it: the optimum
+    kept is at most that segment's duration in the cycle. ``kw``:
+    :func:`planner.solve.plan_ocp` options."""
+    from planner.guesses import guess_from_plan
     from planner.solve import plan_ocp
 
     if not scenario.spec.task.rest_at_waypoints:
         return None
+    N = int(kw.get("nodes_per_segment") or scenario.spec.planner.nodes_per_segment)
     opt: list[float] = []
     failed: list[str] = []
     for i, name in enumerate(scenario.segment_names()):
+        sub = scenario.segment_scenario(i)
+        extra = [guess_from_plan(cycle, N, "cycle", slice(i, i + 1))] if cycle else []
+        known = [float(cycle.segments[i].duration)] if cycle else []
         try:
-            opt.append(float(plan_ocp(scenario.segment_scenario(i), safety=safety, **kw)[1].T_s))
-        except PlannerError:  # no converged start: 0 keeps the bound valid (weaker)
-            opt.append(0.0)
+            opt.append(
+                min([float(plan_ocp(sub, safety=safety, extra_starts=extra, **kw)[1].T_s), *known])
+            )
+        except PlannerError:  # no converged start: the cycle's, else 0 (valid, weaker)
+            opt.append(min(known, default=0.0))
             failed.append(name)
     per = [max(f, x) for f, x in zip(floors, opt, strict=True)]
     dwell = float(scenario.spec.task.dwell) * (len(scenario.segments) - 1)
@@ -177,17 +200,21 @@ def separated_bound(
     }
 
 
-def lower_bound(scenario: Scenario, nosafety_T: float | None = None, **kw: Any) -> LowerBound:
-    """The largest of bounds (a)-(d) (module docstring). ``kw``: :func:`planner.solve.plan_ocp`
+def lower_bound(
+    scenario: Scenario, nosafety_T: float | None = None, cycle: Any = None, **kw: Any
+) -> LowerBound:
+    """The largest of bounds (a)-(d) (module docstring). ``cycle``: the planner's safe Plan of
+    the cycle, one more start of every relaxation (:func:`separated_bound`; the no-safety
+    cycle too when ``nosafety_T`` is not given). ``kw``: :func:`planner.solve.plan_ocp`
     options of the one-segment and no-safety solves."""
     from planner.solve import plan_ocp
 
     t0 = time.perf_counter()
     a = kinematic_bound(scenario)
     if nosafety_T is None:  # the cycle: motion (PlanStats.T_s) and the dwells
-        nosafety_T = plan_ocp(scenario, safety=False, **kw)[0].duration
-    c = separated_bound(scenario, a["segments_s"], **kw)
-    d = separated_bound(scenario, c["segments_s"], safety=True, **kw) if c else None
+        nosafety_T = plan_ocp(scenario, safety=False, start_from=cycle, **kw)[0].duration
+    c = separated_bound(scenario, a["segments_s"], cycle=cycle, **kw)
+    d = separated_bound(scenario, c["segments_s"], safety=True, cycle=cycle, **kw) if c else None
     return LowerBound(
         a_kinematic_s=float(a["total_s"]),
         a_segments_s=[float(x) for x in a["segments_s"]],

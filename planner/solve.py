@@ -20,11 +20,12 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from planner.guesses import guess_from_plan, guesses
+from planner.guesses import Guess, guess_from_blocks, guess_from_plan, guesses, rcm_of
 from planner.ocp import (
     DURATION_CAP_FACTOR,
     OcpOptions,
@@ -236,6 +237,7 @@ def plan_ocp(
     verbose: bool = False,
     parallel: bool = True,
     start_from: Plan | None = None,
+    extra_starts: Sequence[Guess] = (),
     **overrides: Any,
 ) -> tuple[Plan, PlanStats]:
     """Solve the scenario's OCP from several starts and return the best Plan and statistics.
@@ -250,6 +252,7 @@ def plan_ocp(
             several starts and cores; results do not depend on it.
         start_from: A plan of the same task used as one more start (``from_plan``): the
             no-safety optimum is started from the safe one too, which is feasible for it.
+        extra_starts: More starts of the same task (:func:`planner.guesses.guess_from_blocks`).
         **overrides: Further :class:`OcpOptions` fields.
 
     Returns:
@@ -276,6 +279,12 @@ def plan_ocp(
         ) from None
     if start_from is not None:
         starts.append(guess_from_plan(start_from, opt.nodes_per_segment, "from_plan"))
+    starts.extend(extra_starts)
+    blocks: list[dict[str, Any]] = []
+    if scenario.spec.planner.block_starts and detour_blocks(scenario):
+        solved, blocks = _solve_blocks(scenario, kw, count, parallel)
+        if solved:
+            starts.append(guess_from_blocks(scenario, solved, opt.nodes_per_segment, "blocks"))
     x0s = [(g.name, ocp.pack(g.q, g.durations)) for g in starts]
     results = _solve_all(ocp, x0s, parallel)
     runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]
@@ -345,8 +354,63 @@ def plan_ocp(
         starts=start_stats,
         nodes_per_segment=opt.nodes_per_segment,
         eval_time_s=res.t_wall_eval,
+        blocks=blocks or None,
     )
     return plan_from_result(scenario, res, method, stats.to_json()), stats
+
+
+def detour_blocks(scenario: Scenario) -> list[tuple[int, int]]:
+    """The detours of the sequence, ``a -> b -> a``, as segment ranges ``(i, i + 2)``, left to
+    right, not overlapping; none unless the robot rests at the waypoints (then a block's
+    solution joins the rest of the cycle at rest), and none with a trocar (the start's other
+    segments follow lines of plain IK, which miss the trocar; the trocar scenarios' OCP is
+    already at its lower bound).
+
+    Why: at a detour's far waypoint (the pick) one posture serves the way there and the way
+    back; solved from the whole cycle's starts, the posture is a compromise of the starts'
+    branches. On pick_place_panda both starts ended at 3.876 / 3.885 s of motion, each detour
+    alone reached 1.399 s (1.524 s in that cycle), and the cycle started from the two detours
+    3.670 s (``safemotion plan scenarios/pick_place_panda.yaml --method ocp --json``: the
+    ``starts`` and ``blocks`` records).
+    """
+    if (
+        not scenario.spec.task.rest_at_waypoints
+        or len(scenario.segments) <= 2
+        or rcm_of(scenario) is not None
+    ):
+        return []
+    seq, out, i = scenario.sequence, [], 0
+    while i + 2 < len(seq):
+        if seq[i] == seq[i + 2]:
+            out.append((i, i + 2))
+            i += 2
+        else:
+            i += 1
+    return out
+
+
+def _solve_blocks(
+    scenario: Scenario, kw: dict[str, Any], count: int, parallel: bool
+) -> tuple[dict[int, Plan], list[dict[str, Any]]]:
+    """Each detour block alone (:func:`detour_blocks`) with the cycle's options: the solved
+    Plans by first segment, and one record per block (a block that fails is recorded and left
+    out: the start then follows the lines there)."""
+    solved: dict[int, Plan] = {}
+    records: list[dict[str, Any]] = []
+    for i, j in detour_blocks(scenario):
+        sub = scenario.segments_scenario(i, j)
+        t0 = time.perf_counter()
+        rec: dict[str, Any] = {"segments": sub.segment_names()}
+        try:
+            plan, st = plan_ocp(sub, multistart=count, parallel=parallel, **kw)
+        except PlannerError as exc:
+            rec.update(status="failed", error=str(exc).splitlines()[0])
+        else:
+            solved[i] = plan
+            rec.update(status=st.status, T_s=st.T_s, iterations=st.iterations)
+        rec["solve_time_s"] = time.perf_counter() - t0
+        records.append(rec)
+    return solved, records
 
 
 REFINE_ROUNDS = 2

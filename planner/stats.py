@@ -41,7 +41,9 @@ class PlanStats:
     OCP only (None for toppra): ``safety`` (the safety curves were constraints),
     ``between_nodes``, ``refine`` (one record per dense check of ``between_nodes: refine``),
     ``build_time_s``, ``best_guess``, ``starts``, ``nodes_per_segment``, ``eval_time_s``
-    (IPOPT's wall time per NLP function) [s].
+    (IPOPT's wall time per NLP function) [s], ``blocks`` (the detours solved first for the
+    ``blocks`` start: segments, status, T_s, iterations, solve_time_s;
+    :func:`planner.solve.detour_blocks`).
     """
 
     solver: str
@@ -59,6 +61,7 @@ class PlanStats:
     starts: tuple[StartRecord, ...] | None = None
     nodes_per_segment: int | None = None
     eval_time_s: dict[str, float] | None = None
+    blocks: list[dict[str, Any]] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The documented JSON (fields that do not apply to the planner left out)."""

@@ -239,6 +239,11 @@ limits, and every Plan records the margin it was made with. ``start_time_limit_s
 (default 4, in [1, 100]): once a start has converged after k iterations and t seconds, every
 other start ends at ``start_patience`` × k iterations or × t seconds (at least 100 iterations
 and 60 s), so that one diverging start cannot hold the plan (``planner.budget``).
+``block_starts`` (default true): when the robot rests at the waypoints and the sequence has
+detours ``a -> b -> a`` (pick and place), each detour is solved first as a two-segment problem
+and the whole cycle gets one more start made of those solutions joined by the lines
+(``planner.solve.detour_blocks``; on pick_place_panda the nominal and minimum-mass starts
+reached 3.876 s of motion, this start 3.670 s).
 
 ``controller`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
@@ -875,6 +880,8 @@ class PlannerSpec(_Spec):
     #: Once a start has converged after k iterations and t seconds, every other start ends at
     #: patience × k iterations or patience × t seconds (floors 100 and 60 s; planner.budget).
     start_patience: _range(1.0, 100.0, "-") = 4.0  # type: ignore[valid-type]
+    #: Solve the detours a -> b -> a first and start the cycle from them too (plan_ocp).
+    block_starts: bool = True
 
 
 class RcmControlSpec(_Spec):
@@ -1093,18 +1100,29 @@ class Scenario:
         return self.unloaded_robot if self.unloaded_robot is not None else self.robot
 
     def segment_scenario(self, i: int) -> Scenario:
-        """The one-segment scenario of segment ``i`` (sequence ``[a, b]``; everything else,
-        waypoints, robot, POIs, limits, planner settings, the same; ``hash`` "": not a file)."""
-        a, b = self.segments[i]
-        task = self.spec.task.model_copy(update={"sequence": [a, b]})
+        """The one-segment scenario of segment ``i`` (:meth:`segments_scenario`)."""
+        return self.segments_scenario(i, i + 1)
+
+    def segments_scenario(self, start: int, stop: int) -> Scenario:
+        """The scenario of segments ``start`` to ``stop - 1`` (sequence ``[a, ..., b]`` of their
+        waypoints; everything else, waypoints, robot, POIs, limits, planner settings, the same;
+        ``hash`` "": not a file).
+
+        Raises:
+            IndexError: not ``0 <= start < stop <= len(segments)``.
+        """
+        if not 0 <= start < stop <= len(self.segments):
+            raise IndexError(f"segments {start}..{stop - 1} of {len(self.segments)}")
+        seq = [a for a, _ in self.segments[start:stop]] + [self.segments[stop - 1][1]]
+        task = self.spec.task.model_copy(update={"sequence": seq})
         spec = self.spec.model_copy(update={"task": task})
         return replace(
             self,
-            name=f"{self.name}[{a}->{b}]",
+            name=f"{self.name}[{'->'.join(seq)}]",
             hash="",
             spec=spec,
-            sequence=[a, b],
-            segments=[(a, b)],
+            sequence=seq,
+            segments=list(self.segments[start:stop]),
         )
 
     def with_planner(self, **overrides: Any) -> Scenario:

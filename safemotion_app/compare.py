@@ -223,7 +223,9 @@ def run_comparison(
         nosafety = plan_for("nosafety", start_from=ocp_plan if isinstance(ocp_plan, Plan) else None)
         comp.plans["nosafety"] = Run("plan:nosafety", nosafety, evaluate(scenario, nosafety))
         T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
-        bound = lower_bound(scenario, nosafety_T=T_free)
+        bound = lower_bound(
+            scenario, nosafety_T=T_free, cycle=ocp_plan if isinstance(ocp_plan, Plan) else None
+        )
         comp.lower_bound_s = bound.lower_bound_s
         comp.lower_bound = bound
         comp.notes.append(_bound_note(bound))

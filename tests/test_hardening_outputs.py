@@ -458,9 +458,15 @@ def _fake_bound() -> Any:
 def test_plan_oracle_out_writes_the_bound_and_prints_its_parts(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    from types import SimpleNamespace
+
     import planner.api
 
-    monkeypatch.setattr(planner.api, "lower_bound", lambda sc, verbose=False: _fake_bound())
+    cycle = (SimpleNamespace(duration=2.9), SimpleNamespace(solve_time_s=1.0))
+    monkeypatch.setattr(planner.api, "make_plan", lambda sc, method, quiet=False: cycle)
+    monkeypatch.setattr(
+        planner.api, "lower_bound", lambda sc, verbose=False, cycle=None: _fake_bound()
+    )
     out = tmp_path / "bound.json"
     code, stdout, err, _ = _run(
         capsys, "plan", str(SCENARIO), "--method", "oracle", "--out", str(out)
@@ -472,7 +478,8 @@ def test_plan_oracle_out_writes_the_bound_and_prints_its_parts(
     assert "(a) kinematic safety bound 1.234 s (per segment: 0.500, 0.735 s)" in stdout
     assert "(b) no-safety optimum      2.500 s" in stdout
     assert "(c) segments separated     2.750 s" in stdout
-    assert "solve_time_s: 12.3\n" in stdout  # rounded
+    assert "OCP plan 2.900 s = 1.055 x the bound" in stdout
+    assert "solve_time_s: 13.3\n" in stdout  # the OCP's and the bound's, rounded
     assert f"bound_path: {out}" in stdout
     code, stdout, _, _ = _run(capsys, "plan", str(SCENARIO), "--method", "oracle", "--json")
     assert code == 0 and json.loads(stdout)["c_separated_s"] == 2.75

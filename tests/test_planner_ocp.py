@@ -122,8 +122,43 @@ def test_separated_bounds_lie_below_the_optimum():
     assert d is not None and not d["failed_segments"]
     assert all(di >= ci for di, ci in zip(d["segments_s"], c["segments_s"], strict=True))
     assert d["optima_s"][0] > 1.02 * c["segments_s"][0], (d, c)
-    _, st = plan_ocp(sc)
+    plan, st = plan_ocp(sc)
     assert c["total_s"] <= d["total_s"] <= st.T_s + 1e-6, (c, d, st.T_s)
+    # started from the cycle too, no relaxed segment is slower than the cycle's own
+    d2 = separated_bound(sc, c["segments_s"], safety=True, cycle=plan)
+    assert d2 is not None
+    for s_i, seg in zip(d2["optima_s"], plan.segments, strict=True):
+        assert s_i <= seg.duration + 1e-9, (d2, seg.duration)
+
+
+def test_a_detour_is_solved_first_and_starts_the_cycle():
+    """Sequence 1, 2, 1, 2: the detour 1 -> 2 -> 1 is a block (segments 0, 1), solved alone;
+    the cycle gets the ``blocks`` start made of its nodes and the line 1 -> 2 from the block's
+    end (a feasible start), and keeps the best of its starts."""
+    from planner.guesses import guess_from_blocks
+    from planner.solve import detour_blocks
+
+    sc = load_scenario_dict(_small(task__sequence=[1, 2, 1, 2]), "detour")
+    assert detour_blocks(sc) == [(0, 2)]
+    assert detour_blocks(load_scenario_dict(_small(task__sequence=[1, 2, 1]), "x")) == []
+    sub = sc.segments_scenario(0, 2)
+    assert sub.sequence == ["1", "2", "1"] and sub.segments == [("1", "2"), ("2", "1")]
+    with pytest.raises(IndexError):
+        sc.segments_scenario(2, 4)
+    block, _ = plan_toppra(sub)
+    N = 6
+    g = guess_from_blocks(sc, {0: block}, N, "blocks")
+    assert g.q.shape == (3 * N + 1, sc.robot.n)
+    for j, seg in enumerate(block.segments):
+        samples = block.sample(seg.t0 + np.arange(N + 1) * seg.duration / N)[0]
+        np.testing.assert_allclose(g.q[j * N : (j + 1) * N + 1], samples, atol=1e-12)
+    np.testing.assert_allclose(g.q[3 * N], sc.waypoint_configuration("2"), atol=1e-9)
+    _, st = plan_ocp(sc)
+    assert [r["segments"] for r in st.blocks] == [["1->2", "2->1"]]
+    assert st.blocks[0]["status"] == "Solve_Succeeded"
+    starts = {r.guess: r for r in st.starts}
+    assert starts["blocks"].feasible, starts
+    assert st.T_s == min(r.T_s for r in st.starts if r.feasible)
 
 
 @pytest.mark.parametrize(

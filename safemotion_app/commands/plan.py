@@ -172,6 +172,8 @@ def format_bound(b: dict[str, Any]) -> str:
         lines.append(
             "      no converged safe solve (counted as 0 s): " + ", ".join(b["d_failed_segments"])
         )
+    if b.get("t_ocp_s") is not None:
+        lines.append(f"OCP plan {b['t_ocp_s']:.3f} s = {b['ratio_ocp_bound']:.3f} x the bound")
     return "\n".join(lines)
 
 
@@ -180,8 +182,15 @@ def _plan(sc: Scenario, args: argparse.Namespace, verbose: bool) -> tuple[Any, d
     from planner.api import lower_bound, make_plan
 
     if args.method == "oracle":
-        lb = lower_bound(sc, verbose=verbose)
-        return None, {**lb.to_json(), "status": "ok", "solve_time_s": lb.time_s}
+        cycle, cst = make_plan(sc, "ocp", quiet=not verbose)
+        lb = lower_bound(sc, verbose=verbose, cycle=cycle)
+        return None, {
+            **lb.to_json(),
+            "t_ocp_s": cycle.duration,
+            "ratio_ocp_bound": cycle.duration / lb.lower_bound_s,
+            "status": "ok",
+            "solve_time_s": cst.solve_time_s + lb.time_s,
+        }
     plan, st = make_plan(sc, args.method, quiet=not verbose)
     extra: dict[str, Any] = {
         "solve_time_s": plan.meta["solve_time_s"],
