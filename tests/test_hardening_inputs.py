@@ -315,17 +315,36 @@ def test_ik_error_names_the_waypoint(unreachable: Path) -> None:
 
 @pytest.mark.parametrize("method", ["toppra", "ocp"])
 def test_unreachable_waypoint_exits_2_for_every_method(
-    unreachable: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], method: str
+    unreachable: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    method: str,
 ) -> None:
-    # the waypoints' IK runs before any method's work (no OCP is built or solved here)
+    # the waypoints' IK runs before any method's work: no OCP is built, toppra is not called
+    # (counted, not timed: a wall-time limit failed on a loaded machine)
+    import planner.solve
+    import planner.toppra_baseline
+
+    calls: list[str] = []
+
+    def count(name: str) -> Any:
+        def work(*args: Any, **kw: Any) -> Any:
+            calls.append(name)
+            raise AssertionError(f"{name} called")
+
+        return work
+
+    monkeypatch.setattr(planner.solve, "TaskOcp", count("TaskOcp"))
+    monkeypatch.setattr(planner.toppra_baseline, "plan_toppra", count("plan_toppra"))
     plan = tmp_path / "plan.npz"
-    code, out, err, elapsed = _run(
+    code, out, err, _ = _run(
         capsys, "plan", str(unreachable), "--method", method, "--json", "--out", str(plan)
     )
     assert code == 2 and not plan.exists() and not out
     assert err.startswith(f"{unreachable}: task.waypoints.2: waypoint '2'"), err
     assert "Traceback" not in err
-    assert elapsed < 1.9
+    assert calls == []
 
 
 def test_massmap_at_an_unreachable_waypoint_exits_2(
