@@ -4,9 +4,12 @@
 
 * whole cycle: ``plan_ocp`` of ``pick_place_iiwa`` and ``pick_place_panda`` as the CLI runs
   it (build, guesses, the scenario's multistart in parallel workers): issue 14's 10 s target;
-* vs N: ``pick_place_iiwa`` (whole cycle, nominal start) at N in (10, 20, 40, 80)
-  (``--nodes``; ``--quick``: (8, 12)), and the default N's discretisation error: its cycle
-  time against the finest N's (issue 14: within 0.5 %);
+* vs N: ``pick_place_iiwa`` (whole cycle) at N in (10, 20, 40, 80) (``--nodes``;
+  ``--quick``: (8, 12)): the default N from the nominal start, each finer N from the last
+  solution (exact on the finer grid), so that every N refines the same local optimum (from
+  their own nominal starts, different N can end in different local optima, which is not
+  discretisation error); the default N's discretisation error: its cycle time against the
+  finest N's (issue 14: within 0.5 %);
 * vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a
   9-joint robot when the catalogue has one, at N = 10.
 
@@ -33,17 +36,26 @@ from common import save  # noqa: E402
 
 from planner.guesses import guesses  # noqa: E402
 from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
-from planner.solve import plan_ocp  # noqa: E402
+from planner.solve import finer_start, plan_ocp  # noqa: E402
 from safemotion.scenario import load_scenario, load_scenario_dict  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(sc, N: int) -> dict:
+def run(sc, N: int, coarser=None) -> tuple[dict, object]:
+    """One solve at N nodes per segment: from ``coarser`` (a solution at N / k nodes, exactly
+    on the finer grid, ``finer_start``) when given, so that every N measures the same local
+    optimum; else from the nominal start (toppra)."""
     opt = OcpOptions.from_scenario(sc, nodes_per_segment=N, max_iter=3000)
     ocp = TaskOcp(sc, opt)
-    g = guesses(sc, ocp.exposure, N, 1)[0]
-    res = ocp.solve(ocp.pack(g.q, g.durations))
+    if coarser is not None:
+        factor = N // coarser[0]
+        q, qd, qdd, durations = finer_start(coarser[1], factor)
+        x0, start = ocp.pack(q, durations, qd=qd, qdd=qdd), f"N={coarser[0]} solution"
+    else:
+        g = guesses(sc, ocp.exposure, N, 1)[0]
+        x0, start = ocp.pack(g.q, g.durations), g.name
+    res = ocp.solve(x0)
     it = max(res.iterations, 1)
     rows: dict[str, int] = {}
     for label, a, b in ocp.blocks:
@@ -56,11 +68,12 @@ def run(sc, N: int) -> dict:
         "iterations": res.iterations,
         "per_iteration_s": res.solve_time_s / it,
         "status": res.status,
+        "start": start,
         "T_s": res.total_time,
         "eval_s": res.t_wall_eval,
         "constraint_groups": [grp.name for grp in ocp.constraint_groups],
         "rows_by_group": rows,
-    }
+    }, res
 
 
 def exponent(xs: list[float], ys: list[float]) -> float | None:
@@ -88,18 +101,27 @@ def main() -> None:
                 "T_s": st.T_s,
                 "best_guess": st.best_guess,
                 "starts": st.to_json()["starts"],
+                "blocks": st.blocks,
                 "target_s": 10.0,
             }
         )
         print(f"{name}: whole cycle {whole[-1]['wall_s']:.1f} s, T = {st.T_s:.3f} s", flush=True)
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     vs_n = []
-    for N in Ns:
-        r = run(sc, N)
+    default_N = int(sc.spec.planner.nodes_per_segment)
+    # the default N first (nominal start), then each finer N from the last solution it divides
+    order = sorted(Ns, key=lambda k: (k != default_N, k < default_N, k))
+    last = None
+    for nodes in order:
+        finer = last is not None and nodes > last[0] and nodes % last[0] == 0
+        r, res = run(sc, nodes, last if finer else None)
+        if nodes >= default_N and res.success:
+            last = (nodes, res)
         vs_n.append(r)
         print(
-            f"N={N:3d}: build {r['build_s']:.1f} s, solve {r['solve_s']:.1f} s, "
-            f"{r['iterations']} it, {r['per_iteration_s'] * 1e3:.0f} ms/it",
+            f"N={nodes:3d}: build {r['build_s']:.1f} s, solve {r['solve_s']:.1f} s, "
+            f"{r['iterations']} it, {r['per_iteration_s'] * 1e3:.0f} ms/it, "
+            f"T = {r['T_s']:.4f} s (from {r['start']})",
             flush=True,
         )
     vs_dof = []
@@ -119,7 +141,7 @@ def main() -> None:
             print(f"{robot}: skipped ({str(exc).splitlines()[0][:100]})")
             continue
         try:
-            r = run(s2, 10)
+            r, _ = run(s2, 10)
         except Exception as exc:  # noqa: BLE001 - report and continue
             print(f"{robot}: failed ({exc})")
             continue
@@ -128,7 +150,7 @@ def main() -> None:
             f"n={r['n']}: solve {r['solve_s']:.1f} s, {r['per_iteration_s'] * 1e3:.0f} ms/it",
             flush=True,
         )
-    default_N = int(sc.spec.planner.nodes_per_segment)
+    vs_n.sort(key=lambda r: r["N"])
     finest = max(vs_n, key=lambda r: r["N"])
     at_default = next((r for r in vs_n if r["N"] == default_N), None)
     error = at_default["T_s"] / finest["T_s"] - 1.0 if at_default else None
