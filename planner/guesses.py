@@ -8,7 +8,9 @@ Null-space branches (the first paper's self-motion, Fig. 2b):
 * ``min_mass``: at every waypoint that starts or ends a segment whose faces are exposed, the
   global minimum of the reflected mass (in that segment's direction of motion, at the POI)
   over the self-motion within the joint limits; other waypoints nominal;
-* ``min_mass_k``: the k-th lowest reachable local minimum (another branch: elbow left/right).
+* ``min_mass_k``: the k-th lowest reachable local minimum (another branch: elbow left/right);
+* ``blocks`` (:func:`guess_from_blocks`, made by :func:`planner.solve.plan_ocp`): the
+  solutions of the sequence's detours a -> b -> a, joined by the lines.
 
 Between the waypoints the guess follows the line: IK at each node, seeded by the previous node
 and pulled toward the interpolation of the two end configurations, so that it stays on the

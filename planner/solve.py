@@ -368,10 +368,11 @@ def detour_blocks(scenario: Scenario) -> list[tuple[int, int]]:
 
     Why: at a detour's far waypoint (the pick) one posture serves the way there and the way
     back; solved from the whole cycle's starts, the posture is a compromise of the starts'
-    branches. On pick_place_panda both starts ended at 3.876 / 3.885 s of motion, each detour
-    alone reached 1.399 s (1.524 s in that cycle), and the cycle started from the two detours
-    3.670 s (``safemotion plan scenarios/pick_place_panda.yaml --method ocp --json``: the
-    ``starts`` and ``blocks`` records).
+    branches. On pick_place_panda (as ``compare`` plans it, with the control margin) the
+    toppra start ended at 4.033 s, the minimum-mass start was stopped at 4.038 s, the two
+    detours alone took 1.462 and 1.460 s, and the cycle started from them 3.947 s
+    (``results/pick_place_panda/plan_ocp.npz``: ``meta["planner_stats"]``, ``starts`` and
+    ``blocks``).
     """
     if (
         not scenario.spec.task.rest_at_waypoints

@@ -243,7 +243,7 @@ and 60 s), so that one diverging start cannot hold the plan (``planner.budget``)
 detours ``a -> b -> a`` (pick and place), each detour is solved first as a two-segment problem
 and the whole cycle gets one more start made of those solutions joined by the lines
 (``planner.solve.detour_blocks``; on pick_place_panda the nominal and minimum-mass starts
-reached 3.876 s of motion, this start 3.670 s).
+reached 4.033 / 4.038 s of motion, this start 3.947 s).
 
 ``controller`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
