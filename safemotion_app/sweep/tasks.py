@@ -12,7 +12,8 @@ whose ``record`` has ``status``
 * ``error``: any other exception (a bug), with its type, message and traceback tail.
 
 Methods (:data:`METHODS`): ``toppra``, ``ocp``, ``nosafety`` (plans, :func:`planner.api.make_plan`),
-``oracle`` (the lower bound; its ``cycle_time_s`` column is the bound), ``toppra+qp`` and
+``oracle`` (the lower bound, which solves the OCP first to start every relaxation from it;
+its ``cycle_time_s`` column is the bound), ``toppra+qp`` and
 ``ocp+qp`` (the plan tracked by the QP controller in MuJoCo, :func:`qpctrl.wbc.run_tracking`; a
 plan already made by the same study's ``toppra`` / ``ocp`` task of the point is passed in, not
 solved again), ``nominal``, ``smu``, ``smu+massmin`` (paper 1's local scheme,
