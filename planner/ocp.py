@@ -126,7 +126,9 @@ class OcpOptions:
         tube_radius: Tube radius [m]; 0 makes the line an equality at the nodes.
         orientation_tolerance: Orientation tolerance [rad]; 0: equality.
         regularisation: Weight [s] of the acceleration regularisation.
-        solver: The NLP solver (CasADi ``nlpsol`` plugin; ``ipopt``).
+        solver: The NLP solver: ``ipopt`` (this NLP, IPOPT + MUMPS, compiled derivatives) or
+            ``fatrop`` (the same NLP in stage order, :mod:`planner.stage_nlp`; no time limit,
+            patience or progress lines: FATROP takes no iteration callback here).
         between_nodes: ``check`` or ``refine`` (:func:`planner.solve.plan_ocp`).
         safety: Enforce the safety constraints (False: the no-safety optimum).
         grazing_cos: Margin [-] in cosine around a face's cone edge: grazing (treated as
@@ -292,6 +294,26 @@ def exposure_table(scenario: Scenario, grazing_cos: float = 0.05) -> list[list[l
             seg.append(faces)
         out.append(seg)
     return out
+
+
+def ipopt_options(opt: OcpOptions) -> dict[str, Any]:
+    """IPOPT's options of the OCP (then ``opt.ipopt_options``)."""
+    return {
+        "max_iter": int(opt.max_iter),
+        "tol": opt.tol,
+        "acceptable_tol": 1e-5,
+        "constr_viol_tol": 1e-9,
+        "print_level": 0,  # progress: one line per start (planner.budget)
+        "max_wall_time": float(opt.start_time_limit_s),
+        "mu_strategy": "adaptive",
+        "linear_solver": "mumps",
+        "mumps_pivot_order": 2,  # AMF: faster KKT factorisations than MUMPS' automatic choice
+        "nlp_scaling_method": "gradient-based",
+        "bound_relax_factor": 1e-10,
+        "hessian_approximation": opt.hessian,
+        "sb": "yes",
+        **dict(opt.ipopt_options),
+    }
 
 
 def _jit_dir() -> str:
@@ -597,29 +619,13 @@ class TaskOcp:
         )
         self.g = ca.vertcat(*g)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.point_rows = srcs  # (kind, stacked output rows, points, first row of g)
         self._x = x
         self._parts = parts
         problem = {"x": x, "f": cost, "g": self.g}
-        ipopt = {
-            "max_iter": int(opt.max_iter),
-            "tol": opt.tol,
-            "acceptable_tol": 1e-5,
-            "constr_viol_tol": 1e-9,
-            "print_level": 0,  # progress: one line per start (planner.budget)
-            "max_wall_time": float(opt.start_time_limit_s),
-            "mu_strategy": "adaptive",
-            "linear_solver": "mumps",
-            "mumps_pivot_order": 2,  # AMF: faster KKT factorisations than MUMPS' automatic choice
-            "nlp_scaling_method": "gradient-based",
-            "bound_relax_factor": 1e-10,
-            "hessian_approximation": opt.hessian,
-            "sb": "yes",
-            **dict(opt.ipopt_options),
-        }
-        if opt.solver != "ipopt":
-            raise PlannerError(
-                f"planner.solver {opt.solver!r}: the OCP sets IPOPT's options only; valid: ipopt"
-            )
+        ipopt = ipopt_options(opt)
+        if opt.solver not in ("ipopt", "fatrop"):
+            raise PlannerError(f"planner.solver {opt.solver!r}: valid: ipopt, fatrop")
         self.caps = SharedCaps()
         self.monitor = IterationMonitor(
             x.numel(),
@@ -637,6 +643,13 @@ class TaskOcp:
             "expand": opt.expand,
             "iteration_callback": self.monitor,
         }
+        self.g_fun = ca.Function("g", [x], [self.g])
+        self.stage_nlp = None
+        if opt.solver == "fatrop":  # the same NLP in stage order (planner.stage_nlp)
+            from planner.stage_nlp import StageNlp
+
+            self.stage_nlp = StageNlp(self, "fatrop")
+            return
         self._compiled = opt.compiled and opt.hessian == "exact" and not opt.jit
         if self._compiled:
             hess, jac = self._compiled_derivatives(x, cost, rest, srcs, fr)
@@ -650,7 +663,6 @@ class TaskOcp:
                 }
             )
         self.solver = ca.nlpsol("ocp", opt.solver, problem, solver_opts)
-        self.g_fun = ca.Function("g", [x], [self.g])
 
     def _compiled_derivatives(
         self,
@@ -857,6 +869,8 @@ class TaskOcp:
     def solve(self, x0: FloatArray, name: str = "start") -> OcpResult:
         """Run IPOPT from x0 (the start ``name``, for progress lines and the budget of
         :mod:`planner.budget`); never raises on non-convergence (see ``success``)."""
+        if self.stage_nlp is not None:
+            return self.stage_nlp.solve(x0)[0]
         t0 = time.perf_counter()
         self.monitor.begin(name)
         with _stdout_to_stderr():

@@ -216,7 +216,9 @@ The entry point in a body wall that a tool shaft must pass through (remote centr
 ``nodes_per_segment`` (20), ``max_iter`` (3000) and ``multistart`` (2: the nominal branch and
 the global reflected-mass minimum, one start per core; a third, the next local minimum, cost
 560 IPOPT iterations on pick_place_iiwa for the same cycle time) are integers > 0;
-``solver``: one of :data:`PLANNER_SOLVERS` (``ipopt``); ``between_nodes``: one of
+``solver``: one of :data:`PLANNER_SOLVERS` (``ipopt``, the default; ``fatrop``: the same NLP in
+stage order, :mod:`planner.stage_nlp`, slower on these problems, measured in
+``bench/bench_planner.py``); ``between_nodes``: one of
 :data:`BETWEEN_NODES`: ``check`` (default: the safety constraint is enforced at the nodes
 and the plan is checked on the dense grid, violations are reported) or ``refine`` (where
 the dense check fails, the problem is solved again with twice the nodes per segment,
@@ -400,7 +402,7 @@ __all__ = [
 #: The schema version this loader reads.
 SCHEMA_VERSION: int = 1
 #: Valid ``planner.solver`` values.
-PLANNER_SOLVERS: tuple[str, ...] = ("ipopt",)
+PLANNER_SOLVERS: tuple[str, ...] = ("ipopt", "fatrop")
 #: Valid ``planner.between_nodes`` values.
 BETWEEN_NODES: tuple[str, ...] = ("check", "refine")
 #: Valid ``controller.qp_solver`` values.

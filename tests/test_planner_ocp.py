@@ -183,3 +183,36 @@ def test_infeasible_names_group(changes, group, tmp_path):
     with pytest.raises(PlannerError) as err:
         plan_ocp(sc, max_iter=150)
     assert group in str(err.value)
+
+
+def test_the_stage_ordered_nlp_is_the_same_problem_and_fatrop_solves_it(small):
+    """planner.stage_nlp: the same rows, bounds and cost in stage order (TaskOcp's optimum is
+    feasible there at the same cost); FATROP on it meets every constraint group near it."""
+    from planner.guesses import guesses
+
+    ocp = TaskOcp(small, OcpOptions.from_scenario(small))
+    fat = TaskOcp(small, OcpOptions.from_scenario(small, solver="fatrop"))
+    stage = fat.stage_nlp
+    g = guesses(small, ocp.exposure, ocp.N, 1)[0]
+    x0 = ocp.pack(g.q, g.durations)
+    np.testing.assert_array_equal(stage.unpack(stage.pack(x0)), x0)
+    old_rows, new_rows = stage.rows_of_point_rows
+    g_old = np.asarray(ocp.g_fun(x0)).ravel()
+    g_new = np.asarray(stage.g_fun(stage.pack(x0))).ravel()
+    np.testing.assert_allclose(g_new[new_rows], g_old[old_rows], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(stage.lbg[new_rows], ocp.lbg[old_rows])
+    assert sum(stage.nxs) + sum(stage.nus) == stage.nx and len(stage.ngs) == ocp.K
+
+    ref = ocp.solve(x0)
+    assert ref.success
+    w = stage.pack(ocp.pack(ref.q, ref.durations, qd=ref.qd, qdd=ref.qdd[:-1]))
+    gw = np.asarray(stage.g_fun(w)).ravel()
+    assert np.max(np.maximum(stage.lbg - gw, gw - stage.ubg)) < 1e-8
+    assert np.all((stage.lbx <= w) & (w <= stage.ubx))
+    assert abs(float(stage.f_fun(w)) - ref.objective) < 1e-9
+
+    res = fat.solve(x0)
+    assert not res.worst_groups(1e-6), res.worst_groups(1e-6)
+    assert abs(res.total_time - ref.total_time) < 5e-3 * ref.total_time
+    with pytest.raises(PlannerError, match="valid: ipopt, fatrop"):
+        TaskOcp(small, OcpOptions.from_scenario(small, solver="snopt"))
