@@ -10,6 +10,11 @@
   their own nominal starts, different N can end in different local optima, which is not
   discretisation error); the default N's discretisation error: its cycle time against the
   finest N's (issue 14: within 0.5 %);
+* solvers: the whole cycle of ``pick_place_iiwa`` from the toppra start with IPOPT (TaskOcp's
+  NLP, MUMPS, compiled derivatives) and with FATROP (the same NLP in stage order,
+  :mod:`planner.stage_nlp`, CasADi's AD): wall time, iterations, time per iteration, where it
+  goes (linear algebra: IPOPT's time outside function evaluations, FATROP's search-direction
+  time; function evaluations) and the cycle time, side by side (issue 14, item 3);
 * vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a
   9-joint robot when the catalogue has one, at N = 10.
 
@@ -24,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import sys
 import time
 from pathlib import Path
@@ -32,7 +38,7 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import save  # noqa: E402
+from common import OUT_DIR, save  # noqa: E402
 
 from planner.guesses import guesses  # noqa: E402
 from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
@@ -76,6 +82,45 @@ def run(sc, N: int, coarser=None) -> tuple[dict, object]:
     }, res
 
 
+def solvers(sc) -> list[dict]:
+    """IPOPT and FATROP on the same OCP from the same (toppra) start (module docstring)."""
+    out = []
+    for solver in ("ipopt", "fatrop"):
+        t0 = time.perf_counter()
+        ocp = TaskOcp(sc, OcpOptions.from_scenario(sc, solver=solver))
+        g = guesses(sc, ocp.exposure, ocp.N, 1)[0]
+        res = ocp.solve(ocp.pack(g.q, g.durations))
+        evals = sum(v for k, v in res.t_wall_eval.items() if k.startswith("nlp_"))
+        row = {
+            "solver": solver,
+            "wall_s": time.perf_counter() - t0,
+            "build_s": ocp.build_time_s,
+            "solve_s": res.solve_time_s,
+            "iterations": res.iterations,
+            "per_iteration_s": res.solve_time_s / max(res.iterations, 1),
+            "function_evaluations_s": evals,
+            "status": res.status,
+            "success": res.success,
+            "T_s": res.total_time,
+            "violated_groups": res.worst_groups(1e-6),
+        }
+        if ocp.stage_nlp is not None:
+            st = ocp.stage_nlp.solver.stats()["fatrop"]
+            row["linear_algebra_s"] = st["compute_sd_time"]
+            row["fatrop_stats"] = st
+        else:
+            row["linear_algebra_s"] = res.solve_time_s - evals
+        out.append(row)
+        print(
+            f"{solver}: build {row['build_s']:.1f} s, solve {row['solve_s']:.1f} s, "
+            f"{row['iterations']} it, {row['per_iteration_s'] * 1e3:.0f} ms/it (linear algebra "
+            f"{row['linear_algebra_s']:.1f} s, evaluations {evals:.1f} s), "
+            f"T = {row['T_s']:.4f} s, {row['status']}",
+            flush=True,
+        )
+    return out
+
+
 def exponent(xs: list[float], ys: list[float]) -> float | None:
     if len(xs) < 2:
         return None
@@ -86,10 +131,39 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--nodes", type=int, nargs="+", default=[10, 20, 40, 80])
+    sections = ("whole", "solvers", "N", "dof")
+    ap.add_argument(
+        "--sections",
+        nargs="+",
+        choices=sections,
+        default=list(sections),
+        help="run these sections only (the others keep their last saved results)",
+    )
     args = ap.parse_args()
     Ns = (8, 12) if args.quick else tuple(args.nodes)
+    out = _previous()
+    if "whole" in args.sections and not args.quick:
+        out["whole_cycle"] = whole_cycle()
+    sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
+    if "solvers" in args.sections and not args.quick:
+        out["solvers"] = solvers(sc)
+    if "N" in args.sections:
+        out.update(vs_nodes(sc, Ns))
+    if "dof" in args.sections:
+        out.update(vs_dofs())
+    print(f"saved {save('bench_planner', out)}")
+
+
+def _previous() -> dict:
+    """The last saved results (sections not run keep them)."""
+    path = OUT_DIR / "bench_planner.json"
+    return json.loads(path.read_text())["results"] if path.is_file() else {}
+
+
+def whole_cycle() -> list[dict]:
+    """``plan_ocp`` of both pick-and-place scenarios as the CLI runs it."""
     whole = []
-    for name in () if args.quick else ("pick_place_iiwa", "pick_place_panda"):
+    for name in ("pick_place_iiwa", "pick_place_panda"):
         t0 = time.perf_counter()
         _, st = plan_ocp(load_scenario(ROOT / "scenarios" / f"{name}.yaml"))
         whole.append(
@@ -106,7 +180,11 @@ def main() -> None:
             }
         )
         print(f"{name}: whole cycle {whole[-1]['wall_s']:.1f} s, T = {st.T_s:.3f} s", flush=True)
-    sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
+    return whole
+
+
+def vs_nodes(sc, Ns: tuple[int, ...]) -> dict:
+    """T and solve time against N, each finer N from the last solution (module docstring)."""
     vs_n = []
     default_N = int(sc.spec.planner.nodes_per_segment)
     # the default N first (nominal start), then each finer N from the last solution it divides
@@ -124,6 +202,28 @@ def main() -> None:
             f"T = {r['T_s']:.4f} s (from {r['start']})",
             flush=True,
         )
+    vs_n.sort(key=lambda r: r["N"])
+    finest = max(vs_n, key=lambda r: r["N"])
+    at_default = next((r for r in vs_n if r["N"] == default_N), None)
+    error = at_default["T_s"] / finest["T_s"] - 1.0 if at_default else None
+    if error is not None:
+        print(f"discretisation: T(N={default_N}) / T(N={finest['N']}) - 1 = {100 * error:+.3f} %")
+    slope = exponent([r["N"] for r in vs_n], [r["per_iteration_s"] for r in vs_n])
+    print(f"growth exponent (time/iteration vs N): {slope}")
+    return {
+        "vs_N": vs_n,
+        "discretisation": {
+            "default_N": default_N,
+            "finest_N": finest["N"],
+            "relative_error": error,
+            "target": 0.005,
+        },
+        "growth_exponent_N": slope,
+    }
+
+
+def vs_dofs() -> dict:
+    """Time per iteration against the number of joints (module docstring)."""
     vs_dof = []
     data = yaml.safe_load((ROOT / "scenarios" / "pick_place_iiwa.yaml").read_text())
     data["task"]["sequence"] = [1, 2, 1]
@@ -150,30 +250,9 @@ def main() -> None:
             f"n={r['n']}: solve {r['solve_s']:.1f} s, {r['per_iteration_s'] * 1e3:.0f} ms/it",
             flush=True,
         )
-    vs_n.sort(key=lambda r: r["N"])
-    finest = max(vs_n, key=lambda r: r["N"])
-    at_default = next((r for r in vs_n if r["N"] == default_N), None)
-    error = at_default["T_s"] / finest["T_s"] - 1.0 if at_default else None
-    if error is not None:
-        print(f"discretisation: T(N={default_N}) / T(N={finest['N']}) - 1 = {100 * error:+.3f} %")
-    out = {
-        "whole_cycle": whole,
-        "vs_N": vs_n,
-        "discretisation": {
-            "default_N": default_N,
-            "finest_N": finest["N"],
-            "relative_error": error,
-            "target": 0.005,
-        },
-        "growth_exponent_N": exponent([r["N"] for r in vs_n], [r["per_iteration_s"] for r in vs_n]),
-        "vs_dof": vs_dof,
-        "growth_exponent_dof": exponent(
-            [r["n"] for r in vs_dof], [r["per_iteration_s"] for r in vs_dof]
-        ),
-    }
-    print(f"growth exponent (time/iteration vs N): {out['growth_exponent_N']}")
-    print(f"growth exponent (time/iteration vs n): {out['growth_exponent_dof']}")
-    print(f"saved {save('bench_planner', out)}")
+    slope = exponent([r["n"] for r in vs_dof], [r["per_iteration_s"] for r in vs_dof])
+    print(f"growth exponent (time/iteration vs n): {slope}")
+    return {"vs_dof": vs_dof, "growth_exponent_dof": slope}
 
 
 if __name__ == "__main__":

@@ -152,6 +152,49 @@ def lower_bound(
     return bound(scenario, nosafety_T=nosafety_T, cycle=cycle, verbose=verbose)
 
 
+def discretisation_error(scenario: Scenario, plan: Plan, factor: int = 2) -> dict[str, Any]:
+    """The default N's discretisation error on this scenario: the OCP at ``factor`` N nodes
+    per segment started from ``plan`` (the OCP's Plan, made by :func:`make_plan`, with the
+    same control margin), both cycle times from the checker at 1 ms
+    (:func:`planner.solve.refined_cycle`).
+
+    Returns ``nodes_per_segment``, ``refined_nodes_per_segment``, ``T_s``, ``T_refined_s``
+    (None when the finer problem did not converge), ``relative_error`` (``T / T_refined -
+    1``), ``refined_unsafe_samples``, ``status``, ``iterations``, ``solve_time_s``.
+    """
+    from planner.solve import refined_cycle
+    from safemotion.metrics import evaluate
+
+    control_margin = float(scenario.spec.planner.control_margin)
+    planned = with_control_margin(scenario, control_margin) if control_margin else scenario
+    N = int(scenario.spec.planner.nodes_per_segment)
+    if scenario.spec.planner.between_nodes == "refine":
+        raise PlannerError(
+            "discretisation error: not measured with planner.between_nodes: refine (the plan "
+            "may already be on a finer grid)"
+        )
+    fine, res = refined_cycle(planned, plan, factor)
+    T = evaluate(scenario, plan).cycle_time_s
+    out: dict[str, Any] = {
+        "nodes_per_segment": N,
+        "refined_nodes_per_segment": N * factor,
+        "T_s": T,
+        "T_refined_s": None,
+        "relative_error": None,
+        "refined_unsafe_samples": None,
+        "status": res.status,
+        "iterations": res.iterations,
+        "solve_time_s": res.solve_time_s,
+    }
+    if fine is not None:
+        m = evaluate(scenario, fine)
+        out["T_refined_s"] = m.cycle_time_s
+        out["refined_unsafe_samples"] = m.unsafe_samples
+        if T and m.cycle_time_s:
+            out["relative_error"] = T / m.cycle_time_s - 1.0
+    return out
+
+
 def _jsonable(stats: dict[str, Any]) -> dict[str, Any]:
     import json
 

@@ -448,6 +448,33 @@ def finer_start(res: OcpResult, factor: int) -> tuple[np.ndarray, ...]:
     return np.array(q), np.array(qd), np.array(acc), res.durations.copy()
 
 
+def refined_cycle(scenario: Scenario, plan: Plan, factor: int = 2) -> tuple[Plan | None, OcpResult]:
+    """The OCP at ``factor`` times ``planner.nodes_per_segment``, from one start: ``plan``
+    (a Plan of this scenario at the default N; its dwell is skipped) on the finer grid, exactly
+    (its acceleration is constant on every old interval), so that it refines the same local
+    optimum: the default N's discretisation error is ``T(plan) / T(refined) - 1``.
+
+    Returns the refined Plan (None when IPOPT did not converge to a feasible point) and the
+    solver's result.
+    """
+    N = int(scenario.spec.planner.nodes_per_segment) * int(factor)
+    ocp = TaskOcp(scenario, OcpOptions.from_scenario(scenario, nodes_per_segment=N))
+    q, qd, acc = [], [], []
+    for i, seg in enumerate(plan.segments):
+        t = seg.t0 + np.arange(N + 1) * seg.duration / N
+        qs, qds, _ = plan.sample(t)
+        acc.append(plan.sample(0.5 * (t[:-1] + t[1:]))[2])
+        q.append(qs if i == 0 else qs[1:])
+        qd.append(qds if i == 0 else qds[1:])
+    durations = np.array([seg.duration for seg in plan.segments])
+    x0 = ocp.pack(np.vstack(q), durations, qd=np.vstack(qd), qdd=np.vstack(acc))
+    res = ocp.solve(x0, f"N={N} from the plan")
+    if not _feasible(res):
+        return None, res
+    meta = {"nodes_per_segment": N, "status": res.status, "iterations": res.iterations}
+    return plan_from_result(scenario, res, "ocp", meta), res
+
+
 def _refine(
     scenario: Scenario, res: OcpResult, opt: OcpOptions, method: str
 ) -> tuple[OcpResult, OcpOptions, list[dict[str, Any]]]:

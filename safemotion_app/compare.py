@@ -61,6 +61,8 @@ class Comparison:
     lower_bound_s: float | None = None
     #: the bound and its parts (planner.lower_bound)
     lower_bound: LowerBound | None = None
+    #: the default N's discretisation error (planner.api.discretisation_error)
+    discretisation: dict[str, Any] | None = None
     notes: list[str] = field(default_factory=list)
     #: steps that raised (a bug, a simulation that broke down): also in ``notes``; the runs
     #: that finished are kept, and ``compare`` exits 1 after writing them
@@ -97,6 +99,7 @@ class Comparison:
             },
             "lower_bound_s": lb,
             "lower_bound": None if self.lower_bound is None else self.lower_bound.to_json(),
+            "discretisation": self.discretisation,
             "controllers": controllers,
             "notes": self.notes,
         }
@@ -158,7 +161,7 @@ def run_comparison(
             "leaves free run into their hard stops (limit violations, not finished); paper 2's "
             "controllers (safemotion rcm) and ocp+qp keep the trocar"
         )
-    from planner.api import cached_plan, lower_bound, make_plan
+    from planner.api import cached_plan, discretisation_error, lower_bound, make_plan
 
     def plan_for(method: str, start_from: Plan | None = None) -> Plan:
         """Offline plans are artifacts: reuse the one in ``plan_dir`` when the same planner
@@ -233,7 +236,35 @@ def run_comparison(
         comp.notes.append(f"lower bound not available: {e}")
     except Exception as e:
         comp.fail("lower bound", e)
+    ocp_plan = comp.plans["ocp"].artifact
+    N = int(scenario.spec.planner.nodes_per_segment)
+    _say(quiet, f"[discretisation] the OCP at N = {2 * N} nodes per segment, from its plan")
+    try:
+        assert isinstance(ocp_plan, Plan)
+        comp.discretisation = d = discretisation_error(scenario, ocp_plan)
+        comp.notes.append(_discretisation_note(d))
+    except SafemotionError as e:
+        comp.notes.append(f"discretisation error not measured: {e}")
+    except Exception as e:
+        comp.fail("discretisation", e)
     return comp
+
+
+def _discretisation_note(d: dict[str, Any]) -> str:
+    """The report's line on the default N's discretisation error."""
+    N, N2 = d["nodes_per_segment"], d["refined_nodes_per_segment"]
+    if d["relative_error"] is None:
+        return (
+            f"discretisation error not measured: the OCP at N = {N2} nodes per segment, "
+            f"started from the plan, did not converge ({d['status']}, {d['iterations']} it)"
+        )
+    return (
+        f"discretisation: the OCP at N = {N2} nodes per segment, started from the plan "
+        f"(N = {N}), takes {d['T_refined_s']:.3f} s ({d['refined_unsafe_samples']} unsafe "
+        f"samples, checker at 1 ms; {d['iterations']} it, {d['solve_time_s']:.0f} s): the "
+        f"plan is {100 * d['relative_error']:+.2f} % longer (the default N's discretisation "
+        "error on this scenario)"
+    )
 
 
 def _bound_note(bound: LowerBound) -> str:

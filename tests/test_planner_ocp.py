@@ -216,3 +216,16 @@ def test_the_stage_ordered_nlp_is_the_same_problem_and_fatrop_solves_it(small):
     assert abs(res.total_time - ref.total_time) < 5e-3 * ref.total_time
     with pytest.raises(PlannerError, match="valid: ipopt, fatrop"):
         TaskOcp(small, OcpOptions.from_scenario(small, solver="snopt"))
+
+
+def test_discretisation_error_refines_the_plan_on_a_finer_grid(small):
+    """planner.api.discretisation_error: the OCP at 2 N from the plan, both judged by the
+    checker; on this short segment at N = 6 the finer grid is several per cent faster."""
+    from planner.api import discretisation_error, make_plan
+
+    plan, _ = make_plan(small, "ocp", quiet=True)
+    d = discretisation_error(small, plan)
+    assert (d["nodes_per_segment"], d["refined_nodes_per_segment"]) == (6, 12)
+    assert d["refined_unsafe_samples"] == 0
+    assert 0.01 < d["relative_error"] < 0.2
+    assert abs(d["T_s"] / d["T_refined_s"] - 1 - d["relative_error"]) < 1e-12
