@@ -102,14 +102,14 @@ def _violations(m: dict[str, Any] | None) -> str:
 def planner_table(results: dict[str, dict[str, Any]]) -> str:
     """The planner's numbers: plan cycle times and ratios, the bound's parts, the price of
     safety, the largest speed ratio, the tracked cycle against its plan, limit violations of
-    plans and tracked logs, solve time."""
+    plans and tracked logs, solve time, the default N's discretisation error."""
     head = (
         "| scenario | T_ocp / T_toppra | T_ocp / bound | bound: (a) kinematic, (b) no safety, "
         "(c) separated, (d) separated with safety [s] | price of safety | max speed ratio "
         "(ocp plan) | tracked / plan (ocp, toppra) | over limits: plans | over limits: "
-        "tracked ocp+qp, toppra+qp | OCP solve [s] |"
+        "tracked ocp+qp, toppra+qp | OCP solve [s] | discretisation: T_ocp(N) / T_ocp(2N) - 1 |"
     )
-    lines = [head, "|---" * 10 + "|"]
+    lines = [head, "|---" * 11 + "|"]
     for name, d in results.items():
         c = d["controllers"]
         t_ocp, t_top = _cycle(d, "plan:ocp"), _cycle(d, "plan:toppra")
@@ -129,10 +129,13 @@ def planner_table(results: dict[str, dict[str, Any]]) -> str:
         logs = "; ".join(_violations(c.get(k)) for k in ("ocp+qp", "toppra+qp"))
         ocp = c.get("plan:ocp") or {}
         solve = ocp.get("planner_solve_time_s")
+        disc = d.get("discretisation") or {}
+        err = disc.get("relative_error")
+        disc_cell = "–" if err is None else f"{100 * err:+.2f} % (N = {disc['nodes_per_segment']})"
         lines.append(
             f"| `{name}` | {_ratio(t_ocp, t_top)} | {_ratio(t_ocp, d.get('lower_bound_s'))} | "
             f"{parts} | {_ratio(t_ocp, t_free, 2)} | {_s(ocp.get('max_speed_ratio'), 3)} | "
-            f"{tracked} | {plans} | {logs} | {_s(solve, 0)} |"
+            f"{tracked} | {plans} | {logs} | {_s(solve, 0)} | {disc_cell} |"
         )
     return "\n".join(lines) + "\n"
 
