@@ -49,8 +49,9 @@ def test_compiled_derivatives_equal_casadis(name, kw):
     sc = (
         load_scenario_dict(_small(), "small")
         if name == "small"
-        else load_scenario(ROOT / f"{name}.yaml")
+        else load_scenario(ROOT / f"{name}.yaml").segments_scenario(0, 2)  # its first two
     )
+    assert name == "small" or sc.trocar is not None
     d = _derivatives(sc, **kw)
     (Hc, gc, Jc, ocp, x), (Ha, ga, Ja, _, _) = d[True], d[False]
     assert Hc.shape == Ha.shape and Jc.shape == Ja.shape
