@@ -219,16 +219,15 @@ def run_comparison(
     if "ocp+qp" not in comp.runs:
         comp.notes.append("no OCP plan: no lower bound computed (it needs the OCP)")
         return comp
+    artifact = comp.plans["ocp"].artifact
+    ocp_plan = artifact if isinstance(artifact, Plan) else None
     _say(quiet, "[lower bound] kinematic bound, no-safety optimum, segments separated (± safety)")
     try:
         # the safe plan is feasible for the relaxed problem: one more start for it
-        ocp_plan = comp.plans["ocp"].artifact
-        nosafety = plan_for("nosafety", start_from=ocp_plan if isinstance(ocp_plan, Plan) else None)
+        nosafety = plan_for("nosafety", start_from=ocp_plan)
         comp.plans["nosafety"] = Run("plan:nosafety", nosafety, evaluate(scenario, nosafety))
         T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
-        bound = lower_bound(
-            scenario, nosafety_T=T_free, cycle=ocp_plan if isinstance(ocp_plan, Plan) else None
-        )
+        bound = lower_bound(scenario, nosafety_T=T_free, cycle=ocp_plan)
         comp.lower_bound_s = bound.lower_bound_s
         comp.lower_bound = bound
         comp.notes.append(_bound_note(bound))
@@ -236,11 +235,10 @@ def run_comparison(
         comp.notes.append(f"lower bound not available: {e}")
     except Exception as e:
         comp.fail("lower bound", e)
-    ocp_plan = comp.plans["ocp"].artifact
     N = int(scenario.spec.planner.nodes_per_segment)
     _say(quiet, f"[discretisation] the OCP at N = {2 * N} nodes per segment, from its plan")
     try:
-        assert isinstance(ocp_plan, Plan)
+        assert ocp_plan is not None
         comp.discretisation = d = discretisation_error(scenario, ocp_plan)
         comp.notes.append(_discretisation_note(d))
     except SafemotionError as e:
