@@ -48,8 +48,11 @@ STUDIES := $(sort $(wildcard studies/*.yaml))
 studies: $(STAMP)
 	@for f in $(STUDIES); do echo "== $$f"; $(VENV)/bin/safemotion sweep $$f --workers 1 || exit 1; done
 
+# Two pytest workers (the CI machine's cores), one test file per worker at a time, so that a
+# module's fixtures are built once; TEST_WORKERS=0 runs in one process.
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

@@ -82,6 +82,7 @@ from safemotion.model import LWA, RobotModel
 __all__ = [
     "PaperRcm",
     "RcmConstraint",
+    "cross3",
     "cross_section_basis",
     "lateral_terms",
     "rcm_ik",
@@ -118,7 +119,7 @@ def _skew_np(x: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b for 3-vectors (np.cross costs ~10 µs on 3-vectors; this ~1 µs)."""
     a0, a1, a2 = a.tolist()
     b0, b1, b2 = b.tolist()
@@ -264,8 +265,8 @@ class RcmConstraint:
         v_o, w_ = vel.linear, vel.angular
         a_o, alpha = acc.linear, acc.angular
         r = self.position - o
-        w = v_o + _cross(w_, r)
-        return self.B.T @ (R.T @ (a_o + _cross(alpha, r) - _cross(w_, v_o + w)))
+        w = v_o + cross3(w_, r)
+        return self.B.T @ (R.T @ (a_o + cross3(alpha, r) - cross3(w_, v_o + w)))
 
     def within_depth(self, s: float) -> bool:
         """``s`` inside [depth_min, depth_max] (bounds that are None are ignored)."""

@@ -174,15 +174,28 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
             "waypoint pose",
         ),
         ({"robot__limits": {"tau_scale": 0.01}}, "torque limits"),
-        ({"robot__limits": {"v_scale": 0.0003}}, "segment durations"),
     ],
-    ids=["unreachable_waypoint", "torque_cannot_hold_gravity", "too_slow_for_time_bound"],
+    ids=["unreachable_waypoint", "torque_cannot_hold_gravity"],
 )
 def test_infeasible_names_group(changes, group, tmp_path):
     sc = load_scenario_dict(_small(**changes), "bad")
     with pytest.raises(PlannerError) as err:
         plan_ocp(sc, max_iter=150)
     assert group in str(err.value)
+
+
+def test_too_slow_for_the_duration_cap_names_segment_durations(monkeypatch):
+    """Joint speed limits at 0.1 %: the task frame cannot cover the segment within its cap.
+    The 60 s floor of the cap is lowered to 0 (the cap is then 10 L / the slowest speed the
+    task allows, 10.1 s here): at the floor the same case needs limits of 0.03 %, and toppra,
+    the first start, then took 44 s to retime a segment of about ten minutes."""
+    import planner.ocp
+
+    monkeypatch.setattr(planner.ocp, "MIN_DURATION_CAP", 0.0)
+    sc = load_scenario_dict(_small(robot__limits={"v_scale": 0.001}), "slow")
+    with pytest.raises(PlannerError) as err:
+        plan_ocp(sc, max_iter=150)
+    assert "segment durations" in str(err.value)
 
 
 def test_the_stage_ordered_nlp_is_the_same_problem_and_fatrop_solves_it(small):

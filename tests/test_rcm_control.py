@@ -23,12 +23,12 @@ UR5 = ROOT / "scenarios" / "rcm_ur5.yaml"
 
 
 def short_task(**task: object) -> dict:
-    """rcm_ur5 cut to: circle start -> a quarter-circle chord -> back -> reorient -> press
-    into the tissue -> back (about 5 s of simulated time)."""
+    """rcm_ur5 cut to: circle start -> a quarter-circle chord -> reorient -> press into the
+    tissue -> back (about 5.5 s of simulated time)."""
     d = yaml.safe_load(UR5.read_text())
     wps = d["task"]["waypoints"]
     d["task"]["waypoints"] = {k: wps[k] for k in ("c0", "c3", "reorient", "press")}
-    d["task"]["sequence"] = ["c0", "c3", "c0", "reorient", "press", "reorient"]
+    d["task"]["sequence"] = ["c0", "c3", "reorient", "press", "reorient"]
     d["task"]["nominal_speed"] = 0.04
     d["simulation"]["duration_margin"] = 0.2
     d["task"].update(task)
@@ -136,7 +136,7 @@ def test_path_through_corners_and_with_rests() -> None:
     fp = RcmPath(free)
     assert fp.duration < path.duration
     np.testing.assert_allclose(
-        fp.at(fp.segments[2].t1).p, free.waypoints["reorient"].translation, atol=1e-6
+        fp.at(fp.segments[1].t1).p, free.waypoints["reorient"].translation, atol=1e-6
     )
 
 

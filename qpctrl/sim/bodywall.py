@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from safemotion.model import RobotModel
-from safemotion.rcm import RcmConstraint
+from safemotion.rcm import RcmConstraint, cross3
 
 __all__ = ["BodyWall", "TissueSurface", "tissue_force_series", "wall_force_series"]
 
@@ -39,7 +39,7 @@ def _site_point_velocity(sim: Any, site: int, point: np.ndarray) -> np.ndarray:
     res = np.zeros(6)
     mujoco.mj_objectVelocity(sim.model, sim.data, mujoco.mjtObj.mjOBJ_SITE, site, res, 0)
     w, v = res[:3], res[3:]
-    return v + np.cross(w, point - sim.data.site_xpos[site])
+    return v + cross3(w, point - sim.data.site_xpos[site])
 
 
 class BodyWall:
