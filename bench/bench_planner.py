@@ -3,7 +3,8 @@
     .venv/bin/python bench/bench_planner.py [--quick]
 
 * whole cycle: ``plan_ocp`` of ``pick_place_iiwa`` and ``pick_place_panda`` as the CLI runs
-  it (build, guesses, the scenario's multistart in parallel workers): issue 14's 10 s target;
+  it (``planner.control_margin`` applied, build, guesses, the detours, the scenario's
+  multistart in parallel workers): issue 14's 10 s target;
 * vs N: ``pick_place_iiwa`` (whole cycle) at N in (10, 20, 40, 80) (``--nodes``;
   ``--quick``: (8, 12)): the default N from the nominal start, each finer N from the last
   solution (exact on the finer grid), so that every N refines the same local optimum (from
@@ -40,6 +41,7 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import OUT_DIR, save  # noqa: E402
 
+from planner.api import with_control_margin  # noqa: E402
 from planner.guesses import guesses  # noqa: E402
 from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
 from planner.solve import finer_start, plan_ocp  # noqa: E402
@@ -165,7 +167,8 @@ def whole_cycle() -> list[dict]:
     whole = []
     for name in ("pick_place_iiwa", "pick_place_panda"):
         t0 = time.perf_counter()
-        _, st = plan_ocp(load_scenario(ROOT / "scenarios" / f"{name}.yaml"))
+        sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+        _, st = plan_ocp(with_control_margin(sc, float(sc.spec.planner.control_margin)))
         whole.append(
             {
                 "scenario": name,
