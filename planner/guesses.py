@@ -52,6 +52,7 @@ __all__ = [
     "guess_from_plan",
     "guesses",
     "line_path",
+    "plan_on_grid",
     "rcm_of",
     "trocar_cycle",
     "toppra_guess",
@@ -423,19 +424,34 @@ def toppra_guess(scenario: Scenario, N: int) -> Guess | None:
     return guess_from_plan(plan, N, "toppra")
 
 
+def plan_on_grid(
+    plan: Any, N: int, segments: slice = slice(None)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A Plan's moving segments (a dwell between them skipped; ``segments``: only these) on
+    N equal intervals each: node positions and velocities (S N + 1, n), the acceleration at
+    every interval's midpoint (S N, n: exact where the plan's acceleration is constant on the
+    interval) and the durations (S,), for :meth:`TaskOcp.pack`."""
+    q, qd, acc = [], [], []
+    for i, seg in enumerate(plan.segments[segments]):
+        t = seg.t0 + np.arange(N + 1) * seg.duration / N
+        qs, qds, _ = plan.sample(t)
+        acc.append(plan.sample(0.5 * (t[:-1] + t[1:]))[2])
+        q.append(qs if i == 0 else qs[1:])
+        qd.append(qds if i == 0 else qds[1:])
+    durations = np.array([seg.duration for seg in plan.segments[segments]])
+    return np.vstack(q), np.vstack(qd), np.vstack(acc), durations
+
+
 def guess_from_plan(plan: Any, N: int, name: str, segments: slice = slice(None)) -> Guess:
-    """A Plan of the same task sampled at N equal time steps per segment (its moving
-    segments: a dwell between them is skipped); ``segments``: only these of the plan's
-    segments (a start of :meth:`Scenario.segments_scenario`)."""
-    rows: list[np.ndarray] = []
+    """A Plan of the same task sampled at N equal time steps per segment
+    (:func:`plan_on_grid`); ``segments``: only these of the plan's segments (a start of
+    :meth:`Scenario.segments_scenario`)."""
+    q, _, _, durations = plan_on_grid(plan, N, segments)
     wq: dict[str, np.ndarray] = {}
     for i, seg in enumerate(plan.segments[segments]):
-        q = plan.sample(seg.t0 + np.arange(N + 1) * seg.duration / N)[0]
-        wq.setdefault(seg.start, q[0].copy())
-        wq.setdefault(seg.end, q[-1].copy())
-        rows.append(q if i == 0 else q[1:])
-    durations = np.array([seg.duration for seg in plan.segments[segments]])
-    return Guess(name, np.vstack(rows), durations, wq)
+        wq.setdefault(seg.start, q[i * N].copy())
+        wq.setdefault(seg.end, q[(i + 1) * N].copy())
+    return Guess(name, q, durations, wq)
 
 
 def guess_from_blocks(scenario: Scenario, blocks: dict[int, Any], N: int, name: str) -> Guess:

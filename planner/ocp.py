@@ -678,25 +678,11 @@ class TaskOcp:
         (:mod:`planner.compiled`); the rest (cost, dynamics, midpoint positions: low-degree
         polynomials) is differentiated as SX.
         """
-        from planner.compiled import PointKind, points_hessian, points_jacobian
+        from planner.compiled import points_hessian, points_jacobian
 
-        n, N, S, K, nx = self.n, self.N, self.S, self.K, self._nx
+        n, K, nx = self.n, self.K, self._nx
         ng = self.g.shape[0]
-        P = len(self.sc.pois) if self.use_safety else 0
-        Mmid = S * N * len(fr)
-        offV, offA = n * K, 2 * n * K
-        offT = offA + n * S * N
-        offYn = offT + S
-        offYm = offYn + P * n * K
-        j = np.arange(n)
-        # node k: z = (q_k, v_k, a_{k-1}, a_k, y_k...) ; a_{-1} = a_{K-1} = 0 (index nx)
-        zn = []
-        for k in range(K):
-            a_in = offA + (k - 1) * n + j if k > 0 else np.full(n, nx)
-            a_out = offA + k * n + j if k < K - 1 else np.full(n, nx)
-            ys = [offYn + (p * K + k) * n + j for p in range(P)]
-            zn.append(np.concatenate([k * n + j, offV + k * n + j, a_in, a_out, *ys]))
-        ref, _, _ = self._node_references()
+        Mmid = self.S * self.N * len(fr)
         lam: dict[str, Any] = {
             "node": np.full((int(self._node_rows[-1]), K), -1),
             "mid": np.full((int(self._mid_rows[-1]), Mmid), -1) if Mmid else None,
@@ -704,21 +690,7 @@ class TaskOcp:
         for kind, rows, cols, start in srcs:
             idx = start + np.arange(len(rows) * len(cols)).reshape(len(cols), len(rows))
             lam[kind][np.ix_(np.asarray(rows, dtype=int), np.asarray(cols, dtype=int))] = idx.T
-        kinds = [PointKind(self.f_node_z, np.array(zn).T, ref, lam["node"])]
-        if Mmid and self.f_mid_z is not None:
-            zm, pm = [], []
-            seg = np.repeat(np.arange(S), N)
-            for ci, c in enumerate(fr):
-                for i in range(S * N):
-                    m = ci * S * N + i
-                    ys = [offYm + (p * Mmid + m) * n + j for p in range(P)]
-                    zm.append(
-                        np.concatenate(
-                            [i * n + j, offV + i * n + j, offA + i * n + j, [offT + seg[i]], *ys]
-                        )
-                    )
-                    pm.append(np.concatenate([ref[:, i + 1], [c / N]]))
-            kinds.append(PointKind(self.f_mid_z, np.array(zm).T, np.array(pm).T, lam["mid"]))
+        kinds = self.point_kinds(self.index, nx, lam["node"], lam["mid"])
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", ng)
         l_rest = lam_f * cost
@@ -751,6 +723,81 @@ class TaskOcp:
             "nlp_jac_g", [x, p], [ca.densify(g_p + g_r), J_p + J_r], ["x", "p"], ["g", "jac_g_x"]
         )
         return hess, jac
+
+    def index(self, block: str, k: int, p: int = 0, c: int = 0) -> np.ndarray | None:
+        """Indices into ``x`` of one block at node or interval ``k``: ``q``, ``v`` (n,) of node
+        k; ``a_in`` / ``a_out`` (n,) the acceleration of the interval before / after node k
+        (None at the cycle's first / last node); ``tau`` (1,) the duration of the segment
+        of interval k; ``yn`` (n,) POI p's lifted y at node k; ``ym`` (n,) at check c of
+        interval k. The layout of ``x`` is (Q, V, A, T, Yn..., Ym...) (:meth:`_build`)."""
+        n, N, S, K = self.n, self.N, self.S, self.K
+        P = len(self.sc.pois) if self.use_safety else 0
+        j = np.arange(n)
+        off_v, off_a = n * K, 2 * n * K
+        off_t = off_a + n * S * N
+        off_yn = off_t + S
+        off_ym = off_yn + P * n * K
+        if block == "q":
+            return k * n + j
+        if block == "v":
+            return off_v + k * n + j
+        if block == "a_in":
+            return off_a + (k - 1) * n + j if k > 0 else None
+        if block == "a_out":
+            return off_a + k * n + j if k < K - 1 else None
+        if block == "tau":
+            return np.array([off_t + min(k // N, S - 1)])
+        if block == "yn":
+            return off_yn + (p * K + k) * n + j
+        if block == "ym":
+            m = c * S * N + k  # check point m of TaskOcp's order: check c of interval k
+            return off_ym + (p * S * N * len(self.fractions()) + m) * n + j
+        raise KeyError(block)
+
+    def point_kinds(
+        self,
+        at: Any,
+        zero: int,
+        lam_node: np.ndarray,
+        lam_mid: np.ndarray | None,
+    ) -> list[Any]:
+        """The node and check-point functions as :class:`planner.compiled.PointKind` on a
+        layout of the variables: ``at(block, k, p, c)`` gives the indices of a block
+        (:meth:`index`'s names and meaning), ``zero`` the index of the constant 0 (read
+        where ``at`` gives None); ``lam_node`` (rows, K) and
+        ``lam_mid`` (rows, S N C) the rows of ``g`` of every output (-1: none)."""
+        from planner.compiled import PointKind
+
+        S, N, K = self.S, self.N, self.K
+        P = len(self.sc.pois) if self.use_safety else 0
+
+        def or_zero(i: np.ndarray | None) -> np.ndarray:
+            return np.full(self.n, zero) if i is None else i
+
+        ref, _, _ = self._node_references()
+        zn = [
+            np.concatenate(
+                [at("q", k), at("v", k), or_zero(at("a_in", k)), or_zero(at("a_out", k))]
+                + [at("yn", k, p) for p in range(P)]
+            )
+            for k in range(K)
+        ]
+        kinds = [PointKind(self.f_node_z, np.array(zn).T, ref, lam_node)]
+        fr = self.fractions()
+        if lam_mid is None or not fr or self.f_mid_z is None:
+            return kinds
+        zm, pm = [], []
+        for c, frac in enumerate(fr):
+            for i in range(S * N):
+                zm.append(
+                    np.concatenate(
+                        [at("q", i), at("v", i), at("a_out", i), at("tau", i)]
+                        + [at("ym", i, p, c) for p in range(P)]
+                    )
+                )
+                pm.append(np.concatenate([ref[:, i + 1], [frac / N]]))
+        kinds.append(PointKind(self.f_mid_z, np.array(zm).T, np.array(pm).T, lam_mid))
+        return kinds
 
     def fractions(self) -> list[float]:
         """Fractions of an interval where the safety is checked between the nodes."""
@@ -914,11 +961,13 @@ class TaskOcp:
 def raise_infeasible(res: OcpResult, what: str, first: list[str] | None = None) -> None:
     """Raise :class:`PlannerError` naming the constraint groups that were not met.
 
-    ``first``: groups a necessary-condition check identified as the cause (listed first).
+    ``first``: groups a necessary-condition check or a hint identified as the cause (listed
+    first, also with no measured violation: a duration at its cap violates nothing).
     """
     groups = res.worst_groups()
     if first:
-        groups = sorted(groups, key=lambda gv: (gv[0] not in first, -gv[1]))
+        named = [(g, res.violations.get(g, 0.0)) for g in first if g not in dict(groups)]
+        groups = sorted(groups + named, key=lambda gv: (gv[0] not in first, -gv[1]))
     if not groups:
         groups = [("(no group violated: the solver stopped for another reason)", 0.0)]
     listing = "; ".join(f"{g}: {v:.3g}" for g, v in groups[:4])

@@ -25,7 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from planner.guesses import Guess, guess_from_blocks, guess_from_plan, guesses, rcm_of
+from planner.guesses import (
+    Guess,
+    guess_from_blocks,
+    guess_from_plan,
+    guesses,
+    plan_on_grid,
+    rcm_of,
+)
 from planner.ocp import (
     DURATION_CAP_FACTOR,
     OcpOptions,
@@ -312,9 +319,25 @@ def plan_ocp(
     if not feasible:
         best = min(runs, key=lambda nr: max([v for _, v in nr[1].worst_groups()] or [0.0]))
         diag = diagnose(scenario, starts[0].waypoint_q, ocp.opt)
+        toppra = starts[0].name == "toppra" and not diag
         at_cap = _capped(scenario, best[1], ocp, tol=0.01)
         if at_cap:
             diag.insert(0, (f"segment durations (at their cap: {', '.join(at_cap)})", 0.0))
+        names, durations = scenario.segment_names(), starts[0].durations
+        over = [
+            (name, dur - cap)
+            for name, dur, cap in zip(names, durations, ocp.duration_caps, strict=True)
+            if toppra and dur > cap
+        ]
+        if over:  # not a necessary condition (the OCP may leave the nominal path): a hint
+            diag.append(
+                (
+                    "segment durations (toppra needs more than their cap on the nominal path: "
+                    + ", ".join(f"{name} by {dt:.1f} s" for name, dt in over)
+                    + ")",
+                    float(max(dt for _, dt in over)),
+                )
+            )
         if diag:
             best[1].violations = {**best[1].violations, **dict(diag)}
         raise_infeasible(
@@ -459,15 +482,8 @@ def refined_cycle(scenario: Scenario, plan: Plan, factor: int = 2) -> tuple[Plan
     """
     N = int(scenario.spec.planner.nodes_per_segment) * int(factor)
     ocp = TaskOcp(scenario, OcpOptions.from_scenario(scenario, nodes_per_segment=N))
-    q, qd, acc = [], [], []
-    for i, seg in enumerate(plan.segments):
-        t = seg.t0 + np.arange(N + 1) * seg.duration / N
-        qs, qds, _ = plan.sample(t)
-        acc.append(plan.sample(0.5 * (t[:-1] + t[1:]))[2])
-        q.append(qs if i == 0 else qs[1:])
-        qd.append(qds if i == 0 else qds[1:])
-    durations = np.array([seg.duration for seg in plan.segments])
-    x0 = ocp.pack(np.vstack(q), durations, qd=np.vstack(qd), qdd=np.vstack(acc))
+    q, qd, acc, durations = plan_on_grid(plan, N)
+    x0 = ocp.pack(q, durations, qd=qd, qdd=acc)
     res = ocp.solve(x0, f"N={N} from the plan")
     if not _feasible(res):
         return None, res

@@ -90,25 +90,20 @@ class StageNlp:
     # ------------------------------------------------------------------ layout
     def _layout(self) -> None:
         ocp = self.ocp
-        n, N, S, K = ocp.n, ocp.N, ocp.S, ocp.K
+        N, S, K = ocp.N, ocp.S, ocp.K
         P = len(ocp.sc.pois) if ocp.use_safety else 0
         C = len(ocp.fractions()) if ocp.has_checks else 0
         Mmid = S * N * C
         nx_old = ocp._nx
-        offV, offA = n * K, 2 * n * K
-        offT = offA + n * S * N
-        offYn = offT + S
-        offYm = offYn + P * n * K
-        seg = np.minimum(np.arange(K) // N, S - 1)  # segment of interval k (last node: last)
-        old: list[np.ndarray] = []  # per new variable: the old index it equals (nx_old: 0)
+        old_at = ocp.index  # TaskOcp's layout
+        old: list[np.ndarray] = []  # per new variable: the old index it equals
         idx: dict[str, list[Any]] = {k: [None] * K for k in ("q", "v", "p", "tau", "a", "sig")}
         idx["yn"] = [[None] * P for _ in range(K)]
         idx["ym"] = [[[None] * C for _ in range(P)] for _ in range(K)]
         nxs, nus = [], []
-        j = np.arange(n)
         pos = 0
 
-        def take(key: Any, old_index: np.ndarray) -> np.ndarray:
+        def take(old_index: Any) -> np.ndarray:
             nonlocal pos
             new = pos + np.arange(len(old_index))
             pos += len(old_index)
@@ -117,24 +112,23 @@ class StageNlp:
 
         for k in range(K):
             start = pos
-            idx["q"][k] = take("q", k * n + j)
-            idx["v"][k] = take("v", offV + k * n + j)
+            idx["q"][k] = take(old_at("q", k))
+            idx["v"][k] = take(old_at("v", k))
             if k > 0:
-                idx["p"][k] = take("p", offA + (k - 1) * n + j)
-            idx["tau"][k] = take("tau", np.array([offT + seg[k]]))
+                idx["p"][k] = take(old_at("a_in", k))
+            idx["tau"][k] = take(old_at("tau", k))
             nxs.append(pos - start)
             start = pos
             if k < K - 1:
-                idx["a"][k] = take("a", offA + k * n + j)
+                idx["a"][k] = take(old_at("a_out", k))
                 if (k + 1) % N == 0 and k + 1 < K - 1:
-                    idx["sig"][k] = take("sig", np.array([offT + seg[k] + 1]))
+                    idx["sig"][k] = take(old_at("tau", k + 1))
             for pp in range(P):
-                idx["yn"][k][pp] = take("yn", offYn + (pp * K + k) * n + j)
+                idx["yn"][k][pp] = take(old_at("yn", k, pp))
             if k < K - 1:
                 for pp in range(P):
                     for c in range(C):
-                        m = c * S * N + k
-                        idx["ym"][k][pp][c] = take("ym", offYm + (pp * Mmid + m) * n + j)
+                        idx["ym"][k][pp][c] = take(old_at("ym", k, pp, c))
             nus.append(pos - start)
         self.nx = pos
         self.idx, self.nxs, self.nus = idx, nxs, nus
@@ -146,17 +140,16 @@ class StageNlp:
                 new_of_old[o] = new
         assert np.all(new_of_old >= 0)
         self.new_of_old = new_of_old
-        self.P, self.C, self.Mmid, self.seg = P, C, Mmid, seg
+        self.P, self.C, self.Mmid = P, C, Mmid
 
     # ------------------------------------------------------------------ the NLP
     def _build(self, solver: str, solver_options: dict) -> None:
         ocp, idx = self.ocp, self.idx
         n, N, K = ocp.n, ocp.N, ocp.K
-        P, C, Mmid = self.P, self.C, self.Mmid
+        C, Mmid = self.C, self.Mmid
         lim = ocp.robot.limits
         nx = self.nx
         x = ca.MX.sym("w", nx)
-        zero = np.full(n, nx)  # index of the constant 0 (planner.compiled)
 
         # point rows of g: old row -> (kind, stacked row, point)
         point_of_row: dict[int, tuple[str, int, int]] = {}
@@ -225,26 +218,13 @@ class StageNlp:
         for row, new in new_row_of_old.items():
             kind, r, pt = point_of_row[row]
             (lam_node if kind == "node" else lam_mid)[r, pt] = new
-        ref, _, _ = ocp._node_references()
-        zn = []
-        for k in range(K):
-            a_in = idx["p"][k] if k > 0 else zero
-            a_out = idx["a"][k] if k < K - 1 else zero
-            zn.append(np.concatenate([idx["q"][k], idx["v"][k], a_in, a_out, *idx["yn"][k]]))
-        kinds = [PointKind(ocp.f_node_z, np.array(zn).T, ref, lam_node)]
-        if Mmid and ocp.f_mid_z is not None:
-            fr = ocp.fractions()
-            zm: list[Any] = [None] * Mmid
-            pm: list[Any] = [None] * Mmid
-            for c in range(C):
-                for k in range(K - 1):
-                    m = c * ocp.S * N + k
-                    ys = [idx["ym"][k][pp][c] for pp in range(P)]
-                    zm[m] = np.concatenate(
-                        [idx["q"][k], idx["v"][k], idx["a"][k], idx["tau"][k], *ys]
-                    )
-                    pm[m] = np.concatenate([ref[:, k + 1], [fr[c] / N]])
-            kinds.append(PointKind(ocp.f_mid_z, np.array(zm).T, np.array(pm).T, lam_mid))
+
+        def at(block: str, k: int, p: int = 0, c: int = 0) -> np.ndarray | None:
+            if block in ("yn", "ym"):
+                return idx[block][k][p] if block == "yn" else idx[block][k][p][c]
+            return idx[{"a_in": "p", "a_out": "a"}.get(block, block)][k]
+
+        kinds = ocp.point_kinds(at, nx, lam_node, lam_mid if Mmid else None)
 
         # bounds: TaskOcp's, through the layout; τ / σ: the segment's duration bounds
         self.lbx = ocp.lbx[self.old_of_new].copy()

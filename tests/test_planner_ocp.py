@@ -184,18 +184,26 @@ def test_infeasible_names_group(changes, group, tmp_path):
     assert group in str(err.value)
 
 
-def test_too_slow_for_the_duration_cap_names_segment_durations(monkeypatch):
-    """Joint speed limits at 0.1 %: the task frame cannot cover the segment within its cap.
-    The 60 s floor of the cap is lowered to 0 (the cap is then 10 L / the slowest speed the
-    task allows, 10.1 s here): at the floor the same case needs limits of 0.03 %, and toppra,
-    the first start, then took 44 s to retime a segment of about ten minutes."""
+@pytest.mark.parametrize(
+    ("v_scale", "message"),
+    [(0.001, "segment durations"), (0.004, "toppra needs more than their cap")],
+    ids=["cannot_within_cap", "toppra_cannot_within_cap"],
+)
+def test_too_slow_for_the_duration_cap_names_segment_durations(monkeypatch, v_scale, message):
+    """Joint speed limits at 0.1 %: the task frame cannot cover the segment within its cap
+    (a necessary condition, planner.solve.diagnose). At 0.4 % it could, but toppra needs 46.6
+    s on the nominal path and IPOPT finds no plan either: the error says so (as a hint; it
+    named the waypoint pose before). The 60 s floor of the cap is lowered to 0 (the cap is
+    then 10 L / the slowest speed the task allows, 10.1 s here): at the floor the first case
+    needs limits of 0.03 %, and toppra, the first start, then took 44 s to retime a segment
+    of about ten minutes."""
     import planner.ocp
 
     monkeypatch.setattr(planner.ocp, "MIN_DURATION_CAP", 0.0)
-    sc = load_scenario_dict(_small(robot__limits={"v_scale": 0.001}), "slow")
+    sc = load_scenario_dict(_small(robot__limits={"v_scale": v_scale}), "slow")
     with pytest.raises(PlannerError) as err:
         plan_ocp(sc, max_iter=150)
-    assert "segment durations" in str(err.value)
+    assert message in str(err.value)
 
 
 def test_the_stage_ordered_nlp_is_the_same_problem_and_fatrop_solves_it(small):
