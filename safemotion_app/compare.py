@@ -235,10 +235,12 @@ def run_comparison(
         comp.notes.append(f"lower bound not available: {e}")
     except Exception as e:
         comp.fail("lower bound", e)
+    if ocp_plan is None:
+        comp.notes.append("discretisation error not measured: the OCP artifact is not a Plan")
+        return comp
     N = int(scenario.spec.planner.nodes_per_segment)
     _say(quiet, f"[discretisation] the OCP at N = {2 * N} nodes per segment, from its plan")
     try:
-        assert ocp_plan is not None
         comp.discretisation = d = discretisation_error(scenario, ocp_plan)
         comp.notes.append(_discretisation_note(d))
     except SafemotionError as e:
