@@ -13,7 +13,8 @@
   finest N's (issue 14: within 0.5 %);
 * solvers: the whole cycle of ``pick_place_iiwa`` from the toppra start with IPOPT (TaskOcp's
   NLP, MUMPS, compiled derivatives) and with FATROP (the same NLP in stage order,
-  :mod:`planner.stage_nlp`, CasADi's AD): wall time, iterations, time per iteration, where it
+  :mod:`planner.stage_nlp`, CasADi's AD), both on the uniform grid (``interval_ratio`` 1),
+  then IPOPT on the default free mesh: wall time, iterations, time per iteration, where it
   goes (linear algebra: IPOPT's time outside function evaluations, FATROP's search-direction
   time; function evaluations) and the cycle time, side by side (issue 14, item 3);
 * vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a
@@ -58,8 +59,9 @@ def run(sc, N: int, coarser=None) -> tuple[dict, object]:
     ocp = TaskOcp(sc, opt)
     if coarser is not None:
         factor = N // coarser[0]
-        q, qd, qdd, durations = finer_start(coarser[1], factor)
-        x0, start = ocp.pack(q, durations, qd=qd, qdd=qdd), f"N={coarser[0]} solution"
+        q, qd, qdd, durations, h = finer_start(coarser[1], factor)
+        h = h if ocp.free_mesh else None
+        x0, start = ocp.pack(q, durations, qd=qd, qdd=qdd, h=h), f"N={coarser[0]} solution"
     else:
         g = guesses(sc, ocp.exposure, N, 1)[0]
         x0, start = ocp.pack(g.q, g.durations), g.name
@@ -85,16 +87,20 @@ def run(sc, N: int, coarser=None) -> tuple[dict, object]:
 
 
 def solvers(sc) -> list[dict]:
-    """IPOPT and FATROP on the same OCP from the same (toppra) start (module docstring)."""
+    """IPOPT and FATROP on the same OCP (the uniform grid: FATROP's stage NLP has no free
+    interval lengths) from the same (toppra) start, then IPOPT on the default free mesh
+    (module docstring)."""
     out = []
-    for solver in ("ipopt", "fatrop"):
+    default_ratio = float(sc.spec.planner.interval_ratio)
+    for solver, ratio in (("ipopt", 1.0), ("fatrop", 1.0), ("ipopt", default_ratio)):
         t0 = time.perf_counter()
-        ocp = TaskOcp(sc, OcpOptions.from_scenario(sc, solver=solver))
+        ocp = TaskOcp(sc, OcpOptions.from_scenario(sc, solver=solver, interval_ratio=ratio))
         g = guesses(sc, ocp.exposure, ocp.N, 1)[0]
         res = ocp.solve(ocp.pack(g.q, g.durations))
         evals = sum(v for k, v in res.t_wall_eval.items() if k.startswith("nlp_"))
         row = {
             "solver": solver,
+            "interval_ratio": ratio,
             "wall_s": time.perf_counter() - t0,
             "build_s": ocp.build_time_s,
             "solve_s": res.solve_time_s,
@@ -114,7 +120,8 @@ def solvers(sc) -> list[dict]:
             row["linear_algebra_s"] = res.solve_time_s - evals
         out.append(row)
         print(
-            f"{solver}: build {row['build_s']:.1f} s, solve {row['solve_s']:.1f} s, "
+            f"{solver} (interval_ratio {ratio:g}): build {row['build_s']:.1f} s, "
+            f"solve {row['solve_s']:.1f} s, "
             f"{row['iterations']} it, {row['per_iteration_s'] * 1e3:.0f} ms/it (linear algebra "
             f"{row['linear_algebra_s']:.1f} s, evaluations {evals:.1f} s), "
             f"T = {row['T_s']:.4f} s, {row['status']}",

@@ -425,28 +425,39 @@ def toppra_guess(scenario: Scenario, N: int) -> Guess | None:
 
 
 def plan_on_grid(
-    plan: Any, N: int, segments: slice = slice(None)
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    plan: Any, N: int, segments: slice = slice(None), on_knots: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A Plan's moving segments (a dwell between them skipped; ``segments``: only these) on
-    N equal intervals each: node positions and velocities (S N + 1, n), the acceleration at
-    every interval's midpoint (S N, n: exact where the plan's acceleration is constant on the
-    interval) and the durations (S,), for :meth:`TaskOcp.pack`."""
-    q, qd, acc = [], [], []
+    N intervals each: node positions and velocities (S N + 1, n), the acceleration at every
+    interval's midpoint (S N, n: exact where the plan's acceleration is constant on the
+    interval), the durations (S,) and the intervals' lengths (S N,), for
+    :meth:`TaskOcp.pack`. The intervals are equal, or with ``on_knots`` the plan's own knot
+    intervals of the segment split into equal parts when their number divides N (a plan on
+    a free mesh refined exactly, :func:`planner.solve.refined_cycle`)."""
+    q, qd, acc, h = [], [], [], []
     for i, seg in enumerate(plan.segments[segments]):
         t = seg.t0 + np.arange(N + 1) * seg.duration / N
+        if on_knots:
+            end = seg.t0 + seg.duration
+            knots = plan.t[(plan.t >= seg.t0 - 1e-9) & (plan.t <= end + 1e-9)]
+            m = len(knots) - 1
+            if m >= 1 and N % m == 0:
+                f = N // m
+                t = np.append(knots[:-1, None] + np.diff(knots)[:, None] * np.arange(f) / f, end)
         qs, qds, _ = plan.sample(t)
         acc.append(plan.sample(0.5 * (t[:-1] + t[1:]))[2])
         q.append(qs if i == 0 else qs[1:])
         qd.append(qds if i == 0 else qds[1:])
+        h.append(np.diff(t))
     durations = np.array([seg.duration for seg in plan.segments[segments]])
-    return np.vstack(q), np.vstack(qd), np.vstack(acc), durations
+    return np.vstack(q), np.vstack(qd), np.vstack(acc), durations, np.concatenate(h)
 
 
 def guess_from_plan(plan: Any, N: int, name: str, segments: slice = slice(None)) -> Guess:
     """A Plan of the same task sampled at N equal time steps per segment
     (:func:`plan_on_grid`); ``segments``: only these of the plan's segments (a start of
     :meth:`Scenario.segments_scenario`)."""
-    q, _, _, durations = plan_on_grid(plan, N, segments)
+    q, _, _, durations, _ = plan_on_grid(plan, N, segments)
     wq: dict[str, np.ndarray] = {}
     for i, seg in enumerate(plan.segments[segments]):
         wq.setdefault(seg.start, q[i * N].copy())

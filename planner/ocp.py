@@ -3,12 +3,25 @@
 Formulation
 -----------
 The task has S segments (waypoint to waypoint); each has its own free duration ``T_i`` and
-``N`` intervals of length ``h_i = T_i / N``. Decision variables:
+``N`` intervals. Decision variables:
 
 * states at the K = S N + 1 nodes: joint positions ``q_k`` and velocities ``q̇_k``;
 * control: a joint acceleration ``q̈_k`` constant on each interval (normalised by ``a_max``);
 * the segment durations ``T_i``;
-* lifted variables ``y`` (one n-vector per POI and evaluation point) with ``M(q) y = Jvᵀ v``.
+* lifted variables ``y`` (one n-vector per POI and evaluation point) with ``M(q) y = Jvᵀ v``;
+* with ``interval_ratio`` r > 1 (the default, 2), the length ``h_k`` of every interval.
+
+Free interval lengths: the intervals of segment i sum to ``T_i`` and each lies in
+``[T_i / (r N), r T_i / N]`` (the ``interval lengths`` rows); with r = 1 there are no ``h``
+variables and ``h_k = T_i / N`` (the uniform grid). Why: a time-optimal profile switches
+between the acceleration limits, the safety curve and the velocity limits several times per
+segment; on a uniform grid each switch falls inside an interval whose single acceleration
+must compromise, which cost pick_place_iiwa 1.2 % of its cycle at N = 20 against N = 40
+(the approach 1->2: 2.4 %). With free lengths the nodes move to the switches: from the
+same (toppra) start at N = 20, 4.493 s against the uniform grid's 4.560 s; the uniform grid
+at N = 40 (refined from the committed plan) reached 4.505 s (session 18, with the control
+margin; 0 unsafe samples at 1 ms). The bounds keep the grid from collapsing (an
+interval of length -> 0 is a degenerate node; a long one spaces the check points apart).
 
 Why piecewise-constant acceleration: it is the Plan artifact's own interpolation
 (``piecewise_constant_acceleration``), so the discretisation is *exact*: the double
@@ -130,6 +143,8 @@ class OcpOptions:
             ``fatrop`` (the same NLP in stage order, :mod:`planner.stage_nlp`; no time limit,
             patience or progress lines: FATROP takes no iteration callback here).
         between_nodes: ``check`` or ``refine`` (:func:`planner.solve.plan_ocp`).
+        interval_ratio: Free interval lengths within [1 / r, r] x T_i / N (module
+            docstring); 1: the uniform grid.
         safety: Enforce the safety constraints (False: the no-safety optimum).
         grazing_cos: Margin [-] in cosine around a face's cone edge: grazing (treated as
             exposed) within it, and a hidden face's motion is kept this far outside the cone.
@@ -164,6 +179,7 @@ class OcpOptions:
     regularisation: float
     solver: str
     between_nodes: str
+    interval_ratio: float = 2.0
     safety: bool = True
     grazing_cos: float = 0.05
     midpoints: bool = True
@@ -197,6 +213,7 @@ class OcpOptions:
             "regularisation": float(p.regularisation),
             "solver": str(p.solver),
             "between_nodes": str(p.between_nodes),
+            "interval_ratio": float(p.interval_ratio),
             "start_time_limit_s": float(p.start_time_limit_s),
             "start_patience": float(p.start_patience),
         }
@@ -375,6 +392,14 @@ class TaskOcp:
         self.exposure = exposure_table(scenario, options.grazing_cos)
         self.duration_caps = duration_caps(scenario)
         self.use_safety = options.safety and len(scenario.pois) > 0
+        if not 1.0 <= options.interval_ratio <= 10.0:
+            raise PlannerError(f"planner.interval_ratio {options.interval_ratio}: valid: [1, 10]")
+        #: Free interval lengths (``interval_ratio`` > 1, module docstring).
+        self.free_mesh = options.interval_ratio > 1.0
+        if self.free_mesh and options.solver == "fatrop":
+            raise PlannerError(
+                "planner.solver fatrop runs on the uniform grid: set planner.interval_ratio: 1"
+            )
         groups = [*default_groups(), *options.extra_groups]
         names = [grp.name for grp in groups]
         dup = sorted({nm for nm in names if names.count(nm) > 1})
@@ -442,7 +467,9 @@ class TaskOcp:
             mid_in = [q, v, ref, *ys]
             self.f_mid = ca.Function("mid", mid_in, list(mid_out.values()))
             amax = ca.DM(self.robot.limits.a_max)
-            T_seg, c = ca.SX.sym("T"), ca.SX.sym("c")  # c: fraction of the segment (c_i / N)
+            # the check's time in its interval, c T: c the fraction of the interval and T its
+            # length (free mesh), or c = fraction / N and T = T_i (uniform grid)
+            T_seg, c = ca.SX.sym("T"), ca.SX.sym("c")
             ch = c * T_seg
             a_phys = a_in * amax
             mid_at = ca.Function("mid_at", mid_in, [ca.vertcat(*mid_out.values())])
@@ -507,7 +534,9 @@ class TaskOcp:
         Mmid = S * N * len(fr)
         Yn = [ca.MX.sym(f"Yn{j}", n, K) for j in range(P)] if use_safety else []
         Ym = [ca.MX.sym(f"Ym{j}", n, Mmid) for j in range(P)] if use_safety and Mmid else []
-        parts = [Q, V, A, T, *Yn, *Ym]
+        free = self.free_mesh
+        Hv = ca.MX.sym("H", 1, S * N)  # interval lengths (in x on the free mesh only)
+        parts = [Q, V, A, T, *Yn, *Ym] + ([Hv] if free else [])
         self._shapes = [(x.shape, x.name()) for x in parts]
         x = ca.vertcat(*[ca.vec(p) for p in parts])
         self._nx = x.shape[0]
@@ -515,7 +544,8 @@ class TaskOcp:
         seg_of_int = np.repeat(np.arange(S), N)  # segment of each interval
         sel = np.zeros((S, S * N))
         sel[seg_of_int, np.arange(S * N)] = 1.0 / N
-        h_int = (ca.DM(sel).T @ T).T  # (1, S N)
+        h_uniform = (ca.DM(sel).T @ T).T  # (1, S N): T_i / N on segment i's intervals
+        h_int = Hv if free else h_uniform
         amax = ca.DM(lim.a_max)
         Aphys = A * ca.repmat(amax, 1, S * N)
         Hn = ca.repmat(h_int, n, 1)
@@ -559,6 +589,19 @@ class TaskOcp:
         count = 0
         rest: list[tuple[int, Any]] = []  # rows not from a point function: (start, expr)
         srcs: list[tuple[str, FloatArray, list[int], int]] = []
+        if free:  # the intervals of a segment sum to T_i, each within [1 / r, r] T_i / N
+            ratio = float(opt.interval_ratio)
+            for e_mesh, lo_, hi_ in (
+                (ca.DM(sel * N) @ Hv.T - T, 0.0, 0.0),
+                (ca.vec(Hv - h_uniform / ratio), 0.0, np.inf),
+                (ca.vec(ratio * h_uniform - Hv), 0.0, np.inf),
+            ):
+                rest.append((count, e_mesh))
+                g.append(e_mesh)
+                lbg.append(_bound(lo_, e_mesh.shape[0]))
+                ubg.append(_bound(hi_, e_mesh.shape[0]))
+                self.blocks.append(("interval lengths", count, count + e_mesh.shape[0]))
+                count += e_mesh.shape[0]
         for grp in self.constraint_groups:
             for r in grp.rows(self, nlp):
                 if r.kind is None:
@@ -609,6 +652,9 @@ class TaskOcp:
         for y in [*Yn, *Ym]:
             lb.append(np.full(y.numel(), -np.inf))
             ub.append(np.full(y.numel(), np.inf))
+        if free:  # positive (the rows above bound them relative to T_i)
+            lb.append(np.full(S * N, 1e-4))
+            ub.append(np.full(S * N, np.inf))
         self.lbx, self.ubx = np.concatenate(lb), np.concatenate(ub)
 
         dA = A[:, 1:] - A[:, :-1]
@@ -729,7 +775,8 @@ class TaskOcp:
         k; ``a_in`` / ``a_out`` (n,) the acceleration of the interval before / after node k
         (None at the cycle's first / last node); ``tau`` (1,) the duration of the segment
         of interval k; ``yn`` (n,) POI p's lifted y at node k; ``ym`` (n,) at check c of
-        interval k. The layout of ``x`` is (Q, V, A, T, Yn..., Ym...) (:meth:`_build`)."""
+        interval k; ``h`` (1,) the length of interval k (free mesh only). The layout of ``x``
+        is (Q, V, A, T, Yn..., Ym..., H) (:meth:`_build`)."""
         n, N, S, K = self.n, self.N, self.S, self.K
         P = len(self.sc.pois) if self.use_safety else 0
         j = np.arange(n)
@@ -737,6 +784,7 @@ class TaskOcp:
         off_t = off_a + n * S * N
         off_yn = off_t + S
         off_ym = off_yn + P * n * K
+        off_h = off_ym + P * n * S * N * len(self.fractions())
         if block == "q":
             return k * n + j
         if block == "v":
@@ -752,6 +800,8 @@ class TaskOcp:
         if block == "ym":
             m = c * S * N + k  # check point m of TaskOcp's order: check c of interval k
             return off_ym + (p * S * N * len(self.fractions()) + m) * n + j
+        if block == "h" and self.free_mesh:
+            return np.array([off_h + k])
         raise KeyError(block)
 
     def point_kinds(
@@ -786,16 +836,19 @@ class TaskOcp:
         fr = self.fractions()
         if lam_mid is None or not fr or self.f_mid_z is None:
             return kinds
+        # f_mid_z's time input times its parameter is the check's time in the interval:
+        # the interval's length and the fraction, or (uniform grid) T_i and fraction / N
+        length, per = ("h", 1.0) if self.free_mesh else ("tau", 1.0 / N)
         zm, pm = [], []
         for c, frac in enumerate(fr):
             for i in range(S * N):
                 zm.append(
                     np.concatenate(
-                        [at("q", i), at("v", i), at("a_out", i), at("tau", i)]
+                        [at("q", i), at("v", i), at("a_out", i), at(length, i)]
                         + [at("ym", i, p, c) for p in range(P)]
                     )
                 )
-                pm.append(np.concatenate([ref[:, i + 1], [frac / N]]))
+                pm.append(np.concatenate([ref[:, i + 1], [frac * per]]))
         kinds.append(PointKind(self.f_mid_z, np.array(zm).T, np.array(pm).T, lam_mid))
         return kinds
 
@@ -818,6 +871,7 @@ class TaskOcp:
         durations: FloatArray,
         qd: FloatArray | None = None,
         qdd: FloatArray | None = None,
+        h: FloatArray | None = None,
     ) -> FloatArray:
         """Initial guess vector from node configurations q (K, n) and durations (S,).
 
@@ -826,18 +880,23 @@ class TaskOcp:
         to O(h)), and a segment whose finite-difference velocities exceed the joint limits is
         slowed down until they are at 90 % of them (a guess that moves a branch change in the
         nominal time starts IPOPT far from feasible). The lifted y solve M y = Jvᵀ v
-        numerically.
+        numerically. ``h`` (S N,) [s]: the intervals' lengths of ``qd``, ``qdd`` (free mesh
+        only; default the uniform grid ``T_i / N``).
         """
         n, N, S, K = self.n, self.N, self.S, self.K
         durations = np.asarray(durations, float).copy()
         v_max = self.robot.limits.v_max
+        if h is not None and not self.free_mesh:
+            raise PlannerError("interval lengths given to a uniform-grid OCP (interval_ratio 1)")
+        lengths = np.repeat(durations / N, N)
         if qd is not None and qdd is not None:
-            h = np.repeat(durations / N, N)
+            if h is not None:
+                lengths = np.asarray(h, float).reshape(-1)
             vel, acc = np.asarray(qd, float), np.asarray(qdd, float)
         else:
             for _ in range(3):
-                h = np.repeat(durations / N, N)
-                t = np.concatenate([[0.0], np.cumsum(h)])
+                lengths = np.repeat(durations / N, N)
+                t = np.concatenate([[0.0], np.cumsum(lengths)])
                 vel = np.gradient(q, t, axis=0)
                 ratio = np.max(np.abs(vel) / v_max, axis=1)  # (K,)
                 seg = np.array([ratio[i * N : (i + 1) * N + 1].max() for i in range(S)])
@@ -846,7 +905,7 @@ class TaskOcp:
                 durations *= np.maximum(seg / 0.9, 1.0)
             for k in self.rest_nodes():
                 vel[k] = 0.0
-            acc = np.diff(vel, axis=0) / h[:, None]
+            acc = np.diff(vel, axis=0) / lengths[:, None]
         qd, qdd = vel, acc
         a = np.clip(qdd / self.robot.limits.a_max, -1, 1)
         vals = [q.T, qd.T, a.T, np.asarray(durations, float).reshape(S, 1)]
@@ -856,20 +915,24 @@ class TaskOcp:
             qm = (
                 np.vstack(
                     [
-                        q[:-1] + c * h[:, None] * qd[:-1] + 0.5 * (c * h[:, None]) ** 2 * qdd
+                        q[:-1]
+                        + c * lengths[:, None] * qd[:-1]
+                        + 0.5 * (c * lengths[:, None]) ** 2 * qdd
                         for c in fr
                     ]
                 )
                 if fr
                 else None
             )
-            vm = np.vstack([qd[:-1] + c * h[:, None] * qdd for c in fr]) if fr else None
+            vm = np.vstack([qd[:-1] + c * lengths[:, None] * qdd for c in fr]) if fr else None
             Yn, Ym = [], []
             for poi in self.sc.pois:
                 Yn.append(self._y(q, qd, poi.frame))
                 if qm is not None and vm is not None:
                     Ym.append(self._y(qm, vm, poi.frame))
             vals += Yn + Ym
+        if self.free_mesh:
+            vals.append(lengths.reshape(1, -1))
         out = [np.asarray(v, float).reshape(-1, order="F") for v in vals]
         x0 = np.concatenate(out)
         assert x0.shape[0] == self._nx, (x0.shape, self._nx)
@@ -909,8 +972,10 @@ class TaskOcp:
             ("V", "joint velocity limits / rest"),
             ("A", "joint acceleration limits"),
             ("T", "segment durations"),
+            ("H", "interval lengths"),
         ):
-            out[label] = max(out.get(label, 0.0), float(np.max(parts[key])))
+            if key in parts:
+                out[label] = max(out.get(label, 0.0), float(np.max(parts[key])))
         return out
 
     def solve(self, x0: FloatArray, name: str = "start") -> OcpResult:
@@ -927,8 +992,7 @@ class TaskOcp:
         x = np.asarray(sol["x"]).reshape(-1)
         parts = self.unpack(x)
         T = parts["T"].reshape(-1)
-        N = self.N
-        h = np.repeat(T / N, N)
+        h = parts["H"].reshape(-1) if self.free_mesh else np.repeat(T / self.N, self.N)
         t = np.concatenate([[0.0], np.cumsum(h)])
         a = parts["A"].T * self.robot.limits.a_max[None, :]
         qdd = np.vstack([a, a[-1:]])

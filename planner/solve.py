@@ -455,10 +455,10 @@ def dense_failures(metrics: Metrics, safety: bool = True) -> list[str]:
 
 def finer_start(res: OcpResult, factor: int) -> tuple[np.ndarray, ...]:
     """The solution ``res`` on a grid of ``factor`` times as many intervals, exactly (its
-    acceleration is constant on every old interval): ``(q, qd, qdd per interval, durations)``
-    for :meth:`TaskOcp.pack`."""
+    acceleration is constant on every old interval, each split into equal parts):
+    ``(q, qd, qdd per interval, durations, interval lengths)`` for :meth:`TaskOcp.pack`."""
     K = res.t.shape[0]
-    q, qd, acc = [], [], []
+    q, qd, acc, lengths = [], [], [], []
     for k in range(K - 1):
         h = res.t[k + 1] - res.t[k]
         for s in range(factor):
@@ -466,9 +466,10 @@ def finer_start(res: OcpResult, factor: int) -> tuple[np.ndarray, ...]:
             q.append(res.q[k] + tau * res.qd[k] + 0.5 * tau**2 * res.qdd[k])
             qd.append(res.qd[k] + tau * res.qdd[k])
             acc.append(res.qdd[k])
+            lengths.append(h / factor)
     q.append(res.q[-1])
     qd.append(res.qd[-1])
-    return np.array(q), np.array(qd), np.array(acc), res.durations.copy()
+    return np.array(q), np.array(qd), np.array(acc), res.durations.copy(), np.array(lengths)
 
 
 def refined_cycle(scenario: Scenario, plan: Plan, factor: int = 2) -> tuple[Plan | None, OcpResult]:
@@ -482,8 +483,8 @@ def refined_cycle(scenario: Scenario, plan: Plan, factor: int = 2) -> tuple[Plan
     """
     N = int(scenario.spec.planner.nodes_per_segment) * int(factor)
     ocp = TaskOcp(scenario, OcpOptions.from_scenario(scenario, nodes_per_segment=N))
-    q, qd, acc, durations = plan_on_grid(plan, N)
-    x0 = ocp.pack(q, durations, qd=qd, qdd=acc)
+    q, qd, acc, durations, h = plan_on_grid(plan, N, on_knots=ocp.free_mesh)
+    x0 = ocp.pack(q, durations, qd=qd, qdd=acc, h=h if ocp.free_mesh else None)
     res = ocp.solve(x0, f"N={N} from the plan")
     if not _feasible(res):
         return None, res
@@ -524,8 +525,9 @@ def _refine(
             break
         finer = dataclasses.replace(opt, nodes_per_segment=2 * opt.nodes_per_segment)
         ocp = TaskOcp(scenario, finer)
-        q, qd, qdd, durations = finer_start(res, 2)
-        new = _solve_here(ocp, ocp.pack(q, durations, qd=qd, qdd=qdd))
+        q, qd, qdd, durations, h = finer_start(res, 2)
+        x0 = ocp.pack(q, durations, qd=qd, qdd=qdd, h=h if ocp.free_mesh else None)
+        new = _solve_here(ocp, x0)
         if not new.success or new.worst_groups(1e-6):
             rounds[-1]["refine_failed"] = {
                 "nodes_per_segment": finer.nodes_per_segment,

@@ -223,7 +223,11 @@ stage order, :mod:`planner.stage_nlp`, slower on these problems, measured in
 and the plan is checked on the dense grid, violations are reported) or ``refine`` (where
 the dense check fails, the problem is solved again with twice the nodes per segment,
 warm-started from the last solution, at most twice; the rounds are in the Plan's solver
-stats).
+stats). ``interval_ratio`` [-] (default 2, in [1, 10]): the planner's intervals are free in
+length, each interval of segment i between ``T_i / (r N)`` and ``r T_i / N`` with the
+segment's intervals summing to its duration ``T_i``, so that the switches of a time-optimal
+profile (between the acceleration limits, the safety curve and the velocity limits) can fall
+on nodes; 1 gives the uniform grid ``T_i / N`` (needed by ``solver: fatrop``).
 ``tube_radius`` [m] (default 0.001): lateral distance of the task frame from the segment's
 line allowed at the planner's nodes (``path: line``); ``orientation_tolerance`` [rad]
 (default 0.005): deviation from the held orientation allowed between waypoints
@@ -864,6 +868,9 @@ class PlannerSpec(_Spec):
     max_iter: _int_range(1, 100_000) = 3000  # type: ignore[valid-type]
     multistart: _int_range(1, 8) = 2  # type: ignore[valid-type]  # see the module docstring
     between_nodes: Literal[BETWEEN_NODES] = "check"  # type: ignore[valid-type]
+    #: Free interval lengths [-]: each interval of segment i lasts between T_i / (r N) and
+    #: r T_i / N (planner.ocp, "Free interval lengths"); 1: the uniform grid T_i / N.
+    interval_ratio: _range(1.0, 10.0, "-") = 2.0  # type: ignore[valid-type]
     #: Radius [m] of the straight-line tube around each segment's line (path: line).
     tube_radius: _range(0.0, 0.1, "m") = 1e-3  # type: ignore[valid-type]
     #: Orientation tolerance [rad] of the held orientation between waypoints.

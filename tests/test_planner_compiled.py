@@ -5,7 +5,8 @@ The OCP hands IPOPT a Jacobian and a Hessian of the Lagrangian scattered from co
 per-point pieces (planner.compiled); an index slip there would not fail loudly, IPOPT would
 just converge badly or to a wrong point. So every configuration the planner builds (safety on
 and off, trocar) is compared entry by entry against CasADi's automatic derivatives of the
-same NLP (``compiled=False``) at random points.
+same NLP (``compiled=False``) at random points, on the free mesh (the default) and the
+uniform grid.
 """
 
 from __future__ import annotations
@@ -42,8 +43,13 @@ def _derivatives(sc, **kw):
 
 @pytest.mark.parametrize(
     ("name", "kw"),
-    [("small", {}), ("small", {"safety": False}), ("rcm_ur5", {})],
-    ids=["safety", "no_safety", "trocar"],
+    [
+        ("small", {}),
+        ("small", {"safety": False}),
+        ("rcm_ur5", {}),
+        ("small", {"interval_ratio": 1}),
+    ],
+    ids=["safety", "no_safety", "trocar", "uniform_grid"],
 )
 def test_compiled_derivatives_equal_casadis(name, kw):
     sc = (

@@ -211,8 +211,8 @@ def test_the_stage_ordered_nlp_is_the_same_problem_and_fatrop_solves_it(small):
     feasible there at the same cost); FATROP on it meets every constraint group near it."""
     from planner.guesses import guesses
 
-    ocp = TaskOcp(small, OcpOptions.from_scenario(small))
-    fat = TaskOcp(small, OcpOptions.from_scenario(small, solver="fatrop"))
+    ocp = TaskOcp(small, OcpOptions.from_scenario(small, interval_ratio=1))  # uniform grid
+    fat = TaskOcp(small, OcpOptions.from_scenario(small, solver="fatrop", interval_ratio=1))
     stage = fat.stage_nlp
     g = guesses(small, ocp.exposure, ocp.N, 1)[0]
     x0 = ocp.pack(g.q, g.durations)
@@ -237,6 +237,8 @@ def test_the_stage_ordered_nlp_is_the_same_problem_and_fatrop_solves_it(small):
     assert abs(res.total_time - ref.total_time) < 5e-3 * ref.total_time
     with pytest.raises(PlannerError, match="valid: ipopt, fatrop"):
         TaskOcp(small, OcpOptions.from_scenario(small, solver="snopt"))
+    with pytest.raises(PlannerError, match="fatrop runs on the uniform grid"):
+        TaskOcp(small, OcpOptions.from_scenario(small, solver="fatrop"))
 
 
 def test_discretisation_error_refines_the_plan_on_a_finer_grid(small):
