@@ -96,4 +96,8 @@ simulation:
 # descending at 1000 iterations (4.8 s, near-feasible) with the waypoint-node LICQ fix. The
 # guesses are trocar-consistent (planner.guesses.trocar_cycle). multistart 1: the tool tip
 # reflects 0.04-0.1 kg and toppra reaches only half its safe speed: no low-mass branch pays.
-planner: {max_iter: 3000, nodes_per_segment: 8, multistart: 1}
+# interval_ratio 1: the uniform grid. The free interval lengths (the default) buy nothing
+# here (the curve does not bind; the OCP is at its no-safety bound, 1.000), and on
+# rcm_panda IPOPT ran into the 600 s start limit with them (393 iterations, session 18;
+# 345 iterations to Solve_Succeeded on the uniform grid).
+planner: {max_iter: 3000, nodes_per_segment: 8, multistart: 1, interval_ratio: 1}
