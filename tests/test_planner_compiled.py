@@ -46,7 +46,7 @@ def _derivatives(sc, **kw):
     [
         ("small", {}),
         ("small", {"safety": False}),
-        ("rcm_ur5", {}),
+        ("rcm_ur5", {"interval_ratio": 2}),  # the scenario runs on the uniform grid
         ("small", {"interval_ratio": 1}),
     ],
     ids=["safety", "no_safety", "trocar", "uniform_grid"],
