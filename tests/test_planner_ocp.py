@@ -252,3 +252,24 @@ def test_discretisation_error_refines_the_plan_on_a_finer_grid(small):
     assert d["refined_unsafe_samples"] == 0
     assert 0.01 < d["relative_error"] < 0.2
     assert abs(d["T_s"] / d["T_refined_s"] - 1 - d["relative_error"]) < 1e-12
+
+
+def test_a_free_mesh_plan_on_its_own_knots_is_an_exact_finer_start(small, solved):
+    """planner.guesses.plan_on_grid(on_knots=True): a plan on unequal intervals, each split in
+    two, meets the finer OCP's dynamics and interval-length rows exactly (the start of the
+    discretisation measurement)."""
+    from planner.guesses import plan_on_grid
+
+    plan, _ = solved
+    N = 2 * int(small.spec.planner.nodes_per_segment)
+    fine = TaskOcp(small, OcpOptions.from_scenario(small, nodes_per_segment=N))
+    q, qd, acc, durations, h = plan_on_grid(plan, N, on_knots=True)
+    assert h.shape == (N,) and np.ptp(h) > 1e-3  # the plan's mesh is not uniform
+    g = np.asarray(fine.g_fun(fine.pack(q, durations, qd=qd, qdd=acc, h=h))).ravel()
+    checked = set()
+    for name, lo, hi in fine.blocks:
+        if name.startswith("dynamics") or name == "interval lengths":
+            checked.add(name)
+            assert np.all(g[lo:hi] >= fine.lbg[lo:hi] - 1e-9), name
+            assert np.all(g[lo:hi] <= fine.ubg[lo:hi] + 1e-9), name
+    assert "interval lengths" in checked and len(checked) == 3
