@@ -17,6 +17,12 @@
   then IPOPT on the default free mesh: wall time, iterations, time per iteration, where it
   goes (linear algebra: IPOPT's time outside function evaluations, FATROP's search-direction
   time; function evaluations) and the cycle time, side by side (issue 14, item 3);
+* floor: the whole-cycle NLP of both pick-and-place scenarios (control margin applied)
+  started at its own optimum, the committed ``results/<scenario>/plan_ocp.npz`` on its own
+  knots: no start can be closer, so its build time plus its IPOPT solve is what one start
+  costs at best (issue 14, item 3's 10 s); then the same NLP warm-started with that solve's
+  multipliers too (``warm_start_init_point``, ``mu_init`` 1e-9), which shows where the
+  iterations go (finding the multipliers and re-centring, not the primal point);
 * vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a
   9-joint robot when the catalogue has one, at N = 10.
 
@@ -43,9 +49,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import OUT_DIR, save  # noqa: E402
 
 from planner.api import with_control_margin  # noqa: E402
-from planner.guesses import guesses  # noqa: E402
+from planner.guesses import guesses, plan_on_grid  # noqa: E402
 from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
 from planner.solve import finer_start, plan_ocp  # noqa: E402
+from safemotion.artifacts import Plan  # noqa: E402
 from safemotion.scenario import load_scenario, load_scenario_dict  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,6 +137,62 @@ def solvers(sc) -> list[dict]:
     return out
 
 
+WARM_START = (
+    ("warm_start_init_point", "yes"),
+    ("mu_init", 1e-9),
+    ("warm_start_bound_push", 1e-9),
+    ("warm_start_mult_bound_push", 1e-9),
+)
+
+
+def floor() -> list[dict]:
+    """Each pick-and-place NLP started at its own optimum, then with its multipliers too
+    (module docstring)."""
+    out = []
+    for name in ("pick_place_iiwa", "pick_place_panda"):
+        sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+        sc = with_control_margin(sc, float(sc.spec.planner.control_margin))
+        plan = Plan.load(ROOT / "results" / name / "plan_ocp.npz")
+        row: dict = {"scenario": name, "committed_T_s": float(plan.meta["solver_stats"]["T_s"])}
+        lam: dict = {}
+        for label, extra in (("primal", ()), ("primal_dual", WARM_START)):
+            ocp = TaskOcp(sc, OcpOptions.from_scenario(sc, ipopt_options=extra))
+            q, qd, acc, durations, h = plan_on_grid(plan, ocp.N, on_knots=ocp.free_mesh)
+            x0 = ocp.pack(q, durations, qd=qd, qdd=acc, h=h if ocp.free_mesh else None)
+            ocp.monitor.begin(label)
+            t0 = time.perf_counter()
+            sol = ocp.solver(
+                x0=lam.get("x", x0),
+                lbx=ocp.lbx,
+                ubx=ocp.ubx,
+                lbg=ocp.lbg,
+                ubg=ocp.ubg,
+                **{k: v for k, v in lam.items() if k != "x"},
+            )
+            wall = time.perf_counter() - t0
+            st = ocp.solver.stats()
+            lam = {"x": sol["x"], "lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
+            it = int(st["iter_count"])
+            row[label] = {
+                "build_s": ocp.build_time_s,
+                "solve_s": wall,
+                "iterations": it,
+                "per_iteration_s": wall / max(it, 1),
+                "status": str(st["return_status"]),
+                "T_s": float(np.sum(ocp.unpack(np.asarray(sol["x"]).ravel())["T"])),
+            }
+            r = row[label]
+            print(
+                f"{name} from its optimum ({label}): build {r['build_s']:.1f} s, solve "
+                f"{r['solve_s']:.1f} s, {it} it, {r['per_iteration_s'] * 1e3:.0f} ms/it, "
+                f"T = {r['T_s']:.4f} s, {r['status']}",
+                flush=True,
+            )
+        row["one_start_floor_s"] = row["primal"]["build_s"] + row["primal"]["solve_s"]
+        out.append(row)
+    return out
+
+
 def exponent(xs: list[float], ys: list[float]) -> float | None:
     if len(xs) < 2:
         return None
@@ -140,7 +203,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--nodes", type=int, nargs="+", default=[10, 20, 40, 80])
-    sections = ("whole", "solvers", "N", "dof")
+    sections = ("whole", "solvers", "floor", "N", "dof")
     ap.add_argument(
         "--sections",
         nargs="+",
@@ -156,6 +219,8 @@ def main() -> None:
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     if "solvers" in args.sections and not args.quick:
         out["solvers"] = solvers(sc)
+    if "floor" in args.sections and not args.quick:
+        out["floor"] = floor()
     if "N" in args.sections:
         out.update(vs_nodes(sc, Ns))
     if "dof" in args.sections:

@@ -276,8 +276,14 @@ def plan_ocp(
     opt = OcpOptions.from_scenario(scenario, **kw)
     ocp = TaskOcp(scenario, opt)
     count = int(multistart if multistart is not None else scenario.spec.planner.multistart)
+    blocks: list[dict[str, Any]] = []
+    solved: dict[int, Plan] = {}
+    if scenario.spec.planner.block_starts and detour_blocks(scenario):
+        solved, blocks = _solve_blocks(scenario, kw, parallel)
     try:
-        starts = guesses(scenario, ocp.exposure, opt.nodes_per_segment, count)
+        starts = guesses(
+            scenario, ocp.exposure, opt.nodes_per_segment, BLOCK_STARTS if solved else count
+        )
     except Exception as exc:  # noqa: BLE001 - IK failures of an unreachable waypoint
         raise PlannerError(
             f"initial guess: inverse kinematics failed ({exc}); constraint group not met: "
@@ -287,11 +293,8 @@ def plan_ocp(
     if start_from is not None:
         starts.append(guess_from_plan(start_from, opt.nodes_per_segment, "from_plan"))
     starts.extend(extra_starts)
-    blocks: list[dict[str, Any]] = []
-    if scenario.spec.planner.block_starts and detour_blocks(scenario):
-        solved, blocks = _solve_blocks(scenario, kw, count, parallel)
-        if solved:
-            starts.append(guess_from_blocks(scenario, solved, opt.nodes_per_segment, "blocks"))
+    if solved:
+        starts.append(guess_from_blocks(scenario, solved, opt.nodes_per_segment, "blocks"))
     x0s = [(g.name, ocp.pack(g.q, g.durations)) for g in starts]
     results = _solve_all(ocp, x0s, parallel)
     runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]
@@ -413,12 +416,24 @@ def detour_blocks(scenario: Scenario) -> list[tuple[int, int]]:
     return out
 
 
+BLOCK_STARTS = 1
+"""Starts of each detour block alone, and the cycle's starts besides ``blocks`` (toppra's):
+the minimum-mass branches are left out where detour blocks exist. Why: they never won there
+and cost half the solve time. Measured in ``bench/bench_planner.py --sections whole``
+(session 19; sessions 15-18 agree): with the branches, pick_place_iiwa took 377 s and its
+toppra start won (min_mass +0.06 %); pick_place_panda took 416 s, its blocks start won and
+the cycle's min_mass start was stopped at T 7.90 s. Without them: 193 / 130 s, the same plans
+(T 4.4933 / 3.9199 s). The blocks themselves came out within 0.02 % (1.6234 against 1.6232 s,
+1.4479 against 1.4478 s). Without any solved block, the scenario's ``multistart`` holds."""
+
+
 def _solve_blocks(
-    scenario: Scenario, kw: dict[str, Any], count: int, parallel: bool
+    scenario: Scenario, kw: dict[str, Any], parallel: bool
 ) -> tuple[dict[int, Plan], list[dict[str, Any]]]:
-    """Each detour block alone (:func:`detour_blocks`) with the cycle's options: the solved
-    Plans by first segment, and one record per block (a block that fails is recorded and left
-    out: the start then follows the lines there)."""
+    """Each detour block alone (:func:`detour_blocks`) with the cycle's options, from
+    :data:`BLOCK_STARTS` start(s): the solved Plans by first segment, and one record per
+    block (a block that fails is recorded and left out: the start then follows the lines
+    there)."""
     solved: dict[int, Plan] = {}
     records: list[dict[str, Any]] = []
     for i, j in detour_blocks(scenario):
@@ -426,7 +441,7 @@ def _solve_blocks(
         t0 = time.perf_counter()
         rec: dict[str, Any] = {"segments": sub.segment_names()}
         try:
-            plan, st = plan_ocp(sub, multistart=count, parallel=parallel, **kw)
+            plan, st = plan_ocp(sub, multistart=BLOCK_STARTS, parallel=parallel, **kw)
         except PlannerError as exc:
             rec.update(status="failed", error=str(exc).splitlines()[0])
         else:

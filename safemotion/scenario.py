@@ -249,7 +249,10 @@ and 60 s), so that one diverging start cannot hold the plan (``planner.budget``)
 detours ``a -> b -> a`` (pick and place), each detour is solved first as a two-segment problem
 and the whole cycle gets one more start made of those solutions joined by the lines
 (``planner.solve.detour_blocks``; on pick_place_panda the nominal and minimum-mass starts
-reached 4.033 / 4.038 s of motion, this start 3.947 s).
+reached 4.033 / 4.038 s of motion, this start 3.947 s); where a block was solved, each
+block and the cycle besides this start use toppra's start only
+(``planner.solve.BLOCK_STARTS``: the minimum-mass branches never won there and cost half the
+solve time), and ``multistart`` applies to scenarios without detours.
 
 ``controller`` (all optional)
 ~~~~~~~~~~~~~~~~~~~~~~~~~~~~~

@@ -102,7 +102,8 @@ planner:
   nodes_per_segment: 20            # collocation nodes per segment of the sequence
   solver: ipopt
   max_iter: 3000                   # solver iterations per attempt
-  multistart: 2                    # starts: nominal, global min-mass branch (one per core)
+  multistart: 2                    # starts: nominal, global min-mass branch (one per core; with
+                                   # detours a->b->a: nominal and blocks, planner.solve.BLOCK_STARTS)
   between_nodes: check             # check the plan on the 1 ms grid and report violations
 
 # Online QP controller: all optional, these are the defaults.

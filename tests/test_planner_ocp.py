@@ -134,11 +134,12 @@ def test_separated_bounds_lie_below_the_optimum():
 def test_a_detour_is_solved_first_and_starts_the_cycle():
     """Sequence 1, 2, 1, 2: the detour 1 -> 2 -> 1 is a block (segments 0, 1), solved alone;
     the cycle gets the ``blocks`` start made of its nodes and the line 1 -> 2 from the block's
-    end (a feasible start), and keeps the best of its starts."""
+    end (a feasible start), and keeps the best of its starts: toppra's and the blocks start
+    (the minimum-mass branches are left out where a block was solved, BLOCK_STARTS)."""
     from planner.guesses import guess_from_blocks
-    from planner.solve import detour_blocks
+    from planner.solve import BLOCK_STARTS, detour_blocks
 
-    sc = load_scenario_dict(_small(task__sequence=[1, 2, 1, 2]), "detour")
+    sc = load_scenario_dict(_small(task__sequence=[1, 2, 1, 2], planner__multistart=2), "detour")
     assert detour_blocks(sc) == [(0, 2)]
     assert detour_blocks(load_scenario_dict(_small(task__sequence=[1, 2, 1]), "x")) == []
     sub = sc.segments_scenario(0, 2)
@@ -157,6 +158,8 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
     assert [r["segments"] for r in st.blocks] == [["1->2", "2->1"]]
     assert st.blocks[0]["status"] == "Solve_Succeeded"
     starts = {r.guess: r for r in st.starts}
+    assert sc.spec.planner.multistart > BLOCK_STARTS
+    assert list(starts) == ["toppra", "blocks"], starts
     assert starts["blocks"].feasible, starts
     assert st.T_s == min(r.T_s for r in st.starts if r.feasible)
 
