@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from safemotion.exceptions import SafemotionError
+from safemotion.exceptions import PlannerError, SafemotionError
 from safemotion.ik import solve_ik
 from safemotion.path import TimeLaw, task_lines
 from safemotion.rcm import RcmConstraint, rcm_ik
@@ -415,7 +415,6 @@ def toppra_guess(scenario: Scenario, N: int) -> Guess | None:
     starts at the baseline's time and feasible up to the discretisation (fewer iterations to
     the same optimum)."""
     from planner.toppra_baseline import plan_toppra
-    from safemotion.exceptions import PlannerError
 
     try:
         plan, _ = plan_toppra(scenario)
@@ -433,7 +432,8 @@ def plan_on_grid(
     interval), the durations (S,) and the intervals' lengths (S N,), for
     :meth:`TaskOcp.pack`. The intervals are equal, or with ``on_knots`` the plan's own knot
     intervals of the segment split into equal parts when their number divides N (a plan on
-    a free mesh refined exactly, :func:`planner.solve.refined_cycle`)."""
+    a free mesh refined exactly, :func:`planner.solve.refined_cycle`; otherwise a
+    :class:`~safemotion.exceptions.PlannerError`: the refinement would not be exact)."""
     q, qd, acc, h = [], [], [], []
     for i, seg in enumerate(plan.segments[segments]):
         t = seg.t0 + np.arange(N + 1) * seg.duration / N
@@ -441,9 +441,12 @@ def plan_on_grid(
             end = seg.t0 + seg.duration
             knots = plan.t[(plan.t >= seg.t0 - 1e-9) & (plan.t <= end + 1e-9)]
             m = len(knots) - 1
-            if m >= 1 and N % m == 0:
-                f = N // m
-                t = np.append(knots[:-1, None] + np.diff(knots)[:, None] * np.arange(f) / f, end)
+            if m < 1 or N % m:
+                raise PlannerError(
+                    f"segment {i} of the plan has {m} knot intervals, which do not divide N = {N}"
+                )
+            f = N // m
+            t = np.append(knots[:-1, None] + np.diff(knots)[:, None] * np.arange(f) / f, end)
         qs, qds, _ = plan.sample(t)
         acc.append(plan.sample(0.5 * (t[:-1] + t[1:]))[2])
         q.append(qs if i == 0 else qs[1:])

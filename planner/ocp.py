@@ -179,7 +179,7 @@ class OcpOptions:
     regularisation: float
     solver: str
     between_nodes: str
-    interval_ratio: float = 2.0
+    interval_ratio: float
     safety: bool = True
     grazing_cos: float = 0.05
     midpoints: bool = True
@@ -888,6 +888,8 @@ class TaskOcp:
         v_max = self.robot.limits.v_max
         if h is not None and not self.free_mesh:
             raise PlannerError("interval lengths given to a uniform-grid OCP (interval_ratio 1)")
+        if h is not None and (qd is None or qdd is None):
+            raise PlannerError("interval lengths are the grid of qd and qdd: give all three")
         lengths = np.repeat(durations / N, N)
         if qd is not None and qdd is not None:
             if h is not None:

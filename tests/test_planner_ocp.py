@@ -276,3 +276,7 @@ def test_a_free_mesh_plan_on_its_own_knots_is_an_exact_finer_start(small, solved
             assert np.all(g[lo:hi] >= fine.lbg[lo:hi] - 1e-9), name
             assert np.all(g[lo:hi] <= fine.ubg[lo:hi] + 1e-9), name
     assert "interval lengths" in checked and len(checked) == 3
+    with pytest.raises(PlannerError, match="do not divide"):  # not exact: refused
+        plan_on_grid(plan, N + 1, on_knots=True)
+    with pytest.raises(PlannerError, match="give all three"):
+        fine.pack(q, durations, h=h)
