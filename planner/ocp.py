@@ -159,7 +159,8 @@ class OcpOptions:
             six task equalities locks the null space (cross-check with toppra).
         lock_joint: Joint index tied to the nominal path in ``lock_path`` mode.
         jit: Compile the NLP's functions with the C compiler (CasADi JIT).
-        expand: Expand the NLP's MX functions to SX.
+        expand: Expand the NLP's MX functions to SX (not with ``compiled`` derivatives:
+            see ``_build``).
         hessian: IPOPT's ``hessian_approximation`` (``exact`` or ``limited-memory``).
         ipopt_options: Further IPOPT options (name, value).
         direction_cone: Half-angle [rad] of the cone around the line direction that holds the
@@ -700,6 +701,11 @@ class TaskOcp:
         if self._compiled:
             hess, jac = self._compiled_derivatives(x, cost, rest, srcs, fr)
             solver_opts["hess_lag"], solver_opts["jac_g"] = hess, jac
+            # IPOPT then calls only f, g and the cost gradient of the NLP itself: their MX
+            # graph runs about as fast as its expansion (+4 ms per call of g), and expanding it
+            # took 70 % of the build (pick_place_iiwa: 26 against 7 s under load, the same
+            # iterates; session 19, /tmp script)
+            solver_opts["expand"] = False
         if opt.jit:
             solver_opts.update(
                 {
