@@ -427,29 +427,50 @@ the cycle's min_mass start was stopped at T 7.90 s. Without them: 193 / 130 s, t
 1.4479 against 1.4478 s). Without any solved block, the scenario's ``multistart`` holds."""
 
 
+_BLOCKS: tuple[Scenario, dict[str, Any], bool] | None = None
+"""The scenario, options and ``parallel`` flag of the blocks being solved (inherited by fork)."""
+
+
+def _solve_block(i: int, j: int) -> tuple[Plan | None, dict[str, Any]]:
+    """The detour block of segments i..j-1 alone: its Plan (None when it failed) and record."""
+    assert _BLOCKS is not None
+    scenario, kw, parallel = _BLOCKS
+    sub = scenario.segments_scenario(i, j)
+    t0 = time.perf_counter()
+    rec: dict[str, Any] = {"segments": sub.segment_names()}
+    plan = None
+    try:
+        plan, st = plan_ocp(sub, multistart=BLOCK_STARTS, parallel=parallel, **kw)
+    except PlannerError as exc:
+        rec.update(status="failed", error=str(exc).splitlines()[0])
+    else:
+        rec.update(status=st.status, T_s=st.T_s, iterations=st.iterations)
+    rec["solve_time_s"] = time.perf_counter() - t0
+    return plan, rec
+
+
 def _solve_blocks(
     scenario: Scenario, kw: dict[str, Any], parallel: bool
 ) -> tuple[dict[int, Plan], list[dict[str, Any]]]:
     """Each detour block alone (:func:`detour_blocks`) with the cycle's options, from
-    :data:`BLOCK_STARTS` start(s): the solved Plans by first segment, and one record per
-    block (a block that fails is recorded and left out: the start then follows the lines
-    there)."""
-    solved: dict[int, Plan] = {}
-    records: list[dict[str, Any]] = []
-    for i, j in detour_blocks(scenario):
-        sub = scenario.segments_scenario(i, j)
-        t0 = time.perf_counter()
-        rec: dict[str, Any] = {"segments": sub.segment_names()}
-        try:
-            plan, st = plan_ocp(sub, multistart=BLOCK_STARTS, parallel=parallel, **kw)
-        except PlannerError as exc:
-            rec.update(status="failed", error=str(exc).splitlines()[0])
+    :data:`BLOCK_STARTS` start(s), the blocks in forked processes (one per core) with
+    ``parallel``: the solved Plans by first segment, and one record per block (a block that
+    fails is recorded and left out: the start then follows the lines there)."""
+    global _BLOCKS
+    spans = detour_blocks(scenario)
+    workers = min(len(spans), os.cpu_count() or 1)
+    forked = parallel and workers > 1 and "fork" in mp.get_all_start_methods()
+    _BLOCKS = (scenario, kw, parallel and not forked)
+    try:
+        if forked:
+            with mp.get_context("fork").Pool(workers, initializer=_ignore_sigint) as pool:
+                out = pool.starmap(_solve_block, spans)
         else:
-            solved[i] = plan
-            rec.update(status=st.status, T_s=st.T_s, iterations=st.iterations)
-        rec["solve_time_s"] = time.perf_counter() - t0
-        records.append(rec)
-    return solved, records
+            out = [_solve_block(i, j) for i, j in spans]
+    finally:
+        _BLOCKS = None
+    solved = {i: plan for (i, _), (plan, _) in zip(spans, out, strict=True) if plan is not None}
+    return solved, [rec for _, rec in out]
 
 
 REFINE_ROUNDS = 2

@@ -164,6 +164,23 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
     assert st.T_s == min(r.T_s for r in st.starts if r.feasible)
 
 
+def test_detour_blocks_solved_in_parallel_give_the_same_plans():
+    """Two detours (1 -> 2 -> 1 -> 3 -> 1): the blocks solved in forked processes give the
+    sequential run's plans and records, in the order of the blocks."""
+    from planner.solve import _solve_blocks, detour_blocks
+
+    sc = load_scenario_dict(_small(task__sequence=[1, 2, 1, 3, 1]), "two detours")
+    assert detour_blocks(sc) == [(0, 2), (2, 4)]
+    seq, seq_rec = _solve_blocks(sc, {}, parallel=False)
+    par, par_rec = _solve_blocks(sc, {}, parallel=True)
+    assert sorted(seq) == sorted(par) == [0, 2]
+    assert [r["segments"] for r in par_rec] == [["1->2", "2->1"], ["1->3", "3->1"]]
+    for i in seq:
+        np.testing.assert_array_equal(seq[i].q, par[i].q)
+        np.testing.assert_array_equal(seq[i].t, par[i].t)
+    assert [r["T_s"] for r in seq_rec] == [r["T_s"] for r in par_rec]
+
+
 @pytest.mark.parametrize(
     ("changes", "group"),
     [
