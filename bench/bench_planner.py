@@ -3,8 +3,9 @@
     .venv/bin/python bench/bench_planner.py [--quick]
 
 * whole cycle: ``plan_ocp`` of ``pick_place_iiwa`` and ``pick_place_panda`` as the CLI runs
-  it (``planner.control_margin`` applied, build, guesses, the detours, the scenario's
-  multistart in parallel workers): issue 14's 10 s target;
+  it (``planner.control_margin`` applied, build, guesses, the detours in parallel, then the
+  toppra and blocks starts in parallel, ``planner.solve.BLOCK_STARTS``): issue 14's 10 s
+  target;
 * vs N: ``pick_place_iiwa`` (whole cycle) at N in (10, 20, 40, 80) (``--nodes``;
   ``--quick``: (8, 12)): the default N from the nominal start, each finer N from the last
   solution (exact on the finer grid), so that every N refines the same local optimum (from
