@@ -178,6 +178,13 @@ List (at least one) of points of interest, names unique:
     no cycle time.
 ``dwell``
     Pause at each waypoint [s], >= 0 (default 0); > 0 needs ``rest_at_waypoints: true``.
+``periodic``
+    ``true`` (default): when the sequence returns to its first waypoint, the task is a
+    cycle, and a plan returns to its first configuration and velocity, so it can be run
+    again and again (the same waypoint pose can be reached in other postures of a
+    redundant arm: without this, a planner may end the cycle in another one);
+    ``false``: a one-shot motion, the last configuration is free. No effect on a sequence
+    that does not close.
 ``payload_kg``
     The heaviest load the task frame carries [kg], in [0, 100] (default 0): ISO/TS 15066's
     effective payload m_L beyond the tool. The planner, the controllers and the checker of
@@ -826,6 +833,8 @@ class TaskSpec(_Spec):
     nominal_acceleration: _range(1e-3, 100.0, "m/s^2")  # type: ignore[valid-type]
     rest_at_waypoints: StrictBool = True
     dwell: _range(0.0, 60.0, "s") = 0.0  # type: ignore[valid-type]
+    #: A closed sequence is a cycle: plans return to their first configuration and velocity.
+    periodic: StrictBool = True
     #: A segment is complete when the task frame comes within this distance [m] of its end
     #: waypoint (controllers' bookkeeping and the checker's ``finished``).
     arrival_tolerance: _range(1e-6, 0.1, "m") = 1e-3  # type: ignore[valid-type]
@@ -1110,6 +1119,14 @@ class Scenario:
         """The robot without ``task.payload_kg``: what a simulation starts from (it adds
         the load the simulated robot actually carries, ``simulation.payload_kg``)."""
         return self.unloaded_robot if self.unloaded_robot is not None else self.robot
+
+    @property
+    def is_cycle(self) -> bool:
+        """True when plans must return to their first configuration and velocity: the
+        sequence closes (its last waypoint is its first) and ``task.periodic`` is true."""
+        return self.spec.task.periodic and len(self.sequence) > 2 and (
+            self.sequence[0] == self.sequence[-1]
+        )
 
     def segment_scenario(self, i: int) -> Scenario:
         """The one-segment scenario of segment ``i`` (:meth:`segments_scenario`)."""
