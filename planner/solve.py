@@ -120,10 +120,30 @@ def plan_from_result(scenario: Scenario, res: OcpResult, method: str, meta: dict
 _OCP: TaskOcp | None = None  # the problem the forked workers solve (inherited by fork)
 
 
-def _ignore_sigint() -> None:
-    """Pool initializer: Ctrl-C goes to the parent only, which terminates the pool (the
-    ``with`` block), so no worker prints a traceback or outlives the command."""
+def _start_worker(parent_pid: int) -> None:
+    """Pool initializer of the forked starts and blocks: Ctrl-C goes to the parent only,
+    which terminates the pool (the ``with`` block), so no worker prints a traceback; and a
+    worker dies with its parent. A parent killed without a chance to clean up (SIGKILL, e.g.
+    a Dask worker's nanny ending it mid-solve) would otherwise leave its starts solving on
+    under PID 1 while the task is retried elsewhere: Linux's parent-death signal ends them
+    (``prctl(PR_SET_PDEATHSIG)``; it is sent when the forking thread ends, and the pool is
+    created and used in one call), and a parent already gone before the signal was armed is
+    caught by comparing ``getppid``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _pool(workers: int) -> Any:
+    """A pool of ``workers`` forked processes that inherit this one's state (the built NLP)
+    and die with it (:func:`_start_worker`)."""
+    return mp.get_context("fork").Pool(workers, initializer=_start_worker, initargs=(os.getpid(),))
 
 
 def _solve_here(ocp: TaskOcp, x0: np.ndarray, name: str = "start") -> OcpResult:
@@ -181,7 +201,7 @@ def _solve_all(
         return out
     _OCP = ocp
     try:
-        with mp.get_context("fork").Pool(workers, initializer=_ignore_sigint) as pool:
+        with _pool(workers) as pool:
             pending = [pool.apply_async(_solve_one, start) for start in starts]
             results: list[OcpResult | None] = [None] * len(starts)
             while any(r is None for r in results):
@@ -463,7 +483,7 @@ def _solve_blocks(
     _BLOCKS = (scenario, kw, parallel and not forked)
     try:
         if forked:
-            with mp.get_context("fork").Pool(workers, initializer=_ignore_sigint) as pool:
+            with _pool(workers) as pool:
                 out = pool.starmap(_solve_block, spans)
         else:
             out = [_solve_block(i, j) for i, j in spans]

@@ -43,7 +43,10 @@ from safemotion.exceptions import PlannerError
 
 __all__ = ["StageNlp"]
 
-_UNSUPPORTED = {"lock"}  # rows written on the decision variables, not re-indexed here
+#: Rows written on the decision variables that are not re-indexed here: ``lock`` (a
+#: cross-check) and ``periodic`` (it ties the last stage to the first: not a stage structure;
+#: a one-shot motion, ``task.periodic: false``, has none)
+_UNSUPPORTED = {"lock": "a cross-check only", "periodic": "set task.periodic: false"}
 
 
 def _scatter_values(kinds: list[PointKind], x: Any, nx: int, ng: int) -> Any:
@@ -77,9 +80,16 @@ class StageNlp:
 
     def __init__(self, ocp: TaskOcp, solver: str = "fatrop", solver_options: dict | None = None):
         t0 = time.perf_counter()
-        unsupported = [g.name for g in ocp.constraint_groups if g.name in _UNSUPPORTED]
+        unsupported = [
+            f"{g.name} ({_UNSUPPORTED[g.name]})"
+            for g in ocp.constraint_groups
+            if g.name in _UNSUPPORTED
+        ]
         if unsupported:
-            raise PlannerError(f"stage-ordered NLP: constraint groups {unsupported} unsupported")
+            raise PlannerError(
+                "stage-ordered NLP (fatrop): constraint groups unsupported: "
+                + ", ".join(unsupported)
+            )
         if solver not in ("fatrop", "ipopt"):
             raise PlannerError(f"stage-ordered NLP: solver {solver!r}; valid: fatrop, ipopt")
         self.ocp, self.solver_name = ocp, solver

@@ -297,3 +297,35 @@ def test_a_free_mesh_plan_on_its_own_knots_is_an_exact_finer_start(small, solved
         plan_on_grid(plan, N + 1, on_knots=True)
     with pytest.raises(PlannerError, match="give all three"):
         fine.pack(q, durations, h=h)
+
+
+@pytest.fixture(scope="module")
+def detour():
+    """The pick 1 -> 2 -> 1 as a cycle (the default) and as a one-shot motion."""
+    cycle = load_scenario_dict(_small(task__sequence=[1, 2, 1]), "detour")
+    once = load_scenario_dict(_small(task__sequence=[1, 2, 1], task__periodic=False), "once")
+    return cycle, once
+
+
+def test_a_cycle_returns_to_its_first_configuration(detour):
+    cycle, once = detour
+    assert cycle.is_cycle and not once.is_cycle
+    ocp = TaskOcp(cycle, OcpOptions.from_scenario(cycle))
+    assert "periodic" in [g.name for g in ocp.constraint_groups]
+    # the closing waypoint's pose rows are implied by the periodic rows: left out
+    labels = [label for label, a, b in ocp.blocks if label == "waypoint pose"]
+    (a, b) = [(a, b) for label, a, b in ocp.blocks if label == "waypoint pose"][0]
+    assert labels and b - a == 6 * 2  # nodes 0 and N (not 2N)
+    plan, _ = plan_ocp(cycle)
+    np.testing.assert_allclose(plan.q[-1], plan.q[0], atol=1e-8)
+    np.testing.assert_allclose(plan.qd[-1], plan.qd[0], atol=1e-8)
+    m = evaluate(cycle, plan)
+    assert m.finished and m.unsafe_samples == 0 and m.limit_violations_total == 0
+    free = TaskOcp(once, OcpOptions.from_scenario(once))
+    assert "periodic" not in [g.name for g in free.constraint_groups]
+
+
+def test_fatrop_refuses_a_cycle_and_names_the_way_out(detour):
+    cycle, _ = detour
+    with pytest.raises(PlannerError, match="periodic.*task.periodic: false"):
+        TaskOcp(cycle, OcpOptions.from_scenario(cycle, solver="fatrop", interval_ratio=1))

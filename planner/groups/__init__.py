@@ -14,6 +14,7 @@ from planner.groups.dynamics import Dynamics
 from planner.groups.limits import MidpointPositionLimits
 from planner.groups.lock import LockedNullSpace
 from planner.groups.orientation import OrientationHold
+from planner.groups.periodic import Periodic
 from planner.groups.rcm import TrocarRcm
 from planner.groups.safety import Safety
 from planner.groups.torque import TorqueLimits
@@ -24,6 +25,7 @@ __all__ = ["DEFAULT_GROUPS", "ConstraintGroup", "Nlp", "Point", "Rows", "default
 
 DEFAULT_GROUPS: tuple[type[ConstraintGroup], ...] = (
     Dynamics,
+    Periodic,
     TorqueLimits,
     WaypointPose,
     LineTube,

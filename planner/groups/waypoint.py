@@ -15,7 +15,11 @@ TASK_POSE = "task pose"
 
 
 class WaypointPose(ConstraintGroup):
-    """Task pose error zero at the waypoint nodes (the segment ends)."""
+    """Task pose error zero at the waypoint nodes (the segment ends). In a cycle
+    (``Scenario.is_cycle``) the last node is left out: the ``periodic`` group makes its
+    configuration the first node's, whose pose is held here, and six rows implied by others
+    would make the constraint Jacobian rank-deficient (IPOPT then regularises every KKT
+    system and crawls)."""
 
     name = "waypoint"
 
@@ -23,7 +27,7 @@ class WaypointPose(ConstraintGroup):
         return {TASK_POSE: pt.task_pose_error}
 
     def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
-        wp = nlp.waypoint_nodes
+        wp = [k for k in nlp.waypoint_nodes if not (ocp.sc.is_cycle and k == ocp.K - 1)]
         return [
             Rows.at_nodes(
                 "waypoint pose", TASK_POSE, nlp.pose_lo[:, wp], nlp.pose_hi[:, wp], points=wp

@@ -1,0 +1,34 @@
+"""A cycle returns to where it started: the last node's configuration (and velocity) equal the
+first's, so the plan can be run again and again (``Scenario.is_cycle``: the sequence closes and
+``task.periodic`` is true)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from planner.groups.base import ConstraintGroup, Nlp, Rows
+
+if TYPE_CHECKING:
+    from planner.ocp import TaskOcp
+
+
+class Periodic(ConstraintGroup):
+    """``q_{K-1} = q_0`` and, unless the robot rests at both (both fixed at 0 by the bounds:
+    a second row would be linearly dependent), ``q̇_{K-1} = q̇_0``.
+
+    The waypoint equalities alone fix only the task frame's pose at the closing waypoint; a
+    redundant arm reaches it in a one-parameter family of postures, and a free-time optimum
+    ends the cycle in whichever one is fastest to reach."""
+
+    name = "periodic"
+
+    def active(self, ocp: TaskOcp) -> bool:
+        return ocp.sc.is_cycle
+
+    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
+        Q, V = nlp.Q, nlp.V
+        out = [Rows.of("periodic (position)", Q[:, -1] - Q[:, 0], 0, 0)]
+        rest = ocp.rest_nodes()
+        if not (0 in rest and ocp.K - 1 in rest):
+            out.append(Rows.of("periodic (velocity)", V[:, -1] - V[:, 0], 0, 0))
+        return out
