@@ -1,11 +1,16 @@
 """Planner benchmark: OCP solve time against nodes per segment N and against the DOF.
 
-    .venv/bin/python bench/bench_planner.py [--quick]
+    .venv/bin/python bench/bench_planner.py [--quick] [--sections ...] [--baseline REV]
 
-* whole cycle: ``plan_ocp`` of ``pick_place_iiwa`` and ``pick_place_panda`` as the CLI runs
-  it (``planner.control_margin`` applied, build, guesses, the detours in parallel, then the
-  toppra and blocks starts in parallel, ``planner.solve.BLOCK_STARTS``): issue 14's 10 s
-  target;
+* whole cycle (``--baseline REV``: side by side with git REV, in a temporary worktree, the
+  order alternating run by run): ``plan_ocp`` of ``pick_place_iiwa``, ``pick_place_panda`` and
+  ``rcm_ur5`` as the CLI runs it (``planner.control_margin`` applied, build, guesses, the
+  detours in parallel, then the starts in parallel), each in its own process: wall and CPU
+  time (the process and its forked starts), cycle time, and this checkout's checker on the
+  plan (closure of the cycle, unsafe samples, limit violations); medians and ratios;
+* split: where one IPOPT iteration's CPU time goes on the whole cycle from the toppra start
+  (factorisations, back-solves, evaluations, the share of iterations with an inertia
+  correction);
 * vs N: ``pick_place_iiwa`` (whole cycle) at N in (10, 20, 40, 80) (``--nodes``;
   ``--quick``: (8, 12)): the default N from the nominal start, each finer N from the last
   solution (exact on the finer grid), so that every N refines the same local optimum (from
@@ -37,9 +42,15 @@ through ``bench/common.py`` (``bench/out/bench_planner.json``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
+import os
+import re
+import resource
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -47,13 +58,14 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import OUT_DIR, save  # noqa: E402
+from common import OUT_DIR, baseline_checkout, save  # noqa: E402
 
 from planner.api import with_control_margin  # noqa: E402
 from planner.guesses import guesses, plan_on_grid  # noqa: E402
 from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
-from planner.solve import finer_start, plan_ocp  # noqa: E402
+from planner.solve import finer_start  # noqa: E402
 from safemotion.artifacts import Plan  # noqa: E402
+from safemotion.metrics import evaluate  # noqa: E402
 from safemotion.scenario import load_scenario, load_scenario_dict  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -204,7 +216,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--nodes", type=int, nargs="+", default=[10, 20, 40, 80])
-    sections = ("whole", "solvers", "floor", "N", "dof")
+    sections = ("whole", "split", "solvers", "floor", "N", "dof")
     ap.add_argument(
         "--sections",
         nargs="+",
@@ -212,11 +224,17 @@ def main() -> None:
         default=list(sections),
         help="run these sections only (the others keep their last saved results)",
     )
+    ap.add_argument("--baseline", metavar="REV", help="whole: also run git REV, side by side")
+    ap.add_argument("--runs", type=int, default=1, help="whole: runs per scenario and checkout")
+    ap.add_argument("--scenarios", nargs="+", help=f"whole: default {WHOLE_CYCLE_SCENARIOS}")
     args = ap.parse_args()
     Ns = (8, 12) if args.quick else tuple(args.nodes)
     out = _previous()
     if "whole" in args.sections and not args.quick:
-        out["whole_cycle"] = whole_cycle()
+        names = tuple(args.scenarios or WHOLE_CYCLE_SCENARIOS)
+        out["whole_cycle"] = whole_cycle(args.baseline, args.runs, names)
+    if "split" in args.sections and not args.quick:
+        out["iteration_split"] = iteration_split()
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     if "solvers" in args.sections and not args.quick:
         out["solvers"] = solvers(sc)
@@ -235,28 +253,197 @@ def _previous() -> dict:
     return json.loads(path.read_text())["results"] if path.is_file() else {}
 
 
-def whole_cycle() -> list[dict]:
-    """``plan_ocp`` of both pick-and-place scenarios as the CLI runs it."""
-    whole = []
-    for name in ("pick_place_iiwa", "pick_place_panda"):
-        t0 = time.perf_counter()
-        sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
-        _, st = plan_ocp(with_control_margin(sc, float(sc.spec.planner.control_margin)))
-        whole.append(
-            {
-                "scenario": name,
-                "wall_s": time.perf_counter() - t0,
-                "solve_time_s": st.solve_time_s,
-                "build_time_s": st.build_time_s,
-                "T_s": st.T_s,
-                "best_guess": st.best_guess,
-                "starts": st.to_json()["starts"],
-                "blocks": st.blocks,
-                "target_s": 10.0,
-            }
+#: One whole-cycle plan as the CLI makes it, run in a checkout's own directory (``python -c``
+#: imports that checkout's code); the plan is saved for this checkout's checker to judge.
+WHOLE_CYCLE_SCRIPT = """
+import json, sys, time
+from planner.api import with_control_margin
+from planner.solve import plan_ocp
+from safemotion.scenario import load_scenario
+sc = load_scenario(sys.argv[1])
+t0 = time.perf_counter()
+plan, st = plan_ocp(with_control_margin(sc, float(sc.spec.planner.control_margin)))
+wall = time.perf_counter() - t0
+plan.save(sys.argv[2])
+print(json.dumps({"wall_s": wall, **st.to_json()}, default=str))
+"""
+
+WHOLE_CYCLE_SCENARIOS = ("pick_place_iiwa", "pick_place_panda", "rcm_ur5")
+
+
+def _whole_cycle_once(checkout: Path, name: str) -> dict:
+    """One whole-cycle plan of ``scenario`` in ``checkout``: wall and CPU time (the process
+    and its forked starts), cycle time and this checkout's checker verdict."""
+    scenario = ROOT / "scenarios" / f"{name}.yaml"
+    with tempfile.TemporaryDirectory() as tmp:
+        plan_path = Path(tmp) / "plan.npz"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        out = subprocess.run(
+            [sys.executable, "-c", WHOLE_CYCLE_SCRIPT, str(scenario), str(plan_path)],
+            cwd=checkout,
+            capture_output=True,
+            text=True,
         )
-        print(f"{name}: whole cycle {whole[-1]['wall_s']:.1f} s, T = {st.T_s:.3f} s", flush=True)
-    return whole
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if out.returncode:
+            return {"scenario": name, "error": out.stderr.strip().splitlines()[-1:]}
+        rec = json.loads(out.stdout.strip().splitlines()[-1])
+        plan = Plan.load(plan_path)
+    cpu = sum(getattr(after, f) - getattr(before, f) for f in ("ru_utime", "ru_stime"))
+    m = evaluate(load_scenario(scenario), plan)
+    return {
+        "scenario": name,
+        "wall_s": rec["wall_s"],
+        "cpu_s": cpu,
+        "build_time_s": rec.get("build_time_s"),
+        "T_s": rec["T_s"],
+        "best_guess": rec.get("best_guess"),
+        "starts": rec.get("starts"),
+        "closure_rad": float(np.max(np.abs(plan.q[-1] - plan.q[0]))),
+        "unsafe_samples": m.unsafe_samples,
+        "limit_violations": m.limit_violations_total,
+        "load_average": os.getloadavg()[0],
+    }
+
+
+def whole_cycle(baseline: str | None, runs: int, names: tuple[str, ...]) -> dict:
+    """``plan_ocp`` as the CLI runs it, per scenario, in this checkout and (``baseline``) in
+    a worktree of that git revision, alternating which goes first run by run so that both
+    see the same machine; medians and the ratios this / baseline."""
+    with contextlib.ExitStack() as stack:
+        checkouts = [("this", ROOT)]
+        commit = None
+        if baseline:
+            path, commit = stack.enter_context(baseline_checkout(baseline))
+            checkouts.append(("baseline", path))
+        records: dict[str, dict[str, list[dict]]] = {}
+        for name in names:
+            for r in range(runs):
+                order = checkouts if r % 2 == 0 else checkouts[::-1]
+                for label, path in order:
+                    rec = _whole_cycle_once(path, name)
+                    records.setdefault(name, {}).setdefault(label, []).append(rec)
+                    print(f"{name} [{label}] {_whole_line(rec)}", flush=True)
+    table = []
+    for name, by in records.items():
+        row: dict = {"scenario": name}
+        for label, recs in by.items():
+            ok = [x for x in recs if "error" not in x]
+            row[label] = {
+                "runs": recs,
+                **{
+                    f"median_{k}": float(np.median([x[k] for x in ok])) if ok else None
+                    for k in ("wall_s", "cpu_s", "T_s")
+                },
+            }
+        if "baseline" in row and row["this"]["median_cpu_s"] and row["baseline"]["median_cpu_s"]:
+            row["ratio"] = {
+                k: row["this"][f"median_{k}"] / row["baseline"][f"median_{k}"]
+                for k in ("wall_s", "cpu_s", "T_s")
+            }
+        table.append(row)
+    _print_whole(table)
+    return {
+        "baseline": None if not baseline else {"rev": baseline, "commit": commit},
+        "target_wall_s": {"pick_place_iiwa": 10.0, "pick_place_panda": 10.0, "rcm_ur5": 20.0},
+        "scenarios": table,
+    }
+
+
+def _whole_line(rec: dict) -> str:
+    if "error" in rec:
+        return f"failed: {rec['error']}"
+    return (
+        f"wall {rec['wall_s']:.1f} s, CPU {rec['cpu_s']:.1f} s, T = {rec['T_s']:.4f} s, "
+        f"closure {rec['closure_rad']:.1e} rad, {rec['unsafe_samples']} unsafe, "
+        f"{rec['limit_violations']} over limits (load {rec['load_average']:.1f})"
+    )
+
+
+def _print_whole(table: list[dict]) -> None:
+    print(f"{'scenario':<18} {'':<9} {'wall [s]':>9} {'CPU [s]':>9} {'T [s]':>9}")
+    for row in table:
+        for label in ("this", "baseline"):
+            if label in row:
+                r = row[label]
+                cells = [r[f"median_{k}"] for k in ("wall_s", "cpu_s", "T_s")]
+                print(
+                    f"{row['scenario']:<18} {label:<9} "
+                    + " ".join(f"{c:9.4g}" if c is not None else f"{'-':>9}" for c in cells)
+                )
+        if "ratio" in row:
+            print(
+                f"{'':<18} {'ratio':<9} "
+                + " ".join(f"{row['ratio'][k]:9.3f}" for k in ("wall_s", "cpu_s", "T_s"))
+            )
+
+
+def iteration_split(names: tuple[str, ...] = ("pick_place_iiwa", "pick_place_panda")) -> list:
+    """Where one IPOPT iteration's CPU time goes, the whole cycle from the toppra start:
+    IPOPT's timing statistics (``print_timing_statistics``, CPU columns) per iteration,
+    the KKT factorisations (MUMPS factorises inside the augmented-system solve: its time less
+    the back-solves), the back-solves, the function evaluations, and the share of iterations
+    that needed a Hessian regularisation (``lg(rg)`` set: inertia correction, at least one
+    factorisation more)."""
+    out = []
+    for name in names:
+        sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+        sc = with_control_margin(sc, float(sc.spec.planner.control_margin))
+        with tempfile.TemporaryDirectory() as tmp:
+            log = Path(tmp) / "ipopt.out"
+            extra = (
+                ("output_file", str(log)),
+                ("file_print_level", 5),
+                ("print_timing_statistics", "yes"),
+            )
+            ocp = TaskOcp(sc, OcpOptions.from_scenario(sc, ipopt_options=extra))
+            g = guesses(sc, ocp.exposure, ocp.N, 1)[0]
+            c0 = time.process_time()
+            res = ocp.solve(ocp.pack(g.q, g.durations), g.name)
+            cpu = time.process_time() - c0
+            text = log.read_text()
+        n = max(res.iterations, 1)
+        t = _timing(text)
+        rows = [ln.split() for ln in text.splitlines() if re.match(r"^\s*\d+r?\s+[-+]?\d", ln)]
+        regularised = sum(1 for r in rows if len(r) > 6 and r[6] != "-")
+        per_it = {
+            "total_cpu_ms": 1e3 * cpu / n,
+            "factorisations_ms": 1e3
+            * (t["StdAugSystemSolverMultiSolve"] - t["LinearSystemBackSolve"])
+            / n,
+            "back_solves_ms": 1e3 * t["LinearSystemBackSolve"] / n,
+            "evaluations_ms": 1e3 * t["Function Evaluations"] / n,
+            "hessian_ms": 1e3 * t["Lagrangian Hessian"] / n,
+        }
+        per_it["rest_ms"] = per_it["total_cpu_ms"] - sum(
+            per_it[k] for k in ("factorisations_ms", "back_solves_ms", "evaluations_ms")
+        )
+        rec = {
+            "scenario": name,
+            "iterations": res.iterations,
+            "status": res.status,
+            "T_s": res.total_time,
+            "regularised_share": regularised / max(len(rows), 1),
+            "per_iteration": per_it,
+            "nx": int(ocp.lbx.size),
+            "ng": int(ocp.lbg.size),
+        }
+        out.append(rec)
+        print(
+            f"{name}: {res.iterations} it, {per_it['total_cpu_ms']:.0f} ms CPU/it = "
+            f"factorisations {per_it['factorisations_ms']:.0f} + back-solves "
+            f"{per_it['back_solves_ms']:.0f} + evaluations {per_it['evaluations_ms']:.0f} "
+            f"(Hessian {per_it['hessian_ms']:.0f}) + rest {per_it['rest_ms']:.0f}; "
+            f"{100 * rec['regularised_share']:.0f} % of iterations regularised",
+            flush=True,
+        )
+    return out
+
+
+def _timing(text: str) -> dict[str, float]:
+    """IPOPT's timing statistics: name -> CPU seconds."""
+    found = re.findall(r"^\s*([A-Za-z][A-Za-z0-9 ]*?)\.+:\s*([\d.]+) \(sys", text, re.M)
+    return {k.strip(): float(v) for k, v in found}
 
 
 def vs_nodes(sc, Ns: tuple[int, ...]) -> dict:

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import platform
+import subprocess
+import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -13,6 +16,29 @@ from typing import Any
 import numpy as np
 
 OUT_DIR = Path(__file__).resolve().parent / "out"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@contextlib.contextmanager
+def baseline_checkout(rev: str) -> Iterator[tuple[Path, str]]:
+    """A detached git worktree of ``rev`` in a new temporary directory, removed afterwards:
+    ``(path, commit)``. A process started there with ``python -c`` imports that checkout's
+    code (the interpreter puts the working directory first on ``sys.path``), so the same
+    environment can run the old and the new code side by side."""
+
+    def git(*args: str) -> str:
+        out = subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True)
+        if out.returncode:
+            raise SystemExit(f"git {' '.join(args)}: {out.stderr.strip()}")
+        return out.stdout.strip()
+
+    commit = git("rev-parse", "--verify", f"{rev}^{{commit}}")
+    path = Path(tempfile.mkdtemp(prefix=f"safemotion-baseline-{commit[:8]}-"))
+    git("worktree", "add", "--detach", str(path), commit)
+    try:
+        yield path, commit
+    finally:
+        git("worktree", "remove", "--force", str(path))
 
 
 def time_calls(fn: Callable[[], Any], repeats: int, warmup: int = 50) -> dict[str, float]:
