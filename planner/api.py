@@ -10,6 +10,7 @@ bound [s] (:mod:`planner.lower_bound`) and the details, for plans made the same 
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import hashlib
 from pathlib import Path
@@ -27,14 +28,29 @@ METHODS = ("ocp", "toppra", "nosafety")
 
 
 def planner_fingerprint() -> str:
-    """sha256 of the planner's source files (sub-packages included): a cached Plan is reused
-    only by the same code."""
+    """sha256 of the planner's code (sub-packages included): a cached Plan is reused only by
+    the same code. Each file counts by its syntax tree without docstrings (``ast.dump``), so
+    a change of wording or comments keeps the plans; a change of any statement, name or
+    string the code uses does not."""
     h = hashlib.sha256()
     root = Path(__file__).resolve().parent
     for f in sorted(root.rglob("*.py")):
         h.update(str(f.relative_to(root)).encode())
-        h.update(f.read_bytes())
+        h.update(_code_of(f.read_text(encoding="utf-8")).encode())
     return h.hexdigest()
+
+
+def _code_of(source: str) -> str:
+    """The syntax tree of ``source`` without its docstrings (module, class, function), as
+    text: comments and docstrings do not change it."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            first = node.body[0] if node.body else None
+            doc = first.value if isinstance(first, ast.Expr) else None
+            if isinstance(doc, ast.Constant) and isinstance(doc.value, str):
+                node.body = node.body[1:] or [ast.Pass()]
+    return ast.dump(tree)
 
 
 def planner_options(scenario: Scenario) -> dict[str, Any]:

@@ -1135,7 +1135,9 @@ class Scenario:
     def segments_scenario(self, start: int, stop: int) -> Scenario:
         """The scenario of segments ``start`` to ``stop - 1`` (sequence ``[a, ..., b]`` of their
         waypoints; everything else, waypoints, robot, POIs, limits, planner settings, the same;
-        ``hash`` "": not a file).
+        ``hash`` "": not a file). A proper part of the sequence is never periodic, even when it
+        closes (a detour ``a -> b -> a``): a cycle's restriction to it need not return to its
+        first posture, so the part stays a relaxation of the cycle.
 
         Raises:
             IndexError: not ``0 <= start < stop <= len(segments)``.
@@ -1143,7 +1145,10 @@ class Scenario:
         if not 0 <= start < stop <= len(self.segments):
             raise IndexError(f"segments {start}..{stop - 1} of {len(self.segments)}")
         seq = [a for a, _ in self.segments[start:stop]] + [self.segments[stop - 1][1]]
-        task = self.spec.task.model_copy(update={"sequence": seq})
+        whole = (start, stop) == (0, len(self.segments))
+        task = self.spec.task.model_copy(
+            update={"sequence": seq, "periodic": self.spec.task.periodic and whole}
+        )
         spec = self.spec.model_copy(update={"task": task})
         return replace(
             self,

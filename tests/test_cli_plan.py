@@ -33,6 +33,16 @@ def test_plan_is_the_plan_compare_reuses(tmp_path: Path, capsys: pytest.CaptureF
     assert cached_plan(out, sc, "ocp") is None
 
 
+def test_the_planner_fingerprint_is_its_code_not_its_wording() -> None:
+    from planner.api import _code_of
+
+    code = 'def f(x):\n    """Doubles."""\n    return 2 * x  # twice\n'
+    reworded = 'def f(x):\n    """Twice x."""\n    # the double\n    return 2 * x\n'
+    assert _code_of(code) == _code_of(reworded)
+    assert _code_of(code) != _code_of(code.replace("2 * x", "3 * x"))
+    assert _code_of(code) != _code_of(code.replace("return 2 * x", "return '2 * x'"))
+
+
 def test_control_margin_changes_the_plan(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     times = {}
     for margin in ("0.05", "0"):

@@ -144,6 +144,7 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
     assert detour_blocks(load_scenario_dict(_small(task__sequence=[1, 2, 1]), "x")) == []
     sub = sc.segments_scenario(0, 2)
     assert sub.sequence == ["1", "2", "1"] and sub.segments == [("1", "2"), ("2", "1")]
+    assert not sub.is_cycle  # a part of the sequence, not a cycle of its own
     with pytest.raises(IndexError):
         sc.segments_scenario(2, 4)
     block, _ = plan_toppra(sub)
