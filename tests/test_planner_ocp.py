@@ -322,6 +322,10 @@ def test_a_cycle_returns_to_its_first_configuration(detour):
     np.testing.assert_allclose(plan.qd[-1], plan.qd[0], atol=1e-8)
     m = evaluate(cycle, plan)
     assert m.finished and m.unsafe_samples == 0 and m.limit_violations_total == 0
+    # the lower bound's cycle part (b), the no-safety optimum, is a cycle too
+    relaxed, _ = plan_ocp(cycle, safety=False, start_from=plan)
+    np.testing.assert_allclose(relaxed.q[-1], relaxed.q[0], atol=1e-8)
+    assert relaxed.t[-1] <= plan.t[-1] + 1e-9
     free = TaskOcp(once, OcpOptions.from_scenario(once))
     assert "periodic" not in [g.name for g in free.constraint_groups]
 
