@@ -150,7 +150,10 @@ class OcpOptions:
             exposed) within it, and a hidden face's motion is kept this far outside the cone.
         midpoints: Intermediate checks between the nodes (safety, cone, RCM; positions at
             the interval midpoints).
-        checks_per_interval: Check points per interval (at fractions j / (m + 1)).
+        checks_per_interval: Check points per interval (at fractions j / (m + 1)); the
+            default 1 (the midpoint) is chosen by measurement on every shipped scenario: the
+            checker's 1 ms grid finds no unsafe sample in their plans, and each check point
+            costs its lifted mass rows and their negative curvature (``bench_planner``).
         jerk_regularisation: Weight [s] of the squared acceleration steps.
         tol: IPOPT tolerance.
         verbose: IPOPT print level 5 (on stderr) instead of 0.
@@ -184,7 +187,7 @@ class OcpOptions:
     safety: bool = True
     grazing_cos: float = 0.05
     midpoints: bool = True
-    checks_per_interval: int = 3
+    checks_per_interval: int = 1
     jerk_regularisation: float = 1e-3
     tol: float = 1e-7
     verbose: bool = False
@@ -323,7 +326,11 @@ def ipopt_options(opt: OcpOptions) -> dict[str, Any]:
         "constr_viol_tol": 1e-9,
         "print_level": 0,  # progress: one line per start (planner.budget)
         "max_wall_time": float(opt.start_time_limit_s),
-        "mu_strategy": "adaptive",
+        # monotone (Fiacco-McCormick) from 1e-2, chosen by measurement with one check point
+        # per interval on every shipped scenario: the same optima as the adaptive rule at less
+        # CPU time (bench_planner's whole section compares them side by side)
+        "mu_strategy": "monotone",
+        "mu_init": 1e-2,
         "linear_solver": "mumps",
         "mumps_pivot_order": 2,  # AMF: faster KKT factorisations than MUMPS' automatic choice
         "nlp_scaling_method": "gradient-based",
