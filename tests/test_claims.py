@@ -1,11 +1,14 @@
-"""The claims table (issue 16): records, verdicts of the fast live claims, the committed
-``results/claims/`` against a fresh run, and a check fed bad data that must fail."""
+"""The claims table: records, verdicts of the fast live claims, the committed
+``results/claims/`` against a fresh run (within tolerances that another CPU's rounding stays
+inside), and a check fed bad data that must fail."""
 
 from __future__ import annotations
 
 import copy
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -57,14 +60,88 @@ def test_fig6_claim_is_judged_on_both_numbers(fast: dict) -> None:
     assert any("end" in c for c in names) and any("mean" in c for c in names)
 
 
+#: Below this magnitude a number is a rounding residual (claim 7's twist error of a sum of
+#: products of O(1) terms, about 1e-15): its digits depend on the CPU's instruction paths
+#: (FMA, SIMD width, the BLAS kernel numpy picks for it), e.g. 4.7e-15 written on one machine
+#: and 7.4e-15 computed on another. Only that it is a residual is compared: both below this,
+#: five orders of magnitude under the checks' 1e-9 thresholds.
+RESIDUAL = 1e-10
+#: Relative tolerance of every other number. The records keep 4 significant digits
+#: (``claims._round``), so two runs whose unrounded values differ at rounding level can still
+#: straddle a rounding boundary and differ by one unit of the 4th digit, at most 1e-3 of the
+#: value; 2e-3 allows that and nothing a changed computation would produce.
+REL = 2e-3
+
+
+def number_differences(committed: Any, fresh: Any, path: str = "") -> list[str]:
+    """Where ``fresh`` differs from ``committed`` beyond the tolerances above: structure,
+    keys, texts, booleans and integers exactly (a check's name, operator, threshold, its
+    verdict), floats within ``RESIDUAL`` / ``REL``. Empty when they agree."""
+    if isinstance(committed, dict) and isinstance(fresh, dict):
+        if committed.keys() != fresh.keys():
+            return [f"{path}: keys {sorted(committed)} != {sorted(fresh)}"]
+        out = []
+        for k in committed:
+            out += number_differences(committed[k], fresh[k], f"{path}.{k}")
+        return out
+    if isinstance(committed, list) and isinstance(fresh, list):
+        if len(committed) != len(fresh):
+            return [f"{path}: {len(committed)} items != {len(fresh)}"]
+        out = []
+        for i, (a, b) in enumerate(zip(committed, fresh, strict=True)):
+            out += number_differences(a, b, f"{path}[{i}]")
+        return out
+    numeric = all(
+        isinstance(x, int | float) and not isinstance(x, bool) for x in (committed, fresh)
+    )
+    if numeric and (isinstance(committed, float) or isinstance(fresh, float)):
+        a, b = float(committed), float(fresh)
+        if abs(a) < RESIDUAL and abs(b) < RESIDUAL:
+            return []
+        if math.isclose(a, b, rel_tol=REL, abs_tol=0.0):
+            return []
+        return [f"{path}: committed {a!r}, fresh {b!r} (tolerance {REL:g} relative)"]
+    if type(committed) is not type(fresh) or committed != fresh:
+        return [f"{path}: committed {committed!r}, fresh {fresh!r}"]
+    return []
+
+
 def test_committed_table_matches_a_fresh_run(fast: dict, committed: dict) -> None:
-    md = (COMMITTED / "claims.md").read_text()
+    """The fast claims computed now against the committed ``claims.json``: the same verdicts,
+    checks and numbers within the tolerances above (a committed number is one machine's)."""
     for cid, rec in fast.items():
         assert committed[cid]["verdict"] == rec["verdict"], cid
-        assert committed[cid]["numbers"] == rec["numbers"], cid
-        assert claims.markdown_row(rec) in md, f"claim {cid}: claims.md is stale: make claims"
-    for cid, rec in committed.items():
-        assert claims.markdown_row(rec) in md, cid
+        assert committed[cid]["computed"] == rec["computed"], cid
+        assert not number_differences(committed[cid]["numbers"], rec["numbers"], str(cid))
+
+
+def test_committed_table_is_the_committed_records() -> None:
+    """``claims.md`` is rendered from ``claims.json`` (both committed: compared exactly)."""
+    md = (COMMITTED / "claims.md").read_text()
+    for rec in json.loads((COMMITTED / "claims.json").read_text())["claims"]:
+        assert claims.markdown_row(rec) in md, f"claim {rec['id']}: claims.md is stale"
+
+
+def test_the_tolerant_comparison_fails_where_it_must(committed: dict) -> None:
+    """Rounding-level changes pass; a changed number, verdict or residual scale does not."""
+    numbers = committed[7]["numbers"]
+    noisy = copy.deepcopy(numbers)
+    noisy["max_twist_error"] = 7.383e-15  # another CPU's rounding residual
+    assert not number_differences(numbers, noisy)
+    grown = copy.deepcopy(numbers)
+    grown["max_twist_error"] = 1e-6  # no longer a rounding residual
+    assert number_differences(numbers, grown)
+    one = copy.deepcopy(committed[1]["numbers"])
+    one["minima_kg"][0] *= 1 + 1e-3  # one unit of the 4th digit: rounding
+    assert not number_differences(committed[1]["numbers"], one)
+    one["minima_kg"][0] *= 1 + 1e-2
+    assert number_differences(committed[1]["numbers"], one)
+    flipped = copy.deepcopy(committed[1]["numbers"])
+    flipped["checks"][0]["passed"] = not flipped["checks"][0]["passed"]
+    assert number_differences(committed[1]["numbers"], flipped)
+    counted = copy.deepcopy(committed[1]["numbers"])
+    counted["checks"][0]["value"] += 1  # an integer count: exact
+    assert number_differences(committed[1]["numbers"], counted)
 
 
 def test_committed_metrics_claims_read_the_current_scenario(committed: dict) -> None:

@@ -73,7 +73,13 @@ def test_committed_plans_pass_the_checker_again(path: Path) -> None:
         m = evaluate(sc, Plan.load(plan_path))
         c = committed[f"plan:{method}"]
         assert m.consistent and not sc.mismatch(Plan.load(plan_path).meta), plan_path
+        # The committed numbers are one machine's: the same Plan judged on another CPU rounds
+        # differently (the checker's M^-1, Jacobians and square roots, about 1e-15 relative);
+        # 1e-9 is far above that and far below anything a changed checker would move.
         for key in ("cycle_time_s", "max_speed_ratio"):
             assert getattr(m, key) == pytest.approx(c[key], rel=1e-9), (plan_path, key)
+        # Counts and verdicts exactly: every committed plan keeps its margins (largest speed
+        # ratio about 0.93, 0 samples over a limit), so no sample sits within rounding of a
+        # threshold, and a count that changes is a changed checker or plan.
         for key in ("unsafe_samples", "limit_violations_total", "finished", "verdict"):
             assert getattr(m, key) == c[key], (plan_path, key)
