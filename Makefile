@@ -9,14 +9,14 @@ DEMO_PLANS := results/pick_place_iiwa
 
 SCENARIOS := $(sort $(wildcard scenarios/*.yaml))
 
-.PHONY: demo results readme claims studies test bench lint venv clean
+.PHONY: demo results readme claims studies test bench lint docs venv clean
 
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[dev]"
+	$(PY) -m pip install --quiet -e ".[dev,docs]"
 	touch $(STAMP)
 
 # The demo: every controller on the pick-and-place of paper 1, report in results/demo/ (git-ignored:
@@ -57,10 +57,16 @@ test: $(STAMP)
 bench: $(STAMP)
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
+# The documentation site into site/ (mkdocs-material + mkdocstrings; --strict: a broken link or
+# reference fails the build). The CLI and scenario references, the results and benchmark pages
+# are generated at build time (safemotion_app/docsite.py); needs no network.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict --site-dir site
+
 lint: $(STAMP)
 	$(VENV)/bin/ruff check safemotion safemotion_app planner qpctrl tests bench
 	$(VENV)/bin/ruff format --check safemotion safemotion_app planner qpctrl tests bench
 	$(VENV)/bin/mypy
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache bench/out
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache bench/out site
