@@ -13,7 +13,8 @@ The closed loop is deterministic (checked: every run gives the same torques), so
 the same computation in every run; ``median_us``/``p99_us`` are the statistics of each step's
 minimum over ``REPEATS`` runs, which removes the preemptions by other processes on a shared
 machine but keeps every deterministic cost (restarts, searching cycles). ``raw_*`` pool all
-runs' samples unfiltered. Target (issue 3): median <= 150 us, p99 <= 500 us.
+runs' samples unfiltered. Target: median <= 150 us, p99 <= 500 us (a 1 kHz loop with room
+for the simulation).
 """
 
 from __future__ import annotations

@@ -4,24 +4,24 @@
 
 * whole cycle: ``plan_ocp`` of ``pick_place_iiwa`` and ``pick_place_panda`` as the CLI runs
   it (``planner.control_margin`` applied, build, guesses, the detours in parallel, then the
-  toppra and blocks starts in parallel, ``planner.solve.BLOCK_STARTS``): issue 14's 10 s
-  target;
+  toppra and blocks starts in parallel, ``planner.solve.BLOCK_STARTS``) against a
+  10 s target;
 * vs N: ``pick_place_iiwa`` (whole cycle) at N in (10, 20, 40, 80) (``--nodes``;
   ``--quick``: (8, 12)): the default N from the nominal start, each finer N from the last
   solution (exact on the finer grid), so that every N refines the same local optimum (from
   their own nominal starts, different N can end in different local optima, which is not
   discretisation error); the default N's discretisation error: its cycle time against the
-  finest N's (issue 14: within 0.5 %);
+  finest N's (target: within 0.5 %);
 * solvers: the whole cycle of ``pick_place_iiwa`` from the toppra start with IPOPT (TaskOcp's
   NLP, MUMPS, compiled derivatives) and with FATROP (the same NLP in stage order,
   :mod:`planner.stage_nlp`, CasADi's AD), both on the uniform grid (``interval_ratio`` 1),
   then IPOPT on the default free mesh: wall time, iterations, time per iteration, where it
   goes (linear algebra: IPOPT's time outside function evaluations, FATROP's search-direction
-  time; function evaluations) and the cycle time, side by side (issue 14, item 3);
+  time; function evaluations) and the cycle time, side by side;
 * floor: the whole-cycle NLP of both pick-and-place scenarios (control margin applied)
   started at its own optimum, the committed ``results/<scenario>/plan_ocp.npz`` on its own
   knots: no start can be closer, so its build time plus its IPOPT solve is what one start
-  costs at best (issue 14, item 3's 10 s); then the same NLP warm-started with that solve's
+  costs at best (against the 10 s target); then the same NLP warm-started with that solve's
   multipliers too (``warm_start_init_point``, ``mu_init`` 1e-9), which shows where the
   iterations go (finding the multipliers and re-centring, not the primal point);
 * vs DOF: a two-segment task (1->2->1) of the iiwa (7), the iiwa on a linear axis (8) and a

@@ -1,8 +1,8 @@
-"""Planner robustness against its start (issue 14, item 4): the whole-cycle OCP of a scenario
+"""Planner robustness against its start: the whole-cycle OCP of a scenario
 solved from its first start (toppra) and from copies of it with every joint position perturbed
 by ``--eps`` rad (seeded), as ``make_plan`` plans (the control margin applied). Records per
 start IPOPT's status, iterations, solve time and the cycle time, and the spread of the cycle
-times (issue 14: within 0.2 %, every start Solve_Succeeded). Saved as
+times (target: within 0.2 %, every start Solve_Succeeded). Saved as
 ``bench/out/bench_planner_starts.json``.
 
     .venv/bin/python bench/bench_planner_starts.py [SCENARIO] [--starts 5] [--eps 1e-6]

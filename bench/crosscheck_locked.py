@@ -1,5 +1,5 @@
 """Cross-check of the OCP against toppra: the OCP with its null space locked to the nominal
-joint path must reproduce toppra's time on that path within 2 % (issue 5, acceptance 3).
+joint path must reproduce toppra's time on that path within 2 %.
 
     .venv/bin/python bench/crosscheck_locked.py [SCENARIO] [--nodes N] [--samples M]
 

@@ -1,4 +1,4 @@
-"""The disturbance matrix of issue 18: the committed plans of a scenario tracked by the QP
+"""The disturbance matrix: the committed plans of a scenario tracked by the QP
 controller under disturbances the controller does not know, each Log judged by the checker.
 
 Disturbances (one at a time, on top of the scenario's friction and rotor inertia): payload

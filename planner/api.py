@@ -71,9 +71,9 @@ def with_control_margin(scenario: Scenario, margin: float) -> Scenario:
     """A copy of ``scenario`` planned with ``margin`` left to the tracking controller under
     every limit the controller holds as a hard constraint: v_max and a_max scaled by
     (1 − margin), and the safety curves too (the planner's speed margin m becomes
-    1 − (1 − m)(1 − margin)). Without the last, a plan at 0.98 of the safe speed left the QP
-    controller 1.5 % of headroom: on pick_place_iiwa its safe-speed row bound while it caught
-    up a lag in the sideways return 3→1, which then took 1.44 s instead of the planned 0.81 s.
+    1 − (1 − m)(1 − margin)). Without the last, a plan at nearly the safe speed left the QP
+    controller almost no headroom: on pick_place_iiwa its safe-speed row bound while it caught
+    up a lag in the sideways return 3→1, which then took far longer than planned.
     """
     robot = scenario.robot
     lim = robot.limits.replace(

@@ -7,13 +7,14 @@ One diverging start must not hold the plan: a start that IPOPT cannot bring home
   monitor);
 * ends when it diverges to non-finite iterates (cost or multipliers). Large multipliers are
   no test: in ``test_locked_null_space_reproduces_toppra`` they pass 1e19 for ~20 iterations
-  of a solve that then converges (measured), so a start whose dual infeasibility runs away
-  (``inf_du 2e13`` in issue 19) is ended by the patience below, not by a threshold;
+  of a solve that then converges, so a start whose dual infeasibility runs away (to
+  ``inf_du`` of order 1e13 while its cost stays finite) is ended by the patience below, not
+  by a threshold;
 * ends, once some start has converged after k iterations and t seconds, at
   ``planner.start_patience`` × k iterations (at least :data:`MIN_PATIENCE_ITERATIONS`) or
   × t seconds (at least :data:`MIN_PATIENCE_S`), whichever comes first. On the shipped
-  scenarios the slowest feasible start takes 3.2 × the iterations of the first (pick_place_panda:
-  298 against 94), hence the default 4.
+  scenarios the slowest feasible start takes a little over 3 × the iterations of the first,
+  hence the default 4 (``bench/bench_planner.py`` records every start's iterations).
 
 The caps are shared with the forked workers through shared memory written only by the parent
 (:class:`SharedCaps`); a worker's :class:`IterationMonitor` (CasADi's ``iteration_callback``)

@@ -40,11 +40,10 @@
 Every solve of (b)-(d) also starts from the planner's safe cycle (its restriction to the
 segment for (c), (d)), which is feasible for the relaxation: each relaxed optimum kept is at
 most the plan's own time, so no part of the bound is a worse local optimum than the plan it
-bounds. Why, measured on pick_place_panda: from its own two starts, segment 3->1 alone
-stopped at 0.486 s, started from the cycle's 3->1 it reached 0.446 s; the no-safety cycle
-reached 2.885 s from its own starts and 2.676 s from the safe plan. A local optimum of a
-relaxation is not a lower bound, and a bound built from such optima measured the plan against
-the wrong number.
+bounds. Why: on pick_place_panda, segment 3->1 alone and the no-safety cycle each stopped
+several percent higher from their own starts than started from the safe plan. A local optimum
+of a relaxation is not a lower bound, and a bound built from such optima measured the plan
+against the wrong number.
 The bounds stay what IPOPT finds: a local optimum of each relaxation, the lowest of its starts.
 
 ``lower_bound_s = max(a, b, c, d)``.

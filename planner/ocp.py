@@ -16,11 +16,10 @@ Free interval lengths: the intervals of segment i sum to ``T_i`` and each lies i
 variables and ``h_k = T_i / N`` (the uniform grid). Why: a time-optimal profile switches
 between the acceleration limits, the safety curve and the velocity limits several times per
 segment; on a uniform grid each switch falls inside an interval whose single acceleration
-must compromise, which cost pick_place_iiwa 1.2 % of its cycle at N = 20 against N = 40
-(the approach 1->2: 2.4 %). With free lengths the nodes move to the switches: from the
-same (toppra) start at N = 20, 4.493 s against the uniform grid's 4.560 s; the uniform grid
-at N = 40 (refined from the committed plan) reached 4.505 s (session 18, with the control
-margin; 0 unsafe samples at 1 ms). The bounds keep the grid from collapsing (an
+must compromise, so the cycle time depends on N more than it should. With free lengths the
+nodes move to the switches, and the default N comes closer to the finer grids' cycle time
+(``bench/bench_planner.py --sections N`` measures T against N on both meshes; ``compare``
+reports the default N's discretisation error). The bounds keep the grid from collapsing (an
 interval of length -> 0 is a degenerate node; a long one spaces the check points apart).
 
 Why piecewise-constant acceleration: it is the Plan artifact's own interpolation
@@ -702,9 +701,8 @@ class TaskOcp:
             hess, jac = self._compiled_derivatives(x, cost, rest, srcs, fr)
             solver_opts["hess_lag"], solver_opts["jac_g"] = hess, jac
             # IPOPT then calls only f, g and the cost gradient of the NLP itself: their MX
-            # graph runs about as fast as its expansion (+4 ms per call of g), and expanding it
-            # took 70 % of the build (pick_place_iiwa: 26 against 7 s under load, the same
-            # iterates; session 19, /tmp script)
+            # graph runs about as fast as its expansion, and expanding it took most of the
+            # build, for the same iterates (the build time is in bench/bench_planner.py)
             solver_opts["expand"] = False
         if opt.jit:
             solver_opts.update(

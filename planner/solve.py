@@ -395,10 +395,9 @@ def detour_blocks(scenario: Scenario) -> list[tuple[int, int]]:
     Why: at a detour's far waypoint (the pick) one posture serves the way there and the way
     back; solved from the whole cycle's starts, the posture is a compromise of the starts'
     branches. On pick_place_panda (as ``compare`` plans it, with the control margin) the
-    toppra start ended at 4.033 s, the minimum-mass start was stopped at 4.038 s, the two
-    detours alone took 1.462 and 1.460 s, and the cycle started from them 3.947 s
-    (``results/pick_place_panda/plan_ocp.npz``: ``meta["planner_stats"]``, ``starts`` and
-    ``blocks``).
+    cycle started from its two detours solved alone ends shorter than from either of the
+    whole cycle's own starts (``results/pick_place_panda/plan_ocp.npz``:
+    ``meta["planner_stats"]``, ``starts`` and ``blocks``, records each).
     """
     if (
         not scenario.spec.task.rest_at_waypoints
@@ -418,13 +417,11 @@ def detour_blocks(scenario: Scenario) -> list[tuple[int, int]]:
 
 BLOCK_STARTS = 1
 """Starts of each detour block alone, and the cycle's starts besides ``blocks`` (toppra's):
-the minimum-mass branches are left out where detour blocks exist. Why: they never won there
-and cost half the solve time. Measured in ``bench/bench_planner.py --sections whole``
-(session 19; sessions 15-18 agree): with the branches, pick_place_iiwa took 377 s and its
-toppra start won (min_mass +0.06 %); pick_place_panda took 416 s, its blocks start won and
-the cycle's min_mass start was stopped at T 7.90 s. Without them: 193 / 130 s, the same plans
-(T 4.4933 / 3.9199 s). The blocks themselves came out within 0.02 % (1.6234 against 1.6232 s,
-1.4479 against 1.4478 s). Without any solved block, the scenario's ``multistart`` holds."""
+the minimum-mass branches are left out where detour blocks exist. Why: on the shipped
+pick-and-place scenarios they never won there (the toppra or the blocks start did, to the
+same plans) and cost about half the whole cycle's solve time
+(``bench/bench_planner.py --sections whole`` measures both). Without any solved block, the
+scenario's ``multistart`` holds."""
 
 
 _BLOCKS: tuple[Scenario, dict[str, Any], bool] | None = None

@@ -1,4 +1,4 @@
-"""The OCP of :class:`planner.ocp.TaskOcp` in stage order, for FATROP (issue 14, item 3).
+"""The OCP of :class:`planner.ocp.TaskOcp` in stage order, for FATROP (``planner.solver``).
 
 FATROP (``nlpsol(..., "fatrop")``, shipped with CasADi) is an interior-point solver that
 factorises the KKT system of an optimal-control problem by a Riccati recursion over its

@@ -20,7 +20,7 @@ class NoSolutionError(SafemotionError):
 
 class IKError(SafemotionError):
     """Inverse kinematics found no configuration that puts a frame at a pose. A waypoint out
-    of reach is invalid input (issue 19): the command line exits 2, like any other
+    of reach is invalid input: the command line exits 2, like any other
     :class:`SafemotionError` that is not a :class:`NoSolutionError`."""
 
 

@@ -1,4 +1,5 @@
-"""The papers' claims, each checked by the library and returned as one record (issue 16).
+"""The papers' claims, each checked by the library and returned as one record
+(``safemotion reproduce``).
 
 One function per claim; each returns a record ``{id, paper, section, statement, computed,
 numbers, verdict, reason}``:

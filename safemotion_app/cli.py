@@ -306,7 +306,8 @@ def cmd_massmap(args: argparse.Namespace) -> int:
     )
     # the POI's safe speed in direction u at the nominal posture (the waypoint's IK solution)
     # and at the self-motion's reachable minimum of m_u: the speed range that null-space
-    # motion can open at this waypoint (paper 1's idea; issue 16's Fig. 5 rule uses it)
+    # motion can open at this waypoint (paper 1's idea; paper1_fig5_iiwa's nominal-speed rule
+    # uses it)
     _, R_poi = robot.frame_pose(q0, poi.frame)
     m_nominal = reflected_mass(robot, q0, poi.frame, u, with_armature=sc.with_armature)
     m_reach = sm.m_u[sm.reachable]

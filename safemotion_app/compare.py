@@ -1,4 +1,4 @@
-"""The comparison of issue 7: every controller on the same scenario, judged by the checker.
+"""The comparison: every controller on the same scenario, judged by the checker.
 
 Controllers (labels used in tables, files and figures):
 

@@ -1,4 +1,4 @@
-"""Waypoint reachability, checked by every command before any work (issue 19).
+"""Waypoint reachability, checked by every command before any work.
 
 A waypoint the robot cannot reach is invalid input (exit 2), like a value out of its range:
 the file states a task this robot cannot be given. The loader runs no inverse kinematics (it

@@ -1,4 +1,4 @@
-"""The 3D view of every run: one self-contained HTML file (issue 17, item 2).
+"""The 3D view of every run: one self-contained HTML file (``safemotion view``).
 
 :func:`build_view_html` turns a scenario and its artifacts (Plans and Logs, any mix) into one
 HTML page that opens offline (``file://``, no network): the robot of each run is animated

@@ -1,4 +1,4 @@
-# Curve sensitivity (issue 15, study 3): paper 1's pick and place with the edge curve's energy
+# Curve sensitivity: paper 1's pick and place with the edge curve's energy
 # limit E_max from 0.1 to 1.0 J. The scenario's curve (Kirschner et al.'s edge contact on an
 # unconstrained upper arm / torso, E_max = 0.2 J, m_H = 40 kg) is replaced by the same
 # transfer-energy curve with E_max as a parameter ({type: energy}: identical at 0.2 J), then

@@ -1,4 +1,4 @@
-# Where the null space pays (issue 15, study 1): the pick pose of paper 1's pick and place moved
+# Where the null space pays: the pick pose of paper 1's pick and place moved
 # over the table, for the Panda. Per position: the cycle time of the OCP (which chooses the
 # postures, null space included) against toppra (the nominal path, null space held), and the
 # reflected mass over the self-motion at the pick pose, in the direction the arm arrives

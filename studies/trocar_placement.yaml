@@ -1,4 +1,4 @@
-# Trocar placement (issue 15, study 2): paper 2's trocar task on the UR5 with shaft and wrist,
+# Trocar placement: paper 2's trocar task on the UR5 with shaft and wrist,
 # moved as a whole (trocar, every waypoint and the tissue surface shifted together) over a
 # 5 x 5 grid in the vertical plane of the task (x forward, z up; the task lies in the plane
 # y = y_trocar, which the shift keeps). Per placement: feasible or not (the IK through the

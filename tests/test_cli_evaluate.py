@@ -1,5 +1,5 @@
 """``safemotion evaluate`` on Plans and CSV trajectories, and ``track`` refusing a plan made
-for another scenario (issue 13, items 5 and 9)."""
+for another scenario."""
 
 from __future__ import annotations
 

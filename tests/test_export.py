@@ -1,4 +1,4 @@
-"""``safemotion export`` (issue 17, item 3): a Plan as CSV, JSON and ROS 2 YAML, each read
+"""``safemotion export``: a Plan as CSV, JSON and ROS 2 YAML, each read
 back and compared with the Plan at its samples; a plan the checker does not call safe is
 refused without ``--force``; bad rates and outputs exit 2 and write nothing."""
 

@@ -1,4 +1,4 @@
-"""Issue 18, "Inputs": inputs that crashed or hung exit with one message and a documented code.
+"""Hardening of the inputs: inputs that crashed or hung exit with one message and a documented code.
 
 Each case is the shipped ``pick_place_iiwa`` with one change, run as a user runs it
 (``safemotion_app.cli.main``): 0 done, 1 no solution, 2 invalid input, 130 interrupted.
@@ -306,7 +306,7 @@ def test_ik_error_names_the_waypoint(unreachable: Path) -> None:
     sc = load_scenario(unreachable)  # valid: reachability is not a schema matter
     with pytest.raises(IKError) as info:
         sc.waypoint_configuration("2")
-    # invalid input (issue 19: exit 2), not a failed optimisation
+    # invalid input (exit 2), not a failed optimisation
     assert isinstance(info.value, SafemotionError)
     assert not isinstance(info.value, NoSolutionError)
     msg = str(info.value)

@@ -1,4 +1,4 @@
-"""Hardening of the command line's outputs (issues 18 "Outputs" and 19 "Command line").
+"""Hardening of the command line's outputs: where and how every command writes.
 
 Every test is small and fast (< 5 s): no OCP is solved; slow parts are monkeypatched.
 """

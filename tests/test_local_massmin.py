@@ -1,5 +1,5 @@
 """Goal search (paper 1, eq. 13-15): one test per joint-limit case of Fig. 3, on constructed
-situations; and the friction experiment of sec. III-A/B (acceptance 5 of issue 3)."""
+situations; and the friction experiment of sec. III-A/B."""
 
 from __future__ import annotations
 

@@ -498,7 +498,7 @@ def test_runtime_15000_samples() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# The checker cannot be fooled (issue 13): each artifact below is built to mislead it
+# The checker cannot be fooled: each artifact below is built to mislead it
 # --------------------------------------------------------------------------------------
 
 SHIPPED = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"

@@ -84,8 +84,8 @@ def test_locked_null_space_reproduces_toppra(small):
     point (0.84 s), N = 40 agreed to 1e-4 in 48 s (bench/crosscheck_locked.py, README)."""
     paths = tuple(nominal_paths(small, 10))
     _, tst = plan_toppra(small, samples=10)
-    # CasADi's own derivatives (compiled=False): on this locked NLP they solve in 53 s against
-    # 135 s with the compiled ones (measured in session 13, both from a warm C cache)
+    # CasADi's own derivatives (compiled=False): on this locked NLP they solve faster than
+    # the compiled ones (both from a warm C cache)
     opt = OcpOptions.from_scenario(
         small,
         nodes_per_segment=24,

@@ -180,7 +180,7 @@ def _cos_direction(c: float) -> np.ndarray:
     ],
 )
 def test_exposure_cone_at_small_angles(angle_deg: float, checker: bool, controller: bool) -> None:
-    """Issue 19: the exposure rule is a cone (85° by default), not a knife edge at cos = 0; the
+    """The exposure rule is a cone (85° by default), not a knife edge at cos = 0; the
     checker (``exposed``, ``safe_speed``), the controller (``poi_safe_speed`` with its grazing
     margin, the rule the compiled step uses too) agree on it and the controller is the stricter."""
     from qpctrl.wbc.step import NUMPY, PoiData, poi_safe_speed

@@ -81,8 +81,8 @@ def test_csv_loads_in_pandas(short_comparison: Comparison, tmp_path: Path) -> No
 
 def test_metrics_json_never_meets_a_non_finite_number() -> None:
     """A kinematic bound whose self-motion could not be traced records an unbounded safe speed
-    (inf); metrics.json writes it as null instead of failing the whole comparison (seen on
-    issue 19's Panda task: compare ran 4 minutes, then json.dumps raised)."""
+    (inf); metrics.json writes it as null instead of failing the whole comparison (seen on a
+    new user's Panda task: compare ran for minutes, then json.dumps raised)."""
     import json
 
     import numpy as np

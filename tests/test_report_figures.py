@@ -1,4 +1,4 @@
-"""Issue 19, reports and figures: the report's violation columns (every kind, per controller),
+"""Reports and figures: the report's violation columns (every kind, per controller),
 Fig. 5's segment boundaries from each run's own segments, deadline misses of the controller
 step, and no RuntimeWarning from the safety curves at m = 0. Small fake Logs or committed
 data; each test well under 5 s."""

@@ -1,4 +1,4 @@
-"""Studies on Dask distributed (issue 15), with real clusters (no mock): a 4-point toppra study
+"""Studies on Dask distributed, with real clusters (no mock): a 4-point toppra study
 end to end and again without work, a worker killed mid-task, infeasible and invalid points, a
 bad study file, and a scheduler started separately (``dask scheduler`` + ``dask worker``)."""
 

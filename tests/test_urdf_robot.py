@@ -1,4 +1,4 @@
-"""Robots described in the scenario file (issue 17, item 1): ``robot: {urdf: ...}`` and
+"""Robots described in the scenario file: ``robot: {urdf: ...}`` and
 ``robot: {example_robot_data: ...}``, built with no case of their own in the code.
 
 The robots here are outside the catalogue: ``tests/data/arm7.urdf`` (a hand-written 7-joint

@@ -1,4 +1,4 @@
-"""``safemotion view`` (issue 17, item 2): the 3D view of every run as one HTML file.
+"""``safemotion view``: the 3D view of every run as one HTML file.
 
 Without a browser: the robots' drawings (meshes where the URDF has them, cylinders where
 not), the page's data (frames at the requested rate, the checker's ratio per frame, a spike

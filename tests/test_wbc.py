@@ -410,10 +410,9 @@ def test_the_safe_stop_holds_an_arm_with_a_heavy_unknown_payload() -> None:
 
 
 def test_safe_speed_rows_hold_under_a_curve_scaled_by_a_tenth() -> None:
-    """Issue 18: with the edge curve scaled by 0.1 (v_safe ≈ 0.03 m/s), tracking the safe
-    toppra plan of the downward move gave 6 unsafe samples; the controller's safe-speed rows
-    must hold whatever the plan does (measured on the whole cycle with ×0.1 and ×0.01 in
-    session 13: 0 unsafe samples)."""
+    """With the edge curve scaled by 0.1 (v_safe ≈ 0.03 m/s) the safe toppra plan of the
+    downward move is unsafe for the scaled curve; the controller's safe-speed rows must hold
+    whatever the plan does (on the whole cycle too, with ×0.1 and ×0.01: 0 unsafe samples)."""
     import yaml
 
     from planner.toppra_baseline import plan_toppra
@@ -447,7 +446,7 @@ def _declared_payload_scenario(declared: float, carried: float) -> Scenario:
 
 
 def test_a_declared_payload_keeps_a_heavier_robot_safe_and_an_excess_stops_it() -> None:
-    """Issue 18's payload target. With task.payload_kg = 2 the planner and the controller model
+    """The payload target. With task.payload_kg = 2 the planner and the controller model
     the heaviest load: a robot carrying 2 kg it does not otherwise know moves safely and
     finishes (undeclared, 2 kg gave 2168 unsafe samples over the cycle). Carrying 5 kg the
     excess-load monitor reads more than the declared load and stops the arm, declared in the

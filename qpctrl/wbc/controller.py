@@ -132,27 +132,27 @@ class WBCGains:
     # torque limits stay hard): the controller's bound is this factor times a_max
     acceleration_scale: float = 3.0
     # s, the disturbance-torque observer's filter (0: off). It also carries the rotor inertia
-    # the model does not know (armature · q̈, fed back one step late). On the iiwa's joint7
-    # (armature 0.05 against ~0.002 kg m² link inertia) a 2 ms filter let the realised q̈ lag
-    # the command by ~0.1 s and the 6-D pose loop oscillated on joint7: pick_place_iiwa ocp+qp
-    # went 87 samples over its velocity limit (4.6 mm tracking error); with 0.5 ms, 0 samples
-    # and 0.40 mm. Of 2, 1, 0.5 and 0.2 ms, every tracked run of results/ tracks better the
-    # shorter the filter (also with 0.1 mrad joint noise); 0.5 ms keeps some filtering.
+    # the model does not know (armature · q̈, fed back one step late). On a joint whose rotor
+    # inertia dwarfs its link inertia (the iiwa's joint7) a slow filter lets the realised q̈
+    # lag the command and the 6-D pose loop oscillates on that joint, over its velocity limit
+    # on pick_place_iiwa; the tracked runs of results/ track better the shorter the filter
+    # (also with joint noise), and 0.5 ms keeps some filtering.
     observer_time_constant: float = 0.0005
     # the controller's dynamics include the rotor inertia (armature) the catalogue lists for
     # the robot, as an industrial controller knows its motors (run_tracking sets it when the
     # simulated robot has them, simulation.armature); the reflected mass stays link-side
     # (paper 1, footnote 1) unless the scenario says with_armature. Without it the observer
-    # alone carried armature · q̈ (one step late): tracking pick_place_iiwa's OCP plan of
-    # session 13 (joints 1 and 7 at 0.95 of v_max on the sideways moves) the arm lagged by
-    # 0.03 rad, passed waypoint 3 5 mm off and went 0.18 rad/s over joint 7's velocity limit.
+    # alone carried armature · q̈ (one step late): tracking an OCP plan with joints near
+    # v_max (pick_place_iiwa's sideways moves) the arm lagged, passed a waypoint millimetres
+    # off and went over joint 7's velocity limit.
     model_armature: bool = False
     observer_limit: float = 0.3  # fraction of tau_max the observer may compensate
     recovery_deceleration: float = 5.0  # m/s², POI deceleration asked for above the limit
     # the mass task's gradient ∇m_u is recomputed every this many steps (10: 100 Hz, against
     # a null-space posture loop of ~3 Hz) and held in between; the safety rows use this
     # step's m_u at every step. On pick_place_iiwa (w_mass = 1) 10 instead of 1 changes the
-    # mean reflected mass by 0.04 % and neither the cycle time nor the tracking error.
+    # mean reflected mass by a small fraction of a percent, the cycle time and the tracking
+    # error not at all.
     mass_gradient_period: int = 10
     grazing_cos: float = 0.05  # faces within ~3° outside their exposure cone count as exposed
     safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the

@@ -99,7 +99,7 @@ def run_tracking(
             "p99": float(np.percentile(us, 99)),
             "max": float(us.max()),
         },
-        # steps whose measured computation time exceeds the control period (issue 19)
+        # steps whose measured computation time exceeds the control period
         "deadline_misses": {
             "count": int(np.count_nonzero(us > period_us)),
             "steps": int(us.size),

@@ -249,7 +249,7 @@ class SafetyCurve(ABC):
         if ops.kind == "casadi":
             return ops.finish(self._v(ops.prepare(m), ops))
         # 1/m at m = 0 is inf by IEEE arithmetic and v_safe(0) = inf is the curve's value
-        # there (a massless point limits nothing): no RuntimeWarning for it (issue 19).
+        # there (a massless point limits nothing): no RuntimeWarning for it.
         with np.errstate(divide="ignore"):
             return ops.finish(self._v(ops.prepare(m), ops))
 

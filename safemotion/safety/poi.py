@@ -7,7 +7,7 @@ lies inside its cone, within ``cone_deg`` of the face's world axis -- only then 
 driven into a human. The safe speed of the POI is the minimum of the exposed faces' curves at
 the reflected mass in the direction of motion, and ``+inf`` if no face is exposed.
 
-The exposure cone (issue 19). A knife edge at 90° (exposed for any cosine > 0) counted a
+The exposure cone. A knife edge at 90° (exposed for any cosine > 0) counted a
 sideways move that deviates by 0.001° toward the face's axis as a motion *into* the human with
 the face's curve, although the face then approaches at 1.7e-5 of the speed: the checker and
 the plans disagreed with the scenario's words ("not exposed on the horizontal moves") by

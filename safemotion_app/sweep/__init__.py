@@ -1,6 +1,6 @@
 """Studies: a base scenario swept over a grid (or random samples) of its fields, every point
 and method run as one task on Dask distributed, one record per task, a tidy table, figures
-and a report (``safemotion sweep``; issue 15).
+and a report (``safemotion sweep``).
 
 * :mod:`~safemotion_app.sweep.study`: the study file (schema, validation, expansion);
 * :mod:`~safemotion_app.sweep.tasks`: the work of one (point, method), run on a worker;

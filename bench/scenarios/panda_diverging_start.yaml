@@ -1,13 +1,13 @@
-# Issue 19's new-user scenario: a copy of pick_place_panda.yaml with other waypoints and
-# sequence 3-1-2-1-3-4-3, whose minimum-mass OCP start diverged (inf_du 2e13) and held the
-# planner for 58 minutes before the per-start budget (planner/budget.py). Timed by
-#   time .venv/bin/safemotion compare bench/scenarios/panda_custom_issue19.yaml --out /tmp/x
-# (acceptance: under 5 minutes with the default options). Not a shipped scenario.
+# A new user's scenario: a copy of pick_place_panda.yaml with other waypoints and sequence
+# 3-1-2-1-3-4-3, whose minimum-mass OCP start diverges (inf_du runs away) and held the planner
+# for most of an hour before the per-start budget (planner/budget.py). Timed by
+#   time .venv/bin/safemotion compare bench/scenarios/panda_diverging_start.yaml --out /tmp/x
+# (target: under 5 minutes with the default options). Not a shipped scenario.
 # Pick and place on a Franka Panda: the task of scenarios/pick_place_iiwa.yaml (paper 1,
 # sec. IV, Fig. 4-5) on the panda of the catalogue. Fields: see safemotion/scenario.py.
-name: panda_custom_issue19
+name: panda_diverging_start
 description: >-
-  Issue 19's new-user Panda task: pick_place_panda with waypoints at (0.50, 0.28, 0.10-0.40)
+  A new user's Panda task: pick_place_panda with waypoints at (0.50, 0.28, 0.10-0.40)
   and (0.65, -0.20, 0.25-0.45) visited 3-1-2-1-3-4-3.
 seed: 0
 
