@@ -1,4 +1,4 @@
-# Paper 1's Fig. 5 in the set-up where its finding can show (issue 16): the pick and place of
+# Paper 1's Fig. 5 in the set-up where its finding can show: the pick and place of
 # scenarios/pick_place_iiwa.yaml (robot, tool, curve, waypoints, sequence: unchanged), with the
 # nominal speed chosen by a rule stated in advance instead of a shifted curve.
 #

@@ -88,7 +88,7 @@ simulation:
     stiffness: 500.0             # N/m
     damping: 5.0                 # N s/m
 
-# OCP sizing for the trocar (issue 5). nodes_per_segment 8: the joint path between nodes must
+# OCP sizing for the trocar. nodes_per_segment 8: the joint path between nodes must
 # stay within 5 um of the trocar; a chord of the trocar-consistent path leaves it by 0.43 mm
 # (N = 4), 0.12 mm (8), 0.06 mm (12) on the 7-8 cm entry/retraction lines, so N = 4 leaves
 # IPOPT a large repair; 8 keeps the NLP at ~140 nodes. max_iter 3000: the guess moves at the
@@ -98,6 +98,5 @@ simulation:
 # reflects 0.04-0.1 kg and toppra reaches only half its safe speed: no low-mass branch pays.
 # interval_ratio 1: the uniform grid. The free interval lengths (the default) buy nothing
 # here (the curve does not bind; the OCP is at its no-safety bound, 1.000), and on
-# rcm_panda IPOPT ran into the 600 s start limit with them (393 iterations, session 18;
-# 345 iterations to Solve_Succeeded on the uniform grid).
+# rcm_panda IPOPT ran into the 600 s start limit with them (on the uniform grid it converges).
 planner: {max_iter: 3000, nodes_per_segment: 8, multistart: 1, interval_ratio: 1}
