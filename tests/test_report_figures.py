@@ -261,7 +261,10 @@ def test_active_limits_say_which_poi_binds_with_several_pois() -> None:
     per_poi = poi_segment_ratios(comp, plan, m["segments"])
     for seg in m["segments"]:
         assert set(per_poi[seg["name"]]) == {p.name for p in sc.pois}
-        assert max(per_poi[seg["name"]].values()) == pytest.approx(seg["utilisation"]["safety"])
+        # the committed utilisation is one machine's checker run: the same plan judged here
+        # differs at rounding level (about 1e-15 relative); 1e-6 is far above that
+        committed = seg["utilisation"]["safety"]
+        assert max(per_poi[seg["name"]].values()) == pytest.approx(committed, rel=1e-6)
     lines = _utilisation_table({"controllers": {"plan:ocp": m}}, sc.segment_names(), comp)
     row = next(line for line in lines if line.startswith("| plan:ocp |"))
     cells = [c.strip() for c in row.strip("|").split("|")][1:]

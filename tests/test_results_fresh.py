@@ -53,6 +53,12 @@ def test_fresh_nominal_run_reproduces_committed_metrics() -> None:
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     fresh = evaluate(sc, run_local(sc, "nominal"))
     committed = _committed("pick_place_iiwa")["controllers"]["nominal"]
+    # A closed-loop simulation of several seconds carries another CPU's rounding (about 1e-15
+    # per step) into every later state, so the committed run is matched within what such
+    # drift can move, not bit for bit: the cycle time by two 1 ms samples (the sample at
+    # which a waypoint counts as reached can shift by one at each end), the unsafe count by
+    # 2 % (samples within rounding of the curve flip), ratios and masses by 1e-3 relative.
+    # A changed controller or checker moves these by far more.
     assert fresh.cycle_time_s == pytest.approx(committed["cycle_time_s"], abs=2e-3)
     assert fresh.unsafe_samples == pytest.approx(committed["unsafe_samples"], rel=0.02, abs=5)
     assert fresh.max_speed_ratio == pytest.approx(committed["max_speed_ratio"], rel=1e-3)
