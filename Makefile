@@ -43,7 +43,7 @@ claims: $(STAMP)
 	$(VENV)/bin/safemotion reproduce
 
 # Run the shipped parameter studies on Dask (results/<study>/: records, table, figures,
-# report.md); long: hours on this 2-core machine at full size (README: Studies). Resumable.
+# report.md); long: hours on this 2-core machine at full size (docs: Studies). Resumable.
 STUDIES := $(sort $(wildcard studies/*.yaml))
 studies: $(STAMP)
 	@for f in $(STUDIES); do echo "== $$f"; $(VENV)/bin/safemotion sweep $$f --workers 1 || exit 1; done

@@ -7,9 +7,10 @@
                             [--json] [--out PNG] [--grid]
 
 and, one module each in :mod:`safemotion_app.commands`: ``plan``, ``track``, ``evaluate``,
-``local``, ``rcm``, ``compare`` (see the README's command-line reference).
+``local``, ``rcm``, ``compare`` (the documentation's command-line reference is generated
+from these parsers).
 
-Exit codes, one convention for every command (the README's command-line reference):
+Exit codes, one convention for every command:
 
 * 0: done;
 * 1: the problem has no solution (:class:`~safemotion.exceptions.NoSolutionError`: an

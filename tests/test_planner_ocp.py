@@ -81,7 +81,7 @@ def test_locked_null_space_reproduces_toppra(small):
     """The OCP restricted to toppra's joint path finds toppra's time within 2 % (measured
     0.4915 s vs 0.4869 s). The locked formulation is fragile on this short segment: with 20 IK
     samples and N = 16 IPOPT stopped in Error_In_Step_Computation, with N = 24 at a worse
-    point (0.84 s), N = 40 agreed to 1e-4 in 48 s (bench/crosscheck_locked.py, README)."""
+    point (0.84 s), N = 40 agreed to 1e-4 in 48 s (bench/crosscheck_locked.py)."""
     paths = tuple(nominal_paths(small, 10))
     _, tst = plan_toppra(small, samples=10)
     # CasADi's own derivatives (compiled=False): on this locked NLP they solve faster than

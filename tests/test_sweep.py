@@ -249,8 +249,8 @@ def _free_port() -> int:
 
 @pytest.fixture
 def scheduler(tmp_path: Path) -> Any:
-    """``dask scheduler`` and one ``dask worker`` (non-daemonic, as the README says), started
-    as separate processes from the venv's bin and torn down after the test."""
+    """``dask scheduler`` and one ``dask worker`` (non-daemonic, as the studies page says),
+    started as separate processes from the venv's bin and torn down after the test."""
     from distributed import Client
 
     port = _free_port()
