@@ -2,8 +2,8 @@
 # (Mansfeld et al., "Improving the performance of biomechanically safe velocity control for
 # redundant robots through reflected mass minimization", Fig. 4-5).
 #
-# This file is the annotated example of the README's scenario reference; every field is
-# documented in safemotion/scenario.py. Units: SI and radians, world z up.
+# This file is the annotated example of the scenario reference (the documentation site's
+# Scenario fields page, generated from the schema). Units: SI and radians, world z up.
 # Validate it (reads only, writes nothing):
 #   python -c "from safemotion.scenario import load_scenario as l; l('scenarios/pick_place_iiwa.yaml')"
 
@@ -54,7 +54,7 @@ curves:
 # Points of interest: robot points that may hit a person. A face is "exposed" when the point
 # moves inside its exposure cone: within cone_deg (default 85) of the face's axis, given in the
 # POI frame; only exposed faces limit the speed. A motion outside the cone approaches with less
-# than cos(85 deg) = 8.7 % of its speed along the axis (README: "The exposure cone").
+# than cos(85 deg) = 8.7 % of its speed along the axis (docs: "The exposure cone").
 pois:
   - name: gripper_tip
     frame: tcp                     # a frame of the robot; the point is its origin
