@@ -11,6 +11,8 @@
 * ``results.md``: the results tables of ``results/*/metrics.json``
   (:mod:`safemotion_app.readme`'s tables) and the claims table;
 * ``benchmarks.md``: the JSON of ``bench/out/*.json`` (``make bench``), or that there is none;
+* ``api/*.md``: one page per package with every module of it (mkdocstrings renders their
+  docstrings), so a new module appears by itself;
 * ``architecture.md`` and ``changelog.md``: ``CONTRIBUTING.md`` and ``CHANGELOG.md``;
 * the studies' figures from ``results/<study>/``, so the studies page can show them.
 
@@ -506,6 +508,63 @@ def _file_page(name: str, title: str) -> Any:
     return page
 
 
+#: The API pages: (page, package, title, introduction).
+API_PAGES: tuple[tuple[str, str, str, str], ...] = (
+    (
+        "api/kernel.md",
+        "safemotion",
+        "Kernel API",
+        "The kernel: robots and their three backends, reflected mass, self-motion, safety "
+        "curves and POIs, RCM kinematics, the scenario schema, the artifacts and the checker.",
+    ),
+    (
+        "api/planner.md",
+        "planner",
+        "Planner API",
+        "The offline planner: the OCP, its constraint groups, the toppra baseline, the lower "
+        "bound and the starts. `planner.api` is the one entry point the application uses.",
+    ),
+    (
+        "api/qpctrl.md",
+        "qpctrl",
+        "Controllers API",
+        "The online side: the QP whole-body controller, paper 1's local scheme, paper 2's RCM "
+        "controllers and the MuJoCo simulation, each scheme with one `run(scenario, ...)`.",
+    ),
+    (
+        "api/app.md",
+        "safemotion_app",
+        "Application API",
+        "The application layer: the command line, the comparison, the reports, the studies "
+        "and the 3D view.",
+    ),
+)
+
+
+def package_modules(package: str) -> list[str]:
+    """Every module of ``package`` (sub-packages included, depth first, private ones left
+    out), found on disk without importing any."""
+    root = ROOT / package
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if any(p.startswith("_") for p in parts):
+            continue
+        found.append(".".join(parts))
+    return sorted(found, key=lambda m: (m.split("."), m))
+
+
+def api_page(package: str, title: str, intro: str) -> str:
+    """One package's API reference: every module's docstring and public members."""
+    out = [f"# {title} (`{package}`)", "", GENERATED_NOTE, intro + " Generated from the "
+           "docstrings; every module of the package, found on disk.", ""]  # fmt: skip
+    for module in package_modules(package):
+        out += [f"::: {module}", ""]
+    return "\n".join(out)
+
+
 PAGE_FUNCTIONS = {
     "reference/cli.md": cli_reference,
     "reference/scenario.md": scenario_reference,
@@ -514,6 +573,8 @@ PAGE_FUNCTIONS = {
     "architecture.md": _file_page("CONTRIBUTING.md", "Architecture"),
     "changelog.md": _file_page("CHANGELOG.md", "Changelog"),
 }
+for _page, _package, _title, _intro in API_PAGES:
+    PAGE_FUNCTIONS[_page] = lambda p=_package, t=_title, i=_intro: api_page(p, t, i)
 
 #: Studies whose figures the studies page shows (``results/<study>/fig_*.png``).
 STUDY_FIGURES = (

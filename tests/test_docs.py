@@ -132,3 +132,21 @@ def test_the_results_page_is_the_committed_results() -> None:
     assert readme.results_table(results) in page
     assert readme.planner_table(results) in page
     assert "## The papers' claims" in page
+
+
+@pytest.mark.parametrize("package", ["safemotion", "planner", "qpctrl", "safemotion_app"])
+def test_every_module_is_in_the_api_reference(package: str) -> None:
+    """The API pages list every public module found by importing the package's tree, so a new
+    module is documented without editing a page."""
+    import importlib
+    import pkgutil
+
+    pkg = importlib.import_module(package)
+    walked = {package} | {
+        name
+        for _, name, _ in pkgutil.walk_packages(pkg.__path__, package + ".")
+        if not any(part.startswith("_") for part in name.split("."))
+    }
+    (page,) = [docsite.api_page(p, t, i) for _, p, t, i in docsite.API_PAGES if p == package]
+    listed = {line.removeprefix("::: ") for line in page.splitlines() if line.startswith(":::")}
+    assert listed == walked
