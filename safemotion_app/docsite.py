@@ -431,8 +431,35 @@ def results_page(root: Path = ROOT) -> str:
     return "\n".join(out) + "\n"
 
 
+#: At most this many plain values per benchmark on the page (the JSON has them all).
+MAX_BENCH_VALUES = 300
+
+#: Keys whose value names a list item better than its index.
+_ITEM_NAMES = ("name", "scenario", "label", "robot", "method", "section")
+
+
+def _item_label(item: Any, i: int) -> str:
+    if isinstance(item, dict):
+        named = [str(item[k]) for k in _ITEM_NAMES if isinstance(item.get(k), str | int)]
+        if named:
+            return "[" + ", ".join(named[:2]) + "]"
+    return f"[{i}]"
+
+
 def _bench_rows(value: Any, path: str, rows: list[list[str]], scalars: list[str]) -> None:
-    if isinstance(value, dict) and "median_us" in value:
+    """Timing records (``median_us``...) as table rows, other values as ``path | value``;
+    list items by their name where they have one, else by index."""
+    if isinstance(value, list):
+        if all(isinstance(v, float | int) and not isinstance(v, bool) for v in value):
+            shown = ", ".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in value[:8])
+            if len(value) > 8:
+                shown += f", ... ({len(value)} values)"
+            if len(scalars) < MAX_BENCH_VALUES:
+                scalars.append(f"| `{path}` | [{shown}] |")
+            return
+        for i, item in enumerate(value):
+            _bench_rows(item, path + _item_label(item, i), rows, scalars)
+    elif isinstance(value, dict) and "median_us" in value:
         rows.append(
             [
                 path,
@@ -445,9 +472,9 @@ def _bench_rows(value: Any, path: str, rows: list[list[str]], scalars: list[str]
     elif isinstance(value, dict):
         for k, v in value.items():
             _bench_rows(v, f"{path}.{k}" if path else str(k), rows, scalars)
-    elif isinstance(value, float | int | str | bool) and len(scalars) < 200:
+    elif isinstance(value, float | int | str | bool) and len(scalars) < MAX_BENCH_VALUES:
         shown = f"{value:.6g}" if isinstance(value, float) else str(value)
-        scalars.append(f"| `{path}` | {shown} |")
+        scalars.append(f"| `{path}` | {shown.replace('|', chr(92) + '|')} |")
 
 
 def benchmarks_page(root: Path = ROOT) -> str:

@@ -122,6 +122,12 @@ def test_the_benchmark_page_says_when_there_is_none(tmp_path: Path) -> None:
     page = docsite.benchmarks_page(tmp_path)
     assert "No benchmark results" not in page
     assert "| iiwa.step | 51.2 | 60.0 | 70.0 | 1000 |" in page
+    runs = [{"scenario": "pick_place_iiwa", "T_s": 4.5, "iterations": [90, 100]}, {"T_s": 3.9}]
+    (out / "planner.json").write_text(json.dumps({"benchmark": "planner", "results": runs}))
+    page = docsite.benchmarks_page(tmp_path)
+    assert "| `[pick_place_iiwa].T_s` | 4.5 |" in page
+    assert "| `[pick_place_iiwa].iterations` | [90, 100] |" in page
+    assert "| `[1].T_s` | 3.9 |" in page
 
 
 def test_the_results_page_is_the_committed_results() -> None:
