@@ -253,8 +253,10 @@ def _examples(root: Path = ROOT) -> dict[str, Any]:
             found.setdefault(path, value)
         if isinstance(value, dict):
             for k, v in value.items():
-                # a name -> value mapping (waypoints, curves) has no key in the field path
-                sub = path if keyed else (f"{path}.{k}" if path else str(k))
+                if keyed:  # a value of a name -> value mapping: no key in the field path
+                    walk(v, path, keyed=False)
+                    continue
+                sub = f"{path}.{k}" if path else str(k)
                 walk(v, sub, keyed=sub in ("task.waypoints",))
         elif isinstance(value, list):
             for v in value:

@@ -156,3 +156,23 @@ def test_every_module_is_in_the_api_reference(package: str) -> None:
     (page,) = [docsite.api_page(p, t, i) for _, p, t, i in docsite.API_PAGES if p == package]
     listed = {line.removeprefix("::: ") for line in page.splitlines() if line.startswith(":::")}
     assert listed == walked
+
+
+def test_every_field_of_the_reference_has_an_example() -> None:
+    """Every leaf field shows an example: from a shipped scenario, its description or its
+    default (a waypoint's position comes from a scenario's waypoint, under its own name)."""
+    fields = {f["path"] for f in docsite.schema_fields()}
+    blocks = {p for p in fields if any(q.startswith(p + ".") for q in fields)}
+    rows = {
+        line.split("`")[1]: line
+        for line in docsite.scenario_reference().splitlines()
+        if line.startswith("| `")
+    }
+    assert set(rows) == fields
+    without = {p for p, row in rows.items() if p not in blocks and row.endswith("| – |")}
+    assert not without
+    import yaml
+
+    example = rows["task.waypoints.position"].rsplit("|", 2)[1].strip().strip("`")
+    position = yaml.safe_load(example)
+    assert len(position) == 3 and all(isinstance(x, float | int) for x in position)
