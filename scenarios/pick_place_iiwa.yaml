@@ -33,7 +33,7 @@ robot:
 # Safety curves by name: maximum safe impact speed [m/s] as a function of the robot's
 # reflected mass [kg] at the point of interest, in the direction of motion.
 #
-# The choice (lead's decision, measured with `safemotion curves` and `safemotion massmap`):
+# The choice (measured with `safemotion curves` and `safemotion massmap`):
 # the energy-limited EDGE-contact curve for an unconstrained upper arm / torso of Kirschner
 # et al. (2024): E_max = 0.2 J, m_H = 40 kg, v_safe = sqrt(2 E_max (1/m_H + 1/m_u)). For the
 # iiwa's link-side reflected mass at the tcp along -z (about 5.5 kg at the elbow-left/right

@@ -13,7 +13,7 @@ robot:
   q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
   with_armature: false             # link-side reflected mass (paper 1, footnote 1)
 
-# The same curve as pick_place_iiwa.yaml (lead's decision): energy-limited EDGE contact on an
+# The same curve as pick_place_iiwa.yaml: energy-limited EDGE contact on an
 # unconstrained upper arm / torso (Kirschner et al. 2024, E_max = 0.2 J, m_H = 40 kg), used as
 # published (no scale, no offset). It binds at a few tenths of a m/s for the Panda's few kg at
 # the tcp and scales about 1/sqrt(m_u). The Panda's m_u varies much less over its
