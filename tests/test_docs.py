@@ -176,3 +176,16 @@ def test_every_field_of_the_reference_has_an_example() -> None:
     example = rows["task.waypoints.position"].rsplit("|", 2)[1].strip().strip("`")
     position = yaml.safe_load(example)
     assert len(position) == 3 and all(isinstance(x, float | int) for x in position)
+
+
+def test_the_readme_is_short_and_its_links_resolve() -> None:
+    """The README is the front door (at most 400 lines); every relative link or picture in it
+    names a file of the checkout (the site's pages are checked by the strict build)."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 400
+    targets = re.findall(r"\]\(([^)#\s]+)", text)
+    assert targets
+    local = [t for t in targets if "://" not in t]
+    assert [t for t in local if not (ROOT / t).exists()] == []
