@@ -1,4 +1,4 @@
-"""Issue 19, reports and figures: the report's violation columns (every kind, per controller),
+"""Reports and figures: the report's violation columns (every kind, per controller),
 Fig. 5's segment boundaries from each run's own segments, deadline misses of the controller
 step, and no RuntimeWarning from the safety curves at m = 0. Small fake Logs or committed
 data; each test well under 5 s."""
@@ -261,7 +261,10 @@ def test_active_limits_say_which_poi_binds_with_several_pois() -> None:
     per_poi = poi_segment_ratios(comp, plan, m["segments"])
     for seg in m["segments"]:
         assert set(per_poi[seg["name"]]) == {p.name for p in sc.pois}
-        assert max(per_poi[seg["name"]].values()) == pytest.approx(seg["utilisation"]["safety"])
+        # the committed utilisation is one machine's checker run: the same plan judged here
+        # differs at rounding level (about 1e-15 relative); 1e-6 is far above that
+        committed = seg["utilisation"]["safety"]
+        assert max(per_poi[seg["name"]].values()) == pytest.approx(committed, rel=1e-6)
     lines = _utilisation_table({"controllers": {"plan:ocp": m}}, sc.segment_names(), comp)
     row = next(line for line in lines if line.startswith("| plan:ocp |"))
     cells = [c.strip() for c in row.strip("|").split("|")][1:]

@@ -53,6 +53,12 @@ def test_fresh_nominal_run_reproduces_committed_metrics() -> None:
     sc = load_scenario(ROOT / "scenarios" / "pick_place_iiwa.yaml")
     fresh = evaluate(sc, run_local(sc, "nominal"))
     committed = _committed("pick_place_iiwa")["controllers"]["nominal"]
+    # A closed-loop simulation of several seconds carries another CPU's rounding (about 1e-15
+    # per step) into every later state, so the committed run is matched within what such
+    # drift can move, not bit for bit: the cycle time by two 1 ms samples (the sample at
+    # which a waypoint counts as reached can shift by one at each end), the unsafe count by
+    # 2 % (samples within rounding of the curve flip), ratios and masses by 1e-3 relative.
+    # A changed controller or checker moves these by far more.
     assert fresh.cycle_time_s == pytest.approx(committed["cycle_time_s"], abs=2e-3)
     assert fresh.unsafe_samples == pytest.approx(committed["unsafe_samples"], rel=0.02, abs=5)
     assert fresh.max_speed_ratio == pytest.approx(committed["max_speed_ratio"], rel=1e-3)
@@ -73,7 +79,13 @@ def test_committed_plans_pass_the_checker_again(path: Path) -> None:
         m = evaluate(sc, Plan.load(plan_path))
         c = committed[f"plan:{method}"]
         assert m.consistent and not sc.mismatch(Plan.load(plan_path).meta), plan_path
+        # The committed numbers are one machine's: the same Plan judged on another CPU rounds
+        # differently (the checker's M^-1, Jacobians and square roots, about 1e-15 relative);
+        # 1e-9 is far above that and far below anything a changed checker would move.
         for key in ("cycle_time_s", "max_speed_ratio"):
             assert getattr(m, key) == pytest.approx(c[key], rel=1e-9), (plan_path, key)
+        # Counts and verdicts exactly: every committed plan keeps its margins (largest speed
+        # ratio about 0.93, 0 samples over a limit), so no sample sits within rounding of a
+        # threshold, and a count that changes is a changed checker or plan.
         for key in ("unsafe_samples", "limit_violations_total", "finished", "verdict"):
             assert getattr(m, key) == c[key], (plan_path, key)

@@ -1,4 +1,4 @@
-"""Studies on Dask distributed (issue 15), with real clusters (no mock): a 4-point toppra study
+"""Studies on Dask distributed, with real clusters (no mock): a 4-point toppra study
 end to end and again without work, a worker killed mid-task, infeasible and invalid points, a
 bad study file, and a scheduler started separately (``dask scheduler`` + ``dask worker``)."""
 
@@ -249,8 +249,8 @@ def _free_port() -> int:
 
 @pytest.fixture
 def scheduler(tmp_path: Path) -> Any:
-    """``dask scheduler`` and one ``dask worker`` (non-daemonic, as the README says), started
-    as separate processes from the venv's bin and torn down after the test."""
+    """``dask scheduler`` and one ``dask worker`` (non-daemonic, as the studies page says),
+    started as separate processes from the venv's bin and torn down after the test."""
     from distributed import Client
 
     port = _free_port()
