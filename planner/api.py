@@ -15,6 +15,7 @@ import hashlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from planner.progress import unless_named
 from safemotion.artifacts import Plan
 from safemotion.exceptions import PlannerError
 from safemotion.scenario import Scenario
@@ -110,9 +111,10 @@ def make_plan(
     if method in ("ocp", "nosafety"):
         from planner.solve import plan_ocp
 
-        plan, stats = plan_ocp(
-            scenario, safety=method == "ocp", verbose=not quiet, start_from=start_from
-        )
+        with unless_named("cycle" if method == "ocp" else "no-safety cycle"):
+            plan, stats = plan_ocp(
+                scenario, safety=method == "ocp", verbose=not quiet, start_from=start_from
+            )
     else:
         from planner.toppra_baseline import plan_toppra
 
@@ -152,11 +154,13 @@ def lower_bound(
     return bound(scenario, nosafety_T=nosafety_T, cycle=cycle, verbose=verbose)
 
 
-def discretisation_error(scenario: Scenario, plan: Plan, factor: int = 2) -> dict[str, Any]:
+def discretisation_error(
+    scenario: Scenario, plan: Plan, factor: int = 2, verbose: bool = False
+) -> dict[str, Any]:
     """The default N's discretisation error on this scenario: the OCP at ``factor`` N nodes
     per segment started from ``plan`` (the OCP's Plan, made by :func:`make_plan`, with the
     same control margin), both cycle times from the checker at 1 ms
-    (:func:`planner.solve.refined_cycle`).
+    (:func:`planner.solve.refined_cycle`; ``verbose``: its progress lines on stderr).
 
     Returns ``nodes_per_segment``, ``refined_nodes_per_segment``, ``T_s``, ``T_refined_s``
     (None when the finer problem did not converge), ``relative_error`` (``T / T_refined -
@@ -173,7 +177,7 @@ def discretisation_error(scenario: Scenario, plan: Plan, factor: int = 2) -> dic
             "discretisation error: not measured with planner.between_nodes: refine (the plan "
             "may already be on a finer grid)"
         )
-    fine, res = refined_cycle(planned, plan, factor)
+    fine, res = refined_cycle(planned, plan, factor, verbose=verbose)
     T = evaluate(scenario, plan).cycle_time_s
     out: dict[str, Any] = {
         "nodes_per_segment": N,

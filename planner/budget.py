@@ -19,7 +19,8 @@ The caps are shared with the forked workers through shared memory written only b
 (:class:`SharedCaps`); a worker's :class:`IterationMonitor` (CasADi's ``iteration_callback``)
 reads them at every iteration and asks IPOPT to stop (``User_Requested_Stop``), naming why.
 With ``verbose`` it prints one line per start every :data:`PROGRESS_EVERY_S` seconds to stderr
-(instead of IPOPT's own log): start, iteration, cost, primal infeasibility, elapsed time.
+(instead of IPOPT's own log): the problem (:mod:`planner.progress`), start, iteration, cost,
+primal infeasibility, elapsed time.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from planner.progress import current
 
 __all__ = ["IterationMonitor", "SharedCaps"]
 
@@ -107,6 +110,7 @@ class IterationMonitor(ca.Callback):
     def begin(self, name: str) -> None:
         """Before a solve: the start's name, its clock and iteration count."""
         self.start = name
+        self.problem = current()
         self.t0 = self.last_print = time.perf_counter()
         self.wall0 = time.time()
         self.iteration = 0
@@ -157,8 +161,8 @@ class IterationMonitor(ca.Callback):
             inf_pr = float(np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0))
             tail = f"  stopping: {self.stop_reason}" if self.stop_reason else ""
             print(
-                f"  [ocp] start {self.start:<10} iter {self.iteration:5d}  cost {f:9.4f}  "
-                f"inf_pr {inf_pr:8.1e}  {elapsed:6.1f} s{tail}",
+                f"  [ocp] {self.problem}: start {self.start:<10} iter {self.iteration:5d}  "
+                f"cost {f:9.4f}  inf_pr {inf_pr:8.1e}  {elapsed:6.1f} s{tail}",
                 file=sys.stderr,
                 flush=True,
             )

@@ -6,10 +6,11 @@ is constant per point. Their contribution to the Hessian of the Lagrangian is
 ``Σ_k S_kᵀ ∇²_z (λ_kᵀ F)(z_k, p_k) S_k`` and to the constraint Jacobian the rows
 ``∂F/∂z (z_k, p_k) S_k``. Each point's ``∇²_z (λᵀ F)`` and ``∂F/∂z`` is a small dense SX
 expression: it is generated as C, compiled once with the machine's C compiler (cached by the
-hash of its source), mapped over the points and scatter-added into the sparse upper triangle
-by one constant sparse matrix product, instead of the expanded SX derivatives of the whole NLP
-(evaluated by CasADi's virtual machine). Which rows and points of a point function are rows of
-``g`` comes from the OCP's constraint groups (:mod:`planner.groups`), through ``lam_index``.
+hash of its source; the point functions' libraries in parallel), mapped over the points and
+scatter-added into the sparse upper triangle by one constant sparse matrix product, instead
+of the expanded SX derivatives of the whole NLP (evaluated by CasADi's virtual machine). Which
+rows and points of a point function are rows of ``g`` comes from the OCP's constraint groups
+(:mod:`planner.groups`), through ``lam_index``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from safemotion.codegen import compile_function
+from safemotion.codegen import compile_functions
 
 __all__ = ["PointKind", "points_hessian", "points_jacobian"]
 
@@ -101,14 +102,14 @@ def points_hessian(kinds: list[PointKind], x: Any, lam_g: Any, nx: int, name: st
     srcs: list[np.ndarray] = []
     vals: list[Any] = []
     offset = 0
-    for i, kind in enumerate(kinds):
-        hfun, sp = _local_hessian(kind, f"{name}_hess{i}")
-        if sp.nnz() == 0:
-            continue
+    local = [(kind, *_local_hessian(kind, f"{name}_hess{i}")) for i, kind in enumerate(kinds)]
+    local = [(kind, hfun, sp) for kind, hfun, sp in local if sp.nnz()]
+    compiled = compile_functions([hfun for _, hfun, _ in local])
+    for (kind, _, sp), hfun in zip(local, compiled, strict=True):
         P = kind.z_index.shape[1]
         zi = np.asarray(kind.z_index, int)
         L = _gather(le, np.where(kind.lam_index < 0, ng, kind.lam_index))
-        out = compile_function(hfun).map(P, "serial")(_gather(xe, zi), ca.DM(kind.p_value), L)
+        out = hfun.map(P, "serial")(_gather(xe, zi), ca.DM(kind.p_value), L)
         vals.append(ca.vec(out))
         a, b = (np.asarray(t) for t in sp.get_triplet())
         for k in range(P):
@@ -139,13 +140,14 @@ def points_jacobian(
     g_vals: list[Any] = []
     j_vals: list[Any] = []
     g_off = j_off = 0
-    for i, kind in enumerate(kinds):
-        jfun, sp = _local_jacobian(kind, f"{name}_jac{i}")
+    local = [_local_jacobian(kind, f"{name}_jac{i}") for i, kind in enumerate(kinds)]
+    compiled = compile_functions([jfun for jfun, _ in local])
+    for kind, (_, sp), jfun in zip(kinds, local, compiled, strict=True):
         P = kind.z_index.shape[1]
         zi = np.asarray(kind.z_index, int)
         li = np.asarray(kind.lam_index, int)
         m = li.shape[0]
-        F, J = compile_function(jfun).map(P, "serial")(_gather(xe, zi), ca.DM(kind.p_value))
+        F, J = jfun.map(P, "serial")(_gather(xe, zi), ca.DM(kind.p_value))
         g_vals.append(ca.vec(F))
         j_vals.append(ca.vec(J))
         a, b = (np.asarray(t) for t in sp.get_triplet())

@@ -61,6 +61,7 @@ import numpy as np
 
 from planner.guesses import line_path
 from planner.ocp import exposure_table
+from planner.progress import problem, say
 from safemotion.exceptions import PlannerError, SafemotionError
 from safemotion.scenario import Scenario
 from safemotion.selfmotion import trace_self_motion
@@ -171,26 +172,37 @@ def separated_bound(
     the cycle). ``cycle``: a safe Plan of the whole cycle (the planner's), whose restriction
     to segment i is one more start of segment i and a feasible point of it: the optimum
     kept is at most that segment's duration in the cycle. ``kw``:
-    :func:`planner.solve.plan_ocp` options."""
+    :func:`planner.solve.plan_ocp` options (``verbose``: one progress line per segment, the
+    solves' lines labelled ``bound (c|d) segment a->b``)."""
     from planner.guesses import guess_from_plan
     from planner.solve import plan_ocp
 
     if not scenario.spec.task.rest_at_waypoints:
         return None
     N = int(kw.get("nodes_per_segment") or scenario.spec.planner.nodes_per_segment)
+    part = "(d)" if safety else "(c)"
+    verbose = bool(kw.get("verbose"))
     opt: list[float] = []
     failed: list[str] = []
     for i, name in enumerate(scenario.segment_names()):
         sub = scenario.segment_scenario(i)
         extra = [guess_from_plan(cycle, N, "cycle", slice(i, i + 1))] if cycle else []
         known = [float(cycle.segments[i].duration)] if cycle else []
+        t0 = time.perf_counter()
+        say(f"  [bound {part}] segment {name} {'with' if safety else 'without'} safety", verbose)
         try:
-            opt.append(
-                min([float(plan_ocp(sub, safety=safety, extra_starts=extra, **kw)[1].T_s), *known])
-            )
+            with problem(f"bound {part} segment {name}"):
+                T_i = float(plan_ocp(sub, safety=safety, extra_starts=extra, **kw)[1].T_s)
+            opt.append(min([T_i, *known]))
         except PlannerError:  # no converged start: the cycle's, else 0 (valid, weaker)
             opt.append(min(known, default=0.0))
             failed.append(name)
+        say(
+            f"  [bound {part}] segment {name}: {opt[-1]:.3f} s"
+            + (" (no converged solve)" if name in failed else "")
+            + f", {time.perf_counter() - t0:.1f} s",
+            verbose,
+        )
     per = [max(f, x) for f, x in zip(floors, opt, strict=True)]
     dwell = float(scenario.spec.task.dwell) * (len(scenario.segments) - 1)
     return {
@@ -207,13 +219,18 @@ def lower_bound(
     """The largest of bounds (a)-(d) (module docstring). ``cycle``: the planner's safe Plan of
     the cycle, one more start of every relaxation (:func:`separated_bound`; the no-safety
     cycle too when ``nosafety_T`` is not given). ``kw``: :func:`planner.solve.plan_ocp`
-    options of the one-segment and no-safety solves."""
+    options of the one-segment and no-safety solves (``verbose``: a line per part and
+    segment)."""
     from planner.solve import plan_ocp
 
+    verbose = bool(kw.get("verbose"))
     t0 = time.perf_counter()
+    say("  [bound (a)] kinematic safety bound (self-motion of every sample)", verbose)
     a = kinematic_bound(scenario)
+    say(f"  [bound (a)] {a['total_s']:.3f} s, {time.perf_counter() - t0:.1f} s", verbose)
     if nosafety_T is None:  # the cycle: motion (PlanStats.T_s) and the dwells
-        nosafety_T = plan_ocp(scenario, safety=False, start_from=cycle, **kw)[0].duration
+        with problem("bound (b) no-safety cycle"):
+            nosafety_T = plan_ocp(scenario, safety=False, start_from=cycle, **kw)[0].duration
     c = separated_bound(scenario, a["segments_s"], cycle=cycle, **kw)
     d = separated_bound(scenario, c["segments_s"], safety=True, cycle=cycle, **kw) if c else None
     return LowerBound(

@@ -41,6 +41,7 @@ from planner.ocp import (
     duration_caps,
     raise_infeasible,
 )
+from planner.progress import current, problem
 from planner.stats import PlanStats, StartRecord
 from safemotion.artifacts import Plan, Segment, standard_meta
 from safemotion.exceptions import PlannerError
@@ -313,8 +314,8 @@ def plan_ocp(
     if opt.verbose:
         for rec in start_stats:
             print(
-                f"  [ocp] start {rec.guess:<10} {rec.status}: {rec.iterations} iterations, "
-                f"{rec.solve_time_s:.1f} s, T = {rec.T_s:.3f} s"
+                f"  [ocp] {current()}: start {rec.guess:<10} {rec.status}: "
+                f"{rec.iterations} iterations, {rec.solve_time_s:.1f} s, T = {rec.T_s:.3f} s"
                 + ("" if rec.feasible else " (not feasible)"),
                 file=sys.stderr,
                 flush=True,
@@ -440,7 +441,8 @@ def _solve_block(i: int, j: int) -> tuple[Plan | None, dict[str, Any]]:
     rec: dict[str, Any] = {"segments": sub.segment_names()}
     plan = None
     try:
-        plan, st = plan_ocp(sub, multistart=BLOCK_STARTS, parallel=parallel, **kw)
+        with problem("detour " + "->".join(str(w) for w in scenario.sequence[i : j + 1])):
+            plan, st = plan_ocp(sub, multistart=BLOCK_STARTS, parallel=parallel, **kw)
     except PlannerError as exc:
         rec.update(status="failed", error=str(exc).splitlines()[0])
     else:
@@ -508,20 +510,25 @@ def finer_start(res: OcpResult, factor: int) -> tuple[np.ndarray, ...]:
     return np.array(q), np.array(qd), np.array(acc), res.durations.copy(), np.array(lengths)
 
 
-def refined_cycle(scenario: Scenario, plan: Plan, factor: int = 2) -> tuple[Plan | None, OcpResult]:
+def refined_cycle(
+    scenario: Scenario, plan: Plan, factor: int = 2, verbose: bool = False
+) -> tuple[Plan | None, OcpResult]:
     """The OCP at ``factor`` times ``planner.nodes_per_segment``, from one start: ``plan``
     (a Plan of this scenario at the default N; its dwell is skipped) on the finer grid, exactly
     (its acceleration is constant on every old interval), so that it refines the same local
     optimum: the default N's discretisation error is ``T(plan) / T(refined) - 1``.
 
     Returns the refined Plan (None when IPOPT did not converge to a feasible point) and the
-    solver's result.
+    solver's result. ``verbose``: progress lines on stderr (problem ``discretisation N=...``).
     """
     N = int(scenario.spec.planner.nodes_per_segment) * int(factor)
-    ocp = TaskOcp(scenario, OcpOptions.from_scenario(scenario, nodes_per_segment=N))
+    ocp = TaskOcp(
+        scenario, OcpOptions.from_scenario(scenario, nodes_per_segment=N, verbose=verbose)
+    )
     q, qd, acc, durations, h = plan_on_grid(plan, N, on_knots=ocp.free_mesh)
     x0 = ocp.pack(q, durations, qd=qd, qdd=acc, h=h if ocp.free_mesh else None)
-    res = ocp.solve(x0, f"N={N} from the plan")
+    with problem(f"discretisation N={N}"):
+        res = ocp.solve(x0, "from_plan")
     if not _feasible(res):
         return None, res
     meta = {"nodes_per_segment": N, "status": res.status, "iterations": res.iterations}
@@ -563,7 +570,8 @@ def _refine(
         ocp = TaskOcp(scenario, finer)
         q, qd, qdd, durations, h = finer_start(res, 2)
         x0 = ocp.pack(q, durations, qd=qd, qdd=qdd, h=h if ocp.free_mesh else None)
-        new = _solve_here(ocp, x0)
+        with problem(f"refine N={finer.nodes_per_segment}"):
+            new = _solve_here(ocp, x0)
         if not new.success or new.worst_groups(1e-6):
             rounds[-1]["refine_failed"] = {
                 "nodes_per_segment": finer.nodes_per_segment,

@@ -9,8 +9,10 @@ Controllers (labels used in tables, files and figures):
   controller — the best a velocity-scaling layer can do without the null space;
 * ``ocp+qp``: the OCP plan (ours) tracked by the QP controller.
 
-The plans themselves (``plan:toppra``, ``plan:ocp``) are checked too, and the lower bound of the
-cycle time is reported with the ratio of every cycle time to it.
+The plans themselves (``plan:toppra``, ``plan:ocp``) are checked too, and the certificate of
+the OCP plan (the lower bound of the cycle time, with the ratio of every cycle time to it, and
+the default N's discretisation error) is computed unless ``certificate`` is False; it is
+cached by fingerprint in the output folder like the plans (:mod:`safemotion_app.certificate`).
 """
 
 from __future__ import annotations
@@ -64,6 +66,10 @@ class Comparison:
     #: the default N's discretisation error (planner.api.discretisation_error)
     discretisation: dict[str, Any] | None = None
     notes: list[str] = field(default_factory=list)
+    #: ``computed``, ``reused`` (from the output folder's certificate.json) or ``not computed``
+    certificate: str = "computed"
+    #: the certificate's key and computed parts, written as certificate.json (save_artifacts)
+    certificate_cache: dict[str, Any] | None = None
     #: steps that raised (a bug, a simulation that broke down): also in ``notes``; the runs
     #: that finished are kept, and ``compare`` exits 1 after writing them
     failures: list[str] = field(default_factory=list)
@@ -100,6 +106,7 @@ class Comparison:
             "lower_bound_s": lb,
             "lower_bound": None if self.lower_bound is None else self.lower_bound.to_json(),
             "discretisation": self.discretisation,
+            "certificate": self.certificate,
             "controllers": controllers,
             "notes": self.notes,
         }
@@ -126,12 +133,16 @@ def run_comparison(
     controllers: tuple[str, ...] = CONTROLLERS,
     plan_dir: Path | None = None,
     replan: bool = False,
+    certificate: bool = True,
 ) -> Comparison:
     """Run the requested controllers on ``scenario`` and check every result.
 
     Args:
-        plan_dir: where up-to-date plans may be reused from (``planner.api.cached_plan``).
-        replan: solve every plan again even if an up-to-date one exists.
+        plan_dir: where up-to-date plans and the certificate may be reused from
+            (``planner.api.cached_plan``, :mod:`safemotion_app.certificate`).
+        replan: solve every plan and the certificate again even if up-to-date ones exist.
+        certificate: compute the lower bound (with the no-safety plan) and the discretisation
+            error; False: the plans and their tracking only.
     """
     from qpctrl.local.scheme import run_local
     from qpctrl.wbc import run_tracking
@@ -161,7 +172,7 @@ def run_comparison(
             "leaves free run into their hard stops (limit violations, not finished); paper 2's "
             "controllers (safemotion rcm) and ocp+qp keep the trocar"
         )
-    from planner.api import cached_plan, discretisation_error, lower_bound, make_plan
+    from planner.api import cached_plan, make_plan
 
     def plan_for(method: str, start_from: Plan | None = None) -> Plan:
         """Offline plans are artifacts: reuse the one in ``plan_dir`` when the same planner
@@ -216,38 +227,92 @@ def run_comparison(
         comp.runs[label] = Run(
             label, log, evaluate(scenario, log), {**extra, "planner_solve_time_s": solve_time}
         )
+    if not certificate:
+        comp.certificate = "not computed"
+        comp.notes.append(
+            "certificate not computed (--no-certificate): no lower bound, no no-safety "
+            "optimum, no discretisation error; the plans and their tracking only"
+        )
+        return comp
     if "ocp+qp" not in comp.runs:
+        comp.certificate = "not computed"
         comp.notes.append("no OCP plan: no lower bound computed (it needs the OCP)")
         return comp
     artifact = comp.plans["ocp"].artifact
     ocp_plan = artifact if isinstance(artifact, Plan) else None
+    if ocp_plan is None:
+        comp.certificate = "not computed"
+        comp.notes.append("no lower bound and discretisation error: the OCP artifact is not a Plan")
+        return comp
+    _certify(comp, ocp_plan, plan_for, quiet, None if replan else plan_dir)
+    return comp
+
+
+def _certify(
+    comp: Comparison,
+    ocp_plan: Plan,
+    plan_for: Callable[..., Plan],
+    quiet: bool,
+    cache_dir: Path | None,
+) -> None:
+    """The certificate of ``ocp_plan`` into ``comp``: the lower bound (with the no-safety
+    plan, from ``plan_for``) and the discretisation error, each reused from ``cache_dir``'s
+    certificate.json when its key matches (:mod:`safemotion_app.certificate`)."""
+    from planner.api import discretisation_error, lower_bound
+    from planner.lower_bound import LowerBound
+    from planner.progress import problem
+    from safemotion_app.certificate import FILE, certificate_key, load_certificate
+
+    scenario = comp.scenario
+    key = certificate_key(scenario, ocp_plan)
+    cached = load_certificate(cache_dir / FILE, key) if cache_dir is not None else None
+    cached = cached or {}
+    parts: dict[str, Any] = {}
+    reused: list[str] = []
     _say(quiet, "[lower bound] kinematic bound, no-safety optimum, segments separated (± safety)")
     try:
         # the safe plan is feasible for the relaxed problem: one more start for it
-        nosafety = plan_for("nosafety", start_from=ocp_plan)
+        with problem("bound (b) no-safety cycle"):
+            nosafety = plan_for("nosafety", start_from=ocp_plan)
         comp.plans["nosafety"] = Run("plan:nosafety", nosafety, evaluate(scenario, nosafety))
-        T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
-        bound = lower_bound(scenario, nosafety_T=T_free, cycle=ocp_plan)
+        if "lower_bound" in cached:
+            bound = LowerBound(**cached["lower_bound"])
+            reused.append("lower bound")
+            _say(quiet, f"  reusing the lower bound of {cache_dir / FILE}")
+        else:
+            T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
+            bound = lower_bound(scenario, nosafety_T=T_free, cycle=ocp_plan, verbose=not quiet)
+        parts["lower_bound"] = bound.to_json()
         comp.lower_bound_s = bound.lower_bound_s
         comp.lower_bound = bound
         comp.notes.append(_bound_note(bound))
+        _say(quiet, f"  lower bound {bound.lower_bound_s:.3f} s")
     except SafemotionError as e:
         comp.notes.append(f"lower bound not available: {e}")
     except Exception as e:
         comp.fail("lower bound", e)
-    if ocp_plan is None:
-        comp.notes.append("discretisation error not measured: the OCP artifact is not a Plan")
-        return comp
     N = int(scenario.spec.planner.nodes_per_segment)
     _say(quiet, f"[discretisation] the OCP at N = {2 * N} nodes per segment, from its plan")
     try:
-        comp.discretisation = d = discretisation_error(scenario, ocp_plan)
+        if "discretisation" in cached:
+            d = cached["discretisation"]
+            reused.append("discretisation error")
+            _say(quiet, f"  reusing the discretisation error of {cache_dir / FILE}")
+        else:
+            d = discretisation_error(scenario, ocp_plan, verbose=not quiet)
+        comp.discretisation = parts["discretisation"] = d
         comp.notes.append(_discretisation_note(d))
     except SafemotionError as e:
         comp.notes.append(f"discretisation error not measured: {e}")
     except Exception as e:
         comp.fail("discretisation", e)
-    return comp
+    comp.certificate_cache = {"key": key, "parts": parts}
+    if reused:
+        comp.certificate = "reused" if len(reused) == 2 else "computed"
+        comp.notes.append(
+            f"certificate: {' and '.join(reused)} reused from {cache_dir / FILE} (same scenario "
+            "sha256, planner code and options, and OCP plan; solve times as measured then)"
+        )
 
 
 def _discretisation_note(d: dict[str, Any]) -> str:
@@ -331,6 +396,11 @@ def save_artifacts(comp: Comparison, out_dir: Path) -> None:
         run.artifact.save(Path(out_dir) / f"{label.replace('+', '_')}.npz")
     for method, run in comp.plans.items():
         run.artifact.save(Path(out_dir) / f"plan_{method}.npz")
+    if comp.certificate_cache is not None and comp.certificate_cache["parts"]:
+        from safemotion_app.certificate import FILE, save_certificate
+
+        cache = comp.certificate_cache
+        save_certificate(Path(out_dir) / FILE, cache["key"], cache["parts"])
     from safemotion_app.view import write_comparison_view
 
     write_comparison_view(comp, Path(out_dir))  # view.html: the 3D view (a failure: comp.fail)

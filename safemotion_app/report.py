@@ -431,7 +431,10 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
             f" | {_num(step.get('median'), '.0f')} / {_num(step.get('p99'), '.0f')}"
             f" | {_num(m.get('planner_solve_time_s'), '.1f')} |"
         )
-    lines += ["", f"Lower bound of the cycle time: {_num(lb)} s."]
+    if data.get("certificate") == "not computed":
+        lines += ["", "Lower bound of the cycle time: not computed (see the notes)."]
+    else:
+        lines += ["", f"Lower bound of the cycle time: {_num(lb)} s."]
     lines += _violation_table(data)
     lines += [""]
     seg_names = sc.segment_names()

@@ -1,10 +1,12 @@
 """``safemotion compare FILE [--json] [--out DIR] [--only LABEL ...] [--nodes N]
-[--multistart K] [--replan]``: run every controller
+[--multistart K] [--replan] [--no-certificate]``: run every controller
 on one scenario (see :mod:`safemotion_app.compare`), check them all, and write the report into
 ``DIR`` (default ``results/<scenario>/``): ``report.md``, ``metrics.json``, ``metrics.csv``,
-the Logs and Plans, and the figures (Fig. 5 layout, speed vs safe speed and reflected mass per
-POI, cycle times, Fig. 2b at the pick pose, Fig. 6 for the linear axis). Progress goes to
-stderr; ``--json`` prints ``metrics.json`` on stdout and nothing else.
+the Logs and Plans, ``certificate.json`` (the lower bound and discretisation error, reused by
+the next run when nothing they depend on changed), and the figures (Fig. 5 layout, speed vs
+safe speed and reflected mass per POI, cycle times, Fig. 2b at the pick pose, Fig. 6 for the
+linear axis). Progress goes to stderr; ``--json`` prints ``metrics.json`` on stdout and
+nothing else.
 """
 
 from __future__ import annotations
@@ -25,7 +27,15 @@ def register(subparsers: Any) -> None:
     s.add_argument(
         "--replan",
         action="store_true",
-        help="solve the plans again even if up-to-date ones are in the output dir",
+        help="solve the plans and the certificate again even if up-to-date ones are in the "
+        "output dir",
+    )
+    s.add_argument(
+        "--no-certificate",
+        dest="certificate",
+        action="store_false",
+        help="plan and track only: no lower bound (no-safety optimum, separated segments) and "
+        "no discretisation error (the report says they were not computed)",
     )
     s.add_argument("--nodes", type=int, default=None, help="override planner.nodes_per_segment")
     s.add_argument("--multistart", type=int, default=None, help="override planner.multistart")
@@ -78,6 +88,7 @@ def cmd_compare(args: Any) -> int:
             controllers=tuple(args.only or CONTROLLERS),
             plan_dir=out_dir,
             replan=args.replan,
+            certificate=args.certificate,
         )
         save_artifacts(comp, stage)
         try:
