@@ -61,9 +61,10 @@ def load_certificate(path: Path, key: dict[str, Any]) -> dict[str, Any] | None:
 
 def save_certificate(path: Path, key: dict[str, Any], parts: dict[str, Any]) -> None:
     """Write the certificate's computed ``parts`` under ``key`` (atomically: a temporary file
-    renamed into place)."""
+    renamed into place). Non-finite numbers (an unbounded safe speed of the kinematic bound)
+    are kept as JSON's ``Infinity``, which :func:`load_certificate` reads back exactly."""
     path = Path(path)
     data = {"schema": SCHEMA, "key": key, **{k: v for k, v in parts.items() if v is not None}}
     part = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    part.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    part.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     os.replace(part, path)

@@ -301,6 +301,13 @@ def _certify(
         else:
             d = discretisation_error(scenario, ocp_plan, verbose=not quiet)
         comp.discretisation = parts["discretisation"] = d
+        T2 = d["T_refined_s"]
+        _say(
+            quiet,
+            f"  discretisation N={d['refined_nodes_per_segment']}: T = "
+            f"{'–' if T2 is None else f'{T2:.3f}'} s ({d['status']}, {d['iterations']} it, "
+            f"{d['solve_time_s']:.1f} s)",
+        )
         comp.notes.append(_discretisation_note(d))
     except SafemotionError as e:
         comp.notes.append(f"discretisation error not measured: {e}")
