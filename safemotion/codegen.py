@@ -14,6 +14,7 @@ times faster than ``-O0`` (``bench/bench_codegen.py`` measures both).
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import resource
@@ -24,6 +25,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
@@ -55,7 +57,9 @@ class _Job:
     src: str
     lib: str
     kb: float
-    proc: subprocess.Popen[str] | None = None
+    proc: subprocess.Popen[bytes] | None = None
+    log: Any = None
+    lock: int | None = None
     t0: float = 0.0
 
 
@@ -75,47 +79,104 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _try_lock(job: _Job) -> bool:
+    """Take the library's lock (``<lib>.lock`` in the cache), unless another process holds it
+    (it is compiling the same source: forked starts or detour blocks on a robot the cache has
+    not seen); then the caller waits for that library instead of compiling it twice."""
+    fd = os.open(job.lib + ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return False
+    job.lock = fd
+    return True
+
+
+def _unlock(job: _Job) -> None:
+    if job.lock is not None:
+        os.close(job.lock)  # releases the flock
+        job.lock = None
+
+
+def _part(job: _Job) -> str:
+    """The temporary name a library is compiled to before it is renamed into place."""
+    return job.lib + f".{os.getpid()}.tmp"
+
+
+def _discard(job: _Job) -> None:
+    if job.log is not None and not job.log.closed:
+        job.log.close()
+    if os.path.exists(_part(job)):
+        os.unlink(_part(job))
+
+
+def _start(job: _Job, cc: str, flags: tuple[str, ...]) -> None:
+    _say(f"compiling {job.name} ({job.kb:.0f} kB of C, {' '.join(flags)})")
+    job.t0 = time.perf_counter()
+    job.log = tempfile.TemporaryFile()  # noqa: SIM115 - closed by _finish or _run
+    job.proc = subprocess.Popen(
+        [cc, *flags, "-shared", "-fPIC", job.src, "-o", _part(job), "-lm"],
+        stdout=job.log,
+        stderr=subprocess.STDOUT,
+    )
+
+
+def _finish(job: _Job) -> None:
+    assert job.proc is not None and job.log is not None
+    job.log.seek(0)
+    out = job.log.read().decode(errors="replace")
+    if job.proc.returncode != 0:
+        _discard(job)
+        raise SafemotionError(f"compiling {job.name} failed: {out[-2000:]}")
+    job.log.close()
+    os.replace(_part(job), job.lib)  # atomic: never half a library
+    _say(f"{job.name}: compiled in {time.perf_counter() - job.t0:.1f} s")
+
+
 def _run(jobs: list[_Job], flags: tuple[str, ...], workers: int) -> None:
-    """Compile ``jobs`` with at most ``workers`` compilers at a time; each library is
-    written to a temporary name and renamed (concurrent builders never load half of one)."""
+    """Compile ``jobs`` with at most ``workers`` compilers at a time. A library another
+    process is compiling (its lock is held) is waited for, not compiled again."""
     cc = _compiler()
     todo, running = list(jobs), []
     cpu0, t_all = _children_cpu(), time.perf_counter()
+    said: set[str] = set()
     try:
         while todo or running:
-            while todo and len(running) < workers:
-                job = todo.pop(0)
-                _say(f"compiling {job.name} ({job.kb:.0f} kB of C, {' '.join(flags)})")
-                part = job.lib + f".{os.getpid()}.tmp"
-                job.t0 = time.perf_counter()
-                job.proc = subprocess.Popen(
-                    [cc, *flags, "-shared", "-fPIC", job.src, "-o", part, "-lm"],
-                    stdout=subprocess.PIPE,
-                    stderr=subprocess.STDOUT,
-                    text=True,
-                )
+            for job in list(todo):
+                if len(running) >= workers:
+                    break
+                if not _try_lock(job):
+                    if job.lib not in said:
+                        said.add(job.lib)
+                        _say(f"waiting for {job.name}: another process is compiling it")
+                    continue
+                todo.remove(job)
+                if os.path.exists(job.lib):  # the other process finished it
+                    _unlock(job)
+                    continue
+                _start(job, cc, flags)
                 running.append(job)
             done = next((j for j in running if j.proc and j.proc.poll() is not None), None)
             if done is None:
                 time.sleep(0.05)
                 continue
             running.remove(done)
-            assert done.proc is not None
-            out = done.proc.communicate()[0]
-            part = done.lib + f".{os.getpid()}.tmp"
-            if done.proc.returncode != 0:
-                raise SafemotionError(f"compiling {done.name} failed: {out[-2000:]}")
-            os.replace(part, done.lib)
-            _say(f"{done.name}: compiled in {time.perf_counter() - done.t0:.1f} s")
+            try:
+                _finish(done)
+            finally:
+                _unlock(done)
     finally:
         for job in running:  # an error or Ctrl-C: no compiler outlives the call
             if job.proc is not None and job.proc.poll() is None:
                 job.proc.kill()
                 job.proc.wait()
+            _discard(job)
+            _unlock(job)
     if len(jobs) > 1:
         _say(
             f"{len(jobs)} libraries in {time.perf_counter() - t_all:.1f} s "
-            f"({_children_cpu() - cpu0:.1f} s CPU, {workers} at a time)"
+            f"({_children_cpu() - cpu0:.1f} s CPU, up to {workers} at a time)"
         )
 
 
