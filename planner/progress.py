@@ -10,11 +10,10 @@ Callers wrap a solve in :func:`problem`; nested problems join their labels with 
 from __future__ import annotations
 
 import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["current", "phase", "problem", "say", "unless_named"]
+__all__ = ["current", "problem", "say", "unless_named"]
 
 _STACK: list[str] = []
 
@@ -48,12 +47,3 @@ def say(text: str, verbose: bool = True) -> None:
     """One progress line on stderr (nothing unless ``verbose``)."""
     if verbose:
         print(text, file=sys.stderr, flush=True)
-
-
-@contextmanager
-def phase(text: str, verbose: bool = True) -> Iterator[None]:
-    """A line when the phase ``text`` begins and one with its wall time when it ends."""
-    say(f"  {text} ...", verbose)
-    t0 = time.perf_counter()
-    yield
-    say(f"  {text}: done in {time.perf_counter() - t0:.1f} s", verbose)
