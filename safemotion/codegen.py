@@ -31,10 +31,23 @@ import casadi as ca
 
 from safemotion.exceptions import SafemotionError
 
-__all__ = ["cache_dir", "compile_function", "compile_functions", "compile_libraries"]
+__all__ = [
+    "cache_dir",
+    "compile_function",
+    "compile_functions",
+    "compile_libraries",
+    "set_progress",
+]
 
 FLAGS: tuple[str, ...] = ("-O1",)
 """Default compiler flags."""
+
+_PROGRESS = [True]
+
+
+def set_progress(enabled: bool) -> None:
+    """Say on stderr what is compiled (the default) or not (a command's ``--json``)."""
+    _PROGRESS[0] = bool(enabled)
 
 
 def cache_dir() -> str:
@@ -71,7 +84,8 @@ def _compiler() -> str:
 
 
 def _say(text: str) -> None:
-    print(f"  [cc] {text}", file=sys.stderr, flush=True)
+    if _PROGRESS[0]:
+        print(f"  [cc] {text}", file=sys.stderr, flush=True)
 
 
 def _children_cpu() -> float:

@@ -415,11 +415,13 @@ def _register_plugins(sub: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from safemotion.codegen import set_progress
     from safemotion_app.outputs import quiet_mujoco_log
 
     quiet_mujoco_log()  # no MUJOCO_LOG.TXT in the user's working directory
     try:
         args = build_parser().parse_args(argv)
+        set_progress(not getattr(args, "json", False))  # --json: stderr quiet, compiling too
         return int(args.func(args))
     except ScenarioError as e:
         for line in e.problems:

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from safemotion.codegen import cache_dir, compile_functions, compile_libraries
+from safemotion.codegen import cache_dir, compile_functions, compile_libraries, set_progress
 from safemotion.exceptions import SafemotionError
 
 
@@ -32,6 +32,7 @@ def _functions(tag: str) -> list[ca.Function]:
 def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     d = tmp_path / "code"
     monkeypatch.setenv("SAFEMOTION_CODE_CACHE", str(d))
+    set_progress(True)  # a command run in-process with --json before may have turned it off
     return d
 
 
@@ -97,3 +98,12 @@ def test_a_failed_compilation_raises_and_leaves_nothing(
     with pytest.raises(SafemotionError, match="compiling cg_fail_f failed: broken-cc: no such"):
         compile_functions(_functions("fail")[:1])
     assert [p.name for p in cache.iterdir() if not p.name.endswith(".lock")] == []
+
+
+def test_progress_can_be_turned_off(cache: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    set_progress(False)
+    try:
+        compile_functions(_functions("quiet")[:1])
+    finally:
+        set_progress(True)
+    assert capsys.readouterr().err == "" and any(p.suffix == ".so" for p in cache.iterdir())
