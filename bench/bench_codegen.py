@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,9 +63,9 @@ def point_functions(scenario: Any, safety: bool) -> list[tuple[ca.Function, int]
         points[name] = kind.z_index.shape[1]
         return local_j(kind, name)
 
-    def keep(fs: list[ca.Function], flags: Any = None) -> list[ca.Function]:
-        found.extend((f, points[f.name()]) for f in fs)
-        return list(fs)  # the SX functions themselves: the OCP is built, not solved
+    def keep(functions: Sequence[ca.Function], flags: tuple[str, ...] = ()) -> list[ca.Function]:
+        found.extend((f, points[f.name()]) for f in functions)
+        return list(functions)  # the SX functions themselves: the OCP is built, not solved
 
     saved = pc._local_hessian, pc._local_jacobian, pc.compile_functions
     pc._local_hessian, pc._local_jacobian, pc.compile_functions = hess, jac, keep

@@ -152,7 +152,7 @@ def _run(jobs: list[_Job], flags: tuple[str, ...], workers: int) -> None:
     """Compile ``jobs`` with at most ``workers`` compilers at a time. A library another
     process is compiling (its lock is held) is waited for, not compiled again."""
     cc = _compiler()
-    todo, running = list(jobs), []
+    todo, running = list(jobs), list[_Job]()
     cpu0, t_all = _children_cpu(), time.perf_counter()
     said: set[str] = set()
     try:

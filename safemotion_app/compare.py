@@ -265,8 +265,8 @@ def _certify(
 
     scenario = comp.scenario
     key = certificate_key(scenario, ocp_plan)
-    cached = load_certificate(cache_dir / FILE, key) if cache_dir is not None else None
-    cached = cached or {}
+    source = None if cache_dir is None else cache_dir / FILE
+    cached = (load_certificate(source, key) if source is not None else None) or {}
     parts: dict[str, Any] = {}
     reused: list[str] = []
     _say(quiet, "[lower bound] kinematic bound, no-safety optimum, segments separated (± safety)")
@@ -278,7 +278,7 @@ def _certify(
         if "lower_bound" in cached:
             bound = LowerBound(**cached["lower_bound"])
             reused.append("lower bound")
-            _say(quiet, f"  reusing the lower bound of {cache_dir / FILE}")
+            _say(quiet, f"  reusing the lower bound of {source}")
         else:
             T_free = float(nosafety.segments[-1].t1 - nosafety.segments[0].t0)
             bound = lower_bound(scenario, nosafety_T=T_free, cycle=ocp_plan, verbose=not quiet)
@@ -297,7 +297,7 @@ def _certify(
         if "discretisation" in cached:
             d = cached["discretisation"]
             reused.append("discretisation error")
-            _say(quiet, f"  reusing the discretisation error of {cache_dir / FILE}")
+            _say(quiet, f"  reusing the discretisation error of {source}")
         else:
             d = discretisation_error(scenario, ocp_plan, verbose=not quiet)
         comp.discretisation = parts["discretisation"] = d
@@ -317,7 +317,7 @@ def _certify(
     if reused:
         comp.certificate = "reused" if len(reused) == 2 else "computed"
         comp.notes.append(
-            f"certificate: {' and '.join(reused)} reused from {cache_dir / FILE} (same scenario "
+            f"certificate: {' and '.join(reused)} reused from {source} (same scenario "
             "sha256, planner code and options, and OCP plan; solve times as measured then)"
         )
 
