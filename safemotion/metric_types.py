@@ -13,8 +13,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = [
+    "CONSISTENCY_ATOL_A",
+    "CONSISTENCY_ATOL_V",
+    "CONSISTENCY_RTOL",
+    "CONSISTENCY_RTOL_A",
+    "KNOT_ATOL_Q",
+    "KNOT_ATOL_V",
+    "KNOT_RTOL",
     "VERDICTS",
     "Consistency",
+    "Resolution",
     "LimitBlock",
     "LimitViolations",
     "Metrics",
@@ -22,31 +30,59 @@ __all__ = [
     "SegmentMetrics",
 ]
 
-#: The checker's verdicts, in order of precedence.
+#: The checker's verdicts, in order of precedence. A verdict may carry a qualifier in
+#: parentheses, ``safe (rows 10 ms apart, cubic assumed)``: what it rests on beyond the
+#: artifact itself (an assumed interpolation, a heavier payload than recorded).
 VERDICTS: tuple[str, ...] = ("inconsistent", "unsafe", "limit violations", "not finished", "safe")
-#: Derivatives are consistent with positions when no step's mean rate leaves the bracket of
-#: its end rates by more than this fraction of the joint's limit [-].
-CONSISTENCY_TOL: float = 0.01
+#: Stored derivatives agree with the positions' when they differ from the checker's
+#: reconstruction by at most this fraction of the local motion [-] (plus the floors below).
+CONSISTENCY_RTOL: float = 0.01
+#: The same for accelerations [-]: second differences of positions amplify their rounding
+#: (a position error δ moves q̈ by 4 δ / h²: 1e-7 rad at h = 1 ms is 0.4 rad/s²).
+CONSISTENCY_RTOL_A: float = 0.2
+#: Absolute floor of the velocity comparison [rad/s | m/s].
+CONSISTENCY_ATOL_V: float = 1e-6
+#: Absolute floor of the acceleration comparison [rad/s² | m/s²] (a time-optimal
+#: parameterisation's accelerations chatter by ~0.01 rad/s² where its velocity limit binds).
+CONSISTENCY_ATOL_A: float = 0.05
+#: A piecewise-constant-acceleration Plan is continuous at its knots when each interval's
+#: integration lands on the next knot within this fraction of the interval's motion [-] ...
+KNOT_RTOL: float = 1e-6
+#: ... plus this [rad | m] (positions) ...
+KNOT_ATOL_Q: float = 1e-9
+#: ... and this [rad/s | m/s] (velocities).
+KNOT_ATOL_V: float = 1e-7
 
 
 @dataclass(frozen=True)
 class Consistency:
-    """Do an artifact's stored derivatives integrate to its positions?
+    """Do an artifact's stored derivatives agree with the motion its positions describe?
 
-    Over each step ``[t_k, t_k+1]`` the mean velocity ``(q_k+1 - q_k) / h`` must lie between
-    ``q̇_k`` and ``q̇_k+1`` (it does for every integrator between explicit and implicit Euler,
-    for the trapezoidal rule and for a piecewise-constant acceleration), and, where the
-    artifact has accelerations, ``(q̇_k+1 - q̇_k) / h`` between ``q̈_k`` and ``q̈_k+1``; an
-    excess is measured as a fraction of the joint's velocity (acceleration) limit and may
-    be at most :data:`CONSISTENCY_TOL`.
+    Rows (a Log, a CSV, a ``linear`` Plan): at every row the stored q̇ is compared with the
+    checker's reconstruction from the positions (the 3-point parabola,
+    :func:`safemotion.metrics.derivatives_from_positions`); the difference may be at most
+    ``CONSISTENCY_RTOL`` times the largest reconstructed |q̇| of the row and its neighbours,
+    plus the row step times their largest |q̈| (what an honest integrator or a switch of
+    the acceleration between rows differs by), plus ``CONSISTENCY_ATOL_V``. Stored q̈ (a
+    Plan's) likewise: ``CONSISTENCY_RTOL_A`` of the local |q̈|, plus the spread of the
+    reconstructed q̈ over the row and its neighbours (a switch), plus ``CONSISTENCY_ATOL_A``;
+    not at the last row, whose q̈ belongs to no step.
+
+    A piecewise-constant-acceleration Plan (its positions are its piecewise-quadratic
+    curve): integrating each interval must land on the next knot, in position within
+    ``KNOT_RTOL`` of the interval's |Δq| plus ``KNOT_ATOL_Q`` and in velocity within
+    ``KNOT_RTOL`` of the local |q̇| plus ``KNOT_ATOL_V``: the curve is then C¹ and its
+    derivatives are the positions' own.
 
     Attributes:
-        consistent: Both excesses within the tolerance.
-        velocity_excess: Largest velocity excess [-] (fraction of v_max).
-        acceleration_excess: Largest acceleration excess [-] (fraction of a_max); None
-            without accelerations.
+        consistent: Every difference within its tolerance.
+        velocity_excess: Largest velocity (for a piecewise-constant-acceleration Plan: knot
+            position or velocity) difference divided by its tolerance [-] (<= 1: consistent).
+        acceleration_excess: Largest acceleration difference over its tolerance [-]; None
+            without stored accelerations or for a piecewise-constant-acceleration Plan.
         joint: The joint of the larger excess; None if none.
-        time_s: Start of the step of the larger excess [s]; None if none.
+        time_s: The row (knot) of the larger excess [s]; None if none.
+        method: ``"rows"`` or ``"knots"`` (see above).
     """
 
     consistent: bool
@@ -54,22 +90,72 @@ class Consistency:
     acceleration_excess: float | None
     joint: str | None
     time_s: float | None
+    method: str = "rows"
 
     def describe(self) -> str:
         """One line for a note or an error message."""
         acc = (
             ""
             if self.acceleration_excess is None
-            else (f", accelerations by {self.acceleration_excess:.3g} of a_max")
+            else f", accelerations {self.acceleration_excess:.3g} times their tolerance"
         )
+        what = (
+            "the plan's pieces do not join at its knots"
+            if self.method == "knots"
+            else "the stored derivatives disagree with the positions"
+        )
+        when = "" if self.time_s is None else f" at t = {self.time_s:.4f} s"
         return (
-            f"the stored derivatives do not integrate to the positions (velocities off by "
-            f"{self.velocity_excess:.3g} of v_max{acc}; worst at joint {self.joint} at "
-            f"t = {self.time_s:.4f} s; tolerance {CONSISTENCY_TOL:g})"
+            f"{what} (velocities {self.velocity_excess:.3g} times their tolerance{acc}; worst "
+            f"at joint {self.joint}{when}; tolerance {CONSISTENCY_RTOL:g} of the motion)"
         )
 
     def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self) | {"tolerance": CONSISTENCY_TOL}
+        tol = (
+            {"rtol": KNOT_RTOL, "atol_q": KNOT_ATOL_Q, "atol_v": KNOT_ATOL_V}
+            if self.method == "knots"
+            else {
+                "rtol": CONSISTENCY_RTOL,
+                "rtol_a": CONSISTENCY_RTOL_A,
+                "atol_v": CONSISTENCY_ATOL_V,
+                "atol_a": CONSISTENCY_ATOL_A,
+            }
+        )
+        return dataclasses.asdict(self) | {"tolerance": tol}
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """How finely the artifact describes its motion, and how the checker read it.
+
+    Attributes:
+        rows: Rows (knots) of the artifact.
+        max_row_spacing_s: Largest step between two rows whose positions differ [s].
+        rest_steps: Steps whose two rows hold the same positions (a rest, exempt).
+        interpolation: What the checker judged between the rows:
+            ``"piecewise_constant_acceleration"`` (the Plan's own curve, exact on the
+            grid), ``"rows"`` (rows at most the checker's step apart, judged at the rows)
+            or ``"cubic"`` (a not-a-knot cubic spline through rows farther apart, named by
+            the user).
+        assumed: The interpolation was assumed (named by the user), not the artifact's.
+        step_s: The checker's step [s].
+    """
+
+    rows: int
+    max_row_spacing_s: float
+    rest_steps: int
+    interpolation: str
+    assumed: bool
+    step_s: float
+
+    def qualifier(self) -> str | None:
+        """``"rows 10 ms apart, cubic assumed"`` for an assumed interpolation, else None."""
+        if not self.assumed:
+            return None
+        return f"rows {self.max_row_spacing_s * 1e3:.3g} ms apart, {self.interpolation} assumed"
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True)
@@ -168,6 +254,11 @@ class Metrics:
     finished), ``unsafe_samples`` and ``unsafe_time_s`` [s], ``max_speed_ratio`` [-] (None if
     infinite), ``limit_violations`` (``limit_violations_total``), ``consistency``.
     ``waypoint_errors``, ``classification`` and ``claimed_vs_checked`` are JSON blocks.
+    ``resolution`` (:class:`Resolution`), ``closure`` (does the motion return to its first
+    configuration and velocity), ``unfinished_reason``, ``recorded_segments`` (the
+    artifact's own segment table against the checker's arrivals) and
+    ``simulation_mismatch`` (a Log's recorded simulation options that differ from the
+    scenario's) say what the verdict rests on.
     """
 
     scenario: str
@@ -198,6 +289,11 @@ class Metrics:
     rcm_max_force_n: float | None
     claimed_vs_checked: dict[str, Any]
     notes: list[str] = field(default_factory=list)
+    resolution: Resolution | None = None
+    closure: dict[str, Any] | None = None
+    unfinished_reason: str | None = None
+    recorded_segments: dict[str, Any] | None = None
+    simulation_mismatch: list[str] = field(default_factory=list)
 
     @property
     def consistent(self) -> bool:
@@ -247,4 +343,9 @@ class Metrics:
             "tracking": None,
             "claimed_vs_checked": self.claimed_vs_checked,
             "notes": list(self.notes),
+            "resolution": None if self.resolution is None else self.resolution.to_json(),
+            "closure": self.closure,
+            "unfinished_reason": self.unfinished_reason,
+            "recorded_segments": self.recorded_segments,
+            "simulation_mismatch": list(self.simulation_mismatch),
         }

@@ -105,14 +105,21 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from safemotion.artifacts import Log, Plan, Segment
-from safemotion.exceptions import ArtifactError, SafemotionError
+from safemotion.exceptions import ArtifactError, SafemotionError, unknown_choice
 from safemotion.metric_types import (
-    CONSISTENCY_TOL,
+    CONSISTENCY_ATOL_A,
+    CONSISTENCY_ATOL_V,
+    CONSISTENCY_RTOL,
+    CONSISTENCY_RTOL_A,
+    KNOT_ATOL_Q,
+    KNOT_ATOL_V,
+    KNOT_RTOL,
     Consistency,
     LimitBlock,
     LimitViolations,
     Metrics,
     PoiMetrics,
+    Resolution,
     SegmentMetrics,
 )
 from safemotion.model import LWA, RobotModel
@@ -120,7 +127,13 @@ from safemotion.reflected_mass import ReflectedMass
 from safemotion.scenario import Scenario
 
 __all__ = [
+    "ARRIVAL_ROTATION_TOL",
+    "ASSUMABLE_INTERPOLATIONS",
     "CLASSES",
+    "CLOSURE_TOL_Q",
+    "CLOSURE_TOL_V",
+    "MAX_SAMPLES",
+    "ROW_STEP_RTOL",
     "IDLE_SPEED",
     "LIMIT_RTOL",
     "LOG_DT_RTOL",
@@ -130,9 +143,14 @@ __all__ = [
     "Consistency",
     "Metrics",
     "PoiSeries",
+    "Resolution",
+    "arrivals",
+    "consistency",
+    "derivatives_from_positions",
     "evaluate",
     "metrics_from_series",
     "series",
+    "simulation_mismatch",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -155,6 +173,26 @@ NEAR_LIMIT: float = 0.01
 #: The refined grid has this many steps per step of the uniform grid.
 REFINE: int = 10
 _SEG_TOL = 1e-9  # [s] tolerance of segment boundaries on the grid
+_PCA = "piecewise_constant_acceleration"
+#: Rows may be up to the checker's step times ``1 + ROW_STEP_RTOL`` apart [-] (rounding).
+ROW_STEP_RTOL: float = 1e-6
+#: A step whose rows differ by at most this times ``max(1, |q|)`` in every joint is a rest [-].
+REST_TOL: float = 1e-12
+#: Interpolations a user may name for rows farther apart than the checker's step.
+ASSUMABLE_INTERPOLATIONS: tuple[str, ...] = ("cubic",)
+#: The checker refuses an artifact that needs more samples than this (duration / step
+#: plus rows): about 33 min at 1 ms, ~1.5 GB and a few minutes of CPU.
+MAX_SAMPLES: int = 2_000_000
+#: A cycle closes when its last configuration is within this of its first [rad | m] ...
+CLOSURE_TOL_Q: float = 1e-6
+#: ... and its last velocity within this of its first [rad/s | m/s].
+CLOSURE_TOL_V: float = 1e-6
+#: Orientation tolerance of an arrival [rad] when the scenario states none
+#: (``task.arrival_rotation_tolerance``).
+ARRIVAL_ROTATION_TOL: float = 0.05
+#: A waypoint is reached at the first sample within this distance [m] of the closest
+#: approach inside its arrival window (and left at the last such sample).
+CLOSEST_APPROACH_TOL: float = 1e-12
 
 
 # --------------------------------------------------------------------------------------
@@ -224,8 +262,12 @@ class CheckSeries:
         rcm_lateral_error: Distance of the trocar point from the shaft line, shape (T,)
             [m]; None without a trocar.
         notes: What the checker did that a reader should know (resampling, NaNs, ...).
-        consistency: Whether the artifact's derivatives integrate to its positions.
+        consistency: Whether the artifact's stored derivatives agree with its positions.
         judged_robot: Name of the model it was judged on (``+payload`` for a simulated one).
+        task_rotation: Task-frame orientation in world, shape (T, 3, 3).
+        resolution: How finely the artifact describes its motion.
+        simulation_mismatch: A Log's recorded simulation options that differ from the
+            scenario's (:func:`simulation_mismatch`).
     """
 
     artifact: str
@@ -247,6 +289,9 @@ class CheckSeries:
     notes: list[str]
     consistency: Consistency
     judged_robot: str
+    task_rotation: FloatArray | None = None
+    resolution: Resolution | None = None
+    simulation_mismatch: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def n_samples(self) -> int:
@@ -333,110 +378,227 @@ def _interp_columns(t_new: FloatArray, t: FloatArray, arr: FloatArray) -> FloatA
 # --------------------------------------------------------------------------------------
 
 
+def _payload(meta_sim: Any) -> tuple[float, str | None] | None:
+    """``(payload_kg, payload_frame)`` recorded in a Log's ``sim_options``, None if none."""
+    if isinstance(meta_sim, dict) and "payload_kg" in meta_sim:
+        frame = meta_sim.get("payload_frame")
+        return float(meta_sim["payload_kg"]), None if frame is None else str(frame)
+    return None
+
+
+#: The recorded simulation options a Log is compared with, and the scenario's field of each.
+SIMULATION_FIELDS: tuple[str, ...] = ("payload_kg", "friction", "armature", "dt")
+
+
+def simulation_mismatch(scenario: Scenario, artifact: Plan | Log) -> list[str]:
+    """The recorded simulation options of a Log (``meta["sim_options"]``: ``payload_kg``,
+    ``friction``, ``armature``, ``dt``) that differ from the scenario's ``simulation`` block,
+    one line each (``"payload_kg: recorded 0, scenario 2"``); empty for a Plan or a Log that
+    records none."""
+    if not isinstance(artifact, Log):
+        return []
+    sim = artifact.meta.get("sim_options")
+    if not isinstance(sim, dict):
+        return []
+    spec = scenario.spec.simulation
+    out = []
+    for name in SIMULATION_FIELDS:
+        if name not in sim:
+            continue
+        rec, want = sim[name], getattr(spec, name)
+        if isinstance(want, bool):
+            differs = bool(rec) != want
+        else:
+            try:
+                differs = not math.isclose(float(rec), float(want), rel_tol=1e-9, abs_tol=1e-12)
+            except (TypeError, ValueError):
+                differs = True
+        if differs:
+            out.append(f"{name}: recorded {rec!r}, scenario {want!r}")
+    return out
+
+
 def judged_robot(scenario: Scenario, artifact: Plan | Log, notes: list[str]) -> RobotModel:
     """The robot an artifact is judged on: for a Log, the robot that was simulated.
 
-    A payload changes the reflected mass, so a Log is judged on the scenario's robot plus
-    the payload its simulation recorded (``meta["sim_options"]``: ``payload_kg`` at
-    ``payload_frame``), or, for a Log that records none, the scenario's
-    ``simulation.payload_kg`` at the task frame, added to the robot without the task's
-    payload (``Scenario.bare_robot``: the simulated robot carries what it actually carries).
-    A Plan is judged on the scenario's robot, the planner's model (which carries
-    ``task.payload_kg``, the heaviest load, so a safe Plan is safe for any lighter one). The
-    rotor inertia a simulation adds (``armature``) is on the motor
-    side and does not enter the link-side reflected mass (paper 1, footnote 1).
+    A payload changes the reflected mass, so a Log is judged on the scenario's robot without
+    the task's payload (``Scenario.bare_robot``) carrying the *heavier* of the payload its
+    simulation recorded (``meta["sim_options"]``: ``payload_kg`` at ``payload_frame``) and
+    the scenario's ``simulation.payload_kg`` (at the task frame): a record cannot make the
+    robot lighter than the scenario says it was simulated; a Log that records none is judged
+    with the scenario's. Where the two differ the verdict says so
+    (:func:`simulation_mismatch`; ``safemotion evaluate`` refuses such a Log without
+    ``--force``). A Plan is judged on the scenario's robot, the planner's model (which
+    carries ``task.payload_kg``, the heaviest load, so a safe Plan is safe for any lighter
+    one). The rotor inertia a simulation adds (``armature``) is on the motor side and does
+    not enter the link-side reflected mass (paper 1, footnote 1).
     """
     if not isinstance(artifact, Log):
         return scenario.robot
     robot = scenario.bare_robot
-    sim = artifact.meta.get("sim_options")
-    if isinstance(sim, dict) and "payload_kg" in sim:
-        mass = float(sim["payload_kg"])
-        frame = str(sim.get("payload_frame") or scenario.task_frame)
-        if mass != float(scenario.spec.simulation.payload_kg):
+    scen_mass = float(scenario.spec.simulation.payload_kg)
+    mass, frame = scen_mass, scenario.task_frame
+    rec = _payload(artifact.meta.get("sim_options"))
+    if rec is not None:
+        rec_mass, rec_frame = rec
+        if rec_mass > scen_mass:
+            mass, frame = rec_mass, rec_frame or scenario.task_frame
+        if rec_mass != scen_mass:
             notes.append(
-                f"the log was simulated with a {mass:g} kg payload, the scenario says "
-                f"{scenario.spec.simulation.payload_kg:g} kg: judged on what was simulated"
+                f"the log records a {rec_mass:g} kg payload, the scenario says {scen_mass:g} kg:"
+                f" judged with the heavier, {mass:g} kg"
             )
-    else:
-        mass, frame = float(scenario.spec.simulation.payload_kg), scenario.task_frame
     if mass > 0:
         notes.append(f"judged on the simulated robot: {mass:g} kg payload at {frame!r}")
         return robot.with_payload(frame, mass)
     return robot
 
 
-def _bracket_excess(mean: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    """How far ``mean`` lies outside ``[min(a, b), max(a, b)]`` (elementwise, >= 0)."""
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    return np.maximum(np.maximum(lo - mean, mean - hi), 0.0)
+# --------------------------------------------------------------------------------------
+# The motion from the positions
+# --------------------------------------------------------------------------------------
+
+
+def derivatives_from_positions(t: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """q̇ and q̈ (T, n) at the rows ``(t, q)`` from the positions alone: at each row the
+    first and second derivative of the parabola through it and its two neighbours (the
+    first and the last row: of the parabola through the first and the last three).
+
+    With ``h0``, ``h1`` the steps before and after row k and ``s0``, ``s1`` the mean
+    velocities over them, ``q̇_k = (h1 s0 + h0 s1) / (h0 + h1)`` and
+    ``q̈_k = 2 (s1 - s0) / (h0 + h1)``: convex combinations of the trajectory's own
+    velocities (accelerations) over the two steps, so for any C¹ motion through the rows
+    they never exceed its largest |q̇| (|q̈|) there, and they are exact for a
+    piecewise-quadratic motion away from its switching instants. Two rows: the mean
+    velocity and zero acceleration.
+    """
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    T = t.shape[0]
+    qd = np.zeros_like(q)
+    qdd = np.zeros_like(q)
+    if T < 2:
+        return qd, qdd
+    h = np.diff(t)[:, None]
+    s = np.diff(q, axis=0) / h
+    if T == 2:
+        qd[:] = s[0]
+        return qd, qdd
+    h0, h1, s0, s1 = h[:-1], h[1:], s[:-1], s[1:]
+    qd[1:-1] = (h1 * s0 + h0 * s1) / (h0 + h1)
+    qdd[1:-1] = 2.0 * (s1 - s0) / (h0 + h1)
+    qdd[0], qdd[-1] = qdd[1], qdd[-2]
+    qd[0] = qd[1] - qdd[1] * h[0]
+    qd[-1] = qd[-2] + qdd[-2] * h[-1]
+    return qd, qdd
+
+
+def _local_max(a: FloatArray) -> FloatArray:
+    """Elementwise max over each row and its two neighbours (T, n)."""
+    out = a.copy()
+    out[1:] = np.maximum(out[1:], a[:-1])
+    out[:-1] = np.maximum(out[:-1], a[1:])
+    return out
+
+
+def _row_steps(t: FloatArray) -> FloatArray:
+    """The larger of the two steps next to each row (T, 1) [s]."""
+    h = np.diff(t)
+    if h.size == 0:
+        return np.zeros((t.shape[0], 1))
+    left = np.concatenate([[h[0]], h])
+    right = np.concatenate([h, [h[-1]]])
+    return np.maximum(left, right)[:, None]
 
 
 def consistency(artifact: Plan | Log, robot: RobotModel) -> Consistency:
-    """Check that ``artifact``'s velocities (and accelerations) integrate to its positions
-    (:class:`Consistency`); joints matched by name, limits of ``robot``."""
+    """Do ``artifact``'s stored derivatives agree with the motion its positions describe
+    (:class:`~safemotion.metric_types.Consistency`)? Joints matched by name."""
     idx = _column_order(artifact.joint_names, robot, type(artifact).__name__)
     t = np.asarray(artifact.t, dtype=float)
     q, qd = artifact.q[:, idx], artifact.qd[:, idx]
-    qdd = artifact.qdd[:, idx] if isinstance(artifact, Plan) else None
-    lim = robot.limits
+    names = robot.joint_names
     if t.shape[0] < 2:
-        return Consistency(True, 0.0, None if qdd is None else 0.0, None, None)
-    h = np.diff(t)[:, None]
-    with np.errstate(invalid="ignore"):
-        ev = _bracket_excess(np.diff(q, axis=0) / h, qd[:-1], qd[1:]) / lim.v_max[None, :]
-        ea = (
-            None
-            if qdd is None
-            else _bracket_excess(np.diff(qd, axis=0) / h, qdd[:-1], qdd[1:]) / lim.a_max[None, :]
-        )
-    # a step with a non-finite value cannot be checked here; such samples count as unsafe
-    ev = np.nan_to_num(ev, nan=0.0, posinf=0.0)
-    ea = None if ea is None else np.nan_to_num(ea, nan=0.0, posinf=0.0)
+        return Consistency(True, 0.0, None, None, None)
+    with np.errstate(invalid="ignore", over="ignore"):
+        if isinstance(artifact, Plan) and artifact.interpolation == _PCA:
+            qdd = artifact.qdd[:, idx]
+            h = np.diff(t)[:, None]
+            q_end = q[:-1] + qd[:-1] * h + 0.5 * qdd[:-1] * h**2
+            v_end = qd[:-1] + qdd[:-1] * h
+            tol_q = KNOT_RTOL * np.abs(np.diff(q, axis=0)) + KNOT_ATOL_Q
+            tol_v = KNOT_RTOL * np.maximum(np.abs(qd[:-1]), np.abs(qd[1:])) + KNOT_ATOL_V
+            ex = np.maximum(np.abs(q[1:] - q_end) / tol_q, np.abs(qd[1:] - v_end) / tol_v)
+            ex = np.nan_to_num(ex, nan=0.0, posinf=0.0)
+            k, j = np.unravel_index(int(np.argmax(ex)), ex.shape)
+            worst = float(ex.max())
+            return Consistency(worst <= 1.0, worst, None, names[int(j)], float(t[k + 1]), "knots")
+        qd_r, qdd_r = derivatives_from_positions(t, q)
+        hloc = _row_steps(t)
+        a_loc = _local_max(np.abs(qdd_r))
+        tol_v = CONSISTENCY_RTOL * _local_max(np.abs(qd_r)) + hloc * a_loc + CONSISTENCY_ATOL_V
+        ev = np.nan_to_num(np.abs(qd - qd_r) / tol_v, nan=0.0, posinf=0.0)
+        ea = None
+        if isinstance(artifact, Plan):
+            qdd = artifact.qdd[:, idx]
+            spread = _local_max(qdd_r) + _local_max(-qdd_r)
+            tol_a = CONSISTENCY_RTOL_A * a_loc + spread + CONSISTENCY_ATOL_A
+            ea = np.nan_to_num(np.abs(qdd - qdd_r) / tol_a, nan=0.0, posinf=0.0)
+            ea[-1] = 0.0  # the last row's acceleration belongs to no step
     worst = ev if ea is None or ev.max() >= ea.max() else ea
     k, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
     v_ex = float(ev.max())
     a_ex = None if ea is None else float(ea.max())
-    ok = v_ex <= CONSISTENCY_TOL and (a_ex is None or a_ex <= CONSISTENCY_TOL)
-    return Consistency(ok, v_ex, a_ex, robot.joint_names[int(j)], float(t[k]))
+    ok = v_ex <= 1.0 and (a_ex is None or a_ex <= 1.0)
+    return Consistency(ok, v_ex, a_ex, names[int(j)], float(t[k]))
 
 
-def velocities_from_positions(t: FloatArray, q: FloatArray) -> FloatArray:
-    """q̇ (T, n) at the samples of a not-a-knot cubic spline through ``(t, q)``."""
-    from scipy.interpolate import CubicSpline
-
-    return np.asarray(CubicSpline(t, q, axis=0)(t, 1))
-
-
-def accelerations_from_velocities(t: FloatArray, qd: FloatArray) -> FloatArray:
-    """q̈ (T, n) consistent with q̇ linear between samples: on each step the slope of q̇
-    (the last sample repeats the last step's)."""
-    qdd = np.zeros_like(qd)
-    qdd[:-1] = np.diff(qd, axis=0) / np.diff(t)[:, None]
-    qdd[-1] = qdd[-2] if t.shape[0] > 1 else 0.0
-    return qdd
+def _rest_steps(q: FloatArray) -> NDArray[np.bool_]:
+    """Steps (T-1,) whose two rows hold the same positions (every joint within
+    :data:`REST_TOL` times ``max(1, |q|)``): a rest, exact under any interpolation."""
+    dq = np.abs(np.diff(q, axis=0))
+    scale = np.maximum(1.0, np.abs(q[:-1]))
+    with np.errstate(invalid="ignore"):
+        return np.all(dq <= REST_TOL * scale, axis=1)
 
 
-def reconstructed(artifact: Plan | Log) -> Plan | Log:
-    """The artifact with its derivatives rebuilt from its positions
-    (:func:`velocities_from_positions`; for a Plan also :func:`accelerations_from_velocities`,
-    stored with linear interpolation so that the result is consistent)."""
+def resolution(artifact: Plan | Log, dt: float, interpolation: str | None = None) -> Resolution:
+    """How finely ``artifact`` describes its motion (:class:`Resolution`); raises
+    :class:`ArtifactError` when rows whose positions differ lie farther apart than the
+    checker's step ``dt`` and no ``interpolation`` is named."""
     t = np.asarray(artifact.t, dtype=float)
-    qd = velocities_from_positions(t, artifact.q)
-    if isinstance(artifact, Log):
-        return dataclasses.replace(artifact, qd=qd)
-    qdd = accelerations_from_velocities(t, qd)
-    return dataclasses.replace(artifact, qd=qd, qdd=qdd, interpolation="linear")
+    rows = int(t.shape[0])
+    if rows < 2:
+        return Resolution(rows, 0.0, 0, "rows", False, dt)
+    rest = _rest_steps(np.asarray(artifact.q, dtype=float))
+    h = np.diff(t)
+    moving = h[~rest]
+    spacing = float(moving.max()) if moving.size else 0.0
+    if isinstance(artifact, Plan) and artifact.interpolation == _PCA:
+        return Resolution(rows, float(h.max()), int(rest.sum()), _PCA, False, dt)
+    if spacing <= dt * (1.0 + ROW_STEP_RTOL):
+        return Resolution(rows, spacing, int(rest.sum()), "rows", False, dt)
+    if interpolation is None:
+        k = int(np.flatnonzero(~rest)[int(np.argmax(moving))])
+        raise ArtifactError(
+            f"rows up to {spacing * 1e3:.4g} ms apart (t = {t[k]:.6g} s to {t[k + 1]:.6g} s), "
+            f"above the checker's step of {dt * 1e3:g} ms: what happens between them is not "
+            f"in the file. Sample the trajectory at {dt * 1e3:g} ms or finer, or name the "
+            "interpolation to judge between the rows (safemotion evaluate --interpolation "
+            "cubic; metrics.evaluate(..., interpolation='cubic')): the verdict then says it "
+            "was assumed"
+        )
+    return Resolution(rows, spacing, int(rest.sum()), interpolation, True, dt)
 
 
 def plan_grid(plan: Plan, dt: float) -> FloatArray:
-    """The times a Plan is checked at: the uniform grid, every knot, and for piecewise-
-    constant acceleration the closed-form position extrema ``t_k - q̇_k / q̈_k`` inside each
-    knot interval (velocities are piecewise linear and accelerations piecewise constant, so
+    """The times a piecewise-constant-acceleration Plan is checked at: the uniform grid,
+    every knot, and the closed-form position extrema ``t_k - q̇_k / q̈_k`` inside each knot
+    interval (velocities are piecewise linear and accelerations piecewise constant, so
     their extrema are at knots)."""
     t = np.asarray(plan.t, dtype=float)
     parts = [_uniform_grid(float(t[0]), float(t[-1]), dt), t]
-    if plan.interpolation == "piecewise_constant_acceleration" and t.shape[0] > 1:
+    if plan.interpolation == _PCA and t.shape[0] > 1:
         with np.errstate(divide="ignore", invalid="ignore"):
             tau = -plan.qd[:-1] / plan.qdd[:-1]
         h = np.diff(t)[:, None]
@@ -459,96 +621,155 @@ def _refined_grid(s: CheckSeries, robot: RobotModel, dt: float) -> FloatArray:
     return np.unique(np.concatenate([s.t, extra]))
 
 
+def _check_budget(artifact: Plan | Log, dt: float, res: Resolution, max_samples: int) -> None:
+    """Refuse, before any allocation, an artifact that needs more than ``max_samples``
+    samples on the checker's grid (its duration over ``dt``, plus its rows)."""
+    t = artifact.t
+    span = float(t[-1] - t[0])
+    dense = res.interpolation in (_PCA, *ASSUMABLE_INTERPOLATIONS)
+    need = float(t.shape[0]) + (span / dt if dense else 0.0)
+    if need > max_samples:
+        raise ArtifactError(
+            f"judging this trajectory needs about {need:.3g} samples ({span:.6g} s at "
+            f"{dt * 1e3:g} ms, {t.shape[0]} rows), more than the checker's limit of "
+            f"{max_samples} samples (safemotion evaluate --max-samples N; "
+            "metrics.evaluate(..., max_samples=N) to raise it)"
+        )
+
+
 # --------------------------------------------------------------------------------------
 # The per-sample loop
 # --------------------------------------------------------------------------------------
 
 
-def series(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> CheckSeries:
-    """Recompute every checked quantity of ``artifact`` on the dense grid.
+def series(
+    scenario: Scenario,
+    artifact: Plan | Log,
+    dt: float = 1e-3,
+    *,
+    interpolation: str | None = None,
+    max_samples: int = MAX_SAMPLES,
+) -> CheckSeries:
+    """Recompute every checked quantity of ``artifact`` from its positions.
 
-    A Plan is evaluated on the uniform grid, at every knot and at the closed-form extrema of
-    its positions, then again on a grid refined to ``dt / REFINE`` around every sample where
-    a POI's speed ratio or a joint's torque is within :data:`NEAR_LIMIT` of its limit. A Log
-    is evaluated at its samples (there is nothing between them). A Log is judged on the robot
-    that was simulated (its recorded payload added, :func:`judged_robot`). An artifact whose
-    derivatives do not integrate to its positions (:func:`consistency`) is judged on
-    derivatives reconstructed from its positions, and says so.
+    The motion is the one the positions describe (module docstring, "The motion"): a
+    piecewise-constant-acceleration Plan's curve on the uniform grid, at every knot and at
+    the closed-form extrema of its positions, then again on a grid refined to
+    ``dt / REFINE`` around every sample where a POI's speed ratio or a joint's torque is
+    within :data:`NEAR_LIMIT` of its limit; any other artifact (a Log, a CSV, a ``linear``
+    Plan) at its rows, with q̇ and q̈ from the positions
+    (:func:`derivatives_from_positions`), or, for rows farther apart than ``dt``, on the
+    uniform grid of the ``interpolation`` named. Stored derivatives are only compared with
+    these (:func:`consistency`). A Log is judged on the robot that was simulated
+    (:func:`judged_robot`).
 
     Args:
         scenario: The scenario the artifact was made for.
         artifact: The Plan or Log to judge.
-        dt: Grid step [s] (Plan) or expected log step [s] (Log).
+        dt: The checker's step [s].
+        interpolation: ``"cubic"`` to judge rows farther apart than ``dt`` on a not-a-knot
+            cubic spline through them (the verdict says it was assumed); None refuses them.
+        max_samples: Refuse an artifact that needs more samples than this.
 
     Returns:
         The per-sample series.
 
     Raises:
-        ArtifactError: The artifact's joints do not match the robot's by name.
+        ArtifactError: The artifact's joints do not match the robot's by name, its rows lie
+            farther apart than ``dt`` (no ``interpolation``), or it needs more than
+            ``max_samples`` samples.
         ModelError: A POI, task or shaft frame is not a frame of the robot.
-        SafemotionError: ``dt`` is not a positive finite number.
+        SafemotionError: ``dt``, ``interpolation`` or ``max_samples`` is invalid.
     """
     dt = _check_dt(dt)
+    if interpolation is not None and interpolation not in ASSUMABLE_INTERPOLATIONS:
+        raise SafemotionError(
+            "metrics: " + unknown_choice("interpolation", interpolation, ASSUMABLE_INTERPOLATIONS)
+        )
+    if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 2:
+        raise SafemotionError(f"metrics: max_samples must be an int >= 2, got {max_samples!r}")
+    if not isinstance(artifact, (Plan, Log)):
+        raise ArtifactError(f"metrics: expected a Plan or a Log, got {type(artifact).__name__}")
+    res = resolution(artifact, dt, interpolation)
+    _check_budget(artifact, dt, res, max_samples)
     notes: list[str] = []
     robot = judged_robot(scenario, artifact, notes)
+    mismatch = simulation_mismatch(scenario, artifact)
     check = consistency(artifact, scenario.robot)
     if not check.consistent:
+        notes.append(f"INCONSISTENT: {check.describe()}; judged on the positions")
+    if res.assumed:
         notes.append(
-            f"INCONSISTENT: {check.describe()}; judged on derivatives reconstructed from the "
-            "positions"
+            f"rows up to {res.max_row_spacing_s * 1e3:.4g} ms apart: judged on a "
+            f"{res.interpolation} spline through them on the {dt * 1e3:g} ms grid (assumed)"
         )
-        artifact = reconstructed(artifact)
-    if isinstance(artifact, Plan):
+    kind = "plan" if isinstance(artifact, Plan) else "log"
+    idx = _column_order(artifact.joint_names, robot, type(artifact).__name__)
+    extra = {"resolution": res, "simulation_mismatch": mismatch}
+    if res.interpolation == _PCA:
+        assert isinstance(artifact, Plan)
+
+        def on(grid: FloatArray) -> CheckSeries:
+            q, qd, qdd = (a[:, idx] for a in artifact.sample(grid))
+            return _series_on(
+                scenario, robot, kind, grid, q, qd, qdd, None, dt, notes, check, **extra
+            )
+
         grid = plan_grid(artifact, dt)
-        s = _series_on(scenario, robot, artifact, grid, dt, notes, check)
+        s = on(grid)
         fine = _refined_grid(s, robot, dt)
         if fine.shape[0] > grid.shape[0]:
-            s = _series_on(scenario, robot, artifact, fine, dt, notes, check)
+            s = on(fine)
         return s
-    return _series_on(scenario, robot, artifact, None, dt, notes, check)
+    t = np.array(artifact.t, dtype=float)
+    q = np.array(artifact.q[:, idx], dtype=float)
+    tau_log = np.array(artifact.tau[:, idx], dtype=float) if isinstance(artifact, Log) else None
+    if res.assumed:
+        from scipy.interpolate import CubicSpline
+
+        grid = np.unique(np.concatenate([_uniform_grid(float(t[0]), float(t[-1]), dt), t]))
+        good = np.all(np.isfinite(q), axis=1)
+        spline = CubicSpline(t[good], q[good], axis=0)
+        q_g, qd_g, qdd_g = spline(grid), spline(grid, 1), spline(grid, 2)
+        if tau_log is not None:
+            tau_log = _interp_columns(grid, t, tau_log)
+        t, q, qd, qdd = grid, q_g, qd_g, qdd_g
+    else:
+        qd, qdd = derivatives_from_positions(t, q)
+    return _series_on(
+        scenario,
+        robot,
+        kind,
+        t,
+        q,
+        qd,
+        None if tau_log is not None else qdd,
+        tau_log,
+        dt,
+        notes,
+        check,
+        **extra,
+    )
 
 
 def _series_on(
     scenario: Scenario,
     robot: RobotModel,
-    artifact: Plan | Log,
-    grid: FloatArray | None,
+    kind: str,
+    t: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray | None,
+    tau_given: FloatArray | None,
     dt: float,
     notes: list[str],
     check: Consistency,
+    resolution: Resolution,
+    simulation_mismatch: list[str],
 ) -> CheckSeries:
-    """The per-sample quantities of ``artifact`` on ``grid`` (a Plan) or at its samples."""
+    """The per-sample quantities of the motion ``(t, q, q̇, q̈)`` (robot joint order); the
+    torque is recomputed (``tau_given`` None) or the one a Log commanded."""
     notes = list(notes)
-    qdd: FloatArray | None
-    if isinstance(artifact, Plan):
-        assert grid is not None
-        kind = "plan"
-        idx = _column_order(artifact.joint_names, robot, "Plan")
-        t = grid
-        q_raw, qd_raw, qdd_raw = artifact.sample(t)
-        q, qd, qdd = q_raw[:, idx], qd_raw[:, idx], qdd_raw[:, idx]
-        tau_log = None
-    elif isinstance(artifact, Log):
-        kind = "log"
-        idx = _column_order(artifact.joint_names, robot, "Log")
-        t = np.array(artifact.t, dtype=float)
-        q, qd, tau_log = artifact.q[:, idx], artifact.qd[:, idx], artifact.tau[:, idx]
-        qdd = None
-        log_dt = artifact.dt
-        if t.shape[0] > 1 and abs(log_dt - dt) > LOG_DT_RTOL * dt:
-            t_new = _uniform_grid(float(t[0]), float(t[-1]), dt)
-            q, qd, tau_log = (_interp_columns(t_new, t, a) for a in (q, qd, tau_log))
-            notes.append(
-                f"log step {log_dt * 1e3:.4g} ms differs from dt = {dt * 1e3:.4g} ms by more "
-                f"than {LOG_DT_RTOL:.0%}: q, qd and tau resampled linearly onto "
-                f"{t_new.shape[0]} samples"
-            )
-            t = t_new
-        elif t.shape[0] > 1 and np.max(np.abs(np.diff(t) - log_dt)) > LOG_DT_RTOL * log_dt:
-            notes.append("log samples are not uniformly spaced; used as they are")
-        q, qd, tau_log = (np.array(a, dtype=float) for a in (q, qd, tau_log))
-    else:
-        raise ArtifactError(f"metrics: expected a Plan or a Log, got {type(artifact).__name__}")
     q = np.ascontiguousarray(q, dtype=float)
     qd = np.ascontiguousarray(qd, dtype=float)
     T, n = q.shape
@@ -558,6 +779,7 @@ def _series_on(
             f"{int((~valid).sum())} samples have non-finite q or qd: they cannot be verified "
             f"and count as unsafe"
         )
+    tau_log = tau_given
 
     pois = list(scenario.pois)
     model = robot.model
@@ -678,6 +900,9 @@ def _series_on(
         notes=notes,
         consistency=check,
         judged_robot=robot.name,
+        task_rotation=rot[task_slot],
+        resolution=resolution,
+        simulation_mismatch=list(simulation_mismatch),
     )
 
 
@@ -752,70 +977,114 @@ def _utilisation(
     return {"max": float(u[k, j]), "joint": names[int(j)]}
 
 
-def _q_at(artifact: Plan | Log, robot: RobotModel, times: FloatArray) -> FloatArray:
-    """Joint positions (len(times), n) in robot order at exact times."""
-    idx = _column_order(artifact.joint_names, robot, type(artifact).__name__)
-    if isinstance(artifact, Plan):
-        return artifact.sample(times)[0][:, idx]
-    q = artifact.q[:, idx]
-    return _interp_columns(times, artifact.t, q)
+@dataclasses.dataclass(frozen=True)
+class Visit:
+    """The checker's detection of one waypoint of the sequence (sample indices into the
+    series): ``arrive`` and ``leave`` (the first and the last sample of its closest
+    approach), and the errors at the arrival [m], [rad]."""
+
+    waypoint: str
+    arrive: int
+    leave: int
+    position_error_m: float
+    rotation_error_rad: float
 
 
-def _waypoint_errors(
-    scenario: Scenario, artifact: Plan | Log, segments: list[Segment], notes: list[str]
-) -> list[dict[str, Any]]:
-    """Task-frame pose error at the first segment's start and every segment's end."""
-    if not segments:
-        return []
-    robot: RobotModel = scenario.robot
-    ordered = sorted(segments, key=lambda s: s.t0)
-    checks = [(ordered[0].start, ordered[0].t0)] + [(s.end, s.t1) for s in ordered]
-    qs = _q_at(artifact, robot, np.array([c[1] for c in checks], dtype=float))
-    model = robot.model
-    data = model.createData()
-    fid = robot.frame_id(scenario.task_frame)
-    waypoints = scenario.waypoints
-    out: list[dict[str, Any]] = []
-    for (name, time), qk in zip(checks, qs, strict=True):
-        entry: dict[str, Any] = {
-            "waypoint": name,
-            "time_s": float(time),
-            "position_error_m": None,
-            "rotation_error_rad": None,
-        }
-        target = waypoints.get(name) if hasattr(waypoints, "get") else None
-        if target is None:
-            notes.append(f"waypoint {name!r} of the artifact's segments is not in the scenario")
-        elif np.all(np.isfinite(qk)):
-            pin.framesForwardKinematics(model, data, qk)
-            oMf = data.oMf[fid]
-            entry["position_error_m"] = float(np.linalg.norm(oMf.translation - target.translation))
-            entry["rotation_error_rad"] = float(
-                np.linalg.norm(pin.log3(target.rotation.T @ oMf.rotation))
+def _rotation_angles(R: FloatArray, target: FloatArray) -> FloatArray:
+    """Angle [rad] of ``targetᵀ R`` for each R (T, 3, 3); NaN rows stay NaN."""
+    c = (np.einsum("ij,tij->t", target, R) - 1.0) / 2.0
+    with np.errstate(invalid="ignore"):
+        return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def arrival_rotation_tolerance(scenario: Scenario) -> float:
+    """The orientation tolerance of an arrival [rad]: ``task.arrival_rotation_tolerance``,
+    :data:`ARRIVAL_ROTATION_TOL` where the scenario states none."""
+    return float(getattr(scenario.spec.task, "arrival_rotation_tolerance", ARRIVAL_ROTATION_TOL))
+
+
+def arrivals(scenario: Scenario, s: CheckSeries) -> tuple[list[Visit], dict[str, Any] | None]:
+    """When the motion reaches and leaves each waypoint of the scenario's sequence, in
+    order: a waypoint is *within reach* at a sample where the task frame is within
+    ``task.arrival_tolerance`` of its position and within :func:`arrival_rotation_tolerance`
+    of its orientation; of the first stretch of such samples after the previous waypoint
+    was left, the waypoint is reached at the first sample within
+    :data:`CLOSEST_APPROACH_TOL` of the stretch's closest approach and left at the last
+    such sample (a rest at the waypoint lies between the two).
+
+    Returns:
+        The visits, in sequence order, up to the first waypoint never within reach, and for
+        that one (None if all were reached) its closest approach after the last visit:
+        ``waypoint``, ``time_s``, ``position_error_m`` and the ``rotation_error_rad`` there.
+    """
+    tol = float(scenario.spec.task.arrival_tolerance) * (1 + 1e-9)
+    rtol = arrival_rotation_tolerance(scenario)
+    pos, rot = s.task_position, s.task_rotation
+    assert rot is not None
+    visits: list[Visit] = []
+    k0 = 0
+    for name in scenario.sequence:
+        wp = scenario.waypoints[name]
+        with np.errstate(invalid="ignore"):
+            dist = np.linalg.norm(pos[k0:] - wp.translation, axis=1)
+            ang = _rotation_angles(rot[k0:], np.asarray(wp.rotation))
+            ok = s.valid[k0:] & (dist <= tol) & (ang <= rtol)
+        inside = np.flatnonzero(ok)
+        if inside.size == 0:
+            finite = np.where(np.isfinite(dist), dist, np.inf)
+            if finite.size == 0 or not np.isfinite(finite.min()):
+                return visits, {
+                    "waypoint": name,
+                    "time_s": None,
+                    "position_error_m": None,
+                    "rotation_error_rad": None,
+                }
+            k = int(np.argmin(finite))
+            return visits, {
+                "waypoint": name,
+                "time_s": float(s.t[k0 + k]),
+                "position_error_m": float(finite[k]),
+                "rotation_error_rad": _rotation_error(rot[k0 + k], wp.rotation),
+            }
+        a = int(inside[0])
+        gaps = np.flatnonzero(np.diff(inside) > 1)
+        b = int(inside[gaps[0]]) if gaps.size else int(inside[-1])
+        window = dist[a : b + 1]
+        close = np.flatnonzero(window <= window.min() + CLOSEST_APPROACH_TOL)
+        arrive, leave = k0 + a + int(close[0]), k0 + a + int(close[-1])
+        visits.append(
+            Visit(
+                name,
+                arrive,
+                leave,
+                float(dist[arrive - k0]),
+                _rotation_error(rot[arrive], wp.rotation),
             )
-        out.append(entry)
-    return out
+        )
+        k0 = leave
+    return visits, None
 
 
-def _completed_segments(scenario: Scenario, segments: list[Segment], s: CheckSeries) -> int:
-    """How many of the scenario's segments the artifact completed, in order: its segments
-    (sorted by time) follow the scenario's sequence, and the task frame comes within
-    ``task.arrival_tolerance`` of each segment's end waypoint (the checker's own positions)
-    between the segment's start and the end of the next segment (or of the artifact: a
-    controller may end its segment on the reference's clock and arrive a few ms later)."""
-    tol = float(scenario.spec.task.arrival_tolerance)
-    done = 0
-    for i, (seg, (a, b)) in enumerate(zip(segments, scenario.segments, strict=False)):
-        if (seg.start, seg.end) != (a, b) or b not in scenario.waypoints:
-            break
-        t_end = segments[i + 1].t1 if i + 1 < len(segments) else s.t[-1]
-        window = (s.t >= seg.t0 - _SEG_TOL) & (s.t <= t_end + _SEG_TOL) & s.valid
-        dist = np.linalg.norm(s.task_position[window] - scenario.waypoints[b].translation, axis=1)
-        # (1e-9 relative: the controller's test of the same number may round the other way)
-        if dist.size == 0 or dist.min() > tol * (1 + 1e-9):
-            break
-        done += 1
-    return done
+def _rotation_error(R: FloatArray, target: Any) -> float:
+    """``|log3(targetᵀ R)|`` [rad]."""
+    return float(np.linalg.norm(pin.log3(np.asarray(target).T @ np.asarray(R))))
+
+
+def _closure(artifact: Plan | Log, s: CheckSeries, required: bool) -> dict[str, Any]:
+    """Does the motion return to its first configuration and velocity?"""
+    dq = np.abs(s.q[-1] - s.q[0])
+    dv = np.abs(s.qd[-1] - s.qd[0])
+    gap_q = float(np.nan_to_num(dq, nan=math.inf).max())
+    gap_v = float(np.nan_to_num(dv, nan=math.inf).max())
+    closes = gap_q <= CLOSURE_TOL_Q and gap_v <= CLOSURE_TOL_V
+    return {
+        "position_gap": _f(gap_q),
+        "velocity_gap": _f(gap_v),
+        "tolerance_position": CLOSURE_TOL_Q,
+        "tolerance_velocity": CLOSURE_TOL_V,
+        "required": bool(required),
+        "closes": bool(closes),
+    }
 
 
 def _in_segment(t: FloatArray, seg: Segment, last: bool) -> NDArray[np.bool_]:
@@ -871,12 +1140,51 @@ def _claimed_vs_checked(
     return out
 
 
+#: A recorded segment boundary further than this [s] from the checker's arrivals is noted.
+RECORD_TOL: float = 0.01
+
+
+def _recorded_segments(
+    recorded: list[Segment], detected: list[Segment], notes: list[str]
+) -> dict[str, Any] | None:
+    """The artifact's own segment table against the checker's arrivals (it is not used)."""
+    if not recorded:
+        return None
+    same = [(r.start, r.end) for r in recorded] == [(d.start, d.end) for d in detected]
+    diffs = [
+        max(abs(r.t0 - d.t0), abs(r.t1 - d.t1)) for r, d in zip(recorded, detected, strict=False)
+    ]
+    worst = max(diffs) if diffs else None
+    rec_cycle = recorded[-1].t1 - recorded[0].t0
+    out = {
+        "segments": len(recorded),
+        "same_waypoints": same,
+        "max_time_diff_s": worst,
+        "cycle_time_s": float(rec_cycle),
+        "used": False,
+    }
+    if not same or worst is None or worst > RECORD_TOL:
+        what = (
+            "names other waypoints than the checker's arrivals"
+            if not same
+            else f"differs from the checker's arrivals by up to {worst:.4g} s"
+        )
+        notes.append(
+            f"the artifact's own segment table ({len(recorded)} segments, cycle "
+            f"{rec_cycle:.4g} s) {what}: ignored (times are measured from the arrivals)"
+        )
+    return out
+
+
 def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries) -> Metrics:
     """Summarise precomputed series (see :func:`evaluate` for the keys).
 
+    Segments, cycle time and waypoint errors come from the checker's own arrivals
+    (:func:`arrivals`); the artifact's segment table is only compared with them.
+
     Args:
         scenario: The scenario the series were computed for.
-        artifact: The artifact the series were computed from (segments, claims).
+        artifact: The artifact the series were computed from (its claims).
         s: Output of :func:`series`.
 
     Returns:
@@ -885,7 +1193,18 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
     robot: RobotModel = scenario.robot
     notes = list(s.notes)
     t, w = s.t, s.weights
-    segments = sorted(artifact.segments, key=lambda seg: seg.t0)
+
+    visits, missing = arrivals(scenario, s)
+    seq = list(scenario.sequence)
+    segments = [
+        Segment.between(
+            seq[i], seq[i + 1], float(t[visits[i].leave]), float(t[visits[i + 1].arrive])
+        )
+        for i in range(len(visits) - 1)
+    ]
+    recorded = _recorded_segments(
+        sorted(artifact.segments, key=lambda seg: seg.t0), segments, notes
+    )
 
     max_ratio_series = s.max_ratio
     mr, mr_k = _max_ratio(max_ratio_series)
@@ -910,7 +1229,7 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
     names = s.joint_names
     seg_out = []
     for seg in segments:
-        last = seg.t1 >= max(x.t1 for x in segments)
+        last = seg is segments[-1]
         sel = _in_segment(t, seg, last)
         seg_ratio, _ = _max_ratio(max_ratio_series[sel])
         seg_out.append(
@@ -954,19 +1273,50 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
     )
     total = limits.total
 
-    wp = _waypoint_errors(scenario, artifact, segments, notes)
+    wp: list[dict[str, Any]] = [
+        {
+            "waypoint": v.waypoint,
+            "reached": True,
+            "time_s": float(t[v.arrive]),
+            "leave_s": float(t[v.leave]),
+            "position_error_m": v.position_error_m,
+            "rotation_error_rad": v.rotation_error_rad,
+        }
+        for v in visits
+    ]
+    if missing is not None:
+        wp.append({**missing, "reached": False, "leave_s": None})
     pos_err = [e["position_error_m"] for e in wp if e["position_error_m"] is not None]
     rot_err = [e["rotation_error_rad"] for e in wp if e["rotation_error_rad"] is not None]
-    completed = _completed_segments(scenario, segments, s)
-    finished = completed == len(scenario.segments)
+    completed = len(segments)
+    expected = len(scenario.segments)
+    is_plan = isinstance(artifact, Plan)
+    closure = _closure(artifact, s, is_plan and bool(getattr(scenario, "is_cycle", False)))
+    reason: str | None = None
+    if missing is not None:
+        i = len(visits)
+        reason = (
+            f"waypoint {missing['waypoint']!r} (number {i + 1} of the sequence) is never "
+            f"reached within task.arrival_tolerance = {scenario.spec.task.arrival_tolerance:g} m"
+            f" and {arrival_rotation_tolerance(scenario):g} rad (closest: "
+            f"{_num(missing['position_error_m'])} m, {_num(missing['rotation_error_rad'])} rad)"
+        )
+    elif closure["required"] and not closure["closes"]:
+        reason = (
+            f"does not return to its first configuration (max |q_end - q_start| = "
+            f"{_num(closure['position_gap'])}, max |qd_end - qd_start| = "
+            f"{_num(closure['velocity_gap'])}; tolerance {CLOSURE_TOL_Q:g} rad, "
+            f"{CLOSURE_TOL_V:g} rad/s): the scenario's sequence is a cycle (task.periodic)"
+        )
+    finished = reason is None and completed == expected
     cycle: float | None = None
     if finished:
-        cycle = segments[completed - 1].t1 - segments[0].t0 if completed else 0.0
+        cycle = float(t[visits[-1].arrive] - t[visits[0].leave]) if visits else 0.0
     else:
         notes.append(
-            f"not finished: {completed} of {len(scenario.segments)} segments completed (a "
-            f"segment ends within task.arrival_tolerance = "
-            f"{scenario.spec.task.arrival_tolerance:g} m of its waypoint): no cycle time"
+            f"not finished: {completed} of {expected} segments completed"
+            + (f"; {reason}" if reason else "")
+            + ": no cycle time"
         )
 
     trocar = scenario.trocar
@@ -986,6 +1336,11 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
                 f"the simulated robot reached a hard stop {len(stops)} times (first: "
                 f"{stops[0]['message']} at t = {float(stops[0]['time']):.3f} s)"
             )
+    if s.simulation_mismatch:
+        notes.append(
+            "the log's recorded simulation differs from the scenario's: "
+            + "; ".join(s.simulation_mismatch)
+        )
 
     unsafe_samples = int(s.unsafe.sum())
     if not s.consistency.consistent:
@@ -998,6 +1353,14 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
         verdict = "not finished"
     else:
         verdict = "safe"
+    qualifiers = []
+    if s.resolution is not None and s.resolution.qualifier():
+        qualifiers.append(s.resolution.qualifier())
+    if s.simulation_mismatch:
+        fields = ", ".join(m.split(":")[0] for m in s.simulation_mismatch)
+        qualifiers.append(f"simulation differs from the scenario: {fields}")
+    if qualifiers:
+        verdict = f"{verdict} ({'; '.join(str(q) for q in qualifiers)})"
     return Metrics(
         scenario=scenario.name,
         artifact=s.artifact,
@@ -1006,7 +1369,7 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
         judged_robot=s.judged_robot,
         finished=finished,
         completed_segments=completed,
-        expected_segments=len(scenario.segments),
+        expected_segments=expected,
         samples=s.n_samples,
         dt_s=float(s.dt),
         duration_s=float(t[-1] - t[0]),
@@ -1029,19 +1392,38 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
             artifact, s, robot, robot.armature if scenario.with_armature else None
         ),
         notes=notes,
+        resolution=s.resolution,
+        closure=closure,
+        unfinished_reason=reason,
+        recorded_segments=recorded,
+        simulation_mismatch=list(s.simulation_mismatch),
     )
 
 
-def evaluate(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> Metrics:
-    """Judge a Plan or Log on a dense grid from the robot model only.
+def _num(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3g}"
+
+
+def evaluate(
+    scenario: Scenario,
+    artifact: Plan | Log,
+    dt: float = 1e-3,
+    *,
+    interpolation: str | None = None,
+    max_samples: int = MAX_SAMPLES,
+) -> Metrics:
+    """Judge a Plan or Log from its positions on a dense grid, from the robot model only.
 
     Args:
         scenario: Scenario (duck-typed: ``name``, ``robot``, ``pois``, ``task_frame``,
-            ``waypoints`` (name -> ``pin.SE3``), ``nominal_speed`` [m/s], ``with_armature``,
-            ``trocar`` (None or ``position`` (3,) [m], ``shaft_frame``, ``shaft_axis`` (3,),
-            ``lateral_stiffness`` [N/m])).
+            ``waypoints`` (name -> ``pin.SE3``), ``sequence``, ``segments``,
+            ``nominal_speed`` [m/s], ``with_armature``, ``is_cycle``, ``spec`` (``task``,
+            ``simulation``), ``trocar`` (None or ``position`` (3,) [m], ``shaft_frame``,
+            ``shaft_axis`` (3,), ``lateral_stiffness`` [N/m])).
         artifact: The Plan or Log.
-        dt: Grid step [s].
+        dt: The checker's step [s].
+        interpolation: ``"cubic"`` to judge rows farther apart than ``dt`` (:func:`series`).
+        max_samples: The largest number of samples the checker takes on.
 
     Returns:
         The :class:`~safemotion.metric_types.Metrics`; its ``to_json()`` (plain floats, ints,
@@ -1051,7 +1433,14 @@ def evaluate(scenario: Scenario, artifact: Plan | Log, dt: float = 1e-3) -> Metr
         ``mean_reflected_mass_kg``, ``limit_violations``, ``limit_violations_total``,
         ``waypoint_errors``, ``max_waypoint_position_error_m``,
         ``max_waypoint_rotation_error_rad``, ``rcm_max_lateral_error_m``, ``rcm_max_force_n``,
-        ``tracking``, ``artifact``, ``notes`` and more (module docstring). Infinite or NaN
-        numbers are given as None.
+        ``tracking``, ``artifact``, ``resolution``, ``closure``, ``notes`` and more (module
+        docstring). Infinite or NaN numbers are given as None.
+
+    Raises:
+        ArtifactError: See :func:`series` (rows too far apart, too many samples, joints).
     """
-    return metrics_from_series(scenario, artifact, series(scenario, artifact, dt))
+    return metrics_from_series(
+        scenario,
+        artifact,
+        series(scenario, artifact, dt, interpolation=interpolation, max_samples=max_samples),
+    )

@@ -176,6 +176,10 @@ List (at least one) of points of interest, names unique:
     segment to count as completed, by the controllers and by the checker (default 0.001,
     > 0). A run that does not complete every segment is reported as not finished and has
     no cycle time.
+``arrival_rotation_tolerance``
+    Angle [rad] within which the task frame's orientation must come to the waypoint's for
+    the checker to count the waypoint as reached (default 0.05, in [1e-6, pi]): a waypoint
+    is reached in position *and* orientation.
 ``dwell``
     Pause at each waypoint [s], >= 0 (default 0); > 0 needs ``rest_at_waypoints: true``.
 ``periodic``
@@ -317,7 +321,8 @@ outside it is a problem naming the field and the range. Beyond the signs given a
   +-100 m; ``rpy`` angles within +-2 pi; components of directions (face axes,
   ``shaft_axis``, ``normal``, ``force_axis``) and quaternions within +-1000;
 * ``task``: ``nominal_speed`` [1e-4, 10] m/s, ``nominal_acceleration`` [1e-3, 100] m/s^2,
-  ``dwell`` [0, 60] s, ``arrival_tolerance`` [1e-6, 0.1] m, ``payload_kg`` [0, 100] kg; and
+  ``dwell`` [0, 60] s, ``arrival_tolerance`` [1e-6, 0.1] m, ``arrival_rotation_tolerance``
+  [1e-6, pi] rad, ``payload_kg`` [0, 100] kg; and
   the nominal cycle (the nominal time law over every segment plus the dwells) at most 600 s
   (:data:`MAX_CYCLE_S`);
 * ``curves``: every curve must give at least 1e-4 m/s for every reflected mass in
@@ -838,6 +843,8 @@ class TaskSpec(_Spec):
     #: A segment is complete when the task frame comes within this distance [m] of its end
     #: waypoint (controllers' bookkeeping and the checker's ``finished``).
     arrival_tolerance: _range(1e-6, 0.1, "m") = 1e-3  # type: ignore[valid-type]
+    #: ... and within this angle [rad] of its orientation (the checker's ``finished``).
+    arrival_rotation_tolerance: _range(1e-6, np.pi, "rad") = 0.05  # type: ignore[valid-type]
     #: The heaviest load at the task frame [kg] (ISO/TS 15066 m_L), in every model's robot.
     payload_kg: _range(0.0, 100.0, "kg") = 0.0  # type: ignore[valid-type]
 
@@ -1124,8 +1131,10 @@ class Scenario:
     def is_cycle(self) -> bool:
         """True when plans must return to their first configuration and velocity: the
         sequence closes (its last waypoint is its first) and ``task.periodic`` is true."""
-        return self.spec.task.periodic and len(self.sequence) > 2 and (
-            self.sequence[0] == self.sequence[-1]
+        return (
+            self.spec.task.periodic
+            and len(self.sequence) > 2
+            and (self.sequence[0] == self.sequence[-1])
         )
 
     def segment_scenario(self, i: int) -> Scenario:

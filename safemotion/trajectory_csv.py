@@ -7,12 +7,15 @@ first non-blank character is ``#`` are comments (``safemotion export`` puts the 
 names, the scenario and the checker's verdict there) and are skipped by the reader.
 
 :func:`read_csv` turns such a file into a :class:`~safemotion.artifacts.Plan` the checker
-can judge: ``linear`` interpolation between rows; derivatives that are absent are
-reconstructed from the positions (a not-a-knot cubic spline through ``(t, q)``: q̇, and q̈ as
-the slope of q̇ on each step), derivatives that are present are kept as they are (the
-checker tests them against the positions); ``tau`` is recomputed by inverse dynamics (a CSV
-carries no torques, and the checker recomputes a Plan's anyway). The file has no segments:
-:func:`infer_segments` finds them from the scenario's waypoints.
+can judge: rows (``linear`` interpolation, which the checker reads as rows: it judges them
+where they are, or refuses rows farther apart than its step unless an interpolation is
+named); derivatives that are absent are filled in from the positions
+(:func:`safemotion.metrics.derivatives_from_positions`, the checker's own reconstruction),
+derivatives that are present are kept as they are (the checker only compares them with the
+positions: it judges the motion the positions describe); ``tau`` is recomputed by inverse
+dynamics (a CSV carries no torques, and the checker recomputes a Plan's anyway). The file
+has no segments: :func:`infer_segments` finds them from the scenario's waypoints (the
+checker measures its own from the arrivals in any case).
 """
 
 from __future__ import annotations
@@ -30,17 +33,13 @@ from numpy.typing import NDArray
 from safemotion.artifacts import Plan, Segment
 from safemotion.exceptions import ArtifactError
 from safemotion.io import atomic_path
-from safemotion.metrics import accelerations_from_velocities, velocities_from_positions
+from safemotion.metrics import CLOSEST_APPROACH_TOL, derivatives_from_positions
 from safemotion.model import RobotModel
 from safemotion.scenario import Scenario
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["COMMENT", "header", "infer_segments", "read_csv", "sample_times", "write_csv"]
-
-#: A waypoint is reached at the first sample within this distance [m] of the closest
-#: approach inside its arrival window (and left at the last such sample).
-CLOSEST_APPROACH_TOL = 1e-9
 
 #: A line whose first non-blank character is this is a comment.
 COMMENT = "#"
@@ -157,15 +156,16 @@ def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
         raise ArtifactError(f"{p}: line {i}: time does not increase (t must strictly increase)")
     q = data[:, 1 : n + 1]
     derived = []
+    qd_r, qdd_r = derivatives_from_positions(t, q)
     if data.shape[1] > n + 1:
         qd = data[:, n + 1 : 2 * n + 1]
     else:
-        qd = velocities_from_positions(t, q)
+        qd = qd_r
         derived.append("qd")
     if data.shape[1] > 2 * n + 1:
         qdd = data[:, 2 * n + 1 :]
     else:
-        qdd = accelerations_from_velocities(t, qd)
+        qdd = qdd_r
         derived.append("qdd")
     model = robot.model
     d = model.createData()
@@ -189,10 +189,11 @@ def _is_comment(line: str) -> bool:
 def infer_segments(scenario: Scenario, plan: Plan) -> list[Segment]:
     """The scenario's segments found in a trajectory that has none: each waypoint of the
     sequence, in order, is reached at its closest approach within
-    ``task.arrival_tolerance`` (the first sample within :data:`CLOSEST_APPROACH_TOL` of the
-    window's minimum distance) and left at the last such sample of that window. Returns the
-    segments completed in order (fewer than the scenario's if a waypoint is never reached;
-    the checker then reports the run as not finished)."""
+    ``task.arrival_tolerance`` (the first sample within
+    :data:`safemotion.metrics.CLOSEST_APPROACH_TOL` of the window's minimum distance) and
+    left at the last such sample of that window. Returns the segments completed in order
+    (fewer than the scenario's if a waypoint is never reached). The checker does not use
+    them: it measures its own (:func:`safemotion.metrics.arrivals`, orientation included)."""
     robot = scenario.robot
     idx = [plan.joint_names.index(name) for name in robot.joint_names]
     fid = robot.frame_id(scenario.task_frame)
