@@ -72,7 +72,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from safemotion.exceptions import ArtifactError, unknown_choice
-from safemotion.io import atomic_path
+from safemotion.io import MAX_FILE_BYTES, atomic_path, regular_file
 
 __all__ = [
     "FORMAT_VERSION",
@@ -435,18 +435,24 @@ def _write_npz(
     return target
 
 
-def _read_npz(path: str | os.PathLike[str]) -> tuple[Path, dict[str, Any], dict[str, Any]]:
-    """Read a safemotion ``.npz``: return (path, header, arrays), header checked.
+def _read_npz(
+    path: str | os.PathLike[str], max_bytes: int = MAX_FILE_BYTES
+) -> tuple[Path, dict[str, Any], dict[str, Any]]:
+    """Read a safemotion ``.npz``: return (path, header, arrays), header checked. Only a
+    regular file of at most ``max_bytes`` bytes whose arrays hold at most ``max_bytes``
+    bytes uncompressed is read (checked before any array is).
 
     Raises:
-        ArtifactError: Missing or unreadable file, no/invalid header, unknown format or
-            unsupported version.
+        ArtifactError: Missing or unreadable file, not a regular file, too large, no/invalid
+            header, unknown format or unsupported version.
     """
     p = _resolve_existing(path)
     if not p.exists():
         raise ArtifactError(f"{p}: no such file")
     if p.is_dir():
         raise ArtifactError(f"{p}: is a directory, not a safemotion artifact")
+    regular_file(p, max_bytes)
+    _check_unpacked_size(p, max_bytes)
     try:
         loaded = np.load(p, allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):  # a bare .npy array
@@ -470,6 +476,22 @@ def _read_npz(path: str | os.PathLike[str]) -> tuple[Path, dict[str, Any], dict[
         raise ArtifactError(f"{p}: corrupt {_META_KEY!r} header: not a JSON object")
     _check_header(p, header)
     return p, header, arrays
+
+
+def _check_unpacked_size(path: Path, max_bytes: int) -> None:
+    """Refuse a zip whose members hold more than ``max_bytes`` bytes uncompressed."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            total = sum(info.file_size for info in zf.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return  # not a zip: np.load reports it below
+    if total > max_bytes:
+        raise ArtifactError(
+            f"{path}: its arrays hold {total / 2**20:.4g} MiB uncompressed, more than the limit "
+            f"of {max_bytes / 2**20:.4g} MiB (safemotion evaluate --max-file-mb N raises it)"
+        )
 
 
 def _check_header(path: Path, header: Mapping[str, Any]) -> None:
@@ -1172,11 +1194,12 @@ class Log:
 # --------------------------------------------------------------------------------------
 
 
-def load_artifact(path: str | os.PathLike[str]) -> Plan | Log:
+def load_artifact(path: str | os.PathLike[str], max_bytes: int = MAX_FILE_BYTES) -> Plan | Log:
     """Load a Plan or a Log, whichever the file holds (dispatch on its ``format``).
 
     Args:
         path: The ``.npz`` file (``.npz`` may be omitted).
+        max_bytes: The largest file (and the largest uncompressed content) read [bytes].
 
     Returns:
         The Plan or Log.
@@ -1185,7 +1208,7 @@ def load_artifact(path: str | os.PathLike[str]) -> Plan | Log:
         ArtifactError: Missing or corrupt file, unknown format or version, missing arrays
             or invalid content.
     """
-    p, header, arrays = _read_npz(path)
+    p, header, arrays = _read_npz(path, max_bytes)
     if header["format"] == PLAN_FORMAT:
         return Plan._from_parts(p, header, arrays)
     return Log._from_parts(p, header, arrays)

@@ -10,6 +10,11 @@ left untouched.
 
 Only a hard kill (SIGKILL, power loss) between creating and renaming the temporary file
 can leave one behind; such files are hidden and named ``.<target name>.<random>.tmp<ext>``.
+
+Reading: :func:`regular_file` is the gate every trajectory file passes before it is opened:
+only a regular file (a symbolic link to one is followed) of at most :data:`MAX_FILE_BYTES`
+is read; a FIFO, a device, a socket or a directory is refused at once (opening a FIFO would
+block, a device like ``/dev/zero`` never ends).
 """
 
 from __future__ import annotations
@@ -21,7 +26,17 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text"]
+__all__ = [
+    "MAX_FILE_BYTES",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "regular_file",
+]
+
+#: The largest trajectory file the readers open [bytes] (1 GiB): ``safemotion evaluate
+#: --max-file-mb`` raises it.
+MAX_FILE_BYTES: int = 1 << 30
 
 # Read once at import (reading the umask means setting it, which is not thread-safe).
 _UMASK = os.umask(0o022)
@@ -141,3 +156,41 @@ def atomic_write_text(
         ``path`` as a :class:`~pathlib.Path`.
     """
     return atomic_write_bytes(path, text.encode(encoding), durable=durable)
+
+
+def regular_file(path: str | os.PathLike[str], max_bytes: int = MAX_FILE_BYTES) -> Path:
+    """``path`` if it is a regular file of at most ``max_bytes`` bytes, checked with one
+    ``stat`` (nothing is opened).
+
+    Raises:
+        ArtifactError: The file does not exist, is not a regular file (a FIFO, a device, a
+            socket, a directory), or is larger than ``max_bytes`` (the message names the
+            limit and ``--max-file-mb``).
+    """
+    from safemotion.exceptions import ArtifactError
+
+    p = Path(path)
+    try:
+        st = os.stat(p)
+    except OSError as exc:
+        raise ArtifactError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    mode = st.st_mode
+    if not stat.S_ISREG(mode):
+        kind = (
+            "a directory"
+            if stat.S_ISDIR(mode)
+            else "a FIFO (named pipe)"
+            if stat.S_ISFIFO(mode)
+            else "a device"
+            if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+            else "a socket"
+            if stat.S_ISSOCK(mode)
+            else "not a regular file"
+        )
+        raise ArtifactError(f"{p}: is {kind}; only regular files are read")
+    if st.st_size > max_bytes:
+        raise ArtifactError(
+            f"{p}: {st.st_size / 2**20:.4g} MiB, more than the limit of {max_bytes / 2**20:.4g} "
+            "MiB for a trajectory file (safemotion evaluate --max-file-mb N raises it)"
+        )
+    return p

@@ -37,14 +37,12 @@ VERDICTS: tuple[str, ...] = ("inconsistent", "unsafe", "limit violations", "not 
 #: Stored derivatives agree with the positions' when they differ from the checker's
 #: reconstruction by at most this fraction of the local motion [-] (plus the floors below).
 CONSISTENCY_RTOL: float = 0.01
-#: The same for accelerations [-]: second differences of positions amplify their rounding
-#: (a position error δ moves q̈ by 4 δ / h²: 1e-7 rad at h = 1 ms is 0.4 rad/s²).
-CONSISTENCY_RTOL_A: float = 0.2
+#: The same for accelerations against the stored velocities [-].
+CONSISTENCY_RTOL_A: float = 0.01
 #: Absolute floor of the velocity comparison [rad/s | m/s].
 CONSISTENCY_ATOL_V: float = 1e-6
-#: Absolute floor of the acceleration comparison [rad/s² | m/s²] (a time-optimal
-#: parameterisation's accelerations chatter by ~0.01 rad/s² where its velocity limit binds).
-CONSISTENCY_ATOL_A: float = 0.05
+#: Absolute floor of the acceleration comparison [rad/s² | m/s²].
+CONSISTENCY_ATOL_A: float = 1e-3
 #: A piecewise-constant-acceleration Plan is continuous at its knots when each interval's
 #: integration lands on the next knot within this fraction of the interval's motion [-] ...
 KNOT_RTOL: float = 1e-6
@@ -64,9 +62,12 @@ class Consistency:
     ``CONSISTENCY_RTOL`` times the largest reconstructed |q̇| of the row and its neighbours,
     plus the row step times their largest |q̈| (what an honest integrator or a switch of
     the acceleration between rows differs by), plus ``CONSISTENCY_ATOL_V``. Stored q̈ (a
-    Plan's) likewise: ``CONSISTENCY_RTOL_A`` of the local |q̈|, plus the spread of the
-    reconstructed q̈ over the row and its neighbours (a switch), plus ``CONSISTENCY_ATOL_A``;
-    not at the last row, whose q̈ belongs to no step.
+    Plan's) against the stored q̇ so vouched for: over each step the mean acceleration
+    ``(q̇_k+1 - q̇_k) / h`` must lie between ``q̈_k`` and ``q̈_k+1`` (as for any integrator
+    between explicit and implicit Euler and for a piecewise-constant acceleration), within
+    ``CONSISTENCY_RTOL_A`` of the step's largest |q̈| plus ``CONSISTENCY_ATOL_A``.
+    (Second differences of the positions amplify their rounding too much to compare q̈
+    with directly: a position error δ moves them by 4 δ / h².)
 
     A piecewise-constant-acceleration Plan (its positions are its piecewise-quadratic
     curve): integrating each interval must land on the next knot, in position within

@@ -541,13 +541,19 @@ def consistency(artifact: Plan | Log, robot: RobotModel) -> Consistency:
         ea = None
         if isinstance(artifact, Plan):
             qdd = artifact.qdd[:, idx]
-            spread = _local_max(qdd_r) + _local_max(-qdd_r)
-            tol_a = CONSISTENCY_RTOL_A * a_loc + spread + CONSISTENCY_ATOL_A
-            ea = np.nan_to_num(np.abs(qdd - qdd_r) / tol_a, nan=0.0, posinf=0.0)
-            ea[-1] = 0.0  # the last row's acceleration belongs to no step
+            # the stored q̈ against the stored q̇ (which the positions vouch for): the mean
+            # acceleration of each step lies between the step's two stored accelerations
+            mean_a = np.diff(qd, axis=0) / np.diff(t)[:, None]
+            a0, a1 = qdd[:-1], qdd[1:]
+            outside = np.maximum(
+                np.maximum(np.minimum(a0, a1) - mean_a, mean_a - np.maximum(a0, a1)), 0.0
+            )
+            scale = np.maximum(np.maximum(np.abs(a0), np.abs(a1)), np.abs(mean_a))
+            tol_a = CONSISTENCY_RTOL_A * scale + CONSISTENCY_ATOL_A
+            ea = np.nan_to_num(outside / tol_a, nan=0.0, posinf=0.0)
     worst = ev if ea is None or ev.max() >= ea.max() else ea
     k, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
-    v_ex = float(ev.max())
+    v_ex = float(ev.max())  # (ea has one entry per step, ev one per row: k is a row either way)
     a_ex = None if ea is None else float(ea.max())
     ok = v_ex <= 1.0 and (a_ex is None or a_ex <= 1.0)
     return Consistency(ok, v_ex, a_ex, names[int(j)], float(t[k]))
@@ -697,7 +703,10 @@ def series(
     mismatch = simulation_mismatch(scenario, artifact)
     check = consistency(artifact, scenario.robot)
     if not check.consistent:
-        notes.append(f"INCONSISTENT: {check.describe()}; judged on the positions")
+        notes.append(
+            f"INCONSISTENT: {check.describe()}; judged on the positions (derivatives "
+            "reconstructed from them on the grid)"
+        )
     if res.assumed:
         notes.append(
             f"rows up to {res.max_row_spacing_s * 1e3:.4g} ms apart: judged on a "
@@ -705,12 +714,14 @@ def series(
         )
     kind = "plan" if isinstance(artifact, Plan) else "log"
     idx = _column_order(artifact.joint_names, robot, type(artifact).__name__)
-    extra = {"resolution": res, "simulation_mismatch": mismatch}
+    extra: dict[str, Any] = {"resolution": res, "simulation_mismatch": mismatch}
     if res.interpolation == _PCA:
         assert isinstance(artifact, Plan)
 
         def on(grid: FloatArray) -> CheckSeries:
             q, qd, qdd = (a[:, idx] for a in artifact.sample(grid))
+            if not check.consistent:  # pieces that do not join: judge the positions only
+                qd, qdd = derivatives_from_positions(grid, q)
             return _series_on(
                 scenario, robot, kind, grid, q, qd, qdd, None, dt, notes, check, **extra
             )
@@ -736,6 +747,9 @@ def series(
         t, q, qd, qdd = grid, q_g, qd_g, qdd_g
     else:
         qd, qdd = derivatives_from_positions(t, q)
+        stored = "qd" not in (artifact.meta.get("reconstructed") or ())
+        if check.consistent and stored:  # judged on the worse of stored and reconstructed
+            extra["qd_stored"] = np.array(artifact.qd[:, idx], dtype=float)
     return _series_on(
         scenario,
         robot,
@@ -752,6 +766,29 @@ def series(
     )
 
 
+def _poi_fields(
+    poi: Any, v: FloatArray, m_u: FloatArray, rot: FloatArray, valid: NDArray[np.bool_]
+) -> tuple[FloatArray, ...]:
+    """``(v, speed, moving, m_u, v_safe, ratio)`` of one POI from its velocity (T, 3),
+    reflected mass (T,) and frame rotation (T, 3, 3) (:class:`PoiSeries`)."""
+    T = v.shape[0]
+    speed = np.linalg.norm(v, axis=1)
+    moving = valid & (speed >= MOVING_SPEED)
+    v_safe = np.full(T, np.nan)
+    if moving.any():
+        v_safe[moving] = poi.safe_speed_series(m_u[moving], rot[moving], v[moving])
+    ratio = np.zeros(T)
+    exposed = moving & np.isfinite(v_safe)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio[exposed] = speed[exposed] / v_safe[exposed]
+    # a safe speed that is NaN (a negative mass, a broken curve) or a reflected mass that
+    # is not a positive number cannot be verified: NaN ratio, counted unsafe
+    broken = moving & (np.isnan(v_safe) | ~(m_u > 0))
+    v_safe[broken] = np.nan
+    ratio[broken | ~valid] = np.nan
+    return v, speed, moving, m_u.copy(), v_safe, ratio
+
+
 def _series_on(
     scenario: Scenario,
     robot: RobotModel,
@@ -766,14 +803,26 @@ def _series_on(
     check: Consistency,
     resolution: Resolution,
     simulation_mismatch: list[str],
+    qd_stored: FloatArray | None = None,
 ) -> CheckSeries:
     """The per-sample quantities of the motion ``(t, q, q̇, q̈)`` (robot joint order); the
-    torque is recomputed (``tau_given`` None) or the one a Log commanded."""
+    torque is recomputed (``tau_given`` None) or the one a Log commanded.
+
+    ``qd_stored``: the artifact's own velocities at the same samples (already found
+    consistent with ``qd``): each POI is then judged, per sample, on whichever of the two
+    gives the larger speed ratio, and each joint's velocity on the larger in magnitude (the
+    worse of the two, so a stored q̇ can neither hide nor add a finding below what its
+    positions imply).
+    """
     notes = list(notes)
     q = np.ascontiguousarray(q, dtype=float)
     qd = np.ascontiguousarray(qd, dtype=float)
     T, n = q.shape
     valid = np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(qd), axis=1)
+    qd2 = None
+    if qd_stored is not None:
+        qd2 = np.ascontiguousarray(qd_stored, dtype=float)
+        valid &= np.all(np.isfinite(qd2), axis=1)
     if not valid.all():
         notes.append(
             f"{int((~valid).sum())} samples have non-finite q or qd: they cannot be verified "
@@ -805,6 +854,8 @@ def _series_on(
     rot = np.full((F, T, 3, 3), np.nan)
     vel = np.full((F, T, 3), np.nan)
     m_u = np.full((len(pois), T), np.nan)
+    vel2 = np.full((F, T, 3), np.nan) if qd2 is not None else None
+    m_u2 = np.full((len(pois), T), np.nan) if qd2 is not None else None
     tau = np.full((T, n), np.nan) if tau_log is None else tau_log
     armature = robot.armature if scenario.with_armature else None
 
@@ -823,13 +874,18 @@ def _series_on(
             pos[s, k] = oMf.translation
             rot[s, k] = oMf.rotation
             vel[s, k] = Jv @ qdk
-        for i, s in enumerate(poi_slot):
-            v = vel[s, k]
-            sp = math.sqrt(float(v @ v))
-            if sp >= MOVING_SPEED:
-                f = (v / sp) @ jvs[s]
-                y = pin.aba(m_model, m_data, qk, zero, f)
-                m_u[i, k] = 1.0 / float(f @ y)
+            if vel2 is not None and qd2 is not None:
+                vel2[s, k] = Jv @ qd2[k]
+        for vv, mm in ((vel, m_u), (vel2, m_u2)):
+            if vv is None or mm is None:
+                continue
+            for i, s in enumerate(poi_slot):
+                v = vv[s, k]
+                sp = math.sqrt(float(v @ v))
+                if sp >= MOVING_SPEED:
+                    f = (v / sp) @ jvs[s]
+                    y = pin.aba(m_model, m_data, qk, zero, f)
+                    mm[i, k] = 1.0 / float(f @ y)
         if qdd is not None:
             tau[k] = pin.rnea(model, data, qk, qdk, qdd[k])
     if qdd is not None and armature is not None:
@@ -838,24 +894,19 @@ def _series_on(
     # Vectorised safety over the series.
     poi_series: list[PoiSeries] = []
     for i, (poi, s) in enumerate(zip(pois, poi_slot, strict=True)):
-        v = vel[s]
-        speed = np.linalg.norm(v, axis=1)
-        moving = valid & (speed >= MOVING_SPEED)
-        v_safe = np.full(T, np.nan)
-        if moving.any():
-            v_safe[moving] = poi.safe_speed_series(m_u[i, moving], rot[s, moving], v[moving])
-        ratio = np.zeros(T)
-        exposed = moving & np.isfinite(v_safe)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio[exposed] = speed[exposed] / v_safe[exposed]
-        # a safe speed that is NaN (a negative mass, a broken curve) or a reflected mass that
-        # is not a positive number cannot be verified: NaN ratio, counted unsafe
-        broken = moving & (np.isnan(v_safe) | ~(m_u[i] > 0))
-        v_safe[broken] = np.nan
-        ratio[broken | ~valid] = np.nan
-        for arr in (v, speed, m_u[i], v_safe, ratio, moving):
+        fields = _poi_fields(poi, vel[s], m_u[i], rot[s], valid)
+        if vel2 is not None and m_u2 is not None:  # the worse of stored and reconstructed
+            alt = _poi_fields(poi, vel2[s], m_u2[i], rot[s], valid)
+            r0, r1 = fields[-1], alt[-1]
+            pick = np.isnan(r1) | (np.nan_to_num(r1, nan=0.0) > np.nan_to_num(r0, nan=0.0))
+            fields = tuple(
+                np.where(pick[:, None] if a.ndim == 2 else pick, b, a)
+                for a, b in zip(fields, alt, strict=True)
+            )
+        v, speed, moving, mu, v_safe, ratio = fields
+        for arr in fields:
             arr.setflags(write=False)
-        poi_series.append(PoiSeries(poi.name, poi.frame, v, speed, moving, m_u[i], v_safe, ratio))
+        poi_series.append(PoiSeries(poi.name, poi.frame, v, speed, moving, mu, v_safe, ratio))
 
     unsafe = ~valid.copy()
     slowed = np.zeros(T, dtype=bool)
@@ -864,6 +915,9 @@ def _series_on(
         unsafe |= ps.unsafe
         slowed |= ps.exposed & (np.nan_to_num(ps.v_safe, nan=math.inf) < nominal)
     task_speed = np.linalg.norm(vel[task_slot], axis=1)
+    if vel2 is not None and qd2 is not None:
+        task_speed = np.fmax(task_speed, np.linalg.norm(vel2[task_slot], axis=1))
+        qd = np.where(np.abs(qd2) > np.abs(qd), qd2, qd)
     idle = valid & (task_speed < IDLE_SPEED)
     cls = np.full(T, _NOMINAL, dtype=np.int64)
     cls[slowed] = _SLOWED
@@ -1301,12 +1355,13 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
             f" and {arrival_rotation_tolerance(scenario):g} rad (closest: "
             f"{_num(missing['position_error_m'])} m, {_num(missing['rotation_error_rad'])} rad)"
         )
-    elif closure["required"] and not closure["closes"]:
-        reason = (
-            f"does not return to its first configuration (max |q_end - q_start| = "
+    if closure["required"] and not closure["closes"]:
+        notes.append(
+            f"the scenario's sequence is a cycle (task.periodic) but the motion does not "
+            f"return to its first configuration (max |q_end - q_start| = "
             f"{_num(closure['position_gap'])}, max |qd_end - qd_start| = "
-            f"{_num(closure['velocity_gap'])}; tolerance {CLOSURE_TOL_Q:g} rad, "
-            f"{CLOSURE_TOL_V:g} rad/s): the scenario's sequence is a cycle (task.periodic)"
+            f"{_num(closure['velocity_gap'])}; tolerance {CLOSURE_TOL_Q:g}, {CLOSURE_TOL_V:g}):"
+            " cycle_time_s covers the waypoints only, running it again needs a return move"
         )
     finished = reason is None and completed == expected
     cycle: float | None = None

@@ -1192,6 +1192,7 @@ class Scenario:
             robot["urdf_sha256"] = self.robot.source_sha256
         if not out["task"].get("payload_kg"):  # likewise, before task.payload_kg existed
             out["task"].pop("payload_kg", None)
+        out["task"].pop("arrival_rotation_tolerance", None)  # the checker's, not the plan's
         return out
 
     def differences_from(self, stored: dict[str, Any]) -> list[str]:

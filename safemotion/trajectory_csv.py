@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from safemotion.artifacts import Plan, Segment
 from safemotion.exceptions import ArtifactError
-from safemotion.io import atomic_path
+from safemotion.io import MAX_FILE_BYTES, atomic_path, regular_file
 from safemotion.metrics import CLOSEST_APPROACH_TOL, derivatives_from_positions
 from safemotion.model import RobotModel
 from safemotion.scenario import Scenario
@@ -103,18 +103,22 @@ def write_csv(
     return out
 
 
-def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
+def read_csv(
+    path: str | os.PathLike[str], robot: RobotModel, max_bytes: int = MAX_FILE_BYTES
+) -> Plan:
     """Read a trajectory CSV (module docstring) for ``robot``.
 
     Comment lines (first non-blank character ``#``) are skipped wherever they are; line
-    numbers in the errors are the file's.
+    numbers in the errors are the file's. Only a regular file of at most ``max_bytes``
+    bytes is opened (:func:`safemotion.io.regular_file`).
 
     Raises:
-        ArtifactError: unreadable file, a header that is not ``t,q_1..q_n[,qd_..][,qdd_..]``
-            for the robot's n joints, a value that is not a finite number, fewer than two
-            rows, or times that do not strictly increase.
+        ArtifactError: unreadable file, not a regular file, larger than ``max_bytes``, a
+            header that is not ``t,q_1..q_n[,qd_..][,qdd_..]`` for the robot's n joints, a
+            value that is not a finite number, fewer than two rows, or times that do not
+            strictly increase.
     """
-    p = Path(path)
+    p = regular_file(path, max_bytes)
     try:
         with open(p, newline="") as f:
             lines = f.read().splitlines()

@@ -25,9 +25,29 @@ def format_metrics(m: Metrics) -> str:
     lines.append(
         f"{head}: {m.samples} samples @ {m.dt_s * 1e3:g} ms, {done}, judged on {m.judged_robot}"
     )
-    verdict = m.verdict.upper() if m.verdict != "safe" else "safe"
+    verdict = m.verdict if m.verdict.startswith("safe") else m.verdict.upper()
     if not m.consistent:
         lines.append(f"INCONSISTENT artifact: {m.consistency.describe()}")
+    r = m.resolution
+    if r is not None:
+        how = {
+            "piecewise_constant_acceleration": "the plan's piecewise-quadratic curve",
+            "rows": "at the rows",
+        }.get(r.interpolation, f"{r.interpolation} spline through the rows (assumed)")
+        lines.append(
+            f"resolution: {r.rows} rows, up to {r.max_row_spacing_s * 1e3:.4g} ms apart"
+            + (f" ({r.rest_steps} rest steps)" if r.rest_steps else "")
+            + f"; judged {how} on a {r.step_s * 1e3:g} ms grid"
+        )
+    if m.unfinished_reason:
+        lines.append(f"not finished: {m.unfinished_reason}")
+    c = m.closure
+    if c is not None and c.get("required"):
+        lines.append(
+            f"cycle closure: |q_end - q_start| {_num(c['position_gap'], '.2e')}, "
+            f"|qd_end - qd_start| {_num(c['velocity_gap'], '.2e')}"
+            + ("" if c["closes"] else "  DOES NOT CLOSE")
+        )
     lines.append(
         f"verdict: {verdict}  unsafe {m.unsafe_samples} samples ({m.unsafe_time_s:.3f} s)"
         f"  max speed ratio {_num(m.max_speed_ratio, '.3f', 'inf')} at "

@@ -25,19 +25,22 @@ def joint_plan(
     segments = []
     t = 0.0
     for k, T in enumerate(durations):
-        dq = configs[k + 1] - configs[k]
         steps = int(round(T / dt))
+        # qd = dq / T (1 - cos(2 pi t / T)); qdd = dq / T 2 pi / T sin(2 pi t / T), sampled
+        # at mid-steps and scaled so that the piecewise-constant integration lands on the
+        # next configuration exactly (the plan is C1 at its knots)
+        prof = (2 * np.pi / T) * np.sin(2 * np.pi * (np.arange(steps) + 0.5) * dt / T) / T
+        vel = np.concatenate([[0.0], np.cumsum(prof) * dt])
+        reach = float(np.sum(vel[:-1] * dt + 0.5 * prof * dt**2))
+        dq = (configs[k + 1] - configs[k]) / reach
         for i in range(steps):
-            tm = (i + 0.5) * dt
-            # qd = dq / T (1 - cos(2 pi t / T)); qdd = dq / T 2 pi / T sin(2 pi t / T)
-            qdd = dq / T * (2 * np.pi / T) * np.sin(2 * np.pi * tm / T)
+            qdd = dq * prof[i]
             qdd_all.append(qdd)
             q_prev, qd_prev = q_all[-1], qd_all[-1]
             q_all.append(q_prev + qd_prev * dt + 0.5 * qdd * dt**2)
             qd_all.append(qd_prev + qdd * dt)
             t_all.append(t + (i + 1) * dt)
-        # remove integration drift at the knot
-        q_all[-1] = configs[k + 1].copy()
+        q_all[-1] = configs[k + 1].copy()  # rounding only
         qd_all[-1] = np.zeros(robot.n)
         segments.append(Segment.between(names[k], names[k + 1], t, t + steps * dt))
         t += steps * dt

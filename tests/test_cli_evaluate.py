@@ -94,7 +94,7 @@ def _short(tmp_path: Path, name: str, edit=None) -> Path:
 
 
 def _move_waypoint(d: dict) -> None:
-    d["task"]["waypoints"][2]["position"][2] += 0.05
+    d["task"]["waypoints"][2]["position"][0] += 0.05  # off the path 1 -> 2 (vertical)
 
 
 def _scale_curve(d: dict) -> None:

@@ -207,11 +207,14 @@ def test_rest_plan() -> None:
     assert all(b.samples == 0 for b in m.limit_violations.blocks().values() if b)
     assert m.pois["tool"].mean_reflected_mass_kg is None  # never moving
     assert m.pois["tool"].max_speed_m_s == 0.0
-    assert [s.name for s in m.segments] == ["A->B", "B->C"]
-    assert [s.samples for s in m.segments] == [1000, 1501]  # [t0, t1), last closed
-    assert m.segments[1].duration_s == pytest.approx(1.5)
+    # segments are the checker's own arrivals, not the plan's table: A and B are the same
+    # pose, the robot rests there all along, so A is left (and B reached) at the end
+    assert [s.name for s in m.segments] == ["A->B"]
+    assert [s.samples for s in m.segments] == [1]  # [t0, t1], the last one closed
+    assert m.segments[0].duration_s == pytest.approx(0.0, abs=1e-12)
+    assert m.recorded_segments is not None and m.recorded_segments["used"] is False
     errs = {(e["waypoint"], e["time_s"]): e for e in m.waypoint_errors}
-    assert set(errs) == {("A", 0.0), ("B", 1.0), ("C", 2.5)}
+    assert set(errs) == {("A", 0.0), ("B", 2.5), ("C", 2.5)}
     assert errs[("A", 0.0)]["position_error_m"] < 1e-12
     assert errs[("C", 2.5)]["position_error_m"] == pytest.approx(0.01)
     assert m.max_waypoint_position_error_m == pytest.approx(0.01)
@@ -396,13 +399,17 @@ def test_log_gives_the_same_verdict() -> None:
     assert dis["max_v_diff_m_s"] > 0.4
 
 
-def test_log_at_another_rate_is_resampled() -> None:
+def test_log_at_another_rate_is_refused_or_judged_on_a_named_interpolation() -> None:
     sc = scenario_for(SLOW)
     s = series(sc, SLOW, dt=2e-3)
     log = Log(t=s.t, q=s.q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=SLOW.segments)
-    m = evaluate(sc, log)
-    assert m.samples == 2001
-    assert any("resampled" in n for n in m.notes)
+    with pytest.raises(ArtifactError, match=r"2 ms apart.*--interpolation cubic"):
+        evaluate(sc, log)
+    m = evaluate(sc, log, interpolation="cubic")
+    assert m.samples >= 2001  # the 1 ms grid (plus the rows)
+    assert m.resolution is not None and m.resolution.assumed
+    assert m.resolution.max_row_spacing_s == pytest.approx(2e-3, rel=1e-6)
+    assert m.verdict == "safe (rows 2 ms apart, cubic assumed)"
     assert m.unsafe_samples == 0
 
 
@@ -413,7 +420,8 @@ def test_log_with_nan_counts_as_unsafe() -> None:
     q[500:510] = np.nan
     log = Log(t=s.t, q=q, qd=s.qd, tau=s.tau, joint_names=NAMES, segments=SLOW.segments)
     m = evaluate(sc, log)
-    assert m.unsafe_samples == 10
+    # the 10 rows, and their 2 neighbours, whose velocity from the positions needs them
+    assert m.unsafe_samples == 12
     assert any("non-finite" in n for n in m.notes)
     json.dumps(m.to_json(), allow_nan=False)
 
