@@ -7,28 +7,54 @@ recomputed by inverse dynamics; a Log's ``poi`` series (the controller's own ``v
 safety curves (the one definition of safety of :mod:`safemotion.safety` and
 :mod:`safemotion.reflected_mass`).
 
-What is judged
---------------
-* A Log on the robot that was simulated: the scenario's robot plus the payload its
-  simulation recorded (:func:`judged_robot`); a Plan on the scenario's robot.
-* Only artifacts whose derivatives integrate to their positions (:func:`consistency`,
-  tolerance :data:`CONSISTENCY_TOL`); an inconsistent one gets the verdict ``inconsistent``
-  and is judged on derivatives reconstructed from its positions (:func:`reconstructed`).
+What is judged: the motion the positions describe
+-------------------------------------------------
+What a file says about itself (stored derivatives, its segment table, its simulation
+options) is only compared with what its positions show, never believed.
 
-Time grid and its resolution
-----------------------------
-* Plan: ``plan.sample(t)`` (exact under the plan's interpolation) on the uniform grid
-  ``t[0] + k dt`` that includes ``t[-1]``, plus every knot, plus the closed-form extrema of
-  the positions inside each knot interval (:func:`plan_grid`); then, around every sample where
-  a speed ratio or a ``|τ|/τ_max`` exceeds ``1 - NEAR_LIMIT``, a grid refined to
-  ``dt / REFINE``. So: positions, velocities and accelerations are checked exactly (their
-  extrema are at knots or at the closed-form points); the safety ratio and the torque, which
-  are nonlinear in the state, are resolved to ``dt`` away from their limits and to
-  ``dt / REFINE`` (0.1 ms) within 1 % of them: an excursion over a limit shorter than that,
-  that starts from below 99 % of the limit at both neighbouring samples, can still be missed.
-* Log: its samples as they are (a Log has nothing between its samples). If the log's
-  median step differs from ``dt`` by more than 1 %, q, q̇ and τ are resampled linearly onto
-  the uniform grid and a note says so.
+* **Velocities, accelerations, speeds, torques from the positions.** A
+  piecewise-constant-acceleration Plan (the planners' own) is its piecewise-quadratic curve,
+  sampled exactly (``plan.sample``), once its pieces are found to join at every knot in
+  position and velocity (:func:`consistency`, ``"knots"``). Any other artifact (a Log, a CSV,
+  a ``linear`` Plan) is judged at its rows, with q̇ and q̈ from the positions: at each row the
+  derivatives of the parabola through it and its two neighbours
+  (:func:`derivatives_from_positions`; exact for a piecewise-quadratic motion away from its
+  switching instants, never above the motion's own largest |q̇|, |q̈| nearby). Stored q̇ and
+  q̈ are compared with these (:func:`consistency`, ``"rows"``; tolerances relative to the
+  motion with absolute floors, :mod:`safemotion.metric_types`). Stored derivatives that
+  disagree make the verdict ``inconsistent`` (the numbers are then those of the positions
+  alone); stored velocities that agree are not trusted either: each POI is judged, per
+  row, on the worse of the stored and the reconstructed velocity.
+* **Resolution.** Rows whose positions differ may lie at most the checker's step ``dt``
+  (1 ms) apart (steps of rest are exempt): farther apart, what happens between them is not
+  in the file, and :func:`series` refuses them (:class:`ArtifactError`) unless an
+  interpolation is named (``interpolation="cubic"``: a not-a-knot cubic spline through the
+  rows on the ``dt`` grid); the verdict then says so (``safe (rows 10 ms apart, cubic
+  assumed)``) and :class:`~safemotion.metric_types.Resolution` reports the spacing.
+* **Bounded work.** An artifact that needs more than ``max_samples``
+  (:data:`MAX_SAMPLES`) samples on the checker's grid is refused before anything is
+  allocated.
+* **The robot that was simulated.** A Log is judged on the scenario's robot carrying the
+  heavier of its recorded and the scenario's simulation payload (:func:`judged_robot`); a
+  Log whose recorded simulation options differ from the scenario's has the fields named in
+  its verdict (:func:`simulation_mismatch`; ``safemotion evaluate`` refuses it without
+  ``--force``). A Plan is judged on the scenario's robot (with ``task.payload_kg``).
+* **Times from arrivals.** Segments, cycle time and dwell come from the checker's own
+  detection of when the task frame reaches and leaves each waypoint, in position *and*
+  orientation (:func:`arrivals`); the artifact's segment table is only compared with them
+  (``recorded_segments``, a note when it differs).
+
+Time grid of a Plan
+-------------------
+``plan.sample(t)`` on the uniform grid ``t[0] + k dt`` that includes ``t[-1]``, plus every
+knot, plus the closed-form extrema of the positions inside each knot interval
+(:func:`plan_grid`); then, around every sample where a speed ratio or a ``|τ|/τ_max``
+exceeds ``1 - NEAR_LIMIT``, a grid refined to ``dt / REFINE``. Positions, velocities and
+accelerations are checked exactly (their extrema are at knots or at the closed-form
+points); the safety ratio and the torque, nonlinear in the state, are resolved to ``dt``
+away from their limits and to ``dt / REFINE`` (0.1 ms) within 1 % of them: an excursion
+over a limit shorter than that, that starts from below 99 % of the limit at both
+neighbouring samples, can still be missed.
 
 Every sample carries a time weight: half the step before plus half the step after it
 (trapezoidal), so the weights of all samples sum to the duration. ``*_time_s`` values are
@@ -59,20 +85,30 @@ Classification (paper 1, Fig. 5), exclusive, in this order of precedence:
 
 Limits
 ------
-Position, velocity, acceleration (Plan only; a Log has no accelerations) and torque are
-checked against ``scenario.robot.limits``. A value violates its limit when it exceeds it by
-more than ``LIMIT_RTOL * max(|limit|, 1)`` (joint units). Torque: a Plan's is recomputed,
-``τ = RNEA(q, q̇, q̈)`` (+ armature ``q̈`` with ``scenario.with_armature``); a Log's is the
-commanded torque it recorded (what the robot was asked to apply).
+Position, velocity (the worse of stored and reconstructed where the stored one is vouched
+for), acceleration (Plans and CSVs; a Log's torque is what it commanded, so its
+accelerations are not checked) and torque are checked against ``scenario.robot.limits``.
+A value violates its limit when it exceeds it by more than ``LIMIT_RTOL * max(|limit|, 1)``
+(joint units). Torque: a Plan's is recomputed, ``τ = RNEA(q, q̇, q̈)`` (+ armature ``q̈``
+with ``scenario.with_armature``); a Log's is the commanded torque it recorded (what the
+robot was asked to apply).
 
 Joint columns are matched to the robot by name, never by index.
 
 Finished or not
 ---------------
-A segment is completed when the artifact's segments follow the scenario's sequence and the
-task frame comes within ``task.arrival_tolerance`` of the segment's end waypoint (the
-checker's own positions) before the end of the next segment. An artifact that does not
-complete every segment is ``finished: false`` and has no cycle time (``null``).
+Finished means the task: every waypoint of the scenario's sequence reached in order, the
+task frame within ``task.arrival_tolerance`` of its position *and* within
+``task.arrival_rotation_tolerance`` of its orientation (:func:`arrivals`; the rotation error
+of each waypoint is in ``waypoint_errors``). A run that is not finished has no cycle time
+(``null``) and ``unfinished_reason`` says which waypoint was missed and by how much. The
+cycle time runs from leaving the first waypoint to reaching the last.
+
+Closure: for a scenario whose sequence is a cycle (``Scenario.is_cycle``) a Plan should end
+in its first configuration and velocity (``closure``, within :data:`CLOSURE_TOL_Q` and
+:data:`CLOSURE_TOL_V`). It is reported (``closure.closes``, a note when it does not), not
+counted against ``finished``: plans made before ``task.periodic`` reach every waypoint and
+are judged on that; running such a plan again needs a return move its cycle time leaves out.
 
 Output
 ------
@@ -136,7 +172,6 @@ __all__ = [
     "ROW_STEP_RTOL",
     "IDLE_SPEED",
     "LIMIT_RTOL",
-    "LOG_DT_RTOL",
     "MOVING_SPEED",
     "UNSAFE_TOL",
     "CheckSeries",
@@ -163,8 +198,6 @@ MOVING_SPEED: float = 1e-6
 IDLE_SPEED: float = 1e-3
 #: Relative tolerance of the joint-limit checks [-] (times ``max(|limit|, 1)``).
 LIMIT_RTOL: float = 1e-9
-#: A Log is resampled when its step differs from the requested ``dt`` by more than this [-].
-LOG_DT_RTOL: float = 0.01
 #: Sample classes; :attr:`CheckSeries.classification` holds indices into this tuple.
 CLASSES: tuple[str, ...] = ("idle", "nominal", "slowed", "unsafe")
 _IDLE, _NOMINAL, _SLOWED, _UNSAFE = range(4)
@@ -1168,7 +1201,7 @@ def _claimed_vs_checked(
         diff = np.abs(tau - artifact.tau[:, idx])
         return {"plan_tau_max_abs_diff_at_knots": _f(diff.max()) if diff.size else 0.0}
     if s.t.shape[0] != artifact.t.shape[0]:
-        return {"note": "log was resampled; controller beliefs not compared"}
+        return {"note": "judged on an interpolation between the rows: beliefs not compared"}
     out: dict[str, Any] = {}
     for ps in s.pois:
         belief = artifact.poi.get(ps.name)

@@ -104,27 +104,40 @@ def write_csv(
 
 
 def read_csv(
-    path: str | os.PathLike[str], robot: RobotModel, max_bytes: int = MAX_FILE_BYTES
+    path: str | os.PathLike[str],
+    robot: RobotModel,
+    max_bytes: int = MAX_FILE_BYTES,
+    max_rows: int | None = None,
 ) -> Plan:
     """Read a trajectory CSV (module docstring) for ``robot``.
 
     Comment lines (first non-blank character ``#``) are skipped wherever they are; line
     numbers in the errors are the file's. Only a regular file of at most ``max_bytes``
-    bytes is opened (:func:`safemotion.io.regular_file`).
+    bytes is opened (:func:`safemotion.io.regular_file`); reading stops at once past
+    ``max_rows`` data rows (None: no limit).
 
     Raises:
-        ArtifactError: unreadable file, not a regular file, larger than ``max_bytes``, a
-            header that is not ``t,q_1..q_n[,qd_..][,qdd_..]`` for the robot's n joints, a
-            value that is not a finite number, fewer than two rows, or times that do not
-            strictly increase.
+        ArtifactError: unreadable file, not a regular file, larger than ``max_bytes``, more
+            than ``max_rows`` rows, a header that is not ``t,q_1..q_n[,qd_..][,qdd_..]`` for
+            the robot's n joints, a value that is not a finite number, fewer than two rows,
+            or times that do not strictly increase.
     """
     p = regular_file(path, max_bytes)
+    numbered: list[tuple[int, str]] = []
     try:
         with open(p, newline="") as f:
-            lines = f.read().splitlines()
+            for i, line in enumerate(f, start=1):
+                line = line.rstrip("\r\n")
+                if _is_comment(line):
+                    continue
+                numbered.append((i, line))
+                if max_rows is not None and len(numbered) > max_rows + 1:
+                    raise ArtifactError(
+                        f"{p}: more than {max_rows} rows, the checker's sample limit "
+                        "(safemotion evaluate --max-samples N raises it)"
+                    )
     except (OSError, UnicodeDecodeError) as exc:
         raise ArtifactError(f"{p}: cannot read the trajectory CSV: {exc}") from None
-    numbered = [(i, s) for i, s in enumerate(lines, start=1) if not _is_comment(s)]
     rows = list(csv.reader([s for _, s in numbered]))
     line_no = [i for i, _ in numbered]  # the file line of each row
     if not rows:

@@ -263,3 +263,10 @@ def test_file_size_cap_names_its_override(tmp_path: Path, capsys: pytest.Capture
     assert code == 2 and "--max-file-mb" in err and wall < 2.0
     with pytest.raises(ArtifactError, match="MiB"):
         read_csv(path, load_scenario(SCENARIO).robot, max_bytes=2**20)
+
+
+def test_row_cap_stops_reading(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    q = np.tile(load_scenario(SCENARIO).robot.q_home, (50, 1))
+    path = _write(tmp_path / "rows.csv", np.arange(50) * 1e-3, q)
+    code, err, _ = _cli(capsys, str(SCENARIO), str(path), "--max-samples", "20")
+    assert code == 2 and "more than 20 rows" in err and "--max-samples" in err

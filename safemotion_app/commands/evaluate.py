@@ -7,7 +7,7 @@ see :mod:`safemotion.trajectory_csv`).
 Prints the checker's metrics (:func:`safemotion.metrics.evaluate`: ``verdict``,
 ``cycle_time_s``, ``finished``, ``unsafe_samples``, ``max_speed_ratio``,
 ``limit_violations_total``, ``consistent``, ``resolution``, ``closure``, ...). The checker
-judges the motion the positions describe (docs/concepts/checker.md): stored derivatives,
+judges the motion the positions describe (README, "evaluate"): stored derivatives,
 segment tables and simulation options are only compared with it.
 
 Exit codes: 0 the trajectory was judged (whatever the verdict: read ``verdict``); 2 it
@@ -82,7 +82,11 @@ def _limits(args: argparse.Namespace) -> tuple[int, int]:
 
 
 def load_trajectory(
-    scenario: Scenario, path: Path, force: bool, max_bytes: int = MAX_FILE_BYTES
+    scenario: Scenario,
+    path: Path,
+    force: bool,
+    max_bytes: int = MAX_FILE_BYTES,
+    max_rows: int | None = None,
 ) -> Any:
     """The Plan or Log at ``path`` (``.npz`` or ``.csv``), checked against ``scenario``:
     a Plan (or a Log that records its scenario) made for another scenario, and a Log whose
@@ -92,7 +96,7 @@ def load_trajectory(
 
     regular_file(path, max_bytes)
     if path.suffix.lower() == ".csv":
-        plan = read_csv(path, scenario.robot, max_bytes)
+        plan = read_csv(path, scenario.robot, max_bytes, max_rows)
         return dataclasses.replace(plan, segments=infer_segments(scenario, plan))
     artifact = load_artifact(path, max_bytes)
     mismatch = scenario.mismatch(artifact.meta)
@@ -126,7 +130,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         path = path.with_name(path.name + ".npz")  # the artifacts' ".npz may be omitted"
     regular_file(path, max_bytes)  # before anything slow: a FIFO or a device exits at once
     scenario = require_reachable(load_scenario(Path(args.file)))
-    artifact = load_trajectory(scenario, path, args.force, max_bytes)
+    artifact = load_trajectory(scenario, path, args.force, max_bytes, max_samples)
     checked = evaluate(
         scenario, artifact, interpolation=args.interpolation, max_samples=max_samples
     )
