@@ -100,9 +100,12 @@ Finished or not
 Finished means the task: every waypoint of the scenario's sequence reached in order, the
 task frame within ``task.arrival_tolerance`` of its position *and* within
 ``task.arrival_rotation_tolerance`` of its orientation (:func:`arrivals`; the rotation error
-of each waypoint is in ``waypoint_errors``). A run that is not finished has no cycle time
+of each waypoint is in ``waypoint_errors``, with when it was reached and left, ``time_s``,
+``leave_s``, and the dwell between, ``dwell_s``). A run that is not finished has no cycle time
 (``null``) and ``unfinished_reason`` says which waypoint was missed and by how much. The
-cycle time runs from leaving the first waypoint to reaching the last.
+cycle time runs from leaving the first waypoint to reaching the last; each segment from
+leaving a waypoint to reaching the next (:func:`arrivals`: a Plan at its closest approach,
+a Log where it is in position).
 
 Closure: for a scenario whose sequence is a cycle (``Scenario.is_cycle``) a Plan should end
 in its first configuration and velocity (``closure``, within :data:`CLOSURE_TOL_Q` and
@@ -170,6 +173,7 @@ __all__ = [
     "CLOSURE_TOL_V",
     "MAX_SAMPLES",
     "ROW_STEP_RTOL",
+    "SETTLED_SPEED",
     "IDLE_SPEED",
     "LIMIT_RTOL",
     "MOVING_SPEED",
@@ -223,6 +227,9 @@ CLOSURE_TOL_V: float = 1e-6
 #: Orientation tolerance of an arrival [rad] when the scenario states none
 #: (``task.arrival_rotation_tolerance``).
 ARRIVAL_ROTATION_TOL: float = 0.05
+#: A Log is in position at a waypoint (within its tolerances) while its task frame moves
+#: slower than this [m/s]: a tracked run may still creep closer for as long as it rests.
+SETTLED_SPEED: float = 0.01
 #: A waypoint is reached at the first sample within this distance [m] of the closest
 #: approach inside its arrival window (and left at the last such sample).
 CLOSEST_APPROACH_TOL: float = 1e-12
@@ -1067,8 +1074,8 @@ def _utilisation(
 @dataclasses.dataclass(frozen=True)
 class Visit:
     """The checker's detection of one waypoint of the sequence (sample indices into the
-    series): ``arrive`` and ``leave`` (the first and the last sample of its closest
-    approach), and the errors at the arrival [m], [rad]."""
+    series): ``arrive`` and ``leave`` (:func:`arrivals`), and the position [m] and rotation
+    [rad] errors at the visit's closest approach."""
 
     waypoint: str
     arrive: int
@@ -1094,10 +1101,14 @@ def arrivals(scenario: Scenario, s: CheckSeries) -> tuple[list[Visit], dict[str,
     """When the motion reaches and leaves each waypoint of the scenario's sequence, in
     order: a waypoint is *within reach* at a sample where the task frame is within
     ``task.arrival_tolerance`` of its position and within :func:`arrival_rotation_tolerance`
-    of its orientation; of the first stretch of such samples after the previous waypoint
-    was left, the waypoint is reached at the first sample within
-    :data:`CLOSEST_APPROACH_TOL` of the stretch's closest approach and left at the last
-    such sample (a rest at the waypoint lies between the two).
+    of its orientation. Of the first stretch of such samples after the previous waypoint
+    was left, a Plan (a reference, made to reach every waypoint exactly) reaches the
+    waypoint at the first sample within :data:`CLOSEST_APPROACH_TOL` of the stretch's
+    closest approach and leaves it at the last such sample (a rest at the waypoint lies
+    between the two). A Log (a tracked run, which only comes within the tolerance and may
+    still creep closer when its record ends) is *in position* at a sample of the stretch
+    where the task frame is slower than :data:`SETTLED_SPEED` or at its closest approach:
+    it reaches the waypoint at the first such sample and leaves it at the last.
 
     Returns:
         The visits, in sequence order, up to the first waypoint never within reach, and for
@@ -1137,15 +1148,15 @@ def arrivals(scenario: Scenario, s: CheckSeries) -> tuple[list[Visit], dict[str,
         gaps = np.flatnonzero(np.diff(inside) > 1)
         b = int(inside[gaps[0]]) if gaps.size else int(inside[-1])
         window = dist[a : b + 1]
-        close = np.flatnonzero(window <= window.min() + CLOSEST_APPROACH_TOL)
+        near = window <= window.min() + CLOSEST_APPROACH_TOL
+        if s.artifact == "log":  # in position: slower than SETTLED_SPEED, or closest
+            near |= s.task_speed[k0 + a : k0 + b + 1] < SETTLED_SPEED
+        close = np.flatnonzero(near)
         arrive, leave = k0 + a + int(close[0]), k0 + a + int(close[-1])
+        best = k0 + a + int(np.argmin(window))  # the errors: at the closest approach
         visits.append(
             Visit(
-                name,
-                arrive,
-                leave,
-                float(dist[arrive - k0]),
-                _rotation_error(rot[arrive], wp.rotation),
+                name, arrive, leave, float(dist[best - k0]), _rotation_error(rot[best], wp.rotation)
             )
         )
         k0 = leave
@@ -1283,7 +1294,7 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
 
     visits, missing = arrivals(scenario, s)
     seq = list(scenario.sequence)
-    segments = [
+    segments = [  # from leaving a waypoint to reaching the next (dwells lie between them)
         Segment.between(
             seq[i], seq[i + 1], float(t[visits[i].leave]), float(t[visits[i + 1].arrive])
         )
@@ -1366,13 +1377,14 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
             "reached": True,
             "time_s": float(t[v.arrive]),
             "leave_s": float(t[v.leave]),
+            "dwell_s": float(t[v.leave] - t[v.arrive]),
             "position_error_m": v.position_error_m,
             "rotation_error_rad": v.rotation_error_rad,
         }
         for v in visits
     ]
     if missing is not None:
-        wp.append({**missing, "reached": False, "leave_s": None})
+        wp.append({**missing, "reached": False, "leave_s": None, "dwell_s": None})
     pos_err = [e["position_error_m"] for e in wp if e["position_error_m"] is not None]
     rot_err = [e["rotation_error_rad"] for e in wp if e["rotation_error_rad"] is not None]
     completed = len(segments)
@@ -1399,7 +1411,7 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
     finished = reason is None and completed == expected
     cycle: float | None = None
     if finished:
-        cycle = float(t[visits[-1].arrive] - t[visits[0].leave]) if visits else 0.0
+        cycle = float(segments[-1].t1 - segments[0].t0) if segments else 0.0
     else:
         notes.append(
             f"not finished: {completed} of {expected} segments completed"

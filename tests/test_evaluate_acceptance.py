@@ -203,7 +203,11 @@ def test_forged_segment_table_of_a_log_does_not_shorten_its_cycle(
 ) -> None:
     truth = evaluate(scenario, log)
     assert truth.verdict == "safe" and truth.finished
-    assert truth.cycle_time_s == pytest.approx(4.4933, abs=2e-3)
+    # in position (slower than 1 cm/s within the tolerances) a few ms either side of the
+    # plan's knots: the cycle is the plan's, and the rest at the start is a dwell
+    assert truth.cycle_time_s == pytest.approx(4.4933, abs=6e-3)
+    first = truth.waypoint_errors[0]
+    assert first["time_s"] == 0.0 and first["dwell_s"] == pytest.approx(1.0, abs=6e-3)
     table = [dataclasses.replace(s, t0=s.t0 + 1.0, t1=s.t1 + 1.0) for s in plan.segments]
     forged = dataclasses.replace(log, segments=_forged(table, 0.5))
     m = evaluate(scenario, forged)
@@ -270,3 +274,21 @@ def test_row_cap_stops_reading(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     path = _write(tmp_path / "rows.csv", np.arange(50) * 1e-3, q)
     code, err, _ = _cli(capsys, str(SCENARIO), str(path), "--max-samples", "20")
     assert code == 2 and "more than 20 rows" in err and "--max-samples" in err
+
+
+def test_plan_spanning_1e9_s_is_refused_before_allocation(scenario: Scenario) -> None:
+    n = scenario.robot.n
+    q = np.tile(scenario.robot.q_home, (2, 1))
+    zeros = np.zeros((2, n))
+    huge = Plan(
+        t=np.array([0.0, 1e9]),
+        q=q,
+        qd=zeros,
+        qdd=zeros,
+        tau=zeros,
+        joint_names=list(scenario.robot.joint_names),
+    )
+    t0 = time.perf_counter()
+    with pytest.raises(ArtifactError, match=r"max-samples"):
+        evaluate(scenario, huge)
+    assert time.perf_counter() - t0 < 2.0
