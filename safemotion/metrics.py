@@ -104,8 +104,7 @@ of each waypoint is in ``waypoint_errors``, with when it was reached and left, `
 ``leave_s``, and the dwell between, ``dwell_s``). A run that is not finished has no cycle time
 (``null``) and ``unfinished_reason`` says which waypoint was missed and by how much. The
 cycle time runs from leaving the first waypoint to reaching the last; each segment from
-leaving a waypoint to reaching the next (:func:`arrivals`: a Plan at its closest approach,
-a Log where it is in position).
+leaving a waypoint to reaching the next, at the closest approaches (:func:`arrivals`).
 
 Closure: for a scenario whose sequence is a cycle (``Scenario.is_cycle``) a Plan should end
 in its first configuration and velocity (``closure``, within :data:`CLOSURE_TOL_Q` and
@@ -173,7 +172,6 @@ __all__ = [
     "CLOSURE_TOL_V",
     "MAX_SAMPLES",
     "ROW_STEP_RTOL",
-    "SETTLED_SPEED",
     "IDLE_SPEED",
     "LIMIT_RTOL",
     "MOVING_SPEED",
@@ -227,9 +225,6 @@ CLOSURE_TOL_V: float = 1e-6
 #: Orientation tolerance of an arrival [rad] when the scenario states none
 #: (``task.arrival_rotation_tolerance``).
 ARRIVAL_ROTATION_TOL: float = 0.05
-#: A Log is in position at a waypoint (within its tolerances) while its task frame moves
-#: slower than this [m/s]: a tracked run may still creep closer for as long as it rests.
-SETTLED_SPEED: float = 0.01
 #: A waypoint is reached at the first sample within this distance [m] of the closest
 #: approach inside its arrival window (and left at the last such sample).
 CLOSEST_APPROACH_TOL: float = 1e-12
@@ -1102,13 +1097,13 @@ def arrivals(scenario: Scenario, s: CheckSeries) -> tuple[list[Visit], dict[str,
     order: a waypoint is *within reach* at a sample where the task frame is within
     ``task.arrival_tolerance`` of its position and within :func:`arrival_rotation_tolerance`
     of its orientation. Of the first stretch of such samples after the previous waypoint
-    was left, a Plan (a reference, made to reach every waypoint exactly) reaches the
-    waypoint at the first sample within :data:`CLOSEST_APPROACH_TOL` of the stretch's
-    closest approach and leaves it at the last such sample (a rest at the waypoint lies
-    between the two). A Log (a tracked run, which only comes within the tolerance and may
-    still creep closer when its record ends) is *in position* at a sample of the stretch
-    where the task frame is slower than :data:`SETTLED_SPEED` or at its closest approach:
-    it reaches the waypoint at the first such sample and leaves it at the last.
+    was left, the waypoint is reached at the first sample within
+    :data:`CLOSEST_APPROACH_TOL` of the stretch's closest approach and left at the last such
+    sample (a rest at the waypoint lies between the two). A Plan reaches its waypoints
+    exactly, at its knots; a tracked run (a Log) comes closest where its approach ends, and
+    one still creeping closer when its record ends is timed at the end of its record: a
+    cycle is never shorter than the motion shows (the controllers' own tables, which wait
+    for the plan's time, may end a few ms earlier).
 
     Returns:
         The visits, in sequence order, up to the first waypoint never within reach, and for
@@ -1148,10 +1143,7 @@ def arrivals(scenario: Scenario, s: CheckSeries) -> tuple[list[Visit], dict[str,
         gaps = np.flatnonzero(np.diff(inside) > 1)
         b = int(inside[gaps[0]]) if gaps.size else int(inside[-1])
         window = dist[a : b + 1]
-        near = window <= window.min() + CLOSEST_APPROACH_TOL
-        if s.artifact == "log":  # in position: slower than SETTLED_SPEED, or closest
-            near |= s.task_speed[k0 + a : k0 + b + 1] < SETTLED_SPEED
-        close = np.flatnonzero(near)
+        close = np.flatnonzero(window <= window.min() + CLOSEST_APPROACH_TOL)
         arrive, leave = k0 + a + int(close[0]), k0 + a + int(close[-1])
         best = k0 + a + int(np.argmin(window))  # the errors: at the closest approach
         visits.append(

@@ -203,11 +203,10 @@ def test_forged_segment_table_of_a_log_does_not_shorten_its_cycle(
 ) -> None:
     truth = evaluate(scenario, log)
     assert truth.verdict == "safe" and truth.finished
-    # in position (slower than 1 cm/s within the tolerances) a few ms either side of the
-    # plan's knots: the cycle is the plan's, and the rest at the start is a dwell
-    assert truth.cycle_time_s == pytest.approx(4.4933, abs=6e-3)
+    # the plan's cycle, to the 1 ms rows; the rest at the start is a dwell at waypoint 1
+    assert truth.cycle_time_s == pytest.approx(4.4933, abs=2e-3)
     first = truth.waypoint_errors[0]
-    assert first["time_s"] == 0.0 and first["dwell_s"] == pytest.approx(1.0, abs=6e-3)
+    assert first["time_s"] == 0.0 and first["dwell_s"] == pytest.approx(1.0, abs=2e-3)
     table = [dataclasses.replace(s, t0=s.t0 + 1.0, t1=s.t1 + 1.0) for s in plan.segments]
     forged = dataclasses.replace(log, segments=_forged(table, 0.5))
     m = evaluate(scenario, forged)

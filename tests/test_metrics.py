@@ -18,7 +18,6 @@ from safemotion.artifacts import Log, Plan, Segment
 from safemotion.exceptions import ArtifactError, SafemotionError
 from safemotion.metrics import (
     CLASSES,
-    SETTLED_SPEED,
     UNSAFE_TOL,
     CheckSeries,
     consistency,
@@ -388,14 +387,8 @@ def test_log_gives_the_same_verdict() -> None:
     )
     m_log = evaluate(sc, log)
     assert m_log.artifact == "log" and m_log.consistent
-    for key in ("limit_violations_total", "finished"):
+    for key in ("cycle_time_s", "limit_violations_total", "finished"):
         assert getattr(m_log, key) == getattr(m_plan, key)
-    # a Log is timed where it is in position (slower than SETTLED_SPEED within the
-    # tolerances), a Plan at its knots: on this gentle profile (1.25 m/s² at the tool) the
-    # log is in position 8 ms before and after each rest
-    a_tool = 4 * 0.2 / 0.8**2
-    gap = 2 * SETTLED_SPEED / a_tool
-    assert m_plan.cycle_time_s - gap - 1e-3 <= m_log.cycle_time_s <= m_plan.cycle_time_s
     assert m_log.max_speed_ratio == pytest.approx(m_plan.max_speed_ratio, rel=1e-6)
     assert m_log.unsafe_time_s == pytest.approx(m_plan.unsafe_time_s, abs=2e-3)
     assert m_log.limit_violations.acceleration is None
