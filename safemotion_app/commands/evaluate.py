@@ -128,7 +128,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     path = Path(args.trajectory)
     if not path.exists() and path.with_name(path.name + ".npz").exists():
         path = path.with_name(path.name + ".npz")  # the artifacts' ".npz may be omitted"
-    regular_file(path, max_bytes)  # before anything slow: a FIFO or a device exits at once
+    if path.exists():  # before anything slow: a FIFO or a device exits at once
+        regular_file(path, max_bytes)
     scenario = require_reachable(load_scenario(Path(args.file)))
     artifact = load_trajectory(scenario, path, args.force, max_bytes, max_samples)
     checked = evaluate(
