@@ -566,8 +566,8 @@ def consistency(artifact: Plan | Log, robot: RobotModel) -> Consistency:
             ex = np.maximum(np.abs(q[1:] - q_end) / tol_q, np.abs(qd[1:] - v_end) / tol_v)
             ex = np.nan_to_num(ex, nan=0.0, posinf=0.0)
             k, j = np.unravel_index(int(np.argmax(ex)), ex.shape)
-            worst = float(ex.max())
-            return Consistency(worst <= 1.0, worst, None, names[int(j)], float(t[k + 1]), "knots")
+            top = float(ex.max())
+            return Consistency(top <= 1.0, top, None, names[int(j)], float(t[k + 1]), "knots")
         qd_r, qdd_r = derivatives_from_positions(t, q)
         hloc = _row_steps(t)
         a_loc = _local_max(np.abs(qdd_r))
@@ -803,7 +803,7 @@ def series(
 
 def _poi_fields(
     poi: Any, v: FloatArray, m_u: FloatArray, rot: FloatArray, valid: NDArray[np.bool_]
-) -> tuple[FloatArray, ...]:
+) -> tuple[Any, ...]:
     """``(v, speed, moving, m_u, v_safe, ratio)`` of one POI from its velocity (T, 3),
     reflected mass (T,) and frame rotation (T, 3, 3) (:class:`PoiSeries`)."""
     T = v.shape[0]
