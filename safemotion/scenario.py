@@ -519,6 +519,8 @@ class TaskSpec(_Spec):
     #: A segment is complete when the task frame comes within this distance [m] of its end
     #: waypoint (controllers' bookkeeping and the checker's ``finished``).
     arrival_tolerance: _range(1e-6, 0.1, "m") = 1e-3  # type: ignore[valid-type]
+    #: ... and within this angle [rad] of its orientation (the checker's ``finished``).
+    arrival_rotation_tolerance: _range(1e-6, np.pi, "rad") = 0.05  # type: ignore[valid-type]
     #: The heaviest load at the task frame [kg] (ISO/TS 15066 m_L), in every model's robot.
     payload_kg: _range(0.0, 100.0, "kg") = 0.0  # type: ignore[valid-type]
 
@@ -871,6 +873,7 @@ class Scenario:
             robot["urdf_sha256"] = self.robot.source_sha256
         if not out["task"].get("payload_kg"):  # likewise, before task.payload_kg existed
             out["task"].pop("payload_kg", None)
+        out["task"].pop("arrival_rotation_tolerance", None)  # the checker's, not the plan's
         return out
 
     def differences_from(self, stored: dict[str, Any]) -> list[str]:

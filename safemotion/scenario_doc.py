@@ -273,6 +273,12 @@ FIELDS: dict[str, FieldDoc] = {
         "not complete every segment is not finished and has no cycle time.",
         example="0.001",
     ),
+    "task.arrival_rotation_tolerance": FieldDoc(
+        "Angle within which the task frame's orientation must come to the waypoint's for the "
+        "checker to count the waypoint as reached: a waypoint is reached in position and "
+        "orientation. The checker's setting, not the planner's (it does not change a plan).",
+        example="0.05",
+    ),
     "task.dwell": FieldDoc(
         "Pause at each waypoint; > 0 needs `rest_at_waypoints: true`. The nominal cycle (time "
         "law over every segment plus the dwells) is at most 600 s.",

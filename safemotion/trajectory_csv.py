@@ -7,12 +7,15 @@ first non-blank character is ``#`` are comments (``safemotion export`` puts the 
 names, the scenario and the checker's verdict there) and are skipped by the reader.
 
 :func:`read_csv` turns such a file into a :class:`~safemotion.artifacts.Plan` the checker
-can judge: ``linear`` interpolation between rows; derivatives that are absent are
-reconstructed from the positions (a not-a-knot cubic spline through ``(t, q)``: q̇, and q̈ as
-the slope of q̇ on each step), derivatives that are present are kept as they are (the
-checker tests them against the positions); ``tau`` is recomputed by inverse dynamics (a CSV
-carries no torques, and the checker recomputes a Plan's anyway). The file has no segments:
-:func:`infer_segments` finds them from the scenario's waypoints.
+can judge: rows (``linear`` interpolation, which the checker reads as rows: it judges them
+where they are, or refuses rows farther apart than its step unless an interpolation is
+named); derivatives that are absent are filled in from the positions
+(:func:`safemotion.metrics.derivatives_from_positions`, the checker's own reconstruction),
+derivatives that are present are kept as they are (the checker only compares them with the
+positions: it judges the motion the positions describe); ``tau`` is recomputed by inverse
+dynamics (a CSV carries no torques, and the checker recomputes a Plan's anyway). The file
+has no segments: :func:`infer_segments` finds them from the scenario's waypoints (the
+checker measures its own from the arrivals in any case).
 """
 
 from __future__ import annotations
@@ -29,18 +32,14 @@ from numpy.typing import NDArray
 
 from safemotion.artifacts import Plan, Segment
 from safemotion.exceptions import ArtifactError
-from safemotion.io import atomic_path
-from safemotion.metrics import accelerations_from_velocities, velocities_from_positions
+from safemotion.io import MAX_FILE_BYTES, atomic_path, regular_file
+from safemotion.metrics import CLOSEST_APPROACH_TOL, derivatives_from_positions
 from safemotion.model import RobotModel
 from safemotion.scenario import Scenario
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["COMMENT", "header", "infer_segments", "read_csv", "sample_times", "write_csv"]
-
-#: A waypoint is reached at the first sample within this distance [m] of the closest
-#: approach inside its arrival window (and left at the last such sample).
-CLOSEST_APPROACH_TOL = 1e-9
 
 #: A line whose first non-blank character is this is a comment.
 COMMENT = "#"
@@ -104,24 +103,41 @@ def write_csv(
     return out
 
 
-def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
+def read_csv(
+    path: str | os.PathLike[str],
+    robot: RobotModel,
+    max_bytes: int = MAX_FILE_BYTES,
+    max_rows: int | None = None,
+) -> Plan:
     """Read a trajectory CSV (module docstring) for ``robot``.
 
     Comment lines (first non-blank character ``#``) are skipped wherever they are; line
-    numbers in the errors are the file's.
+    numbers in the errors are the file's. Only a regular file of at most ``max_bytes``
+    bytes is opened (:func:`safemotion.io.regular_file`); reading stops at once past
+    ``max_rows`` data rows (None: no limit).
 
     Raises:
-        ArtifactError: unreadable file, a header that is not ``t,q_1..q_n[,qd_..][,qdd_..]``
-            for the robot's n joints, a value that is not a finite number, fewer than two
-            rows, or times that do not strictly increase.
+        ArtifactError: unreadable file, not a regular file, larger than ``max_bytes``, more
+            than ``max_rows`` rows, a header that is not ``t,q_1..q_n[,qd_..][,qdd_..]`` for
+            the robot's n joints, a value that is not a finite number, fewer than two rows,
+            or times that do not strictly increase.
     """
-    p = Path(path)
+    p = regular_file(path, max_bytes)
+    numbered: list[tuple[int, str]] = []
     try:
         with open(p, newline="") as f:
-            lines = f.read().splitlines()
+            for i, line in enumerate(f, start=1):
+                line = line.rstrip("\r\n")
+                if _is_comment(line):
+                    continue
+                numbered.append((i, line))
+                if max_rows is not None and len(numbered) > max_rows + 1:
+                    raise ArtifactError(
+                        f"{p}: more than {max_rows} rows, the checker's sample limit "
+                        "(safemotion evaluate --max-samples N raises it)"
+                    )
     except (OSError, UnicodeDecodeError) as exc:
         raise ArtifactError(f"{p}: cannot read the trajectory CSV: {exc}") from None
-    numbered = [(i, s) for i, s in enumerate(lines, start=1) if not _is_comment(s)]
     rows = list(csv.reader([s for _, s in numbered]))
     line_no = [i for i, _ in numbered]  # the file line of each row
     if not rows:
@@ -157,15 +173,16 @@ def read_csv(path: str | os.PathLike[str], robot: RobotModel) -> Plan:
         raise ArtifactError(f"{p}: line {i}: time does not increase (t must strictly increase)")
     q = data[:, 1 : n + 1]
     derived = []
+    qd_r, qdd_r = derivatives_from_positions(t, q)
     if data.shape[1] > n + 1:
         qd = data[:, n + 1 : 2 * n + 1]
     else:
-        qd = velocities_from_positions(t, q)
+        qd = qd_r
         derived.append("qd")
     if data.shape[1] > 2 * n + 1:
         qdd = data[:, 2 * n + 1 :]
     else:
-        qdd = accelerations_from_velocities(t, qd)
+        qdd = qdd_r
         derived.append("qdd")
     model = robot.model
     d = model.createData()
@@ -189,10 +206,11 @@ def _is_comment(line: str) -> bool:
 def infer_segments(scenario: Scenario, plan: Plan) -> list[Segment]:
     """The scenario's segments found in a trajectory that has none: each waypoint of the
     sequence, in order, is reached at its closest approach within
-    ``task.arrival_tolerance`` (the first sample within :data:`CLOSEST_APPROACH_TOL` of the
-    window's minimum distance) and left at the last such sample of that window. Returns the
-    segments completed in order (fewer than the scenario's if a waypoint is never reached;
-    the checker then reports the run as not finished)."""
+    ``task.arrival_tolerance`` (the first sample within
+    :data:`safemotion.metrics.CLOSEST_APPROACH_TOL` of the window's minimum distance) and
+    left at the last such sample of that window. Returns the segments completed in order
+    (fewer than the scenario's if a waypoint is never reached). The checker does not use
+    them: it measures its own (:func:`safemotion.metrics.arrivals`, orientation included)."""
     robot = scenario.robot
     idx = [plan.joint_names.index(name) for name in robot.joint_names]
     fid = robot.frame_id(scenario.task_frame)
