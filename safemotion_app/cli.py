@@ -52,63 +52,114 @@ def _json_default(x: Any) -> Any:
 
 
 # --------------------------------------------------------------------------------- robots
-def cmd_robots(args: argparse.Namespace) -> int:
-    from safemotion.robots import DEFAULT_PARAMS, load_robot, robot_names
+def _robot_row(robot: Any, name: str, source: str, params: dict[str, float]) -> dict[str, Any]:
+    """One robot of ``safemotion robots``: what a scenario needs to name and orient it."""
+    from safemotion.robots.inspect import gripper_down, tool_axis
 
-    rows: list[dict[str, Any]] = []
-    for name in robot_names():
-        robot = load_robot(name)
-        rows.append(
-            {
-                "name": name,
-                "n_joints": robot.n,
-                "description": robot.description,
-                "tcp_frame": robot.tcp_frame,
-                "joints": robot.joint_names,
-                "frames": list(robot.extra_frames),
-                "params": DEFAULT_PARAMS[name],
-                "limits": robot.limits.as_dict(),
-            }
-        )
+    axis = tool_axis(robot)
+    _, rpy = gripper_down(robot)
+    _, R_home = robot.frame_pose(robot.q_home, robot.tcp_frame)
+    limits = robot.limits.as_dict()
+    if source == "example_robot_data":
+        limits["a_max"] = None  # a URDF has none: robot.limits.a_max in the scenario
+    return {
+        "name": name,
+        "source": source,
+        "n_joints": robot.n,
+        "description": robot.description,
+        "tcp_frame": robot.tcp_frame,
+        "tool_axis": axis.name,
+        "tcp_axes_at_home": {
+            k: np.round(R_home[:, i], 4).tolist() for i, k in enumerate(("x", "y", "z"))
+        },
+        "gripper_down_rpy": [_angle(x) for x in rpy],
+        "joints": robot.joint_names,
+        "q_home": np.round(robot.q_home, 6).tolist(),
+        "frames": list(robot.extra_frames),
+        "params": params,
+        "limits": limits,
+    }
+
+
+def _angle(x: float) -> float:
+    """An angle [rad] rounded for display, -pi shown as pi."""
+    x = round(float(x), 4)
+    return abs(x) if abs(abs(x) - round(math.pi, 4)) < 1e-9 or x == 0 else x
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    """The catalogue and the arms of example-robot-data: joint count, TCP frame, the TCP axis
+    that points out of the hand and the ``rpy`` that points it down (the home posture's
+    orientation turned the least), joint limits; ``--json``: one object, ``robots`` (the
+    catalogue), ``example_robot_data`` (the names), ``example_robot_data_arms`` (their rows:
+    ``limits.a_max`` is null, a URDF has none)."""
+    from safemotion.robots import DEFAULT_PARAMS, load_robot, robot_names
+    from safemotion.robots.inspect import example_robot_data_arm
     from safemotion.robots.urdf import example_robot_data_names
 
+    rows = [
+        _robot_row(load_robot(name), name, "catalogue", DEFAULT_PARAMS[name])
+        for name in robot_names()
+    ]
     arms = example_robot_data_names()
+    arm_rows = [
+        _robot_row(example_robot_data_arm(name), name, "example_robot_data", {}) for name in arms
+    ]
     if args.json:
-        _print_json({"robots": rows, "example_robot_data": arms})
+        _print_json(
+            {"robots": rows, "example_robot_data": arms, "example_robot_data_arms": arm_rows}
+        )
         return 0
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
-    table = Table(
-        title="safemotion robot catalogue",
-        caption="limits: range over the joints of |q̇| max, |q̈| max [rad or m per s, s²] and "
-        "|τ| max [N m or N]; per joint: safemotion robots --json",
+    console = Console(width=200)
+    cols = ("name", "joints", "tcp frame", "tool axis", "gripper down", "description", "limits")
+    caption = (
+        "tool axis: the TCP frame's axis out of the hand; gripper down: waypoint rpy [rad] "
+        "that points it down (the home orientation turned the least); limits: range over the "
+        "joints of |q̇| max, |q̈| max [rad or m per s, s²] and |τ| max [N m or N]; per "
+        "joint: safemotion robots --json"
     )
-    cols = ("name", "joints", "tcp frame", "description", "parameters (defaults)", "limits")
-    for col in cols:
-        table.add_column(col)
-    for r in rows:
-        params = ", ".join(f"{k}={v:g}" for k, v in r["params"].items()) or "-"
-        table.add_row(
-            r["name"],
-            str(r["n_joints"]),
-            r["tcp_frame"],
-            r["description"],
-            params,
-            _limits_text(r["limits"]),
-        )
-    Console(width=190).print(table)
+    for title, table_rows, key in (
+        ("safemotion robot catalogue: robot: {name: NAME}", rows, "name"),
+        ("example-robot-data arms: robot: {example_robot_data: NAME}", arm_rows, "erd"),
+    ):
+        table = Table(title=escape(title), caption=escape(caption))
+        for col in cols:
+            table.add_column(col)
+        for r in table_rows:
+            desc = r["description"]
+            if key == "name" and r["params"]:
+                desc += " (" + ", ".join(f"{k}={v:g}" for k, v in r["params"].items()) + ")"
+            table.add_row(
+                escape(r["name"]),
+                str(r["n_joints"]),
+                r["tcp_frame"],
+                r["tool_axis"],
+                "rpy ["
+                + ", ".join(f"{round(x, 3) + 0.0:.4g}" for x in r["gripper_down_rpy"])
+                + "]",
+                desc,
+                _limits_text(r["limits"]),
+            )
+        console.print(table)
     print(
-        "Any URDF: robot: {urdf: PATH, tcp: ...} in the scenario; or an arm of "
-        f"example-robot-data, robot: {{example_robot_data: NAME}}: {', '.join(arms)}"
+        "Any URDF: robot: {urdf: PATH, tcp: ..., limits: {a_max: [...]}} in the scenario; an "
+        "example-robot-data arm needs robot.limits.a_max too (its URDF has no acceleration "
+        "limits). A first scenario: safemotion init NAME --robot ROBOT"
     )
     return 0
 
 
 def _limits_text(limits: dict[str, Any]) -> str:
-    """``v 1.48-1.75, a 10, τ 40-320``: each limit's range over the joints."""
+    """``v 1.48-1.75, a 10, τ 40-320``: each limit's range over the joints (``a`` given in
+    the scenario where the robot has none)."""
 
     def span(key: str) -> str:
+        if limits[key] is None:
+            return "in the scenario"
         x = np.abs(np.asarray(limits[key], dtype=float))
         lo, hi = float(x.min()), float(x.max())
         return f"{lo:.3g}" if np.isclose(lo, hi) else f"{lo:.3g}-{hi:.3g}"
@@ -118,9 +169,14 @@ def _limits_text(limits: dict[str, Any]) -> str:
 
 # ---------------------------------------------------------------------------------- check
 def cmd_check(args: argparse.Namespace) -> int:
-    """The schema, then every waypoint's IK (:mod:`safemotion_app.reach`): exit 2 naming each
-    problem; ``--json``: ``{"ok", "file", "problems"}`` and, when ok, the scenario's summary."""
-    from safemotion_app.reach import load_reachable
+    """Validate a scenario: the schema, then every waypoint's inverse kinematics from
+    ``robot.q_home`` (the IK seed); exit 2 naming each problem. Then the nominal path the
+    planners start from: each waypoint's IK solution is shown, and a warning (exit 0) names
+    each segment whose joint path leaves the joint limits or jumps between IK branches (a
+    flipped shoulder, elbow or wrist), with ``robot.q_home`` as the seed to change.
+    ``--json``: ``{"ok", "file", "problems"}`` and, when ok, the scenario's summary,
+    ``waypoint_q`` (joint values by waypoint [rad or m]) and ``warnings``."""
+    from safemotion_app.reach import load_reachable, nominal_path
 
     try:
         sc = load_reachable(args.file)
@@ -129,6 +185,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             _print_json({"ok": False, "file": str(args.file), "problems": e.problems})
         raise
     segments = sc.segment_names()
+    nominal = nominal_path(sc)
     if args.json:
         _print_json(
             {
@@ -138,10 +195,13 @@ def cmd_check(args: argparse.Namespace) -> int:
                 "scenario": sc.name,
                 "robot": sc.robot.name,
                 "n_joints": sc.robot.n,
+                "joints": sc.robot.joint_names,
                 "pois": [p.name for p in sc.pois],
                 "waypoints": list(sc.waypoints),
                 "segments": segments,
                 "trocar": sc.trocar is not None,
+                "waypoint_q": {k: np.round(q, 6).tolist() for k, q in nominal.waypoint_q.items()},
+                "warnings": nominal.warnings,
             }
         )
         return EXIT_OK
@@ -152,6 +212,15 @@ def cmd_check(args: argparse.Namespace) -> int:
         + (", trocar" if sc.trocar is not None else "")
         + "; every waypoint reachable"
     )
+    width = max(len(k) for k in nominal.waypoint_q)
+    how = "through the trocar, seeded" if sc.trocar is not None else "IK solutions"
+    print(f"{how} from robot.q_home [rad or m], joints {', '.join(sc.robot.joint_names)}:")
+    for name, q in nominal.waypoint_q.items():
+        print(f"  {name:<{width}}  [" + ", ".join(f"{x:7.3f}" for x in q) + "]")
+    for w in nominal.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if not nominal.warnings:
+        print("nominal path: within the joint limits, no branch switch between waypoints")
     return EXIT_OK
 
 
@@ -373,10 +442,18 @@ def cmd_massmap(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="safemotion", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
-    s = sub.add_parser("robots", help="list the robot catalogue")
+    s = sub.add_parser(
+        "robots",
+        help="list the robot catalogue and the example-robot-data arms",
+        description=cmd_robots.__doc__,
+    )
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_robots)
-    s = sub.add_parser("check", help="validate a scenario file (schema and waypoint IK)")
+    s = sub.add_parser(
+        "check",
+        help="validate a scenario file (schema, waypoint IK, the nominal path)",
+        description=cmd_check.__doc__,
+    )
     s.add_argument("file")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_check)
