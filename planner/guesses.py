@@ -18,14 +18,14 @@ chosen branch. Times come from the nominal time law (``path.TimeLaw``).
 
 Trocar scenarios (``scenario.trocar``): IK without the trocar gives a shaft that misses it by
 centimetres, a guess the OCP's RCM equalities then have to repair. There every node of the
-whole cycle is solved by :func:`safemotion.rcm.rcm_ik` (task pose *and* zero lateral error),
-in sequence order, each node warm-started from the previous one, so the guess is one
-continuous trocar-consistent path (:func:`trocar_cycle`). The null space left by the trocar
-and the task (one DOF for ``ur5_rcm``: the parallel-axis wrist; two for ``panda_rcm``: elbow
-and wrist) is chosen by a posture: ``nominal`` pulls toward ``q_home`` with the wrist balanced
-(``q7 = q8``, where the robot has the paper's wrist joints); ``min_mass`` pulls toward, at every
-waypoint that touches an exposed segment, the configuration of least reflected mass (first
-POI, segment direction) reached by projected-gradient descent on that self-motion
+whole cycle is solved by :func:`safemotion.rcm.rcm_ik` (task pose *and* zero lateral error), in
+sequence order, each node warm-started from the previous one, so the guess is one continuous
+trocar-consistent path (:func:`safemotion.nominal.trocar_cycle`). The null space left by the
+trocar and the task (one DOF for ``ur5_rcm``: the parallel-axis wrist; two for ``panda_rcm``:
+elbow and wrist) is chosen by a posture: ``nominal`` pulls toward ``q_home`` with the wrist
+balanced (``q7 = q8``, where the robot has the paper's wrist joints); ``min_mass`` pulls
+toward, at every waypoint that touches an exposed segment, the configuration of least reflected
+mass (first POI, segment direction) reached by projected-gradient descent on that self-motion
 (:func:`trocar_min_mass`), interpolated along the lines.
 """
 
@@ -35,11 +35,10 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from safemotion.exceptions import PlannerError, SafemotionError
-from safemotion.ik import solve_ik
-from safemotion.path import TimeLaw, task_lines
+from safemotion.nominal import line_path, null_projector, rcm_of, trocar_cycle
+from safemotion.path import TimeLaw
 from safemotion.rcm import RcmConstraint, rcm_ik
 from safemotion.reflected_mass import ReflectedMass
 from safemotion.scenario import Scenario
@@ -120,202 +119,6 @@ def branch_configurations(
     return out
 
 
-def line_path(scenario: Scenario, i: int, qa: np.ndarray, qb: np.ndarray, M: int) -> np.ndarray:
-    """IK along line i at M + 1 equally spaced progress values, from qa to qb (M+1, n)."""
-    robot = scenario.robot
-    line = task_lines(scenario)[i]
-    out = [qa.copy()]
-    q = qa.copy()
-    for m in range(1, M + 1):
-        lam = m / M
-        if m == M:
-            out.append(qb.copy())
-            break
-        target = line.pose(lam * line.length)
-        posture = (1 - lam) * qa + lam * qb
-        q = _ik(
-            robot, pin.SE3(target.rotation, target.translation), q, scenario.task_frame, posture
-        )
-        out.append(q.copy())
-    return np.array(out)
-
-
-def _ik(robot: Any, target: pin.SE3, q: np.ndarray, frame: str, posture: np.ndarray) -> Any:
-    """IK for a guess: posture-pulled first; without the pull, then unclipped, as fallbacks."""
-    for gain, limits in ((0.05, True), (1e-3, True), (0.0, False)):
-        try:
-            q_new = solve_ik(
-                robot,
-                target,
-                q,
-                frame=frame,
-                q_posture=posture,
-                posture_gain=gain,
-                max_iter=400,
-                tol=1e-8,
-                respect_limits=limits,
-            )
-            return np.clip(q_new, robot.limits.q_min, robot.limits.q_max)
-        except SafemotionError:
-            continue
-    return q  # a guess only: the OCP starts from the previous node here
-
-
-# ------------------------------------------------------------------------------------------
-# Trocar scenarios (module docstring)
-# ------------------------------------------------------------------------------------------
-
-NULL_STEP = 0.05
-"""Largest null-space step [rad] toward the posture per node of a trocar path."""
-
-PULL_LENGTH = 0.01
-"""Task-path length [m] over which a trocar path relaxes toward its posture: a node ``ds``
-further takes the fraction ``min(1, ds / PULL_LENGTH)`` of the null-space step, so the joint
-path's derivative dq/ds stays bounded however dense the nodes (toppra's 0.5 mm knots: a fixed
-step per node made q''(s) large and the retimed path broke the acceleration limits)."""
-
-
-def rcm_of(scenario: Scenario) -> RcmConstraint | None:
-    """The scenario's trocar constraint, or None."""
-    tr = scenario.trocar
-    return None if tr is None else RcmConstraint.from_trocar(scenario.robot, tr)
-
-
-def _wrist_joints(robot: Any) -> tuple[int, int] | None:
-    """Indices of the paper's parallel-axis wrist joints (q7, q8), if the robot has them."""
-    names = list(robot.joint_names)
-    if "wrist_q7" in names and "wrist_q8" in names:
-        return names.index("wrist_q7"), names.index("wrist_q8")
-    return None
-
-
-def _null_projector(robot: Any, rcm: RcmConstraint, q: np.ndarray, frame: str) -> np.ndarray:
-    """Projector (n, n) onto the self-motion of the stacked [J_rcm; J_task] at q."""
-    J = np.vstack([rcm.jacobian(q), robot.frame_jacobian(q, frame)])
-    return np.eye(robot.n) - np.linalg.pinv(J, rcond=1e-6) @ J
-
-
-def _pull(q: np.ndarray, posture: np.ndarray, balance: tuple[int, int] | None) -> np.ndarray:
-    """Posture pull (n,); with ``balance`` the wrist pair is pulled toward q7 = q8 instead."""
-    pull = posture - q
-    if balance is not None:
-        i7, i8 = balance
-        d = 0.5 * (q[i7] - q[i8])
-        pull[i7], pull[i8] = -d, d
-    return pull
-
-
-def _rcm_node(
-    scenario: Scenario,
-    rcm: RcmConstraint,
-    target: pin.SE3,
-    q_prev: np.ndarray,
-    posture: np.ndarray,
-    balance: tuple[int, int] | None,
-    gain: float = 1.0,
-) -> np.ndarray:
-    """One node: a bounded null-space step (``gain`` of the pull) toward ``posture``, then IK
-    through the trocar.
-
-    Raises:
-        RcmError: the pose is not reachable through the trocar (from either seed).
-    """
-    robot, frame = scenario.robot, scenario.task_frame
-    lo, hi = robot.limits.q_min, robot.limits.q_max
-    step = gain * _null_projector(robot, rcm, q_prev, frame) @ _pull(q_prev, posture, balance)
-    nrm = float(np.linalg.norm(step))
-    if nrm > NULL_STEP:
-        step *= NULL_STEP / nrm
-    seeds = [np.clip(q_prev + step, lo, hi), q_prev]
-    err: SafemotionError | None = None
-    for seed in seeds:
-        try:
-            return rcm_ik(
-                robot, rcm, target, frame, seed, posture, posture_gain=0.05, wrist_balance=balance
-            )
-        except SafemotionError as exc:
-            err = exc
-    assert err is not None
-    raise err
-
-
-def trocar_cycle(
-    scenario: Scenario,
-    N: int | list[int],
-    rcm: RcmConstraint,
-    postures: dict[str, np.ndarray] | None = None,
-    timed: bool = False,
-) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """The whole cycle through the trocar: (K, n) node configurations and waypoint ones.
-
-    Nodes: N per segment (an int, or one count per segment) at equal arc length, or
-    (``timed``) at the progress of the nominal time law (``path.TimeLaw``) at N equal time
-    steps. Orientation slerped by the progress (as the OCP's reference). Every node is solved by
-    :func:`safemotion.rcm.rcm_ik`, warm-started from the previous node. ``postures``: a
-    configuration per waypoint name, interpolated along each line as the null-space posture
-    (no wrist balance); None: ``q_home`` with the wrist balanced (the nominal branch).
-
-    Returns:
-        ``(q, waypoint_q)``: q (S N + 1, n) with e(q_k) = 0 and the task pose at every node;
-        waypoint_q the configuration at each waypoint's first visit.
-
-    Raises:
-        RcmError: a node not reachable through the trocar within the joint limits and the
-            insertion range (the message names it).
-    """
-    robot = scenario.robot
-    lines = task_lines(scenario)
-    balance = _wrist_joints(robot) if postures is None else None
-    home = np.asarray(scenario.q_home, float)
-
-    def posture(i: int, lam: float) -> np.ndarray:
-        if postures is None:
-            return home
-        a, b = scenario.segments[i]
-        return (1 - lam) * postures[a] + lam * postures[b]
-
-    first = scenario.segments[0][0]
-    seed = home if postures is None else postures[first]
-    q = rcm_ik(
-        robot,
-        rcm,
-        scenario.waypoints[first],
-        scenario.task_frame,
-        seed,
-        posture(0, 0.0),
-        wrist_balance=balance,
-    )
-    for _ in range(100):  # settle the first node on its posture (full null-space steps)
-        q_new = _rcm_node(scenario, rcm, scenario.waypoints[first], q, posture(0, 0.0), balance)
-        done = float(np.max(np.abs(q_new - q))) < 1e-7
-        q = q_new
-        if done:
-            break
-    rows = [q.copy()]
-    wq = {first: q.copy()}
-    counts = [N] * len(lines) if isinstance(N, int) else list(N)
-    for i, line in enumerate(lines):
-        law = TimeLaw(line.length, scenario.nominal_speed, scenario.nominal_acceleration)
-        Ni = counts[i]
-        lam_prev = 0.0
-        for m in range(1, Ni + 1):
-            lam = m / Ni
-            if timed and line.length > 0:
-                lam = law.at(lam * law.duration)[0] / line.length
-            end = m == Ni
-            X = scenario.waypoints[scenario.segments[i][1]] if end else line.pose(lam * line.length)
-            try:
-                gain = min(1.0, (lam - lam_prev) * line.length / PULL_LENGTH)
-                q = _rcm_node(scenario, rcm, X, q, posture(i, lam), balance, gain)
-                lam_prev = lam
-            except SafemotionError as exc:
-                name = scenario.segment_names()[i]
-                raise type(exc)(f"trocar path, segment {name} at {lam:.2f}: {exc}") from None
-            rows.append(q.copy())
-        wq.setdefault(scenario.segments[i][1], q.copy())
-    return np.array(rows), wq
-
-
 def trocar_min_mass(
     scenario: Scenario,
     rcm: RcmConstraint,
@@ -350,7 +153,7 @@ def trocar_min_mass(
         m, g = rm.mass_and_gradient(q, poi_frame, u)
         step = 0.1
         for _ in range(max_iter):
-            d = -_null_projector(robot, rcm, q, frame) @ g
+            d = -null_projector(robot, rcm, q, frame) @ g
             nd = float(np.linalg.norm(d))
             if nd < 1e-9 or step < 1e-3:
                 break

@@ -59,9 +59,9 @@ from typing import Any
 
 import numpy as np
 
-from planner.guesses import line_path
 from planner.ocp import exposure_table
 from safemotion.exceptions import PlannerError, SafemotionError
+from safemotion.nominal import line_path
 from safemotion.scenario import Scenario
 from safemotion.selfmotion import trace_self_motion
 

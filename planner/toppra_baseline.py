@@ -2,7 +2,7 @@
 
 The path: inverse kinematics along each Cartesian line with the null space held nominally
 (waypoints by IK nearest the home posture, nodes seeded by their predecessor and pulled toward
-the interpolation of the end configurations: :func:`planner.guesses.line_path`), as a cubic
+the interpolation of the end configurations: :func:`safemotion.nominal.line_path`), as a cubic
 spline ``q(s)`` over the arc length s of the line. With a trocar the IK is the trocar's
 (:func:`safemotion.rcm.rcm_ik` at knots every 0.5 mm, each warm-started from the previous:
 :func:`nominal_paths`), so the shaft passes through the trocar along the whole path. Each
@@ -32,12 +32,12 @@ import toppra as ta
 import toppra.algorithm as algo
 import toppra.constraint as constraint
 
-from planner.guesses import line_path, rcm_of, trocar_cycle
 from planner.ocp import exposure_table
 from planner.solve import segments_of
 from planner.stats import PlanStats
 from safemotion.artifacts import Plan, standard_meta
 from safemotion.exceptions import PlannerError
+from safemotion.nominal import line_path, rcm_of, trocar_cycle
 from safemotion.reflected_mass import ReflectedMass
 from safemotion.scenario import Scenario
 
@@ -87,8 +87,8 @@ def _refine(ss: np.ndarray, s_over: np.ndarray) -> np.ndarray:
 def nominal_paths(scenario: Scenario, samples: int = 20) -> list[np.ndarray]:
     """Nominal joint path per segment: (M_i + 1, n) configurations at equal arc length.
 
-    Without a trocar M_i = ``samples`` (IK per node, :func:`planner.guesses.line_path`). With
-    a trocar the path of every segment is :func:`planner.guesses.trocar_cycle`: IK through the
+    Without a trocar M_i = ``samples`` (IK per node, :func:`safemotion.nominal.line_path`). With
+    a trocar the path of every segment is :func:`safemotion.nominal.trocar_cycle`: IK through the
     trocar at every knot, warm-started from the previous one (the whole cycle is one
     continuous path; null space: home posture, wrist balanced), with
     ``M_i = max(samples, ceil(L_i / TROCAR_SPACING))`` knots.

@@ -176,7 +176,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     flipped shoulder, elbow or wrist), with ``robot.q_home`` as the seed to change.
     ``--json``: ``{"ok", "file", "problems"}`` and, when ok, the scenario's summary,
     ``waypoint_q`` (joint values by waypoint [rad or m]) and ``warnings``."""
-    from safemotion_app.reach import load_reachable, nominal_path
+    from safemotion.nominal import nominal_path
+    from safemotion_app.reach import load_reachable
 
     try:
         sc = load_reachable(args.file)

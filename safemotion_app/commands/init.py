@@ -12,7 +12,7 @@ example-robot-data gets one:
   robot's home posture with the gripper down gives the scenario's ``q_home`` (the IK seed
   of every waypoint), and the task around it is kept only if every waypoint is reachable
   and the nominal path between them stays within the joint limits on one IK branch
-  (:func:`safemotion_app.reach.nominal_path`); a smaller task is tried before the next
+  (:func:`safemotion.nominal.nominal_path`); a smaller task is tried before the next
   place;
 * ``pick-place``: four waypoints (above pick, pick, above place, place) visited as a cycle,
   the gripper pointing down, the fingertip edge along the tool axis as the point of interest;
@@ -394,8 +394,9 @@ def _text(name: str, r: _Robot, task: str, pl: _Placement) -> str:
 def _verdict(text: str, folder: Path) -> list[str]:
     """The problems and warnings ``safemotion check`` would print for ``text`` (empty: it
     passes clean)."""
+    from safemotion.nominal import nominal_path
     from safemotion.scenario import load_scenario
-    from safemotion_app.reach import nominal_path, unreachable_waypoints
+    from safemotion_app.reach import unreachable_waypoints
 
     with tempfile.TemporaryDirectory(dir=folder, prefix=".init-") as tmp:
         path = Path(tmp) / "candidate.yaml"
