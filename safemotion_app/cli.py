@@ -60,13 +60,18 @@ def _robot_row(robot: Any, name: str, source: str, params: dict[str, float]) -> 
     _, rpy = gripper_down(robot)
     _, R_home = robot.frame_pose(robot.q_home, robot.tcp_frame)
     limits = robot.limits.as_dict()
+    description = robot.description
     if source == "example_robot_data":
+        from safemotion.robots.urdf import EXAMPLE_ROBOT_DATA
+
         limits["a_max"] = None  # a URDF has none: robot.limits.a_max in the scenario
+        arm = EXAMPLE_ROBOT_DATA[name]
+        description = f"{arm.model} ({arm.urdf})"
     return {
         "name": name,
         "source": source,
         "n_joints": robot.n,
-        "description": robot.description,
+        "description": description,
         "tcp_frame": robot.tcp_frame,
         "tool_axis": axis.name,
         "tcp_axes_at_home": {
@@ -118,9 +123,9 @@ def cmd_robots(args: argparse.Namespace) -> int:
     cols = ("name", "joints", "tcp frame", "tool axis", "gripper down", "description", "limits")
     caption = (
         "tool axis: the TCP frame's axis out of the hand; gripper down: waypoint rpy [rad] "
-        "that points it down (the home orientation turned the least); limits: range over the "
-        "joints of |q̇| max, |q̈| max [rad or m per s, s²] and |τ| max [N m or N]; per "
-        "joint: safemotion robots --json"
+        "that points it down (the home orientation turned the least); limits: lowest and "
+        "highest joint position [rad or m], range over the joints of |q̇| max, |q̈| max "
+        "[rad or m per s, s²] and |τ| max [N m or N]; per joint: safemotion robots --json"
     )
     for title, table_rows, key in (
         ("safemotion robot catalogue: robot: {name: NAME}", rows, "name"),
@@ -154,8 +159,9 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _limits_text(limits: dict[str, Any]) -> str:
-    """``v 1.48-1.75, a 10, τ 40-320``: each limit's range over the joints (``a`` given in
-    the scenario where the robot has none)."""
+    """``q -2.97 to 2.97, v 1.48-1.75, a 10, τ 40-320``: the lowest and highest joint
+    position, each other limit's range over the joints (``a`` given in the scenario where the
+    robot has none)."""
 
     def span(key: str) -> str:
         if limits[key] is None:
@@ -164,7 +170,8 @@ def _limits_text(limits: dict[str, Any]) -> str:
         lo, hi = float(x.min()), float(x.max())
         return f"{lo:.3g}" if np.isclose(lo, hi) else f"{lo:.3g}-{hi:.3g}"
 
-    return f"v {span('v_max')}, a {span('a_max')}, τ {span('tau_max')}"
+    q_lo, q_hi = float(np.min(limits["q_min"])), float(np.max(limits["q_max"]))
+    return f"q {q_lo:.3g} to {q_hi:.3g}, v {span('v_max')}, a {span('a_max')}, τ {span('tau_max')}"
 
 
 # ---------------------------------------------------------------------------------- check

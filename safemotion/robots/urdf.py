@@ -723,10 +723,12 @@ def build_urdf_robot(
 class ExampleRobotDataArm:
     """A fixed-base arm of example-robot-data: its URDF (relative to the wheel's ``robots/``
     folder), default TCP frame, home posture (an SRDF ``group_state``, or joint values) and
-    the joints one usually locks (grippers: not locked unless the scenario says so)."""
+    the joints one usually locks (grippers: not locked unless the scenario says so), and
+    which arm it is (``model``, as ``safemotion robots`` lists it)."""
 
     urdf: str
     tcp: str
+    model: str = ""
     srdf: str | None = None
     posture: str | None = None
     home: Mapping[str, float] = field(default_factory=dict)
@@ -749,8 +751,10 @@ _UR_HOME = dict(
 )
 
 
-def _ur(urdf: str) -> ExampleRobotDataArm:
-    return ExampleRobotDataArm(f"ur_description/urdf/{urdf}", "tool0", home=_UR_HOME)
+def _ur(urdf: str, model: str) -> ExampleRobotDataArm:
+    return ExampleRobotDataArm(
+        f"ur_description/urdf/{urdf}", "tool0", model=f"Universal Robots {model}", home=_UR_HOME
+    )
 
 
 #: The fixed-base arms of example-robot-data, by the names of its Python loader
@@ -758,23 +762,25 @@ def _ur(urdf: str) -> ExampleRobotDataArm:
 #: wheel installed here ships the data only, not that loader. (Its ``ur3`` entry loads the
 #: UR5, a slip upstream; here ``ur3`` is the UR3.)
 EXAMPLE_ROBOT_DATA: dict[str, ExampleRobotDataArm] = {
-    "ur3": _ur("ur3_robot.urdf"),
-    "ur3_limited": _ur("ur3_joint_limited_robot.urdf"),
-    "ur3_gripper": _ur("ur3_gripper.urdf"),
-    "ur5": _ur("ur5_robot.urdf"),
-    "ur5_limited": _ur("ur5_joint_limited_robot.urdf"),
-    "ur5_gripper": _ur("ur5_gripper.urdf"),
-    "ur10": _ur("ur10_robot.urdf"),
-    "ur10_limited": _ur("ur10_joint_limited_robot.urdf"),
+    "ur3": _ur("ur3_robot.urdf", "UR3"),
+    "ur3_limited": _ur("ur3_joint_limited_robot.urdf", "UR3, joints limited to ±π"),
+    "ur3_gripper": _ur("ur3_gripper.urdf", "UR3 with a gripper"),
+    "ur5": _ur("ur5_robot.urdf", "UR5"),
+    "ur5_limited": _ur("ur5_joint_limited_robot.urdf", "UR5, joints limited to ±π"),
+    "ur5_gripper": _ur("ur5_gripper.urdf", "UR5 with a gripper"),
+    "ur10": _ur("ur10_robot.urdf", "UR10"),
+    "ur10_limited": _ur("ur10_joint_limited_robot.urdf", "UR10, joints limited to ±π"),
     "kinova": ExampleRobotDataArm(
         "kinova_description/robots/kinova.urdf",
         "j2s6s200_end_effector",
+        model="Kinova Jaco 2 j2s6s200 (6 joints, spherical wrist, 2 fingers)",
         srdf="kinova_description/srdf/kinova.srdf",
         posture="arm_up",
     ),
     "panda": ExampleRobotDataArm(
         "panda_description/urdf/panda.urdf",
         "panda_hand_tcp",
+        model="Franka Emika Panda",
         srdf="panda_description/srdf/panda.srdf",
         posture="default",
         fingers=("panda_finger_joint1", "panda_finger_joint2"),
@@ -782,6 +788,7 @@ EXAMPLE_ROBOT_DATA: dict[str, ExampleRobotDataArm] = {
     "z1": ExampleRobotDataArm(
         "z1_description/urdf/z1.urdf",
         "gripperStator",
+        model="Unitree Z1",
         srdf="z1_description/srdf/z1.srdf",
         posture="arm_up",
         fingers=("jointGripper",),
@@ -789,6 +796,7 @@ EXAMPLE_ROBOT_DATA: dict[str, ExampleRobotDataArm] = {
     "xarm7": ExampleRobotDataArm(
         "xarm_description/urdf/xarm7.urdf",
         "link_eef",
+        model="UFACTORY xArm7",
         srdf="xarm_description/srdf/xarm7.srdf",
         posture="home",
     ),
