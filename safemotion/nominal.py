@@ -262,6 +262,10 @@ JUMP_RATIO = 5.0
 #: orientation [rad] did not follow it (IK clipped at a joint limit).
 OFF_LINE_M = 1e-3
 OFF_LINE_RAD = 1e-2
+#: A jump within this [rad] of a whole number of turns is a full turn of the joint.
+FULL_TURN_TOL = 0.05
+#: What every warning names as the thing to change.
+SEED = "robot.q_home (the IK seed of every waypoint)"
 
 
 @dataclass(frozen=True)
@@ -308,56 +312,77 @@ def nominal_path(sc: Scenario, samples: int = PATH_SAMPLES) -> NominalPath:
 
 
 def path_warnings(sc: Scenario, wq: dict[str, np.ndarray], segments: list[np.ndarray]) -> list[str]:
-    """One line per segment whose nominal path leaves its line or jumps (module docstring)."""
-    robot = sc.robot
-    names = robot.joint_names
-    lo, hi = robot.limits.q_min, robot.limits.q_max
+    """One line per segment whose nominal path leaves its line or jumps (module docstring);
+    a segment that runs back along a line already named is not named again."""
     lines = task_lines(sc)
     seg_names = sc.segment_names()
-    seed = "robot.q_home (the IK seed of every waypoint)"
     out: list[str] = []
+    named: set[tuple[str, str]] = set()
     for i, path in enumerate(segments):
         a, b = sc.segments[i]
-        where = f"segment {seg_names[i]}"
-        M = len(path) - 1
-        # off the line: a node IK could not put on it within the joint limits
-        for k in range(1, M):
-            target = lines[i].pose(k / M * lines[i].length)
-            p, R = robot.frame_pose(path[k], sc.task_frame)
-            dp = float(np.linalg.norm(p - target.translation))
-            dr = float(np.linalg.norm(pin.log3(target.rotation @ R.T)))
-            if dp > OFF_LINE_M or (sc.spec.task.orientation == "hold" and dr > OFF_LINE_RAD):
-                at = np.flatnonzero((path[k] <= lo + 1e-6) | (path[k] >= hi - 1e-6))
-                why = (
-                    "at the limit of " + ", ".join(names[j] for j in at)
-                    if at.size
-                    else "IK along the line does not converge (a singularity?)"
-                )
-                out.append(
-                    f"{where}: the nominal path leaves the joint limits: at "
-                    f"{k / M * lines[i].length:.3f} m of {lines[i].length:.3f} m it is "
-                    f"{dp * 1e3:.1f} mm off the line ({why}); move the waypoints or change "
-                    f"{seed}"
-                )
-                break
-        # jumps: a branch switch between the two waypoints' solutions
-        steps = np.abs(np.diff(path, axis=0))  # (M, n)
-        biggest = steps.max(axis=1)
-        median = float(np.median(biggest)) if biggest.size else 0.0
-        k = int(np.argmax(biggest)) if biggest.size else 0
-        if biggest.size and biggest[k] > max(JUMP_RAD, JUMP_RATIO * median):
-            j = int(np.argmax(steps[k]))
-            flips = [
-                names[m]
-                for m in range(robot.n)
-                if wq[a][m] * wq[b][m] < 0 and min(abs(wq[a][m]), abs(wq[b][m])) > 0.1
-            ]
-            flip = f"; sign flips from {a} to {b}: {', '.join(flips)}" if flips else ""
-            out.append(
-                f"{where}: the nominal path jumps {steps[k][j]:.2f} rad in {names[j]} between "
-                f"two of its {M + 1} nodes ({k / M:.0%} to {(k + 1) / M:.0%} of the way; median "
-                f"step {median:.3f} rad): the IK solutions of {a} and {b} lie on different "
-                f"branches{flip}; change {seed} to a posture on one branch (e.g. the solution "
-                f"of {a} shown above) or move the waypoints"
-            )
+        if (b, a) in named:
+            continue
+        found = [w for w in (_off_line(sc, lines[i], path), _jump(sc, a, b, path)) if w]
+        if found:
+            named.add((a, b))
+            back = " (and back)" if (b, a) in sc.segments else ""
+            out += [f"segment {seg_names[i]}{back}: {w}" for w in found]
     return out
+
+
+def _off_line(sc: Scenario, line: Any, path: np.ndarray) -> str | None:
+    """Where the path [(M + 1, n)] first leaves its line (IK clipped at a joint limit)."""
+    robot = sc.robot
+    lo, hi = robot.limits.q_min, robot.limits.q_max
+    M = len(path) - 1
+    for k in range(1, M):
+        target = line.pose(k / M * line.length)
+        p, R = robot.frame_pose(path[k], sc.task_frame)
+        dp = float(np.linalg.norm(p - target.translation))
+        dr = float(np.linalg.norm(pin.log3(target.rotation @ R.T)))
+        if dp > OFF_LINE_M or (sc.spec.task.orientation == "hold" and dr > OFF_LINE_RAD):
+            at = np.flatnonzero((path[k] <= lo + 1e-6) | (path[k] >= hi - 1e-6))
+            why = (
+                "at the limit of " + ", ".join(robot.joint_names[j] for j in at)
+                if at.size
+                else "IK along the line does not converge: a singularity?"
+            )
+            return (
+                f"the nominal path leaves the joint limits: at {k / M * line.length:.3f} m of "
+                f"{line.length:.3f} m the task frame is {dp * 1e3:.1f} mm and {dr:.3f} rad off "
+                f"the line ({why}); move the waypoints or change {SEED}"
+            )
+    return None
+
+
+def _jump(sc: Scenario, a: str, b: str, path: np.ndarray) -> str | None:
+    """The largest step between two nodes of the path [(M + 1, n)] if it is a jump: a branch
+    switch, or a full turn of a joint (the same pose, 2 pi further on)."""
+    names = sc.robot.joint_names
+    M = len(path) - 1
+    steps = np.abs(np.diff(path, axis=0))  # (M, n)
+    biggest = steps.max(axis=1)
+    if not biggest.size:
+        return None
+    median = float(np.median(biggest))
+    k = int(np.argmax(biggest))
+    if biggest[k] <= max(JUMP_RAD, JUMP_RATIO * median):
+        return None
+    moved = [j for j in np.argsort(-steps[k]) if steps[k][j] > JUMP_RAD]
+    what = ", ".join(f"{names[j]} {steps[k][j]:.2f}" for j in moved)
+    turns = np.round(steps[k][moved] / (2 * np.pi))
+    head = (
+        f"the nominal path jumps between two of its {M + 1} nodes ({k / M:.0%} to "
+        f"{(k + 1) / M:.0%} of the way, median step {median:.3f}): {what} [rad or m]"
+    )
+    if np.all(turns >= 1) and np.allclose(steps[k][moved], turns * 2 * np.pi, atol=FULL_TURN_TOL):
+        return (
+            f"{head}: a full turn, the same pose: the IK solution of {b} is 2 pi from where "
+            f"the path from {a} arrives, and the planners would turn the joint all the way "
+            f"round; change {SEED} so that it lands nearer, or move the waypoints"
+        )
+    return (
+        f"{head}: the IK solutions of {a} and {b} lie on different branches (a shoulder, "
+        f"elbow or wrist flipped between them); change {SEED} to a posture on one branch "
+        f"(e.g. the solution of {a} shown above) or move the waypoints"
+    )

@@ -36,6 +36,9 @@ __all__ = [
 #: placed on the last joint's origin): the joint before it is used.
 MIN_LEVER = 0.005
 
+#: rpy angles [rad] this close to a multiple of pi/4 are rounded to it (:func:`gripper_down`).
+SNAP_RAD = 1e-3
+
 _AXES = ("x", "y", "z")
 
 
@@ -90,7 +93,9 @@ def gripper_down(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The world orientation [(3, 3)] of ``frame`` nearest its orientation at ``q`` (default
     ``q_home``) with its :func:`tool_axis` pointing down, and that orientation's ``rpy``
-    [(3,)] (``R = Rz(y) Ry(p) Rx(r)``, the scenario's form)."""
+    [(3,)] (``R = Rz(y) Ry(p) Rx(r)``, the scenario's form). An angle within
+    :data:`SNAP_RAD` of a multiple of pi/4 is rounded to it (a home posture a hair off the
+    world's axes still gives the round orientation a user would write)."""
     frame = frame or robot.tcp_frame
     q = robot.q_home if q is None else robot.check_q(q)
     _, R0 = robot.frame_pose(q, frame)
@@ -108,8 +113,11 @@ def gripper_down(
         angle = float(np.arctan2(np.linalg.norm(axis), c))
     R = pin.AngleAxis(angle, axis / np.linalg.norm(axis)).matrix() @ R0
     rpy = np.asarray(pin.rpy.matrixToRpy(R), dtype=float)
+    round_rpy = np.round(rpy / (np.pi / 4)) * (np.pi / 4)
+    near = np.abs(rpy - round_rpy) < SNAP_RAD
+    rpy[near] = round_rpy[near]
     rpy[np.abs(rpy) < 1e-9] = 0.0
-    return np.asarray(R, dtype=float), rpy
+    return np.asarray(pin.rpy.rpyToMatrix(rpy), dtype=float), rpy
 
 
 def example_robot_data_joints(name: str) -> int:

@@ -113,11 +113,16 @@ def _resolve(name: str, task: str) -> _Robot:
         robot = load_robot(name)
         if trocar and not {"shaft", "wrist"} <= set(robot.frame_names):
             shafted = [r for r in robot_names() if r.endswith("_rcm")]
+            same = (
+                f"; --robot example_robot_data:{name} mounts one on example-robot-data's {name}"
+                if name in EXAMPLE_ROBOT_DATA
+                else ""
+            )
             raise SafemotionError(
                 f"--robot {name}: this catalogue robot holds no tool shaft, so it cannot work "
                 f"through a trocar (expected one of {', '.join(shafted)}, or an arm of "
                 f"example-robot-data, which init mounts the shaft on: "
-                f"{', '.join(example_robot_data_names())})"
+                f"{', '.join(example_robot_data_names())}{same})"
             )
         block = [
             f"  name: {name}                 # CHANGE: your robot (safemotion robots lists them)"
