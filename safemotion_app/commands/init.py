@@ -396,22 +396,21 @@ def _text(name: str, r: _Robot, task: str, pl: _Placement) -> str:
     return "\n".join(out) + "\n"
 
 
-def _verdict(text: str, folder: Path) -> list[str]:
+def _verdict(text: str) -> list[str]:
     """The problems and warnings ``safemotion check`` would print for ``text`` (empty: it
-    passes clean)."""
+    passes clean): the schema, then the nominal path, which solves every waypoint's IK (and,
+    with a trocar, the whole cycle through it) on the way."""
     from safemotion.nominal import nominal_path
     from safemotion.scenario import load_scenario
-    from safemotion_app.reach import unreachable_waypoints
 
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".init-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="safemotion-init-") as tmp:
         path = Path(tmp) / "candidate.yaml"
         path.write_text(text)
         try:
-            sc = load_scenario(path)
-            problems = unreachable_waypoints(sc) or nominal_path(sc).warnings
+            problems = nominal_path(load_scenario(path)).warnings
         except ScenarioError as exc:
             problems = list(exc.problems)
-        except SafemotionError as exc:
+        except SafemotionError as exc:  # IKError, RcmError: a waypoint out of reach
             problems = [str(exc)]
         return [p.replace(f"{path}: ", "") for p in problems]
 
@@ -431,11 +430,10 @@ def run(args: argparse.Namespace) -> int:
     if target.exists() and not args.force:
         raise SafemotionError(f"{target} exists (expected a new file; --force overwrites it)")
     r = _resolve(args.robot, args.task)
-    folder = target.parent if target.parent.is_dir() else Path(tempfile.gettempdir())
     tried: list[str] = []
     for pl in _placements(r.model, args.task):
         text = _text(stem, r, args.task, pl)
-        problems = _verdict(text, folder)
+        problems = _verdict(text)
         if not problems:
             break
         tried.append(problems[0])
