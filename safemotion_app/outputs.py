@@ -10,7 +10,7 @@
   writer holds its folder's lock shared, so ``plan`` and ``compare`` on the same
   ``results/<scenario>`` exclude each other while two ``plan --method`` into the same folder
   do not. A second writer fails at once with :class:`OutputBusyError` (exit 2) naming the
-  process that holds the lock.
+  process that holds the lock. The last holder removes the lock file when it is done.
 * :func:`staged_dir`: ``compare`` writes into ``<parent>/.<name>.partial-<pid>`` and moves it
   into place when the run is complete: an interrupted or killed run leaves the previous
   folder as it was (the hidden partial folder is removed by the next run on that target).
@@ -99,20 +99,51 @@ def _lock_path(target: Path) -> Path:
 def _flock(target: Path, exclusive: bool, what: str) -> Iterator[None]:
     lock = _lock_path(target)
     lock.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = _take(lock, exclusive, f"{what} {target}")
     try:
-        try:
-            fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
-            raise OutputBusyError(
-                f"{what} {target} is being written by another safemotion command (pid "
-                f"{holder}, lock {lock}): wait for it to finish or choose another --out"
-            ) from None
         if exclusive:
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
+    finally:
+        _release(lock, fd)
+
+
+def _take(lock: Path, exclusive: bool, what: str) -> int:
+    """The open, locked descriptor of ``lock`` (created if absent). A lock file its last
+    holder removed between our open and our lock is not the lock any more: open again."""
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise OutputBusyError(
+                f"{what} is being written by another safemotion command (pid {holder}, lock "
+                f"{lock}): wait for it to finish or choose another --out"
+            ) from None
+        try:
+            st = os.stat(lock)
+            mine = os.fstat(fd)
+            if (st.st_dev, st.st_ino) == (mine.st_dev, mine.st_ino):
+                return fd
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+
+
+def _release(lock: Path, fd: int) -> None:
+    """Release the lock; remove its file first when no other command holds it (so no empty
+    ``.lock`` file is left behind), which needs the lock exclusively: a shared holder whose
+    upgrade fails leaves the file to the others."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        pass
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(lock)
     finally:
         os.close(fd)  # releases the lock
 

@@ -6,6 +6,7 @@ Every test is small and fast (< 5 s): no OCP is solved; slow parts are monkeypat
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -250,7 +251,7 @@ def test_compare_interrupted_leaves_the_old_folder_and_no_partial_one(
     assert fake_compare["stage"] != out and fake_compare["stage"].parent == out.parent
     assert (out / "metrics.json").read_text() == '{"run": "old"}'
     assert (out / "nominal.npz").read_text() == "old\n"
-    assert sorted(p.name for p in out.parent.iterdir()) == [".x.lock", "x"]
+    assert sorted(p.name for p in out.parent.iterdir()) == ["x"]  # no lock file left
 
 
 def test_compare_replaces_the_folder_when_complete(
@@ -264,7 +265,7 @@ def test_compare_replaces_the_folder_when_complete(
     assert (out / "nominal.npz").read_text() == "new\n"
     assert (out / "local_smu.npz").read_text() == "another command's Log\n"  # carried over
     assert f"report: {out / 'report.md'}" in stdout
-    assert sorted(p.name for p in out.parent.iterdir()) == [".x.lock", "x"]
+    assert sorted(p.name for p in out.parent.iterdir()) == ["x"]  # no lock file left
     # a fresh folder (nothing to replace)
     fresh = tmp_path / "fresh"
     assert _run(capsys, "compare", str(SCENARIO), "--out", str(fresh))[0] == 0
@@ -518,8 +519,16 @@ def test_robots_table_shows_limits(capsys: pytest.CaptureFixture[str]) -> None:
 
     code, out, _, _ = _run(capsys, "robots")
     assert code == 0 and "limits" in out and "τ " in out
-    text = _limits_text({"v_max": [1.0, 2.0], "a_max": [10.0, 10.0], "tau_max": [5.0, 50.0]})
-    assert text == "v 1-2, a 10, τ 5-50"
+    limits = {
+        "q_min": [-2.5, -1.0],
+        "q_max": [2.5, 3.75],
+        "v_max": [1.0, 2.0],
+        "a_max": [10.0, 10.0],
+        "tau_max": [5.0, 50.0],
+    }
+    assert _limits_text(limits) == "q -2.5 to 3.75, v 1-2, a 10, τ 5-50"
+    limits["a_max"] = None  # a URDF arm: its scenario gives them
+    assert _limits_text(limits) == "q -2.5 to 3.75, v 1-2, a in the scenario, τ 5-50"
 
 
 def test_make_demo_writes_into_an_ignored_folder() -> None:
@@ -561,3 +570,27 @@ def test_ctrl_c_during_an_in_process_solve_is_not_a_failed_start() -> None:
     with pytest.raises(KeyboardInterrupt):
         planner.solve._solve_here(_IpoptLikeOcp(), None)  # type: ignore[arg-type]
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_locks_leave_no_lock_file_and_still_exclude(tmp_path: Path) -> None:
+    """A lock's file lives only while a command holds it: the last holder removes it, and a
+    holder that is not the last (a shared folder lock) leaves it to the others."""
+    from safemotion_app.outputs import OutputBusyError, locked_dir, locked_file
+
+    out = tmp_path / "results" / "x"
+    folder_lock = out.parent / ".x.lock"
+    with locked_file(out / "plan_ocp.npz"):
+        file_lock = out / ".plan_ocp.npz.lock"
+        assert folder_lock.exists() and file_lock.exists()
+        with locked_file(out / "plan_toppra.npz"):
+            pass  # released first, while plan_ocp still holds the folder shared
+        assert folder_lock.exists()
+        with pytest.raises(OutputBusyError), locked_dir(out):
+            pass
+        with pytest.raises(OutputBusyError), locked_file(out / "plan_ocp.npz"):
+            pass
+        assert folder_lock.exists() and file_lock.exists()  # a refused writer removes nothing
+    assert not folder_lock.exists() and sorted(p.name for p in out.iterdir()) == []
+    with locked_dir(out):
+        assert folder_lock.read_text().strip() == str(os.getpid())
+    assert sorted(p.name for p in out.parent.iterdir()) == ["x"]
