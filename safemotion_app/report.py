@@ -44,6 +44,18 @@ def cycle_cell(m: dict[str, Any]) -> str:
     return _num(m.get("cycle_time_s"))
 
 
+def _finished_cycle(m: dict[str, Any] | None) -> float | None:
+    """A run's cycle time [s], None when it did not finish (or did not run)."""
+    if not m or m.get("finished") is False:
+        return None
+    t = m.get("cycle_time_s")
+    return float(t) if t is not None else None
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return None if a is None or not b else a / b
+
+
 def flatten(obj: Any, prefix: str = "") -> list[tuple[str, float]]:
     """Numeric leaves of a metrics dict as (dotted name, value); lists of segments by name."""
     out: list[tuple[str, float]] = []
@@ -410,12 +422,13 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
         f"{', '.join(sc.segment_names())}; nominal speed {sc.nominal_speed} m/s. "
         f"Every number below is the independent checker's, on a 1 ms grid.",
         "",
-        "| controller | cycle time [s] | / lower bound | unsafe samples | unsafe time [s] "
-        "| max ‖v‖/v_safe | "
+        "| controller | cycle time [s] | / lower bound | / T_toppra | unsafe samples "
+        "| unsafe time [s] | max ‖v‖/v_safe | "
         + " | ".join(f"mean m_u {p.name} [kg]" for p in sc.pois)
         + " | tracking rms [mm] | step median / p99 [µs] | plan solve [s] |",
-        "|" + "---|" * (9 + len(sc.pois)),
+        "|" + "---|" * (10 + len(sc.pois)),
     ]
+    t_toppra = _finished_cycle(data["controllers"].get("plan:toppra"))
     for label, m in data["controllers"].items():
         tr = m.get("tracking") or {}
         rms = tr.get("rms_m")
@@ -425,13 +438,18 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
         )
         lines.append(
             f"| {label} | {cycle_cell(m)} | {_num(m.get('ratio_to_lower_bound'))}"
+            f" | {_num(_ratio(_finished_cycle(m), t_toppra))}"
             f" | {m.get('unsafe_samples', '–')} | {_num(m.get('unsafe_time_s'))}"
             f" | {_num(m.get('max_speed_ratio'))} | {masses}"
             f" | {_num(rms * 1e3 if rms is not None else None)}"
             f" | {_num(step.get('median'), '.0f')} / {_num(step.get('p99'), '.0f')}"
             f" | {_num(m.get('planner_solve_time_s'), '.1f')} |"
         )
-    lines += ["", f"Lower bound of the cycle time: {_num(lb)} s."]
+    lines += [
+        "",
+        f"Lower bound of the cycle time: {_num(lb)} s. `/ T_toppra`: the cycle time over the "
+        "toppra plan's (the `plan:ocp` row is T_ocp / T_toppra, as in the results table).",
+    ]
     lines += _violation_table(data)
     lines += [""]
     seg_names = sc.segment_names()

@@ -92,3 +92,27 @@ def test_metrics_json_never_meets_a_non_finite_number() -> None:
     data = {"lower_bound": {"v_safe_max_m_s": [[0.3, float("inf")], []]}, "x": np.float64("nan")}
     out = json.loads(json.dumps(finite_json(data), allow_nan=False))
     assert out == {"lower_bound": {"v_safe_max_m_s": [[0.3, None], []]}, "x": None}
+
+
+def test_each_cycle_time_over_the_toppra_plans(
+    short_comparison: Comparison, tmp_path: Path
+) -> None:
+    """``/ T_toppra``: every run's cycle time over the toppra plan's (here the nominal run
+    stands in for the plan), '–' where there is none."""
+    import dataclasses
+
+    def column(md: str) -> dict[str, str]:
+        rows = [r.strip("|").split(" | ") for r in md.splitlines() if r.startswith("| ")]
+        head = [c.strip() for c in rows[0]]
+        i = head.index("/ T_toppra")
+        return {r[0].strip(): r[i].strip() for r in rows[1:] if len(r) == len(head)}
+
+    runs = short_comparison.runs
+    with_plan = dataclasses.replace(short_comparison, plans={"toppra": runs["nominal"]})
+    cells = column(write_report(with_plan, tmp_path / "a", [])["md"].read_text())
+    t_smu, t_nom = runs["smu"].metrics.cycle_time_s, runs["nominal"].metrics.cycle_time_s
+    assert t_smu is not None and t_nom is not None
+    assert float(cells["smu"]) == pytest.approx(t_smu / t_nom, abs=6e-4)  # 3 decimals shown
+    assert float(cells["plan:toppra"]) == pytest.approx(1.0, abs=6e-4)
+    cells = column(write_report(short_comparison, tmp_path / "b", [])["md"].read_text())
+    assert cells["smu"] == "–"
