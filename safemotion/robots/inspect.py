@@ -117,6 +117,7 @@ def gripper_down(
     near = np.abs(rpy - round_rpy) < SNAP_RAD
     rpy[near] = round_rpy[near]
     rpy[np.abs(rpy) < 1e-9] = 0.0
+    rpy[np.abs(rpy + np.pi) < 1e-9] = np.pi  # the same angle, written as users write it
     return np.asarray(pin.rpy.rpyToMatrix(rpy), dtype=float), rpy
 
 

@@ -308,6 +308,7 @@ def _text(name: str, r: _Robot, task: str, pl: _Placement) -> str:
     robot = r.model
     axis = tool_axis(robot)
     rpy = np.asarray(pin.rpy.matrixToRpy(pl.rotation), dtype=float)
+    rpy[np.abs(rpy + np.pi) < 1e-9] = np.pi  # the same angle, as users write it
     q_home = np.clip(np.round(pl.q_home, 6), robot.limits.q_min, robot.limits.q_max)
     trocar = task == "trocar"
     what = (
@@ -320,7 +321,8 @@ def _text(name: str, r: _Robot, task: str, pl: _Placement) -> str:
         "# Written by `safemotion init`; every line marked CHANGE is a guess to replace with",
         "# your cell's values. Then: safemotion check " + f"{name}.yaml (the waypoints' IK",
         "# solutions and the nominal path), safemotion plan, safemotion compare.",
-        "# Every field: the scenario reference (safemotion.scenario).",
+        "# Every field, with its unit, default and range: the documentation's scenario",
+        "# reference (Scenario fields).",
         f"name: {name}",
         "description: >-",
         "  CHANGE: what this task is, what the robot carries, who works next to it.",
@@ -330,7 +332,7 @@ def _text(name: str, r: _Robot, task: str, pl: _Placement) -> str:
         *r.block,
         "  # CHANGE: the IK seed and posture. Every waypoint's inverse kinematics starts here",
         "  # and is pulled toward it, so it picks the IK branch (elbow up or down, wrist",
-        "  # flipped or not) of the whole task; init solved it at the middle of the task,",
+        "  # flipped or not) of the whole task; init solved it at the centre of the task,",
         "  # gripper down, from the robot's home posture. `safemotion check` shows each",
         "  # waypoint's solution and warns when two of them lie on different branches.",
         f"  q_home: {_v(q_home, 6)}",
@@ -376,7 +378,8 @@ def _text(name: str, r: _Robot, task: str, pl: _Placement) -> str:
         f"  sequence: [{', '.join(seq)}]   # CHANGE: the order; back to the first: a cycle",
         "  # The cruise speed of the task frame along the lines and its acceleration: they",
         "  # time the nominal path the planners start from and drive the local scheme",
-        "  # (safemotion local); the planners (plan, compare) find their own, faster timing.",
+        "  # (safemotion local); the planners (plan, compare) find their own timing, within",
+        "  # the joint limits and the safety curves.",
         f"  nominal_speed: {speed:g}               # CHANGE: m/s",
         f"  nominal_acceleration: {accel:g}        # CHANGE: m/s^2",
     ]
@@ -393,7 +396,24 @@ def _text(name: str, r: _Robot, task: str, pl: _Placement) -> str:
             "# A trocar OCP is large: few nodes, one start (safemotion plan --nodes N overrides).",
             "planner: {nodes_per_segment: 8, multistart: 1}",
         ]
-    return "\n".join(out) + "\n"
+    return "\n".join(_aligned(out)) + "\n"
+
+
+#: Column of the end-of-line comments of the written scenario (longer lines: two spaces).
+COMMENT_COLUMN = 40
+
+
+def _aligned(lines: list[str]) -> list[str]:
+    """The lines with their end-of-line comments (``code  # comment``) in one column."""
+    out = []
+    for line in lines:
+        code, sep, comment = line.partition("  #")
+        if not sep or not code.strip():
+            out.append(line)
+            continue
+        code = code.rstrip()
+        out.append(f"{code.ljust(COMMENT_COLUMN - 2)}  #{comment.rstrip()}".replace("#  ", "# "))
+    return out
 
 
 def _verdict(text: str) -> list[str]:
