@@ -227,7 +227,9 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"  {name:<{width}}  [" + ", ".join(f"{x:7.3f}" for x in q) + "]")
     for w in nominal.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    if not nominal.warnings:
+    if nominal.warnings:
+        print(f"nominal path: {len(nominal.warnings)} warning(s), on stderr")
+    else:
         print("nominal path: within the joint limits, no branch switch between waypoints")
     return EXIT_OK
 
