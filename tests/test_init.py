@@ -183,3 +183,25 @@ def test_robots_lists_the_example_robot_data_arms(capsys: pytest.CaptureFixture[
     assert code == 0
     assert "example-robot-data arms" in out and "j2s6s200_end_effector" in out
     assert "safemotion init" in out
+
+
+def test_plan_warns_about_the_nominal_path_before_it_solves(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``plan`` on the flipped Kinova task prints check's warning before any solve (here the
+    solve is replaced by a planner that gives up, so no plan is made)."""
+    import planner.api
+    from safemotion.exceptions import NoSolutionError
+
+    def give_up(*_: object, **__: object) -> None:
+        raise NoSolutionError("stopped by the test")
+
+    monkeypatch.setattr(planner.api, "make_plan", give_up)
+    flipped = tmp_path / "flipped.yaml"
+    flipped.write_text(KINOVA.format(b="[-0.576, 0.0, 0.43]"))
+    out = tmp_path / "plan.npz"
+    code, _, err, _ = run_cli(capsys, "plan", str(flipped), "--method", "toppra", "--out", str(out))
+    lines = err.splitlines()
+    assert code == 1 and lines[0].startswith("warning: segment a->b (and back)"), err
+    assert "robot.q_home" in lines[0] and "stopped by the test" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flipped.yaml"]  # no plan, no lock
