@@ -23,10 +23,13 @@ trocar ``planner.nodes_per_segment``) and :func:`path_warnings` names each segme
   :data:`OFF_LINE_M` off the line or :data:`OFF_LINE_RAD` off the held orientation: IK along
   the line was clipped at a joint limit), or
 * jumps: a step of more than :data:`JUMP_RAD` in one joint between two nodes that is also
-  :data:`JUMP_RATIO` times the segment's median step (a branch switch),
+  :data:`JUMP_RATIO` times the segment's median step: a branch switch, or, where every
+  joint that jumps jumps by whole turns (within :data:`FULL_TURN_TOL`), a full turn of a
+  joint to the same pose,
 
-naming ``robot.q_home`` as the seed to change. These are warnings: the planners may still
-find a plan, but not the one the user meant.
+naming ``robot.q_home`` as the seed to change; a segment back along a line already named is
+not named again. These are warnings: the planners may still find a plan, but not the one the
+user meant (toppra retimes the jump as it is: slow, and over the joint limits).
 """
 
 from __future__ import annotations
