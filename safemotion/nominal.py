@@ -24,8 +24,8 @@ trocar ``planner.nodes_per_segment``) and :func:`path_warnings` names each segme
   the line was clipped at a joint limit), or
 * jumps: a step of more than :data:`JUMP_RAD` in one joint between two nodes that is also
   :data:`JUMP_RATIO` times the segment's median step: a branch switch, or, where every
-  joint that jumps jumps by whole turns (within :data:`FULL_TURN_TOL`), a full turn of a
-  joint to the same pose,
+  joint that jumps lands within its usual step once whole turns are taken off, a full turn
+  of a joint to the same pose,
 
 naming ``robot.q_home`` as the seed to change; a segment back along a line already named is
 not named again. These are warnings: the planners may still find a plan, but not the one the
@@ -265,8 +265,6 @@ JUMP_RATIO = 5.0
 #: orientation [rad] did not follow it (IK clipped at a joint limit).
 OFF_LINE_M = 1e-3
 OFF_LINE_RAD = 1e-2
-#: A jump within this [rad] of a whole number of turns is a full turn of the joint.
-FULL_TURN_TOL = 0.05
 #: What every warning names as the thing to change.
 SEED = "robot.q_home (the IK seed of every waypoint)"
 
@@ -360,10 +358,12 @@ def _off_line(sc: Scenario, line: Any, path: np.ndarray) -> str | None:
 
 def _jump(sc: Scenario, a: str, b: str, path: np.ndarray) -> str | None:
     """The largest step between two nodes of the path [(M + 1, n)] if it is a jump: a branch
-    switch, or a full turn of a joint (the same pose, 2 pi further on)."""
+    switch, or a full turn of a joint (the same pose, 2 pi further on). A joint jumps where
+    its step exceeds both :data:`JUMP_RAD` and :data:`JUMP_RATIO` times its median step."""
     names = sc.robot.joint_names
     M = len(path) - 1
-    steps = np.abs(np.diff(path, axis=0))  # (M, n)
+    d = np.diff(path, axis=0)  # (M, n)
+    steps = np.abs(d)
     biggest = steps.max(axis=1)
     if not biggest.size:
         return None
@@ -371,14 +371,17 @@ def _jump(sc: Scenario, a: str, b: str, path: np.ndarray) -> str | None:
     k = int(np.argmax(biggest))
     if biggest[k] <= max(JUMP_RAD, JUMP_RATIO * median):
         return None
-    moved = [j for j in np.argsort(-steps[k]) if steps[k][j] > JUMP_RAD]
+    bar = np.maximum(JUMP_RAD, JUMP_RATIO * np.median(steps, axis=0))  # (n,)
+    moved = [int(j) for j in np.argsort(-steps[k]) if steps[k][j] > bar[j]]
+    moved = moved or [int(np.argmax(steps[k]))]
     what = ", ".join(f"{names[j]} {steps[k][j]:.2f}" for j in moved)
-    turns = np.round(steps[k][moved] / (2 * np.pi))
     head = (
         f"the nominal path jumps between two of its {M + 1} nodes ({k / M:.0%} to "
         f"{(k + 1) / M:.0%} of the way, median step {median:.3f}): {what} [rad or m]"
     )
-    if np.all(turns >= 1) and np.allclose(steps[k][moved], turns * 2 * np.pi, atol=FULL_TURN_TOL):
+    turns = np.round(d[k] / (2 * np.pi))
+    rest = np.abs(d[k] - 2 * np.pi * turns)  # the step without its whole turns
+    if all(turns[j] != 0 and rest[j] <= bar[j] for j in moved):
         return (
             f"{head}: a full turn, the same pose: the IK solution of {b} is 2 pi from where "
             f"the path from {a} arrives, and the planners would turn the joint all the way "
