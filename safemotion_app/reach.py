@@ -20,11 +20,12 @@ kernel's: :mod:`safemotion.nominal`.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from safemotion import scenario as _scenario
 from safemotion.exceptions import IKError, RcmError, ScenarioError
-from safemotion.nominal import rcm_of, trocar_cycle
+from safemotion.nominal import nominal_path, rcm_of, trocar_cycle
 from safemotion.scenario import Scenario
 
 
@@ -67,3 +68,13 @@ def load_reachable(path: str | Path) -> Scenario:
     """:func:`~safemotion.scenario.load_scenario` then :func:`require_reachable`: what every
     command runs first (looked up on the module, so a test can patch the loader)."""
     return require_reachable(_scenario.load_scenario(Path(path)))
+
+
+def warn_nominal_path(sc: Scenario, file: str | Path) -> list[str]:
+    """``check``'s warnings on the nominal path (a branch switch, a path out of the joint
+    limits), each on stderr, before ``plan`` or ``compare`` solve anything: a plan over such
+    a path is slow and over its limits, and would say so only at the end. Returns them."""
+    warnings = nominal_path(sc).warnings
+    for w in warnings:
+        print(f"warning: {w} (safemotion check {file} shows the IK solutions)", file=sys.stderr)
+    return warnings

@@ -185,23 +185,28 @@ def test_robots_lists_the_example_robot_data_arms(capsys: pytest.CaptureFixture[
     assert "safemotion init" in out
 
 
-def test_plan_warns_about_the_nominal_path_before_it_solves(
+def test_plan_and_compare_warn_about_the_nominal_path_before_they_solve(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """``plan`` on the flipped Kinova task prints check's warning before any solve (here the
-    solve is replaced by a planner that gives up, so no plan is made)."""
+    """``plan`` and ``compare`` on the flipped Kinova task print check's warning before any
+    solve (here the solves are replaced by ones that give up, so nothing is made)."""
     import planner.api
+    import safemotion_app.compare
     from safemotion.exceptions import NoSolutionError
 
     def give_up(*_: object, **__: object) -> None:
         raise NoSolutionError("stopped by the test")
 
     monkeypatch.setattr(planner.api, "make_plan", give_up)
+    monkeypatch.setattr(safemotion_app.compare, "run_comparison", give_up)
     flipped = tmp_path / "flipped.yaml"
     flipped.write_text(KINOVA.format(b="[-0.576, 0.0, 0.43]"))
-    out = tmp_path / "plan.npz"
-    code, _, err, _ = run_cli(capsys, "plan", str(flipped), "--method", "toppra", "--out", str(out))
-    lines = err.splitlines()
-    assert code == 1 and lines[0].startswith("warning: segment a->b (and back)"), err
-    assert "robot.q_home" in lines[0] and "stopped by the test" in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["flipped.yaml"]  # no plan, no lock
+    for argv in (
+        ("plan", str(flipped), "--method", "toppra", "--out", str(tmp_path / "plan.npz")),
+        ("compare", str(flipped), "--out", str(tmp_path / "results")),
+    ):
+        code, _, err, _ = run_cli(capsys, *argv)
+        lines = err.splitlines()
+        assert code == 1 and lines[0].startswith("warning: segment a->b (and back)"), err
+        assert "robot.q_home" in lines[0] and "stopped by the test" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flipped.yaml"]  # nothing, no lock

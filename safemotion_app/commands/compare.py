@@ -62,7 +62,7 @@ def cmd_compare(args: Any) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.compare import CONTROLLERS, run_comparison, save_artifacts
     from safemotion_app.outputs import check_out_dir, locked_dir, staged_dir
-    from safemotion_app.reach import require_reachable
+    from safemotion_app.reach import require_reachable, warn_nominal_path
     from safemotion_app.report import console_table, write_report
 
     scenario = load_scenario(Path(args.file)).with_planner(
@@ -70,6 +70,7 @@ def cmd_compare(args: Any) -> int:
     )
     out_dir = check_out_dir(Path(args.out) if args.out else Path("results") / scenario.name)
     require_reachable(scenario)
+    warn_nominal_path(scenario, args.file)
     # one writer per folder; the run is written next to it and moved into place when complete
     with locked_dir(out_dir), staged_dir(out_dir) as stage:
         comp = run_comparison(

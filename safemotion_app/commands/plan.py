@@ -65,7 +65,7 @@ def _default(x: Any) -> Any:
 def run(args: argparse.Namespace) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.outputs import check_out_file, locked_file
-    from safemotion_app.reach import require_reachable
+    from safemotion_app.reach import require_reachable, warn_nominal_path
 
     sc = load_scenario(Path(args.file)).with_planner(
         nodes_per_segment=args.nodes,
@@ -78,21 +78,11 @@ def run(args: argparse.Namespace) -> int:
         default = Path("results") / sc.name / f"plan_{args.method}.npz"
         out = check_out_file(args.out or default, suffix=".npz")
     require_reachable(sc)
-    _warn_nominal_path(sc, args.file)
+    warn_nominal_path(sc, args.file)
     if out is None:
         return _run(sc, args, None)
     with locked_file(out):
         return _run(sc, args, out)
-
-
-def _warn_nominal_path(sc: Scenario, file: str) -> None:
-    """``check``'s warnings on the nominal path (a branch switch, a path out of the joint
-    limits), on stderr before the solve: a plan over such a path is slow and over its
-    limits, and says so only at the end."""
-    from safemotion.nominal import nominal_path
-
-    for w in nominal_path(sc).warnings:
-        print(f"warning: {w} (safemotion check {file} shows the IK solutions)", file=sys.stderr)
 
 
 def _run(sc: Scenario, args: argparse.Namespace, out: Path | None) -> int:
