@@ -65,7 +65,7 @@ def _default(x: Any) -> Any:
 def run(args: argparse.Namespace) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.outputs import check_out_file, locked_file
-    from safemotion_app.reach import require_reachable
+    from safemotion_app.reach import require_reachable, warn_nominal_path
 
     sc = load_scenario(Path(args.file)).with_planner(
         nodes_per_segment=args.nodes,
@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         default = Path("results") / sc.name / f"plan_{args.method}.npz"
         out = check_out_file(args.out or default, suffix=".npz")
     require_reachable(sc)
+    warn_nominal_path(sc, args.file)
     if out is None:
         return _run(sc, args, None)
     with locked_file(out):
