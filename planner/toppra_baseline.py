@@ -183,10 +183,10 @@ def plan_toppra(
 
             cons.append(constraint.JointVelocityConstraintVarying(vlim))
         # toppra bounds q̈ = q' s̈ + q'' ṡ² at its grid points only; where the spline's q''
-        # changes fast between them (the trocar paths near the entry), the 1 ms samples went
-        # up to 44 % over a_max (rcm_ur5). The grid is refined around every such sample and
-        # the segment retimed, at most GRID_REFINEMENTS times (tightening the joint's bound
-        # instead cost rcm_ur5 0.17 s); what is left is reported by the checker.
+        # changes fast between them (the trocar paths near the entry), the 1 ms samples can go
+        # far over a_max (rcm_ur5). The grid is refined around every such sample and the
+        # segment retimed, at most GRID_REFINEMENTS times (tightening the joint's bound instead
+        # costs cycle time); what is left is reported by the checker.
         for attempt in range(GRID_REFINEMENTS + 1):
             traj = _retime(cons, path, ss)
             if traj is None:
