@@ -189,3 +189,18 @@ def test_the_readme_is_short_and_its_links_resolve() -> None:
     assert targets
     local = [t for t in targets if "://" not in t]
     assert [t for t in local if not (ROOT / t).exists()] == []
+
+
+def test_the_claims_page_gives_the_committed_verdicts() -> None:
+    """docs/claims.md summarises each claim in words; its verdict is the committed one."""
+    import re
+
+    records = json.loads((ROOT / "results" / "claims" / "claims.json").read_text())["claims"]
+    text = (ROOT / "docs" / "claims.md").read_text()
+    items = dict(re.findall(r"^(\d+)\. (.*?)(?=^\d+\. |\Z)", text, re.M | re.S))
+    assert sorted(map(int, items)) == sorted(r["id"] for r in records)
+    for r in records:
+        said = re.findall(
+            r"\*\*(reproduced|not reproduced|not checked here)\*\*", items[str(r["id"])]
+        )
+        assert said == [r["verdict"]], (r["id"], said, r["verdict"])
