@@ -25,7 +25,8 @@ def format_metrics(m: Metrics) -> str:
     lines.append(
         f"{head}: {m.samples} samples @ {m.dt_s * 1e3:g} ms, {done}, judged on {m.judged_robot}"
     )
-    verdict = m.verdict if m.verdict.startswith("safe") else m.verdict.upper()
+    head, sep, rest = m.verdict.partition(" (")  # the qualifier is shown as it is
+    verdict = (head if head == "safe" else head.upper()) + sep + rest
     if not m.consistent:
         lines.append(f"INCONSISTENT artifact: {m.consistency.describe()}")
     r = m.resolution
