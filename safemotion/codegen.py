@@ -37,17 +37,24 @@ __all__ = [
     "compile_functions",
     "compile_libraries",
     "set_progress",
+    "set_workers",
 ]
 
 FLAGS: tuple[str, ...] = ("-O1",)
 """Default compiler flags."""
 
 _PROGRESS = [True]
+_WORKERS: list[int | None] = [None]
 
 
 def set_progress(enabled: bool) -> None:
     """Say on stderr what is compiled (the default) or not (a command's ``--json``)."""
     _PROGRESS[0] = bool(enabled)
+
+
+def set_workers(workers: int | None) -> None:
+    """Compilers run at a time by default (None: one per core)."""
+    _WORKERS[0] = workers
 
 
 def cache_dir() -> str:
@@ -227,7 +234,7 @@ def compile_libraries(
             if not os.path.exists(lib) and all(j.lib != lib for j in jobs):
                 jobs.append(_Job(name, src, lib, len(code) / 1e3))
         if jobs:
-            n = workers or os.cpu_count() or 1
+            n = workers or _WORKERS[0] or os.cpu_count() or 1
             _run(jobs, flags, max(1, min(n, len(jobs))))
     return paths
 

@@ -137,6 +137,10 @@ def run_comparison(
 ) -> Comparison:
     """Run the requested controllers on ``scenario`` and check every result.
 
+    The OCP's C code (with safety, and without it for the certificate) is compiled in the
+    background while the simulations run (:func:`planner.codecache.compile_ahead`): on a robot
+    the code cache has not seen, the solves then find it compiled or being compiled.
+
     Args:
         plan_dir: where up-to-date plans and the certificate may be reused from
             (``planner.api.cached_plan``, :mod:`safemotion_app.certificate`).
@@ -144,6 +148,26 @@ def run_comparison(
         certificate: compute the lower bound (with the no-safety plan) and the discretisation
             error; False: the plans and their tracking only.
     """
+    from planner.codecache import compile_ahead, finish
+
+    ahead = None
+    if "ocp+qp" in controllers:
+        ahead = compile_ahead(scenario, (True, False) if certificate else (True,))
+    try:
+        return _run_comparison(scenario, quiet, controllers, plan_dir, replan, certificate)
+    finally:
+        finish(ahead)
+
+
+def _run_comparison(
+    scenario: Scenario,
+    quiet: bool,
+    controllers: tuple[str, ...],
+    plan_dir: Path | None,
+    replan: bool,
+    certificate: bool,
+) -> Comparison:
+    """:func:`run_comparison`'s runs, in order."""
     from qpctrl.local.scheme import run_local
     from qpctrl.wbc import run_tracking
 

@@ -107,3 +107,91 @@ def test_progress_can_be_turned_off(cache: Path, capsys: pytest.CaptureFixture[s
     finally:
         set_progress(True)
     assert capsys.readouterr().err == "" and any(p.suffix == ".so" for p in cache.iterdir())
+
+
+# ----------------------------------------------------------------------------------------
+# planner.codecache: the OCP's code compiled ahead, in a forked process
+# ----------------------------------------------------------------------------------------
+
+
+def test_compile_ahead_builds_the_planned_problems_in_another_process(
+    cache: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import json
+    import multiprocessing as mp
+
+    import planner.codecache
+    import planner.ocp
+    from planner.api import with_control_margin
+    from safemotion.scenario import load_scenario
+
+    if "fork" not in mp.get_all_start_methods() or (os.cpu_count() or 1) < 2:
+        pytest.skip("compile_ahead forks, and only with two cores or more")
+    record = tmp_path / "built.jsonl"
+
+    class Recorder:  # TaskOcp as the child sees it: records, then compiles a real library
+        def __init__(self, scenario: object, opt: object) -> None:
+            import safemotion.codegen as cg
+
+            compile_functions(_functions("ahead")[:1])
+            with record.open("a") as fh:
+                line = {
+                    "pid": os.getpid(),
+                    "safety": opt.safety,  # type: ignore[attr-defined]
+                    "v_max": list(scenario.robot.limits.v_max),  # type: ignore[attr-defined]
+                    "workers": cg._WORKERS[0],
+                }
+                fh.write(json.dumps(line) + "\n")
+
+    monkeypatch.setattr(planner.ocp, "TaskOcp", Recorder)
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml")
+    proc = planner.codecache.compile_ahead(sc, (True, False))
+    assert proc is not None
+    proc.join(60)
+    assert proc.exitcode == 0
+    rows = [json.loads(line) for line in record.read_text().splitlines()]
+    assert [r["safety"] for r in rows] == [True, False]
+    assert all(r["pid"] != os.getpid() and r["workers"] == 1 for r in rows)
+    planned = with_control_margin(sc, float(sc.spec.planner.control_margin))
+    np.testing.assert_allclose(rows[0]["v_max"], planned.robot.limits.v_max, rtol=1e-15)
+    assert any(p.suffix == ".so" for p in cache.iterdir())  # in the shared code cache
+
+
+def test_finish_ends_compile_ahead_and_its_compiler(
+    cache: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import multiprocessing as mp
+
+    import planner.codecache
+    import planner.ocp
+    from safemotion.scenario import load_scenario
+
+    if "fork" not in mp.get_all_start_methods() or (os.cpu_count() or 1) < 2:
+        pytest.skip("compile_ahead forks, and only with two cores or more")
+    pidfile = tmp_path / "cc.pid"
+    slow = tmp_path / "slow-cc"
+    slow.write_text(f"#!/bin/sh\necho $$ > {pidfile}\nexec sleep 60\n")
+    slow.chmod(0o755)
+    monkeypatch.setenv("CC", str(slow))
+
+    class Slow:
+        def __init__(self, scenario: object, opt: object) -> None:
+            compile_functions(_functions("slow")[:1])
+
+    monkeypatch.setattr(planner.ocp, "TaskOcp", Slow)
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml")
+    proc = planner.codecache.compile_ahead(sc, (True,))
+    assert proc is not None
+    deadline = time.time() + 30
+    while not pidfile.exists() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.2)
+    cc_pid = int(pidfile.read_text())
+    t0 = time.perf_counter()
+    planner.codecache.finish(proc)
+    assert not proc.is_alive() and time.perf_counter() - t0 < 5
+    with pytest.raises(ProcessLookupError):  # the compiler ended with it
+        for _ in range(50):
+            os.kill(cc_pid, 0)
+            time.sleep(0.05)
+    assert [p.name for p in cache.iterdir() if not p.name.endswith(".lock")] == []
