@@ -132,3 +132,25 @@ def test_certificate_is_cached_by_fingerprint(
     assert load_certificate(out / FILE, other_key) is None
     (out / FILE).write_text("{ not json")
     assert load_certificate(out / FILE, key) is None
+
+
+def test_the_command_line_flag_reaches_the_comparison(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import safemotion_app.commands.compare as cmd
+    import safemotion_app.compare
+    from safemotion_app.cli import main
+
+    seen: list[bool] = []
+
+    def run_comparison(scenario: Any, **kw: Any) -> Any:
+        seen.append(kw["certificate"])
+        raise KeyboardInterrupt  # stop there: nothing else runs, nothing is written
+
+    monkeypatch.setattr(safemotion_app.compare, "run_comparison", run_comparison)
+    monkeypatch.setattr(cmd, "figures", lambda comp, out: [])
+    for extra, expected in (([], True), (["--no-certificate"], False)):
+        out = tmp_path / f"cmp{len(seen)}"
+        assert main(["compare", str(SCENARIO), "--out", str(out), *extra]) == 130
+        assert seen[-1] is expected
+    capsys.readouterr()
