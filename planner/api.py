@@ -10,6 +10,7 @@ bound [s] (:mod:`planner.lower_bound`) and the details, for plans made the same 
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import hashlib
 from pathlib import Path
@@ -28,14 +29,29 @@ METHODS = ("ocp", "toppra", "nosafety")
 
 
 def planner_fingerprint() -> str:
-    """sha256 of the planner's source files (sub-packages included): a cached Plan is reused
-    only by the same code."""
+    """sha256 of the planner's code (sub-packages included): a cached Plan is reused only by
+    the same code. Each file counts by its syntax tree without docstrings (``ast.dump``), so
+    a change of wording or comments keeps the plans; a change of any statement, name or
+    string the code uses does not."""
     h = hashlib.sha256()
     root = Path(__file__).resolve().parent
     for f in sorted(root.rglob("*.py")):
         h.update(str(f.relative_to(root)).encode())
-        h.update(f.read_bytes())
+        h.update(_code_of(f.read_text(encoding="utf-8")).encode())
     return h.hexdigest()
+
+
+def _code_of(source: str) -> str:
+    """The syntax tree of ``source`` without its docstrings (module, class, function), as
+    text: comments and docstrings do not change it."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            first = node.body[0] if node.body else None
+            doc = first.value if isinstance(first, ast.Expr) else None
+            if isinstance(doc, ast.Constant) and isinstance(doc.value, str):
+                node.body = node.body[1:] or [ast.Pass()]
+    return ast.dump(tree)
 
 
 def planner_options(scenario: Scenario) -> dict[str, Any]:
@@ -72,9 +88,9 @@ def with_control_margin(scenario: Scenario, margin: float) -> Scenario:
     """A copy of ``scenario`` planned with ``margin`` left to the tracking controller under
     every limit the controller holds as a hard constraint: v_max and a_max scaled by
     (1 − margin), and the safety curves too (the planner's speed margin m becomes
-    1 − (1 − m)(1 − margin)). Without the last, a plan at 0.98 of the safe speed left the QP
-    controller 1.5 % of headroom: on pick_place_iiwa its safe-speed row bound while it caught
-    up a lag in the sideways return 3→1, which then took 1.44 s instead of the planned 0.81 s.
+    1 − (1 − m)(1 − margin)). Without the last, a plan at nearly the safe speed left the QP
+    controller almost no headroom: on pick_place_iiwa its safe-speed row bound while it caught
+    up a lag in the sideways return 3→1, which then took far longer than planned.
     """
     robot = scenario.robot
     lim = robot.limits.replace(

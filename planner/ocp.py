@@ -16,11 +16,10 @@ Free interval lengths: the intervals of segment i sum to ``T_i`` and each lies i
 variables and ``h_k = T_i / N`` (the uniform grid). Why: a time-optimal profile switches
 between the acceleration limits, the safety curve and the velocity limits several times per
 segment; on a uniform grid each switch falls inside an interval whose single acceleration
-must compromise, which cost pick_place_iiwa 1.2 % of its cycle at N = 20 against N = 40
-(the approach 1->2: 2.4 %). With free lengths the nodes move to the switches: from the
-same (toppra) start at N = 20, 4.493 s against the uniform grid's 4.560 s; the uniform grid
-at N = 40 (refined from the committed plan) reached 4.505 s (session 18, with the control
-margin; 0 unsafe samples at 1 ms). The bounds keep the grid from collapsing (an
+must compromise, so the cycle time depends on N more than it should. With free lengths the
+nodes move to the switches, and the default N comes closer to the finer grids' cycle time
+(``bench/bench_planner.py --sections N`` measures T against N on both meshes; ``compare``
+reports the default N's discretisation error). The bounds keep the grid from collapsing (an
 interval of length -> 0 is a degenerate node; a long one spaces the check points apart).
 
 Why piecewise-constant acceleration: it is the Plan artifact's own interpolation
@@ -150,7 +149,10 @@ class OcpOptions:
             exposed) within it, and a hidden face's motion is kept this far outside the cone.
         midpoints: Intermediate checks between the nodes (safety, cone, RCM; positions at
             the interval midpoints).
-        checks_per_interval: Check points per interval (at fractions j / (m + 1)).
+        checks_per_interval: Check points per interval (at fractions j / (m + 1)); the
+            default 1 (the midpoint) is chosen by measurement on every shipped scenario: the
+            checker's 1 ms grid finds no unsafe sample in their plans, and each check point
+            costs its lifted mass rows and their negative curvature (``bench_planner``).
         jerk_regularisation: Weight [s] of the squared acceleration steps.
         tol: IPOPT tolerance.
         verbose: IPOPT print level 5 (on stderr) instead of 0.
@@ -184,7 +186,7 @@ class OcpOptions:
     safety: bool = True
     grazing_cos: float = 0.05
     midpoints: bool = True
-    checks_per_interval: int = 3
+    checks_per_interval: int = 1
     jerk_regularisation: float = 1e-3
     tol: float = 1e-7
     verbose: bool = False
@@ -323,7 +325,11 @@ def ipopt_options(opt: OcpOptions) -> dict[str, Any]:
         "constr_viol_tol": 1e-9,
         "print_level": 0,  # progress: one line per start (planner.budget)
         "max_wall_time": float(opt.start_time_limit_s),
-        "mu_strategy": "adaptive",
+        # monotone (Fiacco-McCormick) from 1e-2, chosen by measurement with one check point
+        # per interval on every shipped scenario: the same optima as the adaptive rule at less
+        # CPU time (bench_planner's whole section compares them side by side)
+        "mu_strategy": "monotone",
+        "mu_init": 1e-2,
         "linear_solver": "mumps",
         "mumps_pivot_order": 2,  # AMF: faster KKT factorisations than MUMPS' automatic choice
         "nlp_scaling_method": "gradient-based",
@@ -702,9 +708,8 @@ class TaskOcp:
             hess, jac = self._compiled_derivatives(x, cost, rest, srcs, fr)
             solver_opts["hess_lag"], solver_opts["jac_g"] = hess, jac
             # IPOPT then calls only f, g and the cost gradient of the NLP itself: their MX
-            # graph runs about as fast as its expansion (+4 ms per call of g), and expanding it
-            # took 70 % of the build (pick_place_iiwa: 26 against 7 s under load, the same
-            # iterates; session 19, /tmp script)
+            # graph runs about as fast as its expansion, and expanding it took most of the
+            # build, for the same iterates (the build time is in bench/bench_planner.py)
             solver_opts["expand"] = False
         if opt.jit:
             solver_opts.update(

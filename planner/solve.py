@@ -121,10 +121,30 @@ def plan_from_result(scenario: Scenario, res: OcpResult, method: str, meta: dict
 _OCP: TaskOcp | None = None  # the problem the forked workers solve (inherited by fork)
 
 
-def _ignore_sigint() -> None:
-    """Pool initializer: Ctrl-C goes to the parent only, which terminates the pool (the
-    ``with`` block), so no worker prints a traceback or outlives the command."""
+def _start_worker(parent_pid: int) -> None:
+    """Pool initializer of the forked starts and blocks: Ctrl-C goes to the parent only,
+    which terminates the pool (the ``with`` block), so no worker prints a traceback; and a
+    worker dies with its parent. A parent killed without a chance to clean up (SIGKILL, e.g.
+    a Dask worker's nanny ending it mid-solve) would otherwise leave its starts solving on
+    under PID 1 while the task is retried elsewhere: Linux's parent-death signal ends them
+    (``prctl(PR_SET_PDEATHSIG)``; it is sent when the forking thread ends, and the pool is
+    created and used in one call), and a parent already gone before the signal was armed is
+    caught by comparing ``getppid``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _pool(workers: int) -> Any:
+    """A pool of ``workers`` forked processes that inherit this one's state (the built NLP)
+    and die with it (:func:`_start_worker`)."""
+    return mp.get_context("fork").Pool(workers, initializer=_start_worker, initargs=(os.getpid(),))
 
 
 def _solve_here(ocp: TaskOcp, x0: np.ndarray, name: str = "start") -> OcpResult:
@@ -182,7 +202,7 @@ def _solve_all(
         return out
     _OCP = ocp
     try:
-        with mp.get_context("fork").Pool(workers, initializer=_ignore_sigint) as pool:
+        with _pool(workers) as pool:
             pending = [pool.apply_async(_solve_one, start) for start in starts]
             results: list[OcpResult | None] = [None] * len(starts)
             while any(r is None for r in results):
@@ -396,10 +416,9 @@ def detour_blocks(scenario: Scenario) -> list[tuple[int, int]]:
     Why: at a detour's far waypoint (the pick) one posture serves the way there and the way
     back; solved from the whole cycle's starts, the posture is a compromise of the starts'
     branches. On pick_place_panda (as ``compare`` plans it, with the control margin) the
-    toppra start ended at 4.033 s, the minimum-mass start was stopped at 4.038 s, the two
-    detours alone took 1.462 and 1.460 s, and the cycle started from them 3.947 s
-    (``results/pick_place_panda/plan_ocp.npz``: ``meta["planner_stats"]``, ``starts`` and
-    ``blocks``).
+    cycle started from its two detours solved alone ends shorter than from either of the
+    whole cycle's own starts (``results/pick_place_panda/plan_ocp.npz``:
+    ``meta["planner_stats"]``, ``starts`` and ``blocks``, records each).
     """
     if (
         not scenario.spec.task.rest_at_waypoints
@@ -419,13 +438,11 @@ def detour_blocks(scenario: Scenario) -> list[tuple[int, int]]:
 
 BLOCK_STARTS = 1
 """Starts of each detour block alone, and the cycle's starts besides ``blocks`` (toppra's):
-the minimum-mass branches are left out where detour blocks exist. Why: they never won there
-and cost half the solve time. Measured in ``bench/bench_planner.py --sections whole``
-(session 19; sessions 15-18 agree): with the branches, pick_place_iiwa took 377 s and its
-toppra start won (min_mass +0.06 %); pick_place_panda took 416 s, its blocks start won and
-the cycle's min_mass start was stopped at T 7.90 s. Without them: 193 / 130 s, the same plans
-(T 4.4933 / 3.9199 s). The blocks themselves came out within 0.02 % (1.6234 against 1.6232 s,
-1.4479 against 1.4478 s). Without any solved block, the scenario's ``multistart`` holds."""
+the minimum-mass branches are left out where detour blocks exist. Why: on the shipped
+pick-and-place scenarios they never won there (the toppra or the blocks start did, to the
+same plans) and cost about half the whole cycle's solve time
+(``bench/bench_planner.py --sections whole`` measures both). Without any solved block, the
+scenario's ``multistart`` holds."""
 
 
 _BLOCKS: tuple[Scenario, dict[str, Any], bool] | None = None
@@ -465,7 +482,7 @@ def _solve_blocks(
     _BLOCKS = (scenario, kw, parallel and not forked)
     try:
         if forked:
-            with mp.get_context("fork").Pool(workers, initializer=_ignore_sigint) as pool:
+            with _pool(workers) as pool:
                 out = pool.starmap(_solve_block, spans)
         else:
             out = [_solve_block(i, j) for i, j in spans]

@@ -20,332 +20,13 @@ path parts (``task.waypoints.2.position``, ``curves.edge_forearm``). Problems of
 itself use ``line N`` (YAML syntax errors, duplicate keys), ``(file)`` or ``(top level)`` in
 place of the field path. Pass 2 runs only when pass 1 found nothing.
 
-Scenario reference (schema version 1)
--------------------------------------
-SI units and radians throughout; world z up. *Required* fields are marked; every other
-field is optional and the default is given.
-
-Top level
-~~~~~~~~~
-``version``
-    Schema version; only ``1`` (default ``1``).
-``name`` *(required)*
-    Scenario name, ``[a-z0-9_]+``, at most 64 characters; names the results folder.
-``description``
-    Free text (default ``""``).
-``seed``
-    Integer >= 0 (default ``0``). All randomness (multistart guesses, sensor noise) is
-    seeded from it: the same file gives the same numbers (:meth:`Scenario.rng`).
-``robot`` *(required)*, ``curves`` *(required)*, ``pois`` *(required)*, ``task`` *(required)*,
-``trocar``, ``planner``, ``controller``, ``simulation``
-    The blocks below.
-
-``robot``
-~~~~~~~~~
-Exactly one of ``name``, ``urdf`` and ``example_robot_data`` *(required)*:
-
-``name``
-    A catalogue robot (:func:`safemotion.robots.robot_names`).
-``urdf``
-    A URDF file, relative to the scenario file (or absolute). What it must be and how it is
-    read (joint types, one tree, inertias, meshes, limits): :mod:`safemotion.robots.urdf`;
-    a problem names the URDF element and exits 2.
-``example_robot_data``
-    An arm of the installed ``example-robot-data`` package, by the names of its loader
-    (:data:`safemotion.robots.urdf.EXAMPLE_ROBOT_DATA`: ``ur3``, ``ur5``, ``ur10`` and their
-    ``_limited`` / ``_gripper`` variants, ``kinova``, ``panda``, ``z1``, ``xarm7``), read
-    like a ``urdf`` (meshes from the package).
-
-Only for ``name``:
-
-``params``
-    Mapping of build parameters -> number, passed to :func:`~safemotion.robots.load_robot`
-    (e.g. ``tool_mass`` [kg], ``tool_length`` [m]); an unknown parameter is a problem that
-    lists the valid ones. Default: none (the catalogue defaults).
-
-Only for ``urdf`` and ``example_robot_data`` (the URDF's file content is part of the
-scenario's ``hash``, so editing the URDF makes plans again):
-
-``package_dirs``
-    Folders (relative to the scenario file) that ``package://NAME/...`` mesh URIs are looked
-    up in, as ``DIR/NAME/...`` (default: none; ``example_robot_data`` adds its own).
-``tcp``
-    The tool centre point, or where a ``tool`` or ``shaft`` is mounted: ``{frame: NAME}``, an
-    existing frame (a link or joint of the URDF), or ``{link: NAME, offset: [x, y, z],
-    rpy: [r, p, y], name: NEW}``, a new frame (default name ``tcp``, or ``flange`` when a tool
-    or shaft is mounted on it) at ``offset`` [m] (default 0) and ``rpy`` [rad] (default 0)
-    in the link's frame. Required for ``urdf``; default for ``example_robot_data``: the arm's
-    flange or hand frame (``tool0`` on the URs).
-``tool``
-    ``{mass, length, com, radius, frame}``: a solid cylinder of ``mass`` [kg] along the
-    mount's z axis, ``length`` [m] from the mount to the new TCP frame ``frame`` (default
-    ``tcp``) at its tip, centre of mass ``com`` [m] in the mount frame (default: half-way),
-    ``radius`` [m] (default 0.04). Default: none.
-``shaft``
-    ``true`` or a mapping of overrides of the trocar robots' shaft and wrist parameters
-    (:data:`safemotion.robots.SHAFT_AND_WRIST`: ``shaft_length``, ``shaft_mass``, ``l7``,
-    ``wrist_range``, ...): the tool shaft along the mount's z axis (at the tool's tip when
-    there is a tool) with the 2-DoF wrist of ``ur5_rcm``, adding joints ``wrist_q7``,
-    ``wrist_q8`` and frames ``shaft``, ``wrist``, ``ee`` (the TCP). Default: none.
-``lock_joints``
-    Joints held fixed (fingers): a list of names (each at 0, or the nearest end of its
-    range), or a mapping name -> position [rad or m]. Default: none. A ``<mimic>`` joint
-    must be locked.
-
-For every robot:
-
-``q_home``
-    n joint positions [rad, or m for prismatic joints], inside the joint limits: the seed
-    and posture of inverse kinematics. Default: the catalogue's home configuration (a URDF
-    robot: 0 in each joint's range, else the middle of the range; an example-robot-data arm:
-    its reference posture).
-``with_armature``
-    ``true``: reflected mass includes the rotor inertia reflected through the gears;
-    default ``false``: link-side inertia (paper 1, footnote 1).
-``limits``
-    Overrides of the catalogue's joint limits. For each of ``v_max`` [rad/s or m/s],
-    ``a_max`` [rad/s^2 or m/s^2] and ``tau_max`` [N m or N], give either a list of n positive
-    numbers or a factor ``v_scale`` / ``a_scale`` / ``tau_scale`` in (0, 1] applied to the
-    catalogue value, not both. Default: no override. A URDF robot's limits are its URDF's
-    (position, velocity, effort; the shaft's wrist joints: the ``shaft`` parameters); a URDF
-    has no acceleration limits, so ``a_max`` (n numbers, wrist joints included) is required,
-    and ``v_max`` / ``tau_max`` are where a joint of the URDF has none.
-
-``curves`` *(required)*
-~~~~~~~~~~~~~~~~~~~~~~~
-Mapping of curve name -> curve spec of :func:`safemotion.safety.curve_from_spec`, e.g.
-``{type: energy_geometry, body: unconstrained_hand_forearm, geometry: edge}``,
-``{type: iso_force, region: hand_fingers}``, ``{type: energy, E_max_J: 0.375, m_H_kg: 2}``,
-``{type: table, masses_kg: [1, 5, 20], speeds_m_s: [2.0, 1.0, 0.8]}``; every type accepts
-``scale`` [-] and ``offset`` [m/s]. At least one curve. A curve maps reflected mass [kg] to
-the safe speed [m/s].
-
-``pois`` *(required)*
-~~~~~~~~~~~~~~~~~~~~~
-List (at least one) of points of interest, names unique:
-
-``name`` *(required)*
-    Name of the point.
-``frame`` *(required)*
-    A frame of the robot; the point is its origin.
-``faces`` *(required)*
-    List (at least one) of ``{axis, curve, name, cone_deg}``: ``axis`` is the outward direction
-    of the face in the POI frame (3 numbers, non-zero, normalised by the loader; ``null`` or
-    omitted: a face exposed in every direction); ``curve`` *(required)* is a name from
-    ``curves``; ``name`` an optional label; ``cone_deg`` [deg] (85, in (0, 90]) the half-angle
-    of the face's exposure cone. A face is exposed when the point moves inside its cone (angle
-    between the velocity and the axis below ``cone_deg``; 90: any positive component along the
-    axis); the safe speed is the lowest curve of the exposed faces. Why a cone and why 85°:
-    :mod:`safemotion.safety.poi`.
-
-``task`` *(required)*
-~~~~~~~~~~~~~~~~~~~~~
-``frame``
-    The frame that visits the waypoints (default: the robot's TCP frame).
-``waypoints`` *(required)*
-    Mapping of waypoint name -> world pose of ``frame``. Names are read as written: ``1:``
-    is ``"1"``, ``010:`` is ``"010"``, ``yes:`` is ``"yes"`` (YAML 1.1 would read them as
-    1, 8 and true; the same holds for the names in ``sequence``). A pose is ``position``
-    *(required)*, 3 numbers [m], and exactly one orientation form:
-
-    * ``rpy``: roll, pitch, yaw [rad], ``R = Rz(yaw) Ry(pitch) Rx(roll)``;
-    * ``rotation``: 3x3 matrix, as 3 rows of 3 numbers; it must be a rotation
-      (orthonormal within 1e-5, determinant +1) and is re-orthonormalised;
-    * ``quat_wxyz``: quaternion (w, x, y, z), normalised by the loader; zero is a problem.
-``sequence`` *(required)*
-    At least 2 waypoint names (integers accepted as for the keys), each in ``waypoints``, no
-    two consecutive names equal and no two consecutive waypoints at the same position
-    (1 um). The task visits them in order: segment i runs from ``sequence[i]`` to
-    ``sequence[i + 1]``.
-``path``
-    ``line`` (default): the frame's origin moves on the straight line between waypoints;
-    ``free``: any joint-space path between them.
-``orientation``
-    ``hold`` (default): the orientation is prescribed along a segment, interpolated
-    (slerp) from its start to its end orientation, hence constant when they are equal;
-    ``free``: prescribed at the waypoints only.
-``nominal_speed`` *(required)*
-    Cruise speed of the frame's origin along the path [m/s], > 0.
-``nominal_acceleration`` *(required)*
-    Acceleration to and from the cruise speed [m/s^2], > 0.
-``rest_at_waypoints``
-    ``true`` (default): the robot stops at every waypoint; ``false``: it may pass through
-    intermediate waypoints without stopping.
-``arrival_tolerance``
-    Distance [m] within which the task frame must come to a segment's end waypoint for the
-    segment to count as completed, by the controllers and by the checker (default 0.001,
-    > 0). A run that does not complete every segment is reported as not finished and has
-    no cycle time.
-``dwell``
-    Pause at each waypoint [s], >= 0 (default 0); > 0 needs ``rest_at_waypoints: true``.
-``periodic``
-    ``true`` (default): when the sequence returns to its first waypoint, the task is a
-    cycle, and a plan returns to its first configuration and velocity, so it can be run
-    again and again (the same waypoint pose can be reached in other postures of a
-    redundant arm: without this, a planner may end the cycle in another one);
-    ``false``: a one-shot motion, the last configuration is free. No effect on a sequence
-    that does not close.
-``payload_kg``
-    The heaviest load the task frame carries [kg], in [0, 100] (default 0): ISO/TS 15066's
-    effective payload m_L beyond the tool. The planner, the controllers and the checker of
-    a Plan use the robot carrying it (a point mass at the task frame): every reflected mass
-    grows with an added mass, so a plan and a controller safe for it are safe for any
-    lighter load. What the simulated robot actually carries is ``simulation.payload_kg``
-    (the controllers do not know it); a Log is judged on that robot, and the QP controller
-    stops safely when its disturbance observer reads more than ``payload_kg`` + 1.5 kg at
-    the frame (``WBCGains.load_margin``).
-
-``trocar`` (default: none)
-~~~~~~~~~~~~~~~~~~~~~~~~~~
-The entry point in a body wall that a tool shaft must pass through (remote centre of motion).
-
-``position`` *(required)*
-    Trocar point in the world [m], 3 numbers.
-``shaft_frame`` *(required)*
-    A frame of the robot; the shaft line is ``p(s) = origin + s * axis`` in that frame.
-``shaft_axis``
-    Direction of the shaft line in the shaft frame, 3 numbers, non-zero, normalised
-    (default ``[0, 0, 1]``).
-``lateral_stiffness``
-    Stiffness of the compliant body wall against lateral shaft motion in simulation [N/m],
-    > 0 (default 500).
-``insertion_depth`` *(required)*
-    ``{min, max}`` [m], ``min < max``: the range of the line coordinate ``s`` at which the
-    trocar point may sit on the shaft line. With ``shaft_frame`` at the shaft's distal end
-    and ``shaft_axis`` pointing back along the shaft, ``s`` is the insertion depth ``b`` of
-    From et al. (distance from the trocar to the shaft end inside the body).
-``lateral_damping``
-    Damping of the body wall against lateral shaft motion in simulation [N s/m], >= 0
-    (default 5).
-
-``planner`` (all optional)
-~~~~~~~~~~~~~~~~~~~~~~~~~~
-``nodes_per_segment`` (20), ``max_iter`` (3000) and ``multistart`` (2: the nominal branch and
-the global reflected-mass minimum, one start per core; a third, the next local minimum, cost
-560 IPOPT iterations on pick_place_iiwa for the same cycle time) are integers > 0;
-``solver``: one of :data:`PLANNER_SOLVERS` (``ipopt``, the default; ``fatrop``: the same NLP in
-stage order, :mod:`planner.stage_nlp`, slower on these problems, measured in
-``bench/bench_planner.py``); ``between_nodes``: one of
-:data:`BETWEEN_NODES`: ``check`` (default: the safety constraint is enforced at the nodes
-and the plan is checked on the dense grid, violations are reported) or ``refine`` (where
-the dense check fails, the problem is solved again with twice the nodes per segment,
-warm-started from the last solution, at most twice; the rounds are in the Plan's solver
-stats). ``interval_ratio`` [-] (default 2, in [1, 10]): the planner's intervals are free in
-length, each interval of segment i between ``T_i / (r N)`` and ``r T_i / N`` with the
-segment's intervals summing to its duration ``T_i``, so that the switches of a time-optimal
-profile (between the acceleration limits, the safety curve and the velocity limits) can fall
-on nodes; 1 gives the uniform grid ``T_i / N`` (needed by ``solver: fatrop``).
-``tube_radius`` [m] (default 0.001): lateral distance of the task frame from the segment's
-line allowed at the planner's nodes (``path: line``); ``orientation_tolerance`` [rad]
-(default 0.005): deviation from the held orientation allowed between waypoints
-(``orientation: hold``; waypoints themselves are met exactly); ``safety_margin`` [-] (default
-0.02, in [0, 1)): the planner enforces ``|v| <= (1 - safety_margin) v_safe`` at its nodes and
-interval midpoints so that the plan passes the dense check; ``torque_margin`` [-] (default
-0.02, in [0, 1)): likewise ``|tau| <= (1 - torque_margin) tau_max``; ``regularisation`` [s]
-(default 0.001): weight of the mean squared normalised joint acceleration added to the total
-time in the planner's cost; ``control_margin`` [-] (default 0.05, in [0, 1)): the fraction
-of the velocity and acceleration limits and of the safe speed that a plan leaves to the
-tracking controller (a time-optimal plan rides its limits; the controller needs headroom to
-correct friction, rotor inertia and payload); plans are still checked against the full
-limits, and every Plan records the margin it was made with. ``start_time_limit_s`` [s]
-(default 600, in [1, 86400]): wall-time limit of one OCP start; ``start_patience`` [-]
-(default 4, in [1, 100]): once a start has converged after k iterations and t seconds, every
-other start ends at ``start_patience`` × k iterations or × t seconds (at least 100 iterations
-and 60 s), so that one diverging start cannot hold the plan (``planner.budget``).
-``block_starts`` (default true): when the robot rests at the waypoints and the sequence has
-detours ``a -> b -> a`` (pick and place), each detour is solved first as a two-segment problem
-and the whole cycle gets one more start made of those solutions joined by the lines
-(``planner.solve.detour_blocks``; on pick_place_panda the nominal and minimum-mass starts
-reached 4.033 / 4.038 s of motion, this start 3.947 s); where a block was solved, each
-block and the cycle besides this start use toppra's start only
-(``planner.solve.BLOCK_STARTS``: the minimum-mass branches never won there and cost half the
-solve time), and ``multistart`` applies to scenarios without detours.
-
-``controller`` (all optional)
-~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
-``rate_hz``: control rate [Hz], > 0 (default 1000); every controller runs once per
-simulation step, so it must equal ``1 / simulation.dt``; ``qp_solver``: one of :data:`QP_SOLVERS`
-(default ``proxqp``).
-
-``rcm`` (all optional): gains of the RCM controllers of ``safemotion rcm``
-(:mod:`qpctrl.rcm.control`): ``ee_gain`` end-effector position/orientation loop [1/s]
-(default 20); ``rcm_gain`` lateral trocar-error loop [1/s] (100); ``joint_bandwidth`` of
-the computed-torque joint servo [rad/s] (60); ``wrist_balance_gain`` pull of the wrist
-self-motion toward q7 = q8 [1/s] (2); ``posture_gain`` null-space pull of a redundant arm
-toward ``robot.q_home`` [1/s] (1); ``length_scale`` that weighs rotations against
-translations in the pseudo-inverse of the RCM Jacobian [m] (0.05); impedance (eq. 50)
-``impedance_stiffness`` K_c [N/m] (300), ``impedance_damping`` D_c [N s/m] (40),
-``impedance_mass`` M_c [kg] (1); hybrid force/motion ``hybrid_force`` set point [N] (2),
-``force_gain`` [m/(N s)] (0.03), ``force_integral_gain`` [m/(N s^2)] (0.3), ``force_axis``
-world direction of force control, 3 numbers (default: the tissue normal).
-
-``simulation`` (all optional)
-~~~~~~~~~~~~~~~~~~~~~~~~~~~~~
-``dt``: simulation step [s], > 0 (default 0.001); ``duration_margin``: time simulated
-after the plan ends [s], >= 0 (default 1.0); ``friction``: joint friction on (default
-``false``); ``armature``: the robot's rotor inertia in the simulated robot only, unknown to
-the controllers' model (default ``false``); ``hard_stops``: the simulated joints stop at
-their position limits (MuJoCo's joint limits, like a real arm's hard stops; default
-``true``; a run that reaches one records a ``hard stop`` event and the checker counts its
-samples at or past the limit); ``joint_noise_std``: standard deviation of the
-measured joint positions [rad or m], >= 0 (default 0); ``payload_kg``: the mass the simulated
-robot actually carries at the task frame, which the planner and the controllers do not know
-(they know ``task.payload_kg``, the heaviest load) [kg], >= 0 (default 0); ``force_pulse``:
-``null`` (default) or ``{t, duration, force, frame}``, an external force ``force`` [N]
-(3 numbers, world) applied from time ``t`` [s] (>= 0) for ``duration`` [s] (> 0) at the
-origin of ``frame`` (default: the task frame);
-``tissue``: ``null`` (default) or ``{point, normal, stiffness, damping, frame}``, a compliant
-frictionless tissue half-space below the plane through ``point`` [m] with outward
-``normal`` (default ``[0, 0, 1]``), pushing on the origin of ``frame`` (default: the task
-frame) with ``max(0, stiffness * depth - damping * depth rate)`` along the normal
-(``stiffness`` [N/m], default 500; ``damping`` [N s/m], default 5).
-
-Numbers
-~~~~~~~
-Every number must be finite (no ``.nan``, ``.inf``); ``true``/``false`` and quoted strings
-are not numbers. Exponent notation without a dot (``1e-3``) is read as a number (PyYAML
-alone would read it as a string). A key given twice in one mapping is a problem. Mapping
-keys are read as the text written (``010:`` is ``"010"``, ``no:`` is ``"no"``).
-
-Ranges
-~~~~~~
-Every number has a physically sensible range, so that what validates is what the planners,
-the controllers and the checker (1 ms samples) handle in bounded time and memory; a value
-outside it is a problem naming the field and the range. Beyond the signs given above:
-
-* positions (waypoints, ``trocar.position``, ``tissue.point``): each coordinate within
-  +-100 m; ``rpy`` angles within +-2 pi; components of directions (face axes,
-  ``shaft_axis``, ``normal``, ``force_axis``) and quaternions within +-1000;
-* ``task``: ``nominal_speed`` [1e-4, 10] m/s, ``nominal_acceleration`` [1e-3, 100] m/s^2,
-  ``dwell`` [0, 60] s, ``arrival_tolerance`` [1e-6, 0.1] m, ``payload_kg`` [0, 100] kg; and
-  the nominal cycle (the nominal time law over every segment plus the dwells) at most 600 s
-  (:data:`MAX_CYCLE_S`);
-* ``curves``: every curve must give at least 1e-4 m/s for every reflected mass in
-  [0.1, 100] kg (a scale or offset that makes the safe speed <= 0 leaves no safe motion);
-* ``robot.params`` by name ending: ``*_mass`` [0, 100] kg; ``*_length``, ``*_radius``,
-  ``l7`` at most 10 m; ``*_height`` [-10, 10] m; ``*_range`` at most 10 (m or rad);
-  ``*_velocity`` at most 100, ``*_acceleration`` at most 1e4, ``*_force`` / ``*_torque``
-  at most 1e5 (SI); ``robot.limits``: ``v_max`` [1e-4, 100], ``a_max`` [1e-4, 1e4],
-  ``tau_max`` [1e-4, 1e5], factors ``*_scale`` [1e-4, 1];
-* ``trocar``: ``insertion_depth`` within +-10 m, ``lateral_stiffness`` (0, 1e5] N/m,
-  ``lateral_damping`` [0, 1e4] N s/m;
-* ``planner``: ``nodes_per_segment`` [1, 500], ``max_iter`` [1, 100000], ``multistart``
-  [1, 8], ``tube_radius`` [0, 0.1] m, ``orientation_tolerance`` [0, pi] rad,
-  ``regularisation`` [0, 10] s, ``start_time_limit_s`` [1, 86400] s, ``start_patience``
-  [1, 100];
-* ``controller``: ``rate_hz`` [100, 10000] Hz; ``rcm`` gains (0, 1e4] (``wrist_balance_gain``,
-  ``posture_gain`` from 0), ``length_scale`` (0, 10] m, ``impedance_stiffness`` (0, 1e5] N/m,
-  ``impedance_damping`` (0, 1e4] N s/m, ``impedance_mass`` [1e-3, 100] kg, ``hybrid_force``
-  (0, 1000] N, ``force_gain`` (0, 10], ``force_integral_gain`` [0, 1000];
-* ``simulation``: ``dt`` [1e-4, 0.01] s, ``duration_margin`` [0, 60] s, ``joint_noise_std``
-  [0, 0.1], ``payload_kg`` [0, 100] kg; ``force_pulse``: ``t`` [0, 3600] s, ``duration``
-  (0, 60] s, ``force`` components within +-1e4 N; ``tissue``: ``stiffness`` (0, 1e6] N/m,
-  ``damping`` [0, 1e4] N s/m.
-
-The file itself: at most 1 MiB (:data:`MAX_FILE_BYTES`), at most 32 levels of nested lists
-and mappings (:data:`MAX_DEPTH`) and 100,000 nodes once every alias is expanded
-(:data:`MAX_NODES`; a recursive alias is a problem). PyYAML has no such limits; the
-loader (``_Loader``) adds them.
+What every field means, with its unit, default, range and an example: the documentation's
+scenario reference, generated from this schema (types, defaults, the ``_range`` bounds) and
+the descriptions of :mod:`safemotion.scenario_doc` (``make docs``). The schema is the one
+place a default or a range lives; the loader (``_Loader``) also bounds the file itself:
+at most :data:`MAX_FILE_BYTES`, :data:`MAX_DEPTH` levels of nested lists and mappings and
+:data:`MAX_NODES` nodes once every alias is expanded (a recursive alias is a problem).
+PyYAML has no such limits.
 """
 
 from __future__ import annotations
@@ -838,6 +519,8 @@ class TaskSpec(_Spec):
     #: A segment is complete when the task frame comes within this distance [m] of its end
     #: waypoint (controllers' bookkeeping and the checker's ``finished``).
     arrival_tolerance: _range(1e-6, 0.1, "m") = 1e-3  # type: ignore[valid-type]
+    #: ... and within this angle [rad] of its orientation (the checker's ``finished``).
+    arrival_rotation_tolerance: _range(1e-6, np.pi, "rad") = 0.05  # type: ignore[valid-type]
     #: The heaviest load at the task frame [kg] (ISO/TS 15066 m_L), in every model's robot.
     payload_kg: _range(0.0, 100.0, "kg") = 0.0  # type: ignore[valid-type]
 
@@ -1124,8 +807,10 @@ class Scenario:
     def is_cycle(self) -> bool:
         """True when plans must return to their first configuration and velocity: the
         sequence closes (its last waypoint is its first) and ``task.periodic`` is true."""
-        return self.spec.task.periodic and len(self.sequence) > 2 and (
-            self.sequence[0] == self.sequence[-1]
+        return (
+            self.spec.task.periodic
+            and len(self.sequence) > 2
+            and (self.sequence[0] == self.sequence[-1])
         )
 
     def segment_scenario(self, i: int) -> Scenario:
@@ -1135,7 +820,9 @@ class Scenario:
     def segments_scenario(self, start: int, stop: int) -> Scenario:
         """The scenario of segments ``start`` to ``stop - 1`` (sequence ``[a, ..., b]`` of their
         waypoints; everything else, waypoints, robot, POIs, limits, planner settings, the same;
-        ``hash`` "": not a file).
+        ``hash`` "": not a file). A proper part of the sequence is never periodic, even when it
+        closes (a detour ``a -> b -> a``): a cycle's restriction to it need not return to its
+        first posture, so the part stays a relaxation of the cycle.
 
         Raises:
             IndexError: not ``0 <= start < stop <= len(segments)``.
@@ -1143,7 +830,10 @@ class Scenario:
         if not 0 <= start < stop <= len(self.segments):
             raise IndexError(f"segments {start}..{stop - 1} of {len(self.segments)}")
         seq = [a for a, _ in self.segments[start:stop]] + [self.segments[stop - 1][1]]
-        task = self.spec.task.model_copy(update={"sequence": seq})
+        whole = (start, stop) == (0, len(self.segments))
+        task = self.spec.task.model_copy(
+            update={"sequence": seq, "periodic": self.spec.task.periodic and whole}
+        )
         spec = self.spec.model_copy(update={"task": task})
         return replace(
             self,
@@ -1183,6 +873,7 @@ class Scenario:
             robot["urdf_sha256"] = self.robot.source_sha256
         if not out["task"].get("payload_kg"):  # likewise, before task.payload_kg existed
             out["task"].pop("payload_kg", None)
+        out["task"].pop("arrival_rotation_tolerance", None)  # the checker's, not the plan's
         return out
 
     def differences_from(self, stored: dict[str, Any]) -> list[str]:

@@ -1,5 +1,5 @@
 """``safemotion evaluate`` on Plans and CSV trajectories, and ``track`` refusing a plan made
-for another scenario (issue 13, items 5 and 9)."""
+for another scenario."""
 
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def _short(tmp_path: Path, name: str, edit=None) -> Path:
 
 
 def _move_waypoint(d: dict) -> None:
-    d["task"]["waypoints"][2]["position"][2] += 0.05
+    d["task"]["waypoints"][2]["position"][0] += 0.05  # off the path 1 -> 2 (vertical)
 
 
 def _scale_curve(d: dict) -> None:

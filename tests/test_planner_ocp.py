@@ -81,11 +81,11 @@ def test_locked_null_space_reproduces_toppra(small):
     """The OCP restricted to toppra's joint path finds toppra's time within 2 % (measured
     0.4915 s vs 0.4869 s). The locked formulation is fragile on this short segment: with 20 IK
     samples and N = 16 IPOPT stopped in Error_In_Step_Computation, with N = 24 at a worse
-    point (0.84 s), N = 40 agreed to 1e-4 in 48 s (bench/crosscheck_locked.py, README)."""
+    point (0.84 s), N = 40 agreed to 1e-4 in 48 s (bench/crosscheck_locked.py)."""
     paths = tuple(nominal_paths(small, 10))
     _, tst = plan_toppra(small, samples=10)
-    # CasADi's own derivatives (compiled=False): on this locked NLP they solve in 53 s against
-    # 135 s with the compiled ones (measured in session 13, both from a warm C cache)
+    # CasADi's own derivatives (compiled=False): on this locked NLP they solve faster than
+    # the compiled ones (both from a warm C cache)
     opt = OcpOptions.from_scenario(
         small,
         nodes_per_segment=24,
@@ -144,6 +144,7 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
     assert detour_blocks(load_scenario_dict(_small(task__sequence=[1, 2, 1]), "x")) == []
     sub = sc.segments_scenario(0, 2)
     assert sub.sequence == ["1", "2", "1"] and sub.segments == [("1", "2"), ("2", "1")]
+    assert not sub.is_cycle  # a part of the sequence, not a cycle of its own
     with pytest.raises(IndexError):
         sc.segments_scenario(2, 4)
     block, _ = plan_toppra(sub)
@@ -297,3 +298,39 @@ def test_a_free_mesh_plan_on_its_own_knots_is_an_exact_finer_start(small, solved
         plan_on_grid(plan, N + 1, on_knots=True)
     with pytest.raises(PlannerError, match="give all three"):
         fine.pack(q, durations, h=h)
+
+
+@pytest.fixture(scope="module")
+def detour():
+    """The pick 1 -> 2 -> 1 as a cycle (the default) and as a one-shot motion."""
+    cycle = load_scenario_dict(_small(task__sequence=[1, 2, 1]), "detour")
+    once = load_scenario_dict(_small(task__sequence=[1, 2, 1], task__periodic=False), "once")
+    return cycle, once
+
+
+def test_a_cycle_returns_to_its_first_configuration(detour):
+    cycle, once = detour
+    assert cycle.is_cycle and not once.is_cycle
+    ocp = TaskOcp(cycle, OcpOptions.from_scenario(cycle))
+    assert "periodic" in [g.name for g in ocp.constraint_groups]
+    # the closing waypoint's pose rows are implied by the periodic rows: left out
+    labels = [label for label, a, b in ocp.blocks if label == "waypoint pose"]
+    (a, b) = [(a, b) for label, a, b in ocp.blocks if label == "waypoint pose"][0]
+    assert labels and b - a == 6 * 2  # nodes 0 and N (not 2N)
+    plan, _ = plan_ocp(cycle)
+    np.testing.assert_allclose(plan.q[-1], plan.q[0], atol=1e-8)
+    np.testing.assert_allclose(plan.qd[-1], plan.qd[0], atol=1e-8)
+    m = evaluate(cycle, plan)
+    assert m.finished and m.unsafe_samples == 0 and m.limit_violations_total == 0
+    # the lower bound's cycle part (b), the no-safety optimum, is a cycle too
+    relaxed, _ = plan_ocp(cycle, safety=False, start_from=plan)
+    np.testing.assert_allclose(relaxed.q[-1], relaxed.q[0], atol=1e-8)
+    assert relaxed.t[-1] <= plan.t[-1] + 1e-9
+    free = TaskOcp(once, OcpOptions.from_scenario(once))
+    assert "periodic" not in [g.name for g in free.constraint_groups]
+
+
+def test_fatrop_refuses_a_cycle_and_names_the_way_out(detour):
+    cycle, _ = detour
+    with pytest.raises(PlannerError, match="periodic.*task.periodic: false"):
+        TaskOcp(cycle, OcpOptions.from_scenario(cycle, solver="fatrop", interval_ratio=1))
