@@ -14,6 +14,7 @@ times faster than ``-O0`` (``bench/bench_codegen.py`` measures both).
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import os
@@ -115,9 +116,16 @@ def _try_lock(job: _Job) -> bool:
 
 
 def _unlock(job: _Job) -> None:
-    if job.lock is not None:
-        os.close(job.lock)  # releases the flock
-        job.lock = None
+    """Release the library's lock; once the library is in place its lock file goes too (a
+    process still waiting on it finds the library when it gets the lock, and a later one
+    finds it without one)."""
+    if job.lock is None:
+        return
+    if os.path.exists(job.lib):
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(job.lib + ".lock")
+    os.close(job.lock)  # releases the flock
+    job.lock = None
 
 
 def _part(job: _Job) -> str:

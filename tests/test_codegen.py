@@ -46,10 +46,7 @@ def test_compiled_in_parallel_into_the_cache_and_reused(
     for f in fs:
         assert f"[cc] compiling {f.name()} (" in err and f"[cc] {f.name()}: compiled in" in err
     assert "2 libraries in" in err
-    assert sorted(p.suffix for p in cache.iterdir() if not p.name.endswith(".lock")) == [
-        ".so",
-        ".so",
-    ]
+    assert sorted(p.suffix for p in cache.iterdir()) == [".so", ".so"]  # no lock files left
     x, p = np.array([0.3, -1.2, 0.7]), 2.5
     for f, c in zip(fs, compiled, strict=True):
         args = [x, p][: f.n_in()]
