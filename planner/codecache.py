@@ -18,6 +18,7 @@ import os
 import signal
 import sys
 from collections.abc import Sequence
+from multiprocessing.process import BaseProcess
 from typing import Any
 
 from safemotion.scenario import Scenario
@@ -46,7 +47,7 @@ def _build(scenario: Scenario, safety: Sequence[bool]) -> None:
             return
 
 
-def compile_ahead(scenario: Scenario, safety: Sequence[bool] = (True, False)) -> mp.Process | None:
+def compile_ahead(scenario: Scenario, safety: Sequence[bool] = (True, False)) -> BaseProcess | None:
     """Start compiling the point functions of ``scenario``'s OCPs (with safety, then without,
     as listed in ``safety``) in a forked daemon process; None where there is no fork or only
     one core (then the solves compile what they need themselves). The caller joins or
@@ -60,7 +61,7 @@ def compile_ahead(scenario: Scenario, safety: Sequence[bool] = (True, False)) ->
     return proc
 
 
-def finish(proc: mp.Process | None) -> None:
+def finish(proc: BaseProcess | None) -> None:
     """End a :func:`compile_ahead` process (SIGTERM: its running compilers are killed and
     their partial libraries removed) and wait for it."""
     if proc is None:
