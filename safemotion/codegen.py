@@ -44,6 +44,9 @@ __all__ = [
 FLAGS: tuple[str, ...] = ("-O1",)
 """Default compiler flags."""
 
+PROGRESS_EVERY_S: float = 10.0
+"""Seconds between two "still compiling" lines while compilers run."""
+
 _PROGRESS = [True]
 _WORKERS: list[int | None] = [None]
 
@@ -170,6 +173,7 @@ def _run(jobs: list[_Job], flags: tuple[str, ...], workers: int) -> None:
     todo, running = list(jobs), list[_Job]()
     cpu0, t_all = _children_cpu(), time.perf_counter()
     said: set[str] = set()
+    last = time.perf_counter()
     try:
         while todo or running:
             for job in list(todo):
@@ -188,6 +192,15 @@ def _run(jobs: list[_Job], flags: tuple[str, ...], workers: int) -> None:
                 running.append(job)
             done = next((j for j in running if j.proc and j.proc.poll() is not None), None)
             if done is None:
+                if time.perf_counter() - last >= PROGRESS_EVERY_S:
+                    last = time.perf_counter()
+                    busy = [f"{j.name} ({last - j.t0:.0f} s)" for j in running]
+                    waiting = [j.name for j in todo if j.lib in said]
+                    _say(
+                        "still compiling "
+                        + (", ".join(busy) or "nothing here")
+                        + (f"; waiting for {', '.join(waiting)}" if waiting else "")
+                    )
                 time.sleep(0.05)
                 continue
             running.remove(done)

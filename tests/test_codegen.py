@@ -192,3 +192,22 @@ def test_finish_ends_compile_ahead_and_its_compiler(
             os.kill(cc_pid, 0)
             time.sleep(0.05)
     assert [p.name for p in cache.iterdir() if not p.name.endswith(".lock")] == []
+
+
+def test_a_long_compilation_says_it_is_still_running(
+    cache: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import safemotion.codegen as cg
+
+    slow = tmp_path / "slow-cc"  # sleeps, then compiles with the real compiler
+    real = shutil.which("cc") or shutil.which("gcc")
+    slow.write_text(f'#!/bin/sh\nsleep 1\nexec {real} "$@"\n')
+    slow.chmod(0o755)
+    monkeypatch.setenv("CC", str(slow))
+    monkeypatch.setattr(cg, "PROGRESS_EVERY_S", 0.3)
+    (f,) = compile_functions(_functions("long")[:1])
+    err = capsys.readouterr().err
+    assert "[cc] still compiling cg_long_f (" in err, err
+    assert float(f(np.array([0.1, 0.2, 0.3]), 1.0)) == pytest.approx(
+        np.sin(0.1) * 0.2 + 0.09, rel=1e-14
+    )
