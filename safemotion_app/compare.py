@@ -151,12 +151,29 @@ def run_comparison(
     from planner.codecache import compile_ahead, finish
 
     ahead = None
-    if "ocp+qp" in controllers:
+    if "ocp+qp" in controllers and not _solved_before(scenario, plan_dir, replan, certificate):
         ahead = compile_ahead(scenario, (True, False) if certificate else (True,))
     try:
         return _run_comparison(scenario, quiet, controllers, plan_dir, replan, certificate)
     finally:
         finish(ahead)
+
+
+def _solved_before(
+    scenario: Scenario, plan_dir: Path | None, replan: bool, certificate: bool
+) -> bool:
+    """Whether the OCPs of this comparison were solved before: its up-to-date OCP plans (and
+    the certificate's file, when it is asked for) are in ``plan_dir``. Then no code is
+    compiled ahead (the certificate's key is checked when it is read)."""
+    from planner.api import cached_plan
+    from safemotion_app.certificate import FILE
+
+    if plan_dir is None or replan:
+        return False
+    methods = ("ocp", "nosafety") if certificate else ("ocp",)
+    if any(cached_plan(plan_dir / f"plan_{m}.npz", scenario, m) is None for m in methods):
+        return False
+    return not certificate or (plan_dir / FILE).is_file()
 
 
 def _run_comparison(
