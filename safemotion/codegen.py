@@ -14,6 +14,7 @@ times faster than ``-O0`` (``bench/bench_codegen.py`` measures both).
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import os
@@ -37,17 +38,27 @@ __all__ = [
     "compile_functions",
     "compile_libraries",
     "set_progress",
+    "set_workers",
 ]
 
 FLAGS: tuple[str, ...] = ("-O1",)
 """Default compiler flags."""
 
+PROGRESS_EVERY_S: float = 10.0
+"""Seconds between two "still compiling" lines while compilers run."""
+
 _PROGRESS = [True]
+_WORKERS: list[int | None] = [None]
 
 
 def set_progress(enabled: bool) -> None:
     """Say on stderr what is compiled (the default) or not (a command's ``--json``)."""
     _PROGRESS[0] = bool(enabled)
+
+
+def set_workers(workers: int | None) -> None:
+    """Compilers run at a time by default (None: one per core)."""
+    _WORKERS[0] = workers
 
 
 def cache_dir() -> str:
@@ -108,9 +119,16 @@ def _try_lock(job: _Job) -> bool:
 
 
 def _unlock(job: _Job) -> None:
-    if job.lock is not None:
-        os.close(job.lock)  # releases the flock
-        job.lock = None
+    """Release the library's lock; once the library is in place its lock file goes too (a
+    process still waiting on it finds the library when it gets the lock, and a later one
+    finds it without one)."""
+    if job.lock is None:
+        return
+    if os.path.exists(job.lib):
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(job.lib + ".lock")
+    os.close(job.lock)  # releases the flock
+    job.lock = None
 
 
 def _part(job: _Job) -> str:
@@ -155,6 +173,7 @@ def _run(jobs: list[_Job], flags: tuple[str, ...], workers: int) -> None:
     todo, running = list(jobs), list[_Job]()
     cpu0, t_all = _children_cpu(), time.perf_counter()
     said: set[str] = set()
+    last = time.perf_counter()
     try:
         while todo or running:
             for job in list(todo):
@@ -173,6 +192,15 @@ def _run(jobs: list[_Job], flags: tuple[str, ...], workers: int) -> None:
                 running.append(job)
             done = next((j for j in running if j.proc and j.proc.poll() is not None), None)
             if done is None:
+                if time.perf_counter() - last >= PROGRESS_EVERY_S:
+                    last = time.perf_counter()
+                    busy = [f"{j.name} ({last - j.t0:.0f} s)" for j in running]
+                    waiting = [j.name for j in todo if j.lib in said]
+                    _say(
+                        "still compiling "
+                        + (", ".join(busy) or "nothing here")
+                        + (f"; waiting for {', '.join(waiting)}" if waiting else "")
+                    )
                 time.sleep(0.05)
                 continue
             running.remove(done)
@@ -227,7 +255,7 @@ def compile_libraries(
             if not os.path.exists(lib) and all(j.lib != lib for j in jobs):
                 jobs.append(_Job(name, src, lib, len(code) / 1e3))
         if jobs:
-            n = workers or os.cpu_count() or 1
+            n = workers or _WORKERS[0] or os.cpu_count() or 1
             _run(jobs, flags, max(1, min(n, len(jobs))))
     return paths
 

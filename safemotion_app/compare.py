@@ -137,6 +137,10 @@ def run_comparison(
 ) -> Comparison:
     """Run the requested controllers on ``scenario`` and check every result.
 
+    The OCP's C code (with safety, and without it for the certificate) is compiled in the
+    background while the simulations run (:func:`planner.codecache.compile_ahead`): on a robot
+    the code cache has not seen, the solves then find it compiled or being compiled.
+
     Args:
         plan_dir: where up-to-date plans and the certificate may be reused from
             (``planner.api.cached_plan``, :mod:`safemotion_app.certificate`).
@@ -144,6 +148,43 @@ def run_comparison(
         certificate: compute the lower bound (with the no-safety plan) and the discretisation
             error; False: the plans and their tracking only.
     """
+    from planner.codecache import compile_ahead, finish
+
+    ahead = None
+    if "ocp+qp" in controllers and not _solved_before(scenario, plan_dir, replan, certificate):
+        ahead = compile_ahead(scenario, (True, False) if certificate else (True,))
+    try:
+        return _run_comparison(scenario, quiet, controllers, plan_dir, replan, certificate)
+    finally:
+        finish(ahead)
+
+
+def _solved_before(
+    scenario: Scenario, plan_dir: Path | None, replan: bool, certificate: bool
+) -> bool:
+    """Whether the OCPs of this comparison were solved before: its up-to-date OCP plans (and
+    the certificate's file, when it is asked for) are in ``plan_dir``. Then no code is
+    compiled ahead (the certificate's key is checked when it is read)."""
+    from planner.api import cached_plan
+    from safemotion_app.certificate import FILE
+
+    if plan_dir is None or replan:
+        return False
+    methods = ("ocp", "nosafety") if certificate else ("ocp",)
+    if any(cached_plan(plan_dir / f"plan_{m}.npz", scenario, m) is None for m in methods):
+        return False
+    return not certificate or (plan_dir / FILE).is_file()
+
+
+def _run_comparison(
+    scenario: Scenario,
+    quiet: bool,
+    controllers: tuple[str, ...],
+    plan_dir: Path | None,
+    replan: bool,
+    certificate: bool,
+) -> Comparison:
+    """:func:`run_comparison`'s runs, in order."""
     from qpctrl.local.scheme import run_local
     from qpctrl.wbc import run_tracking
 
