@@ -138,8 +138,8 @@ def run_comparison(
     """Run the requested controllers on ``scenario`` and check every result.
 
     The OCP's C code (with safety, and without it for the certificate) is compiled in the
-    background while the simulations run (:func:`planner.codecache.compile_ahead`): on a robot
-    the code cache has not seen, the solves then find it compiled or being compiled.
+    background while the simulations run (:func:`safemotion_app.codecache.compile_ahead`): on a
+    robot the code cache has not seen, the solves then find it compiled or being compiled.
 
     Args:
         plan_dir: where up-to-date plans and the certificate may be reused from
@@ -148,7 +148,7 @@ def run_comparison(
         certificate: compute the lower bound (with the no-safety plan) and the discretisation
             error; False: the plans and their tracking only.
     """
-    from planner.codecache import compile_ahead, finish
+    from safemotion_app.codecache import compile_ahead, finish
 
     ahead = None
     if "ocp+qp" in controllers and not _solved_before(scenario, plan_dir, replan, certificate):

@@ -107,7 +107,7 @@ def test_progress_can_be_turned_off(cache: Path, capsys: pytest.CaptureFixture[s
 
 
 # ----------------------------------------------------------------------------------------
-# planner.codecache: the OCP's code compiled ahead, in a forked process
+# safemotion_app.codecache: the OCP's code compiled ahead, in a forked process
 # ----------------------------------------------------------------------------------------
 
 
@@ -117,8 +117,8 @@ def test_compile_ahead_builds_the_planned_problems_in_another_process(
     import json
     import multiprocessing as mp
 
-    import planner.codecache
     import planner.ocp
+    import safemotion_app.codecache
     from planner.api import with_control_margin
     from safemotion.scenario import load_scenario
 
@@ -142,7 +142,7 @@ def test_compile_ahead_builds_the_planned_problems_in_another_process(
 
     monkeypatch.setattr(planner.ocp, "TaskOcp", Recorder)
     sc = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml")
-    proc = planner.codecache.compile_ahead(sc, (True, False))
+    proc = safemotion_app.codecache.compile_ahead(sc, (True, False))
     assert proc is not None
     proc.join(60)
     assert proc.exitcode == 0
@@ -159,8 +159,8 @@ def test_finish_ends_compile_ahead_and_its_compiler(
 ) -> None:
     import multiprocessing as mp
 
-    import planner.codecache
     import planner.ocp
+    import safemotion_app.codecache
     from safemotion.scenario import load_scenario
 
     if "fork" not in mp.get_all_start_methods() or (os.cpu_count() or 1) < 2:
@@ -177,7 +177,7 @@ def test_finish_ends_compile_ahead_and_its_compiler(
 
     monkeypatch.setattr(planner.ocp, "TaskOcp", Slow)
     sc = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml")
-    proc = planner.codecache.compile_ahead(sc, (True,))
+    proc = safemotion_app.codecache.compile_ahead(sc, (True,))
     assert proc is not None
     deadline = time.time() + 30
     while not pidfile.exists() and time.time() < deadline:
@@ -185,7 +185,7 @@ def test_finish_ends_compile_ahead_and_its_compiler(
     time.sleep(0.2)
     cc_pid = int(pidfile.read_text())
     t0 = time.perf_counter()
-    planner.codecache.finish(proc)
+    safemotion_app.codecache.finish(proc)
     assert not proc.is_alive() and time.perf_counter() - t0 < 5
     with pytest.raises(ProcessLookupError):  # the compiler ended with it
         for _ in range(50):

@@ -75,7 +75,7 @@ def test_certificate_is_cached_by_fingerprint(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     import planner.api
-    import planner.codecache
+    import safemotion_app.codecache
     from safemotion_app.certificate import FILE, certificate_key, load_certificate
 
     out = tmp_path / "cmp"
@@ -104,7 +104,7 @@ def test_certificate_is_cached_by_fingerprint(
     monkeypatch.setattr(planner.api, "lower_bound", _never)
     monkeypatch.setattr(planner.api, "discretisation_error", _never)
     monkeypatch.setattr(planner.api, "make_plan", _never)  # the plans are reused too
-    monkeypatch.setattr(planner.codecache, "compile_ahead", _never)  # nothing to compile
+    monkeypatch.setattr(safemotion_app.codecache, "compile_ahead", _never)  # nothing to compile
     second = run_comparison(small, quiet=True, controllers=("ocp+qp",), plan_dir=out)
     assert second.certificate == "reused" and not second.failures, second.notes
     assert second.lower_bound is not None and first.lower_bound is not None
