@@ -26,7 +26,12 @@ def test_refine_adds_nodes_until_the_dense_check_passes():
     data = _small(planner__between_nodes="refine", planner__interval_ratio=1.0)
     data["pois"][0]["faces"][0]["cone_deg"] = 90.0
     sc = load_scenario_dict(data, "small_refine")
-    plan, st = plan_ocp(sc, nodes_per_segment=3, midpoints=False, safety_margin=0.005)
+    # IPOPT's adaptive barrier rule: from the monotone default, the N = 3 problem ends in
+    # another local optimum whose dense check happens to pass, and refine has nothing to do
+    adaptive = (("mu_strategy", "adaptive"),)
+    plan, st = plan_ocp(
+        sc, nodes_per_segment=3, midpoints=False, safety_margin=0.005, ipopt_options=adaptive
+    )
     rounds = st.refine
     assert st.between_nodes == "refine"
     assert rounds[0]["nodes_per_segment"] == 3 and rounds[0]["dense_failures"] == ["safety"]
