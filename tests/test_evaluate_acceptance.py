@@ -89,7 +89,7 @@ def test_honest_positions_only_export_is_clean(
     assert m.limit_violations_total == 0
     assert m.unsafe_samples == 0 and m.consistent and m.finished
     assert m.verdict == "safe"
-    assert m.cycle_time_s == pytest.approx(4.4933, abs=1e-3)
+    assert m.cycle_time_s == pytest.approx(honest["t"][-1] - honest["t"][0], abs=1e-3)
 
 
 def test_shaved_velocities_are_not_safe(
@@ -160,7 +160,7 @@ def test_forged_segment_table_of_a_plan_does_not_shorten_its_cycle(
     scenario: Scenario, plan: Plan, tmp_path: Path
 ) -> None:
     truth = evaluate(scenario, plan)
-    assert truth.cycle_time_s == pytest.approx(4.4933, abs=1e-3)
+    assert truth.cycle_time_s == pytest.approx(float(plan.t[-1] - plan.t[0]), abs=1e-3)
     forged = dataclasses.replace(plan, segments=_forged(plan.segments, 0.61))
     saved = Plan.load(forged.save(tmp_path / "forged.npz"))  # through the file's __meta__
     m = evaluate(scenario, saved)
@@ -204,7 +204,7 @@ def test_forged_segment_table_of_a_log_does_not_shorten_its_cycle(
     truth = evaluate(scenario, log)
     assert truth.verdict == "safe" and truth.finished
     # the plan's cycle, to the 1 ms rows; the rest at the start is a dwell at waypoint 1
-    assert truth.cycle_time_s == pytest.approx(4.4933, abs=2e-3)
+    assert truth.cycle_time_s == pytest.approx(float(plan.t[-1] - plan.t[0]), abs=2e-3)
     first = truth.waypoint_errors[0]
     assert first["time_s"] == 0.0 and first["dwell_s"] == pytest.approx(1.0, abs=2e-3)
     table = [dataclasses.replace(s, t0=s.t0 + 1.0, t1=s.t1 + 1.0) for s in plan.segments]
