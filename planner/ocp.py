@@ -316,6 +316,17 @@ def exposure_table(scenario: Scenario, grazing_cos: float = 0.05) -> list[list[l
     return out
 
 
+#: Starts that are already a solved motion of the task (a plan, its restriction to a segment,
+#: or the same motion on a finer grid: ``from_plan``, ``cycle``) run IPOPT's adaptive barrier
+#: rule (:data:`WARM_IPOPT`): from the monotone rule's first barrier parameter the first
+#: iterations re-centre a point that lies on its bounds, and can leave it for a worse local
+#: optimum, so that a relaxation started from a feasible plan ended above that plan's time
+#: (then no bound of it). The adaptive rule takes the barrier from the point's own
+#: complementarity.
+WARM_STARTS = frozenset({"from_plan", "cycle"})
+WARM_IPOPT: dict[str, Any] = {"mu_strategy": "adaptive", "mu_init": 0.1}
+
+
 def ipopt_options(opt: OcpOptions) -> dict[str, Any]:
     """IPOPT's options of the OCP (then ``opt.ipopt_options``)."""
     return {
@@ -720,6 +731,20 @@ class TaskOcp:
                 }
             )
         self.solver = ca.nlpsol("ocp", opt.solver, problem, solver_opts)
+        self._problem, self._solver_opts = problem, solver_opts
+        self._warm_solver: Any = None
+
+    def _solver_for(self, start: str) -> Any:
+        """The IPOPT instance for the start named ``start``: :data:`WARM_IPOPT`'s barrier rule
+        for the :data:`WARM_STARTS` (built on first use; options the caller gave win)."""
+        if start not in WARM_STARTS or self.opt.solver != "ipopt":
+            return self.solver
+        if self._warm_solver is None:
+            given = dict(self.opt.ipopt_options)
+            warm = {k: v for k, v in WARM_IPOPT.items() if k not in given}
+            opts = {**self._solver_opts, "ipopt": {**self._solver_opts["ipopt"], **warm}}
+            self._warm_solver = ca.nlpsol("ocp_warm", "ipopt", self._problem, opts)
+        return self._warm_solver
 
     def _compiled_derivatives(
         self,
@@ -998,10 +1023,11 @@ class TaskOcp:
             return self.stage_nlp.solve(x0)[0]
         t0 = time.perf_counter()
         self.monitor.begin(name)
+        solver = self._solver_for(name)
         with _stdout_to_stderr():
-            sol = self.solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+            sol = solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         wall = time.perf_counter() - t0
-        st = self.solver.stats()
+        st = solver.stats()
         x = np.asarray(sol["x"]).reshape(-1)
         parts = self.unpack(x)
         T = parts["T"].reshape(-1)
