@@ -227,12 +227,13 @@ class _Twin(QPTrackingController):
     def build(self, q, qd, k):  # type: ignore[no-untyped-def]
         memory = self.memory()
         ref, ref_info = self.build_reference(q, qd, k)
-        ref, ref_state = ref.copy(), self._state.copy()
+        ref, ref_state = ref.copy(), np.concatenate([self._state, self._monitor])
         self.restore(memory)
         p, info = super().build(q, qd, k)
         self.builds = getattr(self, "builds", 0) + 1
         if self.builds % self.every == 1:
-            self.pairs.append((p.copy(), ref, info, ref_info, self._state.copy(), ref_state))
+            state = np.concatenate([self._state, self._monitor])
+            self.pairs.append((p.copy(), ref, info, ref_info, state, ref_state))
         return p, info
 
 
@@ -249,8 +250,9 @@ def test_compiled_build_equals_the_reference(name: str, w_mass: float) -> None:
     """On the states of a closed loop (trocar equality on rcm_panda, mass task on/off), the
     compiled QP equals the numpy reference's to 1e-10 (relative to each array's largest entry;
     for g relative to w_ee·kp_ee: g holds the pose error times ~1e6, so this is the pose error
-    to ~1e-16 m), and so do the POI beliefs and the controller's memory; proxsuite agrees with
-    daqp and quadprog to 1e-6 on the compiled QPs."""
+    to ~1e-16 m), and so do the POI beliefs, the controller's memory and what the load
+    monitors read (the excess load m̂ [kg] and the at-cap flag); proxsuite agrees with daqp
+    and quadprog to 1e-6 on the compiled QPs."""
     from qpctrl.wbc.controller import WBCGains
 
     sc = load_scenario(SCENARIO.parent / f"{name}.yaml")
@@ -288,6 +290,50 @@ def test_compiled_build_equals_the_reference(name: str, w_mass: float) -> None:
         x_prox = ctrl.solver.solve(p).x
         for backend in ("daqp", "quadprog"):
             np.testing.assert_allclose(solve_reference(p, backend), x_prox, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["pick_place_iiwa", "rcm_panda"])
+def test_compiled_jacobians_and_load_monitor_terms_are_pinocchios(name: str) -> None:
+    """The compiled build's frame Jacobians (the POIs', read by the tasks' host parts) equal
+    pinocchio's (LOCAL_WORLD_ALIGNED) to 1e-12, and the load monitors' terms are the task
+    frame's: a disturbance estimate d̂ = m Jᵥᵀ g (pinocchio's Jacobian of the task frame)
+    reads as the point mass m, and a d̂ at the observer's cap on one joint sets the flag."""
+    import pinocchio as pin
+
+    sc = load_scenario(SCENARIO.parent / f"{name}.yaml")
+    a, b = sc.sequence[0], sc.sequence[1]
+    q1 = sc.waypoint_configuration(a)
+    q2 = sc.waypoint_configuration(b, q1)
+    plan = joint_plan(sc.robot, [q1, q2], [a, b], [0.8])
+    ctrl = QPTrackingController(
+        sc.robot, plan, sc.task_frame, sc.pois, sc.waypoints, trocar=sc.trocar
+    )
+    assert ctrl._cbuild is not None
+    n, rng = sc.robot.n, np.random.default_rng(3)
+    g = ctrl.model.gravity.linear
+    seen = set()
+    for k, mass in zip(range(0, 800, 100), (0.0, 0.5, 2.0, -1.0, 3.0, 1.5, 1.0, 2.5), strict=True):
+        ctrl.reset(0.0, plan.q[k], plan.qd[k])  # the observer off: d̂ is the state's
+        q, qd = plan.q[k] + 1e-2 * rng.normal(size=n), plan.qd[k] + 0.1 * rng.normal(size=n)
+        pin.computeAllTerms(ctrl.model, ctrl.data, q, qd)
+        pin.updateFramePlacements(ctrl.model, ctrl.data)
+        J_task = pin.getFrameJacobian(ctrl.model, ctrl.data, ctrl.fid, pin.LOCAL_WORLD_ALIGNED)
+        d_hat = mass * (J_task[:3].T @ g)
+        capped = k % 200 == 100
+        if capped:
+            d_hat[k % n] = ctrl.layout.observer_limit[k % n]
+        ctrl._state[:n] = d_hat
+        ctrl.build(q, qd, k)
+        for poi in ctrl._host_pois:
+            J = pin.getFrameJacobian(ctrl.model, ctrl.data, poi.fid, pin.LOCAL_WORLD_ALIGNED)
+            np.testing.assert_allclose(poi.frame.J, J, rtol=0, atol=1e-12)
+        m_hat, flag = ctrl._monitor
+        if not capped:
+            assert m_hat == pytest.approx(mass, rel=1e-10, abs=1e-12)
+        at_cap = bool(np.any(np.abs(d_hat) >= ctrl.layout.observer_limit * (1 - 1e-9)))
+        assert flag == float(at_cap)
+        seen.add(at_cap)
+    assert seen == {True, False}
 
 
 def test_compiled_check_equals_the_residuals_and_torque_check(scenario: Scenario) -> None:

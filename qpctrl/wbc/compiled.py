@@ -44,6 +44,7 @@ from qpctrl.wbc.step import (
     PoiData,
     Rows,
     StepData,
+    monitor_terms,
     observe,
     poi_direction,
     poi_safe_speed,
@@ -71,18 +72,20 @@ class CFunction:
     def __init__(self, lib: ctypes.PyDLL, f: ca.Function):
         self.f = f
         self._fn = getattr(lib, f.name())
-        self._fn.argtypes = [_P, _P, _P, _P, ctypes.c_int]
         self._fn.restype = ctypes.c_int
         self.arg = (_P * max(f.n_in(), 1))()
         self.res = (_P * max(f.n_out(), 1))()
         self._iw = (ctypes.c_longlong * max(f.sz_iw(), 1))()
         self._w = (ctypes.c_double * max(f.sz_w(), 1))()
         self._keep: dict[tuple[str, int], Any] = {}
-        self._ptrs = (
-            ctypes.addressof(self.arg),
-            ctypes.addressof(self.res),
-            ctypes.addressof(self._iw),
-            ctypes.addressof(self._w),
+        # the call's arguments as ctypes objects made once (no conversion per call):
+        # f(const double** arg, double** res, casadi_int* iw, double* w, int mem)
+        self._args = (
+            ctypes.byref(self.arg),
+            ctypes.byref(self.res),
+            ctypes.byref(self._iw),
+            ctypes.byref(self._w),
+            ctypes.c_int(0),
         )
         self.index_in = {f.name_in(i): i for i in range(f.n_in())}
         self.index_out = {f.name_out(i): i for i in range(f.n_out())}
@@ -113,7 +116,7 @@ class CFunction:
         return int(self.arg[self.index_in[name]] or 0)
 
     def __call__(self) -> None:
-        if self._fn(*self._ptrs, 0):
+        if self._fn(*self._args):
             raise SafemotionError(f"{self.f.name()} failed")
 
 
@@ -247,6 +250,9 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
     outputs["u"] = ca.vertcat(*[r.up for r in ineq]) if ineq else SX.zeros(0, 1)
     outputs["h"] = d.h
     outputs["state_out"] = ca.vertcat(*state_out)
+    outputs["monitor"] = monitor_terms(
+        frames[ctrl.fid].J, d_hat, ctrl.model.gravity.linear, ctrl._overload_at, CASADI
+    )
     info = [ca.vertcat(p.v, p.m_u, p.v_safe, p.active, p.speed, p.u, p.y) for p in d.pois]
     outputs["info"] = ca.vertcat(*info) if info else SX.zeros(0, 1)
     for i, poi in enumerate(d.pois):

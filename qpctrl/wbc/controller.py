@@ -74,6 +74,7 @@ from qpctrl.wbc.step import (
     PlanSamples,
     PoiData,
     StepData,
+    monitor_terms,
     observe,
     poi_direction,
     poi_safe_speed,
@@ -157,6 +158,16 @@ class WBCGains:
     grazing_cos: float = 0.05  # faces within ~3° outside their exposure cone count as exposed
     safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the
     # linearisation: direction and reflected mass change within the step)
+
+
+def _hold_steps(hold: float, dt: float) -> int:
+    """The least number of steps k ≥ 1 with k · dt ≥ ``hold`` [s] (0 when ``hold`` ≤ 0)."""
+    if hold <= 0:
+        return 0
+    k = max(1, int(np.ceil(hold / dt)) - 2)
+    while k * dt < hold:
+        k += 1
+    return k
 
 
 @dataclass
@@ -247,6 +258,7 @@ class QPTrackingController:
         self._poi_fids = [r.frame_id(p.frame) for p in self.pois]
         frames = [f for t in self.tasks for f in t.frames]
         frames += [f for c in self.constraints for f in c.frames]
+        frames.append(self.fid)  # the load monitor reads the task frame's Jacobian
         lim = self.lim = r.limits
         self._tau_tol = lim.tau_max * (1 + 1e-6)
         self.layout = Layout(
@@ -264,6 +276,13 @@ class QPTrackingController:
             grazing_cos=g_.grazing_cos,
         )
         self._overload_at = self.layout.observer_limit * (1.0 - 1e-9)  # d̂ clipped at its cap
+        # the monitors' constants: a hold time as the number of consecutive steps k with
+        # k dt ≥ the time (0: the monitor is off)
+        self._observing = g_.observer_time_constant > 0
+        self._overload_hold = _hold_steps(g_.overload_time, self.dt)
+        self._load_hold = _hold_steps(g_.load_time, self.dt)
+        self._load_margin = float(g_.load_margin)
+        self._monitor = np.zeros(2)  # this step's [m̂, capped] (qpctrl.wbc.step.monitor_terms)
         if self.qp_solver not in QP_SOLVERS:
             raise QPError(f"unknown QP solver {self.qp_solver!r}; valid: {', '.join(QP_SOLVERS)}")
         self.solver = make_solver(self.qp_solver, n, n_eq, m_in)
@@ -526,6 +545,9 @@ class QPTrackingController:
                     qp.C[sl], qp.l[sl], qp.u[sl] = rows.C, rows.lo, rows.up
         for task in self._host_tasks:
             task.host_cost(q, d.pois, qp.g)
+        self._monitor[:] = monitor_terms(
+            d.frames[self.fid].J, self.d_hat, self.model.gravity.linear, self._overload_at, NUMPY
+        )
         info: dict[str, dict[str, Any]] = {}
         for poi in d.pois:
             info[poi.poi.name] = {"v": poi.v, "m_u": float(poi.m_u), "v_safe": poi.v_safe}
@@ -575,6 +597,7 @@ class QPTrackingController:
             ("u", qp.u),
             ("h", self.h),
             ("state_out", self._state_out),
+            ("monitor", self._monitor),
             ("info", self._info.reshape(-1)),
         ]
         if self.layout.n_eq:
@@ -620,7 +643,7 @@ class QPTrackingController:
         build = self._cbuild
         build.arg[self._ref_arg] = self._ref_base + k * self._ref_stride
         flags = self._flags
-        flags[0] = self._has_prev and self.gains.observer_time_constant > 0
+        flags[0] = self._has_prev and self._observing
         flags[1] = not self.stopped
         build()
         self._state[:] = self._state_out
@@ -727,17 +750,24 @@ class QPTrackingController:
     def _monitor_overload(self, t: float) -> None:
         """Safe stop when the disturbance estimate (this step's, written by :meth:`build`) has
         been at the observer's cap on some joint for ``overload_time``, or has read a load at
-        the task frame beyond the model's by more than ``load_margin`` for ``load_time``."""
-        if self.gains.observer_time_constant <= 0:
+        the task frame beyond the model's by more than ``load_margin`` for ``load_time``.
+
+        What it reads of d̂ (:func:`qpctrl.wbc.step.monitor_terms`: the excess load m̂ and
+        whether d̂ is at its cap) the build computed with the QP (in the compiled C where
+        compiled); the thresholds are step counts computed once."""
+        if not self._observing:
             return
-        self._monitor_load(t)
-        hold = self.gains.overload_time
-        if hold <= 0 or self.stopped:
+        m_hat, capped = self._monitor.tolist()
+        if self._load_hold:
+            self.load_estimate = m_hat
+            self._load_steps = self._load_steps + 1 if m_hat > self._load_margin else 0
+            if self._load_steps >= self._load_hold:
+                self._load_stop(t)
+        if not self._overload_hold or self.stopped:
             return
-        cap = self.layout.observer_limit
-        at_cap = np.abs(self.d_hat) >= self._overload_at
-        self._overload_steps = self._overload_steps + 1 if at_cap.any() else 0
-        if self._overload_steps * self.dt >= hold:
+        self._overload_steps = self._overload_steps + 1 if capped else 0
+        if self._overload_steps >= self._overload_hold:
+            cap = self.layout.observer_limit
             j = int(np.argmax(np.abs(self.d_hat) / cap))
             self.stopped = True
             self.events.append(
@@ -746,37 +776,25 @@ class QPTrackingController:
                     "kind": "overload",
                     "message": f"disturbance torque at the observer's cap on "
                     f"{self.robot.joint_names[j]} ({self.d_hat[j]:+.1f} N m) for "
-                    f"{1e3 * hold:.0f} ms: a load the controller cannot carry; safe stop, "
-                    "reference frozen",
+                    f"{1e3 * self.gains.overload_time:.0f} ms: a load the controller cannot "
+                    "carry; safe stop, reference frozen",
                 }
             )
 
-    def _monitor_load(self, t: float) -> None:
-        """The excess-load monitor (``WBCGains.load_margin``): a point mass m at the task
-        frame adds the torque −m Jᵥᵀ g that the model lacks, which the observer reads as
-        d̂ ≈ m Jᵥᵀ g; m̂ is its least-squares value along r = Jᵥᵀ g."""
+    def _load_stop(self, t: float) -> None:
+        """The excess-load monitor's stop (``WBCGains.load_margin``)."""
         hold = self.gains.load_time
-        if hold <= 0:
-            return
-        J = pin.getFrameJacobian(self.model, self.data, self.fid, LWA)[:3]
-        r = J.T @ self.model.gravity.linear
-        rr = float(r @ r)
-        self.load_estimate = float(r @ self.d_hat) / rr if rr > 1e-6 else 0.0
-        self._load_steps = (
-            self._load_steps + 1 if self.load_estimate > self.gains.load_margin else 0
+        self.stopped = True
+        self.events.append(
+            {
+                "time": t,
+                "kind": "overload",
+                "message": f"the load at {self.task_frame!r} reads {self.load_estimate:.1f} "
+                f"kg above the model's (task.payload_kg, the heaviest declared) for "
+                f"{1e3 * hold:.0f} ms: every reflected mass is larger than the safety rows "
+                "assume; safe stop, reference frozen",
+            }
         )
-        if self._load_steps * self.dt >= hold:
-            self.stopped = True
-            self.events.append(
-                {
-                    "time": t,
-                    "kind": "overload",
-                    "message": f"the load at {self.task_frame!r} reads {self.load_estimate:.1f} "
-                    f"kg above the model's (task.payload_kg, the heaviest declared) for "
-                    f"{1e3 * hold:.0f} ms: every reflected mass is larger than the safety rows "
-                    "assume; safe stop, reference frozen",
-                }
-            )
 
     # ----------------------------------------------------------- segments
     def _reference_time(self, t: float) -> float:

@@ -81,6 +81,9 @@ class Ops:
     def fmax(self, a: Any, b: Any) -> Any:
         return ca.fmax(a, b) if self.casadi else np.maximum(a, b)
 
+    def fabs(self, x: Any) -> Any:
+        return ca.fabs(x) if self.casadi else np.abs(x)
+
     def if_else(self, c: Any, a: Any, b: Any) -> Any:
         """``a`` where ``c`` holds, else ``b`` (both are evaluated)."""
         if self.casadi:
@@ -287,6 +290,29 @@ def observe(d_hat: Any, prev: Any, qd: Any, alpha: float, limit: Any, ops: Ops) 
     residual = M_prev @ (qd - prev[:n]) + prev[n + n * n :] - d_hat
     lim = ops.const(limit)
     return ops.fmax(ops.fmin(d_hat + alpha * residual, lim), -lim)
+
+
+def monitor_terms(J: Any, d_hat: Any, gravity: np.ndarray, at_cap: np.ndarray, ops: Ops) -> Any:
+    """What the controller's load monitors read of this step's disturbance estimate: [m̂,
+    capped] (2,).
+
+    m̂ [kg] is the excess load at the task frame: a point mass m there adds the torque
+    −m Jᵥᵀ g that the model lacks, which the observer reads as d̂ ≈ m Jᵥᵀ g; m̂ is its
+    least-squares value along r = Jᵥᵀ g (0 where ‖r‖² ≤ 1e-6, the task frame's motion
+    orthogonal to gravity). ``capped`` is 1 when |d̂| ≥ ``at_cap`` on some joint, else 0.
+
+    Args:
+        J: the task frame's Jacobian [(6, n)]; d_hat: the estimate [(n,)] [N m];
+        gravity: [(3,)] [m/s²]; at_cap: [(n,)] [N m] (the observer's cap, less rounding).
+    """
+    r = J[:3, :].T @ ops.const(gravity)
+    rr = ops.dot(r, r)
+    m_hat = ops.if_else(rr > 1e-6, ops.dot(r, d_hat) / ops.fmax(rr, 1e-6), 0.0)
+    at = ops.fabs(d_hat) >= ops.const(at_cap)
+    capped: Any = False
+    for j in range(d_hat.shape[0]):
+        capped = ops.logic_or(capped, at[j])
+    return ops.vertcat(m_hat, ops.if_else(capped, 1.0, 0.0))
 
 
 def poi_direction(poi: PoiData, qd: Any, v_ref: Any, ops: Ops) -> None:
