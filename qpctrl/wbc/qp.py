@@ -50,6 +50,7 @@ _PROX_STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_DUAL_INFEASIBLE: DUAL_INFEASIBLE,
     proxsuite.proxqp.QPSolverOutput.PROXQP_NOT_RUN: NOT_RUN,
 }
+_PROX_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 FEASIBILITY_TOL = 1e-6  # absolute constraint violation accepted on a solution [units of rows]
 
 
@@ -178,9 +179,12 @@ class ProxQPSolver:
             )
             self._initialised = True
         else:
-            qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, update_preconditioner=False)
+            qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, False)  # the preconditioner kept
             qp.solve()
-        status = _PROX_STATUS.get(qp.results.info.status, NOT_RUN)
+        out = qp.results.info.status
+        if out == _PROX_SOLVED:  # the common case, without a dictionary look-up
+            return SOLVED
+        status = _PROX_STATUS.get(out, NOT_RUN)
         if status != SOLVED:
             # a warm start from a different active set can stall (seen as max_iter at the
             # step where a safe-speed row becomes active): retry once from scratch
