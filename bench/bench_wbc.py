@@ -201,13 +201,22 @@ def _controller_class(phases: bool, profile: Any = None, region: Any = None) -> 
     return Timed
 
 
-MARKER_C = "void safemotion_step_region(void (*step)(void)) { step(); }\n"
+# callgrind's client requests around the step: ``--toggle-collect=FUNCTION`` does not see a
+# function of a library loaded by ctypes (it collected nothing)
+MARKER_C = """#include <valgrind/callgrind.h>
+void safemotion_step_region(void (*step)(void)) {
+    CALLGRIND_TOGGLE_COLLECT;
+    step();
+    CALLGRIND_TOGGLE_COLLECT;
+}
+"""
 MARKER = "safemotion_step_region"
 
 
 def _step_region() -> tuple[Any, Any]:
-    """[the C marker function, its callback type]: a C function that calls back into Python,
-    so that callgrind (``--toggle-collect``) counts exactly the instructions of the steps."""
+    """[the C marker function, its callback type]: a C function that calls back into Python
+    between two callgrind client requests (valgrind's ``callgrind.h``), so that callgrind
+    counts exactly the instructions of the steps."""
     import ctypes
 
     tmp = Path(tempfile.mkdtemp(prefix="safemotion-marker-"))
@@ -328,7 +337,6 @@ def instructions(root: str, key: str) -> dict[str, float]:
             "valgrind",
             "--tool=callgrind",
             "--collect-atstart=no",
-            f"--toggle-collect={MARKER}",
             f"--callgrind-out-file={out}",
             sys.executable,
             str(Path(__file__).resolve()),
@@ -342,6 +350,8 @@ def instructions(root: str, key: str) -> dict[str, float]:
             ln for ln in out.read_text().splitlines() if ln.startswith(("summary:", "totals:"))
         ]
         ir = int(totals[-1].split()[1])
+    if ir == 0:
+        raise RuntimeError(f"callgrind counted no instructions in the steps of {key!r}")
     return {"instructions_per_step": ir / steps, "steps": steps}
 
 
