@@ -294,7 +294,7 @@ class QPTrackingController:
         self.backup_solves = 0
         # the QP of the step, written in place by ``build`` (copy it to keep one)
         self._qp = QPProblem(
-            H=np.zeros((n, n)),
+            H=np.zeros((n, n), order="F"),  # column-major: proxsuite takes it without a copy
             g=np.zeros(n),
             A=np.zeros((n_eq, n), order="F"),
             b=np.zeros(n_eq),
@@ -342,6 +342,7 @@ class QPTrackingController:
         self.load_estimate = 0.0  # [kg] the excess load at the task frame d̂ reads (last step)
         self._seg = 0
         self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
+        self._seg_t1 = self._segment_end(0)  # the current segment's planned end [s]
         self.segments = []
         self.events = []
         self._state[:] = 0.0  # d̂ and the tasks' memories
@@ -375,13 +376,13 @@ class QPTrackingController:
             tau, status = self.safe_stop(t, q, qd, problem)
         else:
             if self._fast_check:
-                sol, tau = self._solve_checked(problem)
-                recorded = tau is not None
+                status, tau = self._solve_checked(problem)
+                recorded = ok = tau is not None
             else:
                 sol = self.solver.solve(problem)
                 tau = self._tau(sol)
-            status = sol.status
-            if not sol.ok or tau is None:
+                status, ok = sol.status, sol.ok and tau is not None
+            if not ok:
                 # relaxation order, fixed: the solver (proxsuite: warm start, then from
                 # scratch inside ProxQPSolver) -> the active-set backup daqp -> safe stop; every
                 # candidate passes the same independent residual and torque checks
@@ -408,7 +409,7 @@ class QPTrackingController:
         if self.stopped:
             done = float(np.abs(qd).max()) < 1e-3
         else:
-            done = t >= self._t_end + self._delay and len(self.segments) == len(self.plan.segments)
+            done = t >= self._t_end + self._delay and self._seg == self._n_segments
         return StepOutput(
             tau=tau, done=bool(done), qp_status=status, poi=poi_info, values={"t_ref": self.t_ref}
         )
@@ -427,6 +428,7 @@ class QPTrackingController:
         self._ref_p, self._ref_R = p, R
         self._ref_len = len(t)
         self._t_end = float(plan.t[-1])
+        self._n_segments = len(plan.segments)
         ends = np.array([seg.t1 for seg in plan.segments])
         self._rest_at_end = (
             np.abs(plan.sample(ends)[1]).max(axis=1) < 1e-9 if ends.size else np.zeros(0, bool)
@@ -586,7 +588,9 @@ class QPTrackingController:
             b = self._info[i]
             frame = FrameData(fid, J, None, None, None)
             self._host_pois.append(PoiData(poi, frame, v=b[:3], u=b[7:10], y=b[10:]))
-        self._host_rows = list(zip(self._host_pois, self._info, strict=True))
+        self._host_rows = [
+            (p.poi.name, p, b) for p, b in zip(self._host_pois, self._info, strict=True)
+        ]
         outputs = [
             ("H", qp.H),
             ("g", qp.g),
@@ -648,36 +652,32 @@ class QPTrackingController:
         build()
         self._state[:] = self._state_out
         info: dict[str, dict[str, Any]] = {}
-        for poi, b in self._host_rows:
+        for name, poi, b in self._host_rows:
             m_u, v_safe, active = b[3:6].tolist()
-            poi.m_u, poi.active = m_u, active
-            if not active:
-                info[poi.poi.name] = {"v": b[:3].copy(), "m_u": np.nan, "v_safe": np.inf}
+            if active:
+                info[name] = {"v": b[:3].copy(), "m_u": m_u, "v_safe": v_safe}
             else:
-                info[poi.poi.name] = {"v": b[:3].copy(), "m_u": m_u, "v_safe": v_safe}
+                info[name] = {"v": b[:3].copy(), "m_u": np.nan, "v_safe": np.inf}
+            poi.m_u, poi.active = m_u, active
         for task in self._host_tasks:
             task.host_cost(q, self._host_pois, self._qp.g)
         return self._qp, info
 
-    def _solve_checked(self, problem: QPProblem) -> tuple[QPSolution, np.ndarray | None]:
+    def _solve_checked(self, problem: QPProblem) -> tuple[int, np.ndarray | None]:
         """Solve with proxsuite and check the solution in compiled C (the residuals of
-        :meth:`QPProblem.residuals`, τ = M q̈ + h finite and within its limits); (solution,
-        τ) or (solution, None) when either check fails. The check also records the step
-        for the observer."""
+        :meth:`QPProblem.residuals`, τ = M q̈ + h finite and within its limits); (status, τ),
+        τ None when the solver or either check fails. The check also records the step for
+        the observer."""
         solver = self.solver
-        assert isinstance(solver, ProxQPSolver)  # the caller's condition
         status = solver.solve_status(problem)
         if solver.qp is not self._check_qp:  # first solve or a cold restart: a new result
             self._check_qp = solver.qp
-            self._check_x = solver.qp.results.x
-            self._ccheck.bind_in("x", self._check_x)
+            self._ccheck.bind_in("x", solver.qp.results.x)
         self._ccheck()
         r, tau_ok = self._check_out.tolist()
-        sol = QPSolution(x=self._check_x, status=status, iterations=0, residual=r)
         if status != SOLVED or r > FEASIBILITY_TOL or not tau_ok:
-            sol.x = np.array(self._check_x)
-            return sol, None
-        return sol, self._tau_buf.copy()
+            return status, None
+        return status, self._tau_buf.copy()
 
     def _tau(self, sol: QPSolution) -> np.ndarray | None:
         """τ = M q̈ + h, or None when it is not finite or exceeds the torque limits."""
@@ -802,24 +802,18 @@ class QPTrackingController:
         the plan rests, the reference waits (at rest, on the waypoint) until the task frame
         has arrived within ``arrive_tol``, as a cell controller waits for "in position";
         where the plan does not rest it goes on (a moving reference cannot wait)."""
-        segs = self.plan.segments
         t_ref = t - self._delay
-        if self._seg < len(segs):
-            s = segs[self._seg]
-            if t_ref > s.t1 and self._rest_at_end[self._seg]:
-                self._delay = t - s.t1
-                t_ref = s.t1
+        if t_ref > self._seg_t1 and self._rest_at_end[self._seg]:  # inf after the last
+            self._delay = t - self._seg_t1
+            t_ref = self._seg_t1
         return t_ref
 
     def _bookkeeping(self, t: float, q: np.ndarray) -> None:
         """A segment ends once its planned end time has passed and the task frame is within
         ``arrive_tol`` of the segment's end waypoint (honest: not copied from the plan)."""
-        segs = self.plan.segments
-        if self._seg >= len(segs):
+        if self.t_ref < self._seg_t1:  # also after the last segment (inf)
             return
-        s = segs[self._seg]
-        if self.t_ref < s.t1:
-            return
+        s = self.plan.segments[self._seg]
         p = self.data.oMf[self.fid].translation
         if np.linalg.norm(p - self.waypoints[s.end].translation) <= self.arrive_tol:
             self.segments.append(
@@ -827,3 +821,9 @@ class QPTrackingController:
             )
             self._seg_t0 = t
             self._seg += 1
+            self._seg_t1 = self._segment_end(self._seg)
+
+    def _segment_end(self, i: int) -> float:
+        """The planned end time [s] of segment i (inf past the last one)."""
+        segs = self.plan.segments
+        return float(segs[i].t1) if i < len(segs) else np.inf

@@ -133,6 +133,9 @@ class ProxQPSolver:
         self.dims = (n, n_eq, n_in)
         self.eps_abs, self.max_iter = eps_abs, max_iter
         self.qp = self._new_qp()
+        # the solver's result info, read in place after each solve (proxsuite returns a
+        # reference to its member; a new one with every new solver object)
+        self._info = self.qp.results.info
         self._initialised = False
         self.cold_restarts = 0
 
@@ -181,7 +184,7 @@ class ProxQPSolver:
         else:
             qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, False)  # the preconditioner kept
             qp.solve()
-        out = qp.results.info.status
+        out = self._info.status
         if out == _PROX_SOLVED:  # the common case, without a dictionary look-up
             return SOLVED
         status = _PROX_STATUS.get(out, NOT_RUN)
@@ -192,6 +195,7 @@ class ProxQPSolver:
             # can stall the same way)
             self.cold_restarts += 1
             self.qp = qp = self._new_qp()
+            self._info = qp.results.info
             qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
             qp.solve()
             qp.settings.initial_guess = (
