@@ -33,9 +33,13 @@ def _cache_dir() -> str:
         return d
 
 
-def compile_library(functions: list[ca.Function], flags: tuple[str, ...] = ("-O1",)) -> str:
+def compile_library(
+    functions: list[ca.Function], flags: tuple[str, ...] = ("-O1",), extra_c: str = ""
+) -> str:
     """Path of a shared library with the C of ``functions`` compiled by the system's compiler
-    (``$CC``, else ``cc``), cached by the hash of the source and the flags.
+    (``$CC``, else ``cc``), cached by the hash of the source and the flags. ``extra_c`` is C
+    appended to CasADi's (it may use CasADi's ``casadi_real``, ``casadi_int`` and
+    ``CASADI_SYMBOL_EXPORT``).
 
     Raises:
         SafemotionError: No C compiler, or the compilation failed.
@@ -47,6 +51,9 @@ def compile_library(functions: list[ca.Function], flags: tuple[str, ...] = ("-O1
         for f in functions:
             cg.add(f)
         cg.generate(tmp + os.sep)
+        if extra_c:
+            with open(src, "a") as fh:
+                fh.write("\n" + extra_c)
         with open(src, "rb") as fh:
             digest = hashlib.sha256(fh.read() + " ".join(flags).encode()).hexdigest()[:20]
         lib = os.path.join(_cache_dir(), f"{name}_{digest}.so")

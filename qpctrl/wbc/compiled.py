@@ -58,10 +58,32 @@ if TYPE_CHECKING:
 _P = ctypes.c_void_p
 
 
+# a one-argument entry point per function, ``<name>_call(&context)``: ctypes converts one
+# pointer per call instead of five arguments (most of the call's cost). The context holds one
+# controller's pointers (the controllers of the same code share a library).
+_CALL_TYPE = """typedef struct {
+  const casadi_real** arg; casadi_real** res; casadi_int* iw; casadi_real* w;
+} safemotion_call_t;
+"""
+_CALL_FN = """CASADI_SYMBOL_EXPORT int {name}_call(const safemotion_call_t* c) {{
+  return {name}(c->arg, c->res, c->iw, c->w, 0);
+}}
+"""
+
+
+class _CallContext(ctypes.Structure):
+    """``safemotion_call_t``: the four pointer arguments of a CasADi function."""
+
+    _fields_ = [("arg", ctypes.c_void_p), ("res", ctypes.c_void_p)]
+    _fields_ += [("iw", ctypes.c_void_p), ("w", ctypes.c_void_p)]
+
+
 def _compile(functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",)) -> ctypes.PyDLL:
-    """The functions as one shared library (``safemotion.codegen``), loaded with ctypes."""
+    """The functions and their entry points ``<name>_call`` as one shared library
+    (``safemotion.codegen``), loaded with ctypes."""
+    extra = _CALL_TYPE + "".join(_CALL_FN.format(name=f.name()) for f in functions)
     # PyDLL: the call keeps the GIL (no release/re-acquire around a microsecond function)
-    return ctypes.PyDLL(compile_library(functions, flags))
+    return ctypes.PyDLL(compile_library(functions, flags, extra))
 
 
 class CFunction:
@@ -71,22 +93,18 @@ class CFunction:
 
     def __init__(self, lib: ctypes.PyDLL, f: ca.Function):
         self.f = f
-        self._fn = getattr(lib, f.name())
+        self._fn = getattr(lib, f.name() + "_call")
         self._fn.restype = ctypes.c_int
         self.arg = (_P * max(f.n_in(), 1))()
         self.res = (_P * max(f.n_out(), 1))()
         self._iw = (ctypes.c_longlong * max(f.sz_iw(), 1))()
         self._w = (ctypes.c_double * max(f.sz_w(), 1))()
         self._keep: dict[tuple[str, int], Any] = {}
-        # the call's arguments as ctypes objects made once (no conversion per call):
-        # f(const double** arg, double** res, casadi_int* iw, double* w, int mem)
-        self._args = (
-            ctypes.byref(self.arg),
-            ctypes.byref(self.res),
-            ctypes.byref(self._iw),
-            ctypes.byref(self._w),
-            ctypes.c_int(0),
+        # f(arg, res, iw, w, 0) through <name>_call(&context): the context made once
+        self._context = _CallContext(
+            *map(ctypes.addressof, (self.arg, self.res, self._iw, self._w))
         )
+        self._context_ref = ctypes.byref(self._context)
         self.index_in = {f.name_in(i): i for i in range(f.n_in())}
         self.index_out = {f.name_out(i): i for i in range(f.n_out())}
 
@@ -116,7 +134,7 @@ class CFunction:
         return int(self.arg[self.index_in[name]] or 0)
 
     def __call__(self) -> None:
-        if self._fn(*self._args):
+        if self._fn(self._context_ref):
             raise SafemotionError(f"{self.f.name()} failed")
 
 

@@ -314,6 +314,7 @@ class QPTrackingController:
         self._c_prev = self._prev[n + n * n :]
         self._flags = np.zeros(2)  # [observer on, integrate]
         self._s = np.zeros(2 * n)  # the state [q, q̇]
+        self._s_q, self._s_qd = self._s[:n], self._s[n:]
         self._tabulate_reference()
         self.h = np.zeros(n)
         self.M = self.data.M  # a view of fixed address (pinocchio writes it in place)
@@ -410,9 +411,8 @@ class QPTrackingController:
             done = float(np.abs(qd).max()) < 1e-3
         else:
             done = t >= self._t_end + self._delay and self._seg == self._n_segments
-        return StepOutput(
-            tau=tau, done=bool(done), qp_status=status, poi=poi_info, values={"t_ref": self.t_ref}
-        )
+        # positional (tau, done, qp_status, poi, values): cheaper than keywords at 1 kHz
+        return StepOutput(tau, bool(done), status, poi_info, {"t_ref": self.t_ref})
 
     def _tabulate_reference(self) -> None:
         """Sample the plan on the control grid once (exact at the grid times under the plan's
@@ -438,7 +438,14 @@ class QPTrackingController:
         assert self._ref_table.shape[1] == self.layout.ref_width
 
     def _ref_index(self, t: float) -> int:
-        return min(int(round(t / self.dt)), self._ref_len - 1)
+        """The reference table's row nearest to plan time ``t`` ≥ 0 [s] (ties to even, as
+        ``round``; the last row past the plan's end)."""
+        x = t / self.dt
+        k = int(x)
+        frac = x - k  # exact
+        if frac > 0.5 or (frac == 0.5 and k & 1):
+            k += 1
+        return k if k < self._ref_len else self._ref_len - 1
 
     def reference_pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Task-frame reference position (3,) and rotation (3, 3) at time t."""
@@ -588,8 +595,9 @@ class QPTrackingController:
             b = self._info[i]
             frame = FrameData(fid, J, None, None, None)
             self._host_pois.append(PoiData(poi, frame, v=b[:3], u=b[7:10], y=b[10:]))
+        # per POI: its name, its beliefs and views of its info row (v; m_u, v_safe, active)
         self._host_rows = [
-            (p.poi.name, p, b) for p, b in zip(self._host_pois, self._info, strict=True)
+            (p.poi.name, p, b[:3], b[3:6]) for p, b in zip(self._host_pois, self._info, strict=True)
         ]
         outputs = [
             ("H", qp.H),
@@ -638,26 +646,25 @@ class QPTrackingController:
     ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
         """:meth:`build` with the arithmetic in compiled C (``qpctrl.wbc.compiled``), then
         the tasks' host parts."""
-        model, data, n = self.model, self.data, self._n
+        model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacements(model, data)
-        s_ = self._s
-        s_[:n] = q
-        s_[n:] = qd
+        self._s_q[...] = q  # views of fixed address (``[...]``: no view made per step)
+        self._s_qd[...] = qd
         build = self._cbuild
         build.arg[self._ref_arg] = self._ref_base + k * self._ref_stride
         flags = self._flags
         flags[0] = self._has_prev and self._observing
         flags[1] = not self.stopped
         build()
-        self._state[:] = self._state_out
+        self._state[...] = self._state_out
         info: dict[str, dict[str, Any]] = {}
-        for name, poi, b in self._host_rows:
-            m_u, v_safe, active = b[3:6].tolist()
+        for name, poi, v, scalars in self._host_rows:
+            m_u, v_safe, active = scalars.tolist()
             if active:
-                info[name] = {"v": b[:3].copy(), "m_u": m_u, "v_safe": v_safe}
+                info[name] = {"v": v.copy(), "m_u": m_u, "v_safe": v_safe}
             else:
-                info[name] = {"v": b[:3].copy(), "m_u": np.nan, "v_safe": np.inf}
+                info[name] = {"v": v.copy(), "m_u": np.nan, "v_safe": np.inf}
             poi.m_u, poi.active = m_u, active
         for task in self._host_tasks:
             task.host_cost(q, self._host_pois, self._qp.g)
