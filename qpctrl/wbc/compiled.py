@@ -78,7 +78,9 @@ class _CallContext(ctypes.Structure):
     _fields_ += [("iw", ctypes.c_void_p), ("w", ctypes.c_void_p)]
 
 
-def _compile(functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",)) -> ctypes.PyDLL:
+def compile_functions(
+    functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",)
+) -> ctypes.PyDLL:
     """The functions and their entry points ``<name>_call`` as one shared library
     (``safemotion.codegen``), loaded with ctypes."""
     extra = _CALL_TYPE + "".join(_CALL_FN.format(name=f.name()) for f in functions)
@@ -315,5 +317,5 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
 def compile_controller(ctrl: QPTrackingController) -> tuple[CFunction, CFunction]:
     """The controller's compiled build and check functions (unbound)."""
     build, check = build_functions(ctrl)
-    lib = _compile([build, check])
+    lib = compile_functions([build, check])
     return CFunction(lib, build), CFunction(lib, check)

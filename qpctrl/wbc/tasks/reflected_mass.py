@@ -4,16 +4,60 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from qpctrl.wbc.step import Cost, Ops, PoiData, StepData
+from qpctrl.wbc.step import CASADI, Cost, Ops, PoiData, StepData
 from qpctrl.wbc.tasks.base import Task
 from safemotion.model import LWA
 from safemotion.reflected_mass import ReflectedMass
 
 if TYPE_CHECKING:
     from qpctrl.wbc.controller import QPTrackingController
+
+
+def _gradient_function(n: int) -> ca.Function:
+    """∇_q m_u (n,) from the terms of :meth:`ReflectedMassTask.gradient`: u (3,), the frame's
+    velocity derivative ∂v/∂q (6, n), its Jacobian J (6, n), y = M⁻¹ Jvᵀ u (n,), m_u and
+    ∂(M y)/∂q (n, n)."""
+    SX = ca.SX
+    u, dv, J, y = SX.sym("u", 3), SX.sym("dv", 6, n), SX.sym("J", 6, n), SX.sym("y", n)
+    m_u, dtau = SX.sym("m_u"), SX.sym("dtau", n, n)
+    # uᵀ ∂(Jv y)/∂q plus the frame origin's own motion, (u × ω)ᵀ Jv, ω = Jω y (kernel)
+    dA = 2.0 * (dv[:3, :].T @ u + J[:3, :].T @ CASADI.cross(u, J[3:, :] @ y)) - dtau.T @ y
+    names = ["u", "dv", "J", "y", "m_u", "dtau"]
+    return ca.Function(
+        f"wbc_mass_gradient_{n}", [u, dv, J, y, m_u, dtau], [dA * (-m_u * m_u)], names, ["grad"]
+    )
+
+
+class _GradientKernel:
+    """:func:`_gradient_function` as compiled C (``qpctrl.wbc.compiled``): six small products
+    that numpy's matmul would dispatch one by one. An argument is bound anew only when it is
+    another array than the last call's (checked for dtype, size and column-major memory)."""
+
+    def __init__(self, n: int) -> None:
+        from qpctrl.wbc.compiled import CFunction, compile_functions
+
+        f = _gradient_function(n)
+        self.fn = CFunction(compile_functions([f]), f)
+        self._m = np.zeros(1)
+        self._out = np.zeros(n)
+        self.fn.bind_in("m_u", self._m)
+        self.fn.bind_out("grad", self._out)
+        self._bound: dict[str, np.ndarray] = {}
+
+    def __call__(self, **arrays: np.ndarray) -> np.ndarray:
+        m_u = arrays.pop("m_u")
+        for name, a in arrays.items():
+            a = np.asfortranarray(a)  # the same array when it is column-major already
+            if self._bound.get(name) is not a:
+                self.fn.bind_in(name, a)
+                self._bound[name] = a
+        self._m[0] = m_u
+        self.fn()
+        return self._out.copy()
 
 
 class ReflectedMassTask(Task):
@@ -39,6 +83,7 @@ class ReflectedMassTask(Task):
         super().__init__(weight)
         self.k, self.period, self.rm, self.fast = k, period, rm, fast
         self._zero = np.zeros(rm.model.nv)
+        self._kernel = _GradientKernel(rm.model.nv) if fast else None
         self.reset()
 
     @classmethod
@@ -96,11 +141,8 @@ class ReflectedMassTask(Task):
         dtau_dq = pin.computeRNEADerivatives(rm_model, rm_data, q, zero, y)[0]
         pin.computeForwardKinematicsDerivatives(rm_model, rm_data, q, y, zero)
         dv_dq = pin.getFrameVelocityDerivatives(rm_model, rm_data, fid, LWA)[0]
-        # uᵀ ∂(Jv y)/∂q plus the frame origin's own motion, (u × ω)ᵀ Jv (kernel docstring)
-        dA = u @ dv_dq[:3]
-        dA += (pin.skew(u) @ (J[3:] @ y)) @ J[:3]
-        dA *= 2.0
-        dA -= y @ dtau_dq
-        grad = dA * (-m_u * m_u)
+        assert self._kernel is not None  # fast
+        # the products in compiled C (_gradient_function)
+        grad = self._kernel(u=u, dv=dv_dq, J=J, y=y, m_u=m_u, dtau=dtau_dq)
         self._cache[fid] = grad
         return grad
