@@ -515,3 +515,23 @@ def test_a_declared_payload_keeps_a_heavier_robot_safe_and_an_excess_stops_it() 
     assert np.all(log.q >= lim.q_min) and np.all(log.q <= lim.q_max)
     assert np.abs(log.qd[-1]).max() < 1e-3  # at rest
     assert not evaluate(heavy, log).finished
+
+
+def test_reference_row_is_the_nearest_grid_time(scenario: Scenario) -> None:
+    """The reference row of plan time t is round(t / dt) (ties to even) and the last row past
+    the plan's end: at grid times, half-steps (exact ties) and random times."""
+    plan = _plan(scenario, 0.6)
+    ctrl = QPTrackingController(
+        scenario.robot, plan, scenario.task_frame, scenario.pois, scenario.waypoints, dt=0.5e-3
+    )
+    last = ctrl._ref_len - 1
+    rng = np.random.default_rng(11)
+    grid = np.arange(0, last + 40) * ctrl.dt
+    ties = (np.arange(0, 40) + 0.5) * 2.0**-11  # exact halves of a binary step
+    times = [*grid, *(grid + 0.5 * ctrl.dt), *rng.uniform(0.0, 1.0, 2000)]
+    for t in times:
+        assert ctrl._ref_index(float(t)) == min(round(float(t) / ctrl.dt), last)
+    ctrl.dt = 2.0**-11  # a binary step: t / dt is exactly k + 1/2 at the ties
+    for t in ties:
+        assert float(t) / ctrl.dt % 1.0 == 0.5
+        assert ctrl._ref_index(float(t)) == min(round(float(t) / ctrl.dt), last)
