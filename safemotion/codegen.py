@@ -226,11 +226,13 @@ def compile_libraries(
     groups: Sequence[Sequence[ca.Function]],
     flags: tuple[str, ...] = FLAGS,
     workers: int | None = None,
+    extra_c: Sequence[str] | None = None,
 ) -> list[str]:
     """Paths of shared libraries, one per group of functions, each with the C of its group
     compiled by the system's compiler (``$CC``, else ``cc``), cached by the hash of the
     source and the flags; the missing ones are compiled in parallel (``workers`` compilers,
-    default one per core).
+    default one per core). ``extra_c[k]`` is C appended to group k's (it may use CasADi's
+    ``casadi_real``, ``casadi_int`` and ``CASADI_SYMBOL_EXPORT``).
 
     Raises:
         SafemotionError: No C compiler, or a compilation failed.
@@ -247,6 +249,9 @@ def compile_libraries(
             for f in functions:
                 cg.add(f)
             cg.generate(folder + os.sep)
+            if extra_c and extra_c[k]:
+                with open(src, "a") as fh:
+                    fh.write("\n" + extra_c[k])
             with open(src, "rb") as fh:
                 code = fh.read()
             digest = hashlib.sha256(code + " ".join(flags).encode()).hexdigest()[:20]
@@ -260,9 +265,12 @@ def compile_libraries(
     return paths
 
 
-def compile_library(functions: list[ca.Function], flags: tuple[str, ...] = FLAGS) -> str:
-    """Path of one shared library with the C of ``functions`` (:func:`compile_libraries`)."""
-    return compile_libraries([functions], flags)[0]
+def compile_library(
+    functions: list[ca.Function], flags: tuple[str, ...] = FLAGS, extra_c: str = ""
+) -> str:
+    """Path of one shared library with the C of ``functions`` and ``extra_c`` appended
+    (:func:`compile_libraries`)."""
+    return compile_libraries([functions], flags, extra_c=[extra_c])[0]
 
 
 def compile_functions(

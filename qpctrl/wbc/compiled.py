@@ -44,6 +44,7 @@ from qpctrl.wbc.step import (
     PoiData,
     Rows,
     StepData,
+    monitor_terms,
     observe,
     poi_direction,
     poi_safe_speed,
@@ -57,10 +58,34 @@ if TYPE_CHECKING:
 _P = ctypes.c_void_p
 
 
-def _compile(functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",)) -> ctypes.PyDLL:
-    """The functions as one shared library (``safemotion.codegen``), loaded with ctypes."""
+# a one-argument entry point per function, ``<name>_call(&context)``: ctypes converts one
+# pointer per call instead of five arguments (most of the call's cost). The context holds one
+# controller's pointers (the controllers of the same code share a library).
+_CALL_TYPE = """typedef struct {
+  const casadi_real** arg; casadi_real** res; casadi_int* iw; casadi_real* w;
+} safemotion_call_t;
+"""
+_CALL_FN = """CASADI_SYMBOL_EXPORT int {name}_call(const safemotion_call_t* c) {{
+  return {name}(c->arg, c->res, c->iw, c->w, 0);
+}}
+"""
+
+
+class _CallContext(ctypes.Structure):
+    """``safemotion_call_t``: the four pointer arguments of a CasADi function."""
+
+    _fields_ = [("arg", ctypes.c_void_p), ("res", ctypes.c_void_p)]
+    _fields_ += [("iw", ctypes.c_void_p), ("w", ctypes.c_void_p)]
+
+
+def compile_functions(
+    functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",)
+) -> ctypes.PyDLL:
+    """The functions and their entry points ``<name>_call`` as one shared library
+    (``safemotion.codegen``), loaded with ctypes."""
+    extra = _CALL_TYPE + "".join(_CALL_FN.format(name=f.name()) for f in functions)
     # PyDLL: the call keeps the GIL (no release/re-acquire around a microsecond function)
-    return ctypes.PyDLL(compile_library(functions, flags))
+    return ctypes.PyDLL(compile_library(functions, flags, extra))
 
 
 class CFunction:
@@ -70,20 +95,18 @@ class CFunction:
 
     def __init__(self, lib: ctypes.PyDLL, f: ca.Function):
         self.f = f
-        self._fn = getattr(lib, f.name())
-        self._fn.argtypes = [_P, _P, _P, _P, ctypes.c_int]
+        self._fn = getattr(lib, f.name() + "_call")
         self._fn.restype = ctypes.c_int
         self.arg = (_P * max(f.n_in(), 1))()
         self.res = (_P * max(f.n_out(), 1))()
         self._iw = (ctypes.c_longlong * max(f.sz_iw(), 1))()
         self._w = (ctypes.c_double * max(f.sz_w(), 1))()
         self._keep: dict[tuple[str, int], Any] = {}
-        self._ptrs = (
-            ctypes.addressof(self.arg),
-            ctypes.addressof(self.res),
-            ctypes.addressof(self._iw),
-            ctypes.addressof(self._w),
+        # f(arg, res, iw, w, 0) through <name>_call(&context): the context made once
+        self._context = _CallContext(
+            *map(ctypes.addressof, (self.arg, self.res, self._iw, self._w))
         )
+        self._context_ref = ctypes.byref(self._context)
         self.index_in = {f.name_in(i): i for i in range(f.n_in())}
         self.index_out = {f.name_out(i): i for i in range(f.n_out())}
 
@@ -113,7 +136,7 @@ class CFunction:
         return int(self.arg[self.index_in[name]] or 0)
 
     def __call__(self) -> None:
-        if self._fn(*self._ptrs, 0):
+        if self._fn(self._context_ref):
             raise SafemotionError(f"{self.f.name()} failed")
 
 
@@ -247,6 +270,9 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
     outputs["u"] = ca.vertcat(*[r.up for r in ineq]) if ineq else SX.zeros(0, 1)
     outputs["h"] = d.h
     outputs["state_out"] = ca.vertcat(*state_out)
+    outputs["monitor"] = monitor_terms(
+        frames[ctrl.fid].J, d_hat, ctrl.model.gravity.linear, ctrl._overload_at, CASADI
+    )
     info = [ca.vertcat(p.v, p.m_u, p.v_safe, p.active, p.speed, p.u, p.y) for p in d.pois]
     outputs["info"] = ca.vertcat(*info) if info else SX.zeros(0, 1)
     for i, poi in enumerate(d.pois):
@@ -291,5 +317,5 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
 def compile_controller(ctrl: QPTrackingController) -> tuple[CFunction, CFunction]:
     """The controller's compiled build and check functions (unbound)."""
     build, check = build_functions(ctrl)
-    lib = _compile([build, check])
+    lib = compile_functions([build, check])
     return CFunction(lib, build), CFunction(lib, check)

@@ -74,6 +74,7 @@ from qpctrl.wbc.step import (
     PlanSamples,
     PoiData,
     StepData,
+    monitor_terms,
     observe,
     poi_direction,
     poi_safe_speed,
@@ -157,6 +158,16 @@ class WBCGains:
     grazing_cos: float = 0.05  # faces within ~3° outside their exposure cone count as exposed
     safety_margin: float = 0.995  # v ≤ margin · v_safe in the QP row (absorbs the
     # linearisation: direction and reflected mass change within the step)
+
+
+def _hold_steps(hold: float, dt: float) -> int:
+    """The least number of steps k ≥ 1 with k · dt ≥ ``hold`` [s] (0 when ``hold`` ≤ 0)."""
+    if hold <= 0:
+        return 0
+    k = max(1, int(np.ceil(hold / dt)) - 2)
+    while k * dt < hold:
+        k += 1
+    return k
 
 
 @dataclass
@@ -247,6 +258,7 @@ class QPTrackingController:
         self._poi_fids = [r.frame_id(p.frame) for p in self.pois]
         frames = [f for t in self.tasks for f in t.frames]
         frames += [f for c in self.constraints for f in c.frames]
+        frames.append(self.fid)  # the load monitor reads the task frame's Jacobian
         lim = self.lim = r.limits
         self._tau_tol = lim.tau_max * (1 + 1e-6)
         self.layout = Layout(
@@ -264,6 +276,13 @@ class QPTrackingController:
             grazing_cos=g_.grazing_cos,
         )
         self._overload_at = self.layout.observer_limit * (1.0 - 1e-9)  # d̂ clipped at its cap
+        # the monitors' constants: a hold time as the number of consecutive steps k with
+        # k dt ≥ the time (0: the monitor is off)
+        self._observing = g_.observer_time_constant > 0
+        self._overload_hold = _hold_steps(g_.overload_time, self.dt)
+        self._load_hold = _hold_steps(g_.load_time, self.dt)
+        self._load_margin = float(g_.load_margin)
+        self._monitor = np.zeros(2)  # this step's [m̂, capped] (qpctrl.wbc.step.monitor_terms)
         if self.qp_solver not in QP_SOLVERS:
             raise QPError(f"unknown QP solver {self.qp_solver!r}; valid: {', '.join(QP_SOLVERS)}")
         self.solver = make_solver(self.qp_solver, n, n_eq, m_in)
@@ -275,7 +294,7 @@ class QPTrackingController:
         self.backup_solves = 0
         # the QP of the step, written in place by ``build`` (copy it to keep one)
         self._qp = QPProblem(
-            H=np.zeros((n, n)),
+            H=np.zeros((n, n), order="F"),  # column-major: proxsuite takes it without a copy
             g=np.zeros(n),
             A=np.zeros((n_eq, n), order="F"),
             b=np.zeros(n_eq),
@@ -295,6 +314,7 @@ class QPTrackingController:
         self._c_prev = self._prev[n + n * n :]
         self._flags = np.zeros(2)  # [observer on, integrate]
         self._s = np.zeros(2 * n)  # the state [q, q̇]
+        self._s_q, self._s_qd = self._s[:n], self._s[n:]
         self._tabulate_reference()
         self.h = np.zeros(n)
         self.M = self.data.M  # a view of fixed address (pinocchio writes it in place)
@@ -323,6 +343,7 @@ class QPTrackingController:
         self.load_estimate = 0.0  # [kg] the excess load at the task frame d̂ reads (last step)
         self._seg = 0
         self._seg_t0 = self.plan.segments[0].t0 if self.plan.segments else 0.0
+        self._seg_t1 = self._segment_end(0)  # the current segment's planned end [s]
         self.segments = []
         self.events = []
         self._state[:] = 0.0  # d̂ and the tasks' memories
@@ -356,13 +377,13 @@ class QPTrackingController:
             tau, status = self.safe_stop(t, q, qd, problem)
         else:
             if self._fast_check:
-                sol, tau = self._solve_checked(problem)
-                recorded = tau is not None
+                status, tau = self._solve_checked(problem)
+                recorded = ok = tau is not None
             else:
                 sol = self.solver.solve(problem)
                 tau = self._tau(sol)
-            status = sol.status
-            if not sol.ok or tau is None:
+                status, ok = sol.status, sol.ok and tau is not None
+            if not ok:
                 # relaxation order, fixed: the solver (proxsuite: warm start, then from
                 # scratch inside ProxQPSolver) -> the active-set backup daqp -> safe stop; every
                 # candidate passes the same independent residual and torque checks
@@ -389,10 +410,9 @@ class QPTrackingController:
         if self.stopped:
             done = float(np.abs(qd).max()) < 1e-3
         else:
-            done = t >= self._t_end + self._delay and len(self.segments) == len(self.plan.segments)
-        return StepOutput(
-            tau=tau, done=bool(done), qp_status=status, poi=poi_info, values={"t_ref": self.t_ref}
-        )
+            done = t >= self._t_end + self._delay and self._seg == self._n_segments
+        # positional (tau, done, qp_status, poi, values): cheaper than keywords at 1 kHz
+        return StepOutput(tau, bool(done), status, poi_info, {"t_ref": self.t_ref})
 
     def _tabulate_reference(self) -> None:
         """Sample the plan on the control grid once (exact at the grid times under the plan's
@@ -408,6 +428,7 @@ class QPTrackingController:
         self._ref_p, self._ref_R = p, R
         self._ref_len = len(t)
         self._t_end = float(plan.t[-1])
+        self._n_segments = len(plan.segments)
         ends = np.array([seg.t1 for seg in plan.segments])
         self._rest_at_end = (
             np.abs(plan.sample(ends)[1]).max(axis=1) < 1e-9 if ends.size else np.zeros(0, bool)
@@ -417,7 +438,14 @@ class QPTrackingController:
         assert self._ref_table.shape[1] == self.layout.ref_width
 
     def _ref_index(self, t: float) -> int:
-        return min(int(round(t / self.dt)), self._ref_len - 1)
+        """The reference table's row nearest to plan time ``t`` ≥ 0 [s] (ties to even, as
+        ``round``; the last row past the plan's end)."""
+        x = t / self.dt
+        k = int(x)
+        frac = x - k  # exact
+        if frac > 0.5 or (frac == 0.5 and k & 1):
+            k += 1
+        return k if k < self._ref_len else self._ref_len - 1
 
     def reference_pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Task-frame reference position (3,) and rotation (3, 3) at time t."""
@@ -526,6 +554,9 @@ class QPTrackingController:
                     qp.C[sl], qp.l[sl], qp.u[sl] = rows.C, rows.lo, rows.up
         for task in self._host_tasks:
             task.host_cost(q, d.pois, qp.g)
+        self._monitor[:] = monitor_terms(
+            d.frames[self.fid].J, self.d_hat, self.model.gravity.linear, self._overload_at, NUMPY
+        )
         info: dict[str, dict[str, Any]] = {}
         for poi in d.pois:
             info[poi.poi.name] = {"v": poi.v, "m_u": float(poi.m_u), "v_safe": poi.v_safe}
@@ -564,7 +595,10 @@ class QPTrackingController:
             b = self._info[i]
             frame = FrameData(fid, J, None, None, None)
             self._host_pois.append(PoiData(poi, frame, v=b[:3], u=b[7:10], y=b[10:]))
-        self._host_rows = list(zip(self._host_pois, self._info, strict=True))
+        # per POI: its name, its beliefs and views of its info row (v; m_u, v_safe, active)
+        self._host_rows = [
+            (p.poi.name, p, b[:3], b[3:6]) for p, b in zip(self._host_pois, self._info, strict=True)
+        ]
         outputs = [
             ("H", qp.H),
             ("g", qp.g),
@@ -575,6 +609,7 @@ class QPTrackingController:
             ("u", qp.u),
             ("h", self.h),
             ("state_out", self._state_out),
+            ("monitor", self._monitor),
             ("info", self._info.reshape(-1)),
         ]
         if self.layout.n_eq:
@@ -611,50 +646,45 @@ class QPTrackingController:
     ) -> tuple[QPProblem, dict[str, dict[str, Any]]]:
         """:meth:`build` with the arithmetic in compiled C (``qpctrl.wbc.compiled``), then
         the tasks' host parts."""
-        model, data, n = self.model, self.data, self._n
+        model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, qd)
         pin.updateFramePlacements(model, data)
-        s_ = self._s
-        s_[:n] = q
-        s_[n:] = qd
+        self._s_q[...] = q  # views of fixed address (``[...]``: no view made per step)
+        self._s_qd[...] = qd
         build = self._cbuild
         build.arg[self._ref_arg] = self._ref_base + k * self._ref_stride
         flags = self._flags
-        flags[0] = self._has_prev and self.gains.observer_time_constant > 0
+        flags[0] = self._has_prev and self._observing
         flags[1] = not self.stopped
         build()
-        self._state[:] = self._state_out
+        self._state[...] = self._state_out
         info: dict[str, dict[str, Any]] = {}
-        for poi, b in self._host_rows:
-            m_u, v_safe, active = b[3:6].tolist()
-            poi.m_u, poi.active = m_u, active
-            if not active:
-                info[poi.poi.name] = {"v": b[:3].copy(), "m_u": np.nan, "v_safe": np.inf}
+        for name, poi, v, scalars in self._host_rows:
+            m_u, v_safe, active = scalars.tolist()
+            if active:
+                info[name] = {"v": v.copy(), "m_u": m_u, "v_safe": v_safe}
             else:
-                info[poi.poi.name] = {"v": b[:3].copy(), "m_u": m_u, "v_safe": v_safe}
+                info[name] = {"v": v.copy(), "m_u": np.nan, "v_safe": np.inf}
+            poi.m_u, poi.active = m_u, active
         for task in self._host_tasks:
             task.host_cost(q, self._host_pois, self._qp.g)
         return self._qp, info
 
-    def _solve_checked(self, problem: QPProblem) -> tuple[QPSolution, np.ndarray | None]:
+    def _solve_checked(self, problem: QPProblem) -> tuple[int, np.ndarray | None]:
         """Solve with proxsuite and check the solution in compiled C (the residuals of
-        :meth:`QPProblem.residuals`, τ = M q̈ + h finite and within its limits); (solution,
-        τ) or (solution, None) when either check fails. The check also records the step
-        for the observer."""
+        :meth:`QPProblem.residuals`, τ = M q̈ + h finite and within its limits); (status, τ),
+        τ None when the solver or either check fails. The check also records the step for
+        the observer."""
         solver = self.solver
-        assert isinstance(solver, ProxQPSolver)  # the caller's condition
         status = solver.solve_status(problem)
         if solver.qp is not self._check_qp:  # first solve or a cold restart: a new result
             self._check_qp = solver.qp
-            self._check_x = solver.qp.results.x
-            self._ccheck.bind_in("x", self._check_x)
+            self._ccheck.bind_in("x", solver.qp.results.x)
         self._ccheck()
         r, tau_ok = self._check_out.tolist()
-        sol = QPSolution(x=self._check_x, status=status, iterations=0, residual=r)
         if status != SOLVED or r > FEASIBILITY_TOL or not tau_ok:
-            sol.x = np.array(self._check_x)
-            return sol, None
-        return sol, self._tau_buf.copy()
+            return status, None
+        return status, self._tau_buf.copy()
 
     def _tau(self, sol: QPSolution) -> np.ndarray | None:
         """τ = M q̈ + h, or None when it is not finite or exceeds the torque limits."""
@@ -727,17 +757,24 @@ class QPTrackingController:
     def _monitor_overload(self, t: float) -> None:
         """Safe stop when the disturbance estimate (this step's, written by :meth:`build`) has
         been at the observer's cap on some joint for ``overload_time``, or has read a load at
-        the task frame beyond the model's by more than ``load_margin`` for ``load_time``."""
-        if self.gains.observer_time_constant <= 0:
+        the task frame beyond the model's by more than ``load_margin`` for ``load_time``.
+
+        What it reads of d̂ (:func:`qpctrl.wbc.step.monitor_terms`: the excess load m̂ and
+        whether d̂ is at its cap) the build computed with the QP (in the compiled C where
+        compiled); the thresholds are step counts computed once."""
+        if not self._observing:
             return
-        self._monitor_load(t)
-        hold = self.gains.overload_time
-        if hold <= 0 or self.stopped:
+        m_hat, capped = self._monitor.tolist()
+        if self._load_hold:
+            self.load_estimate = m_hat
+            self._load_steps = self._load_steps + 1 if m_hat > self._load_margin else 0
+            if self._load_steps >= self._load_hold:
+                self._load_stop(t)
+        if not self._overload_hold or self.stopped:
             return
-        cap = self.layout.observer_limit
-        at_cap = np.abs(self.d_hat) >= self._overload_at
-        self._overload_steps = self._overload_steps + 1 if at_cap.any() else 0
-        if self._overload_steps * self.dt >= hold:
+        self._overload_steps = self._overload_steps + 1 if capped else 0
+        if self._overload_steps >= self._overload_hold:
+            cap = self.layout.observer_limit
             j = int(np.argmax(np.abs(self.d_hat) / cap))
             self.stopped = True
             self.events.append(
@@ -746,37 +783,25 @@ class QPTrackingController:
                     "kind": "overload",
                     "message": f"disturbance torque at the observer's cap on "
                     f"{self.robot.joint_names[j]} ({self.d_hat[j]:+.1f} N m) for "
-                    f"{1e3 * hold:.0f} ms: a load the controller cannot carry; safe stop, "
-                    "reference frozen",
+                    f"{1e3 * self.gains.overload_time:.0f} ms: a load the controller cannot "
+                    "carry; safe stop, reference frozen",
                 }
             )
 
-    def _monitor_load(self, t: float) -> None:
-        """The excess-load monitor (``WBCGains.load_margin``): a point mass m at the task
-        frame adds the torque −m Jᵥᵀ g that the model lacks, which the observer reads as
-        d̂ ≈ m Jᵥᵀ g; m̂ is its least-squares value along r = Jᵥᵀ g."""
+    def _load_stop(self, t: float) -> None:
+        """The excess-load monitor's stop (``WBCGains.load_margin``)."""
         hold = self.gains.load_time
-        if hold <= 0:
-            return
-        J = pin.getFrameJacobian(self.model, self.data, self.fid, LWA)[:3]
-        r = J.T @ self.model.gravity.linear
-        rr = float(r @ r)
-        self.load_estimate = float(r @ self.d_hat) / rr if rr > 1e-6 else 0.0
-        self._load_steps = (
-            self._load_steps + 1 if self.load_estimate > self.gains.load_margin else 0
+        self.stopped = True
+        self.events.append(
+            {
+                "time": t,
+                "kind": "overload",
+                "message": f"the load at {self.task_frame!r} reads {self.load_estimate:.1f} "
+                f"kg above the model's (task.payload_kg, the heaviest declared) for "
+                f"{1e3 * hold:.0f} ms: every reflected mass is larger than the safety rows "
+                "assume; safe stop, reference frozen",
+            }
         )
-        if self._load_steps * self.dt >= hold:
-            self.stopped = True
-            self.events.append(
-                {
-                    "time": t,
-                    "kind": "overload",
-                    "message": f"the load at {self.task_frame!r} reads {self.load_estimate:.1f} "
-                    f"kg above the model's (task.payload_kg, the heaviest declared) for "
-                    f"{1e3 * hold:.0f} ms: every reflected mass is larger than the safety rows "
-                    "assume; safe stop, reference frozen",
-                }
-            )
 
     # ----------------------------------------------------------- segments
     def _reference_time(self, t: float) -> float:
@@ -784,24 +809,18 @@ class QPTrackingController:
         the plan rests, the reference waits (at rest, on the waypoint) until the task frame
         has arrived within ``arrive_tol``, as a cell controller waits for "in position";
         where the plan does not rest it goes on (a moving reference cannot wait)."""
-        segs = self.plan.segments
         t_ref = t - self._delay
-        if self._seg < len(segs):
-            s = segs[self._seg]
-            if t_ref > s.t1 and self._rest_at_end[self._seg]:
-                self._delay = t - s.t1
-                t_ref = s.t1
+        if t_ref > self._seg_t1 and self._rest_at_end[self._seg]:  # inf after the last
+            self._delay = t - self._seg_t1
+            t_ref = self._seg_t1
         return t_ref
 
     def _bookkeeping(self, t: float, q: np.ndarray) -> None:
         """A segment ends once its planned end time has passed and the task frame is within
         ``arrive_tol`` of the segment's end waypoint (honest: not copied from the plan)."""
-        segs = self.plan.segments
-        if self._seg >= len(segs):
+        if self.t_ref < self._seg_t1:  # also after the last segment (inf)
             return
-        s = segs[self._seg]
-        if self.t_ref < s.t1:
-            return
+        s = self.plan.segments[self._seg]
         p = self.data.oMf[self.fid].translation
         if np.linalg.norm(p - self.waypoints[s.end].translation) <= self.arrive_tol:
             self.segments.append(
@@ -809,3 +828,9 @@ class QPTrackingController:
             )
             self._seg_t0 = t
             self._seg += 1
+            self._seg_t1 = self._segment_end(self._seg)
+
+    def _segment_end(self, i: int) -> float:
+        """The planned end time [s] of segment i (inf past the last one)."""
+        segs = self.plan.segments
+        return float(segs[i].t1) if i < len(segs) else np.inf

@@ -50,6 +50,7 @@ _PROX_STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_DUAL_INFEASIBLE: DUAL_INFEASIBLE,
     proxsuite.proxqp.QPSolverOutput.PROXQP_NOT_RUN: NOT_RUN,
 }
+_PROX_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 FEASIBILITY_TOL = 1e-6  # absolute constraint violation accepted on a solution [units of rows]
 
 
@@ -132,6 +133,9 @@ class ProxQPSolver:
         self.dims = (n, n_eq, n_in)
         self.eps_abs, self.max_iter = eps_abs, max_iter
         self.qp = self._new_qp()
+        # the solver's result info, read in place after each solve (proxsuite returns a
+        # reference to its member; a new one with every new solver object)
+        self._info = self.qp.results.info
         self._initialised = False
         self.cold_restarts = 0
 
@@ -178,9 +182,12 @@ class ProxQPSolver:
             )
             self._initialised = True
         else:
-            qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, update_preconditioner=False)
+            qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, False)  # the preconditioner kept
             qp.solve()
-        status = _PROX_STATUS.get(qp.results.info.status, NOT_RUN)
+        out = self._info.status
+        if out == _PROX_SOLVED:  # the common case, without a dictionary look-up
+            return SOLVED
+        status = _PROX_STATUS.get(out, NOT_RUN)
         if status != SOLVED:
             # a warm start from a different active set can stall (seen as max_iter at the
             # step where a safe-speed row becomes active): retry once from scratch
@@ -188,6 +195,7 @@ class ProxQPSolver:
             # can stall the same way)
             self.cold_restarts += 1
             self.qp = qp = self._new_qp()
+            self._info = qp.results.info
             qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
             qp.solve()
             qp.settings.initial_guess = (
