@@ -61,12 +61,17 @@ __all__ = [
 
 @dataclasses.dataclass(frozen=True)
 class Guess:
-    """An initial guess: node configurations (K, n), segment durations (S,), a label."""
+    """An initial guess: node configurations (K, n), segment durations (S,), a label; for a
+    solved motion also its node velocities (K, n), interval accelerations (K - 1, n) and
+    interval lengths (K - 1,), so that it is packed exactly (:meth:`TaskOcp.pack`)."""
 
     name: str
     q: np.ndarray
     durations: np.ndarray
     waypoint_q: dict[str, np.ndarray]
+    qd: np.ndarray | None = None
+    qdd: np.ndarray | None = None
+    h: np.ndarray | None = None
 
 
 def _critical_direction(scenario: Scenario, name: str, exposure: list[list[list[str]]]) -> Any:
@@ -259,16 +264,26 @@ def plan_on_grid(
     return np.vstack(q), np.vstack(qd), np.vstack(acc), durations, np.concatenate(h)
 
 
-def guess_from_plan(plan: Any, N: int, name: str, segments: slice = slice(None)) -> Guess:
+def guess_from_plan(
+    plan: Any, N: int, name: str, segments: slice = slice(None), exact: bool = False
+) -> Guess:
     """A Plan of the same task sampled at N equal time steps per segment
     (:func:`plan_on_grid`); ``segments``: only these of the plan's segments (a start of
-    :meth:`Scenario.segments_scenario`)."""
-    q, _, _, durations, _ = plan_on_grid(plan, N, segments)
+    :meth:`Scenario.segments_scenario`). ``exact``: the plan is a solved motion of this task
+    (the safe cycle starting its relaxations): it keeps its velocities, accelerations and,
+    where its knots divide N, its own intervals, so that the start is the plan itself (a
+    point that meets the dynamics), not positions to be re-timed."""
+    try:
+        q, qd, qdd, durations, h = plan_on_grid(plan, N, segments, on_knots=exact)
+    except PlannerError:  # knots that do not divide N: equal steps, still the plan's motion
+        q, qd, qdd, durations, h = plan_on_grid(plan, N, segments)
     wq: dict[str, np.ndarray] = {}
     for i, seg in enumerate(plan.segments[segments]):
         wq.setdefault(seg.start, q[i * N].copy())
         wq.setdefault(seg.end, q[(i + 1) * N].copy())
-    return Guess(name, q, durations, wq)
+    if not exact:
+        return Guess(name, q, durations, wq)
+    return Guess(name, q, durations, wq, qd=qd, qdd=qdd, h=h)
 
 
 def guess_from_blocks(scenario: Scenario, blocks: dict[int, Any], N: int, name: str) -> Guess:

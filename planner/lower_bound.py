@@ -185,7 +185,7 @@ def separated_bound(
     failed: list[str] = []
     for i, name in enumerate(scenario.segment_names()):
         sub = scenario.segment_scenario(i)
-        extra = [guess_from_plan(cycle, N, "cycle", slice(i, i + 1))] if cycle else []
+        extra = [guess_from_plan(cycle, N, "cycle", slice(i, i + 1), exact=True)] if cycle else []
         known = [float(cycle.segments[i].duration)] if cycle else []
         t0 = time.perf_counter()
         say(f"  [bound {part}] segment {name} {'with' if safety else 'without'} safety", verbose)

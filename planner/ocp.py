@@ -316,13 +316,11 @@ def exposure_table(scenario: Scenario, grazing_cos: float = 0.05) -> list[list[l
     return out
 
 
-#: Starts that are already a solved motion of the task (a plan, its restriction to a segment,
-#: or the same motion on a finer grid: ``from_plan``, ``cycle``) run IPOPT's adaptive barrier
-#: rule (:data:`WARM_IPOPT`): from the monotone rule's first barrier parameter the first
-#: iterations re-centre a point that lies on its bounds, and can leave it for a worse local
-#: optimum, so that a relaxation started from a feasible plan ended above that plan's time
-#: (then no bound of it). The adaptive rule takes the barrier from the point's own
-#: complementarity.
+#: Starts that are already a solved motion of the task (a plan, or its restriction to a
+#: segment, packed exactly: ``from_plan``, ``cycle``) run IPOPT's adaptive barrier rule
+#: (:data:`WARM_IPOPT`): they start at a point that meets the constraints, often on its
+#: bounds, and the adaptive rule takes the barrier from that point's own complementarity
+#: instead of re-centring it at the monotone rule's first barrier.
 WARM_STARTS = frozenset({"from_plan", "cycle"})
 WARM_IPOPT: dict[str, Any] = {"mu_strategy": "adaptive", "mu_init": 0.1}
 

@@ -175,6 +175,14 @@ def _solve_one(name: str, x0: np.ndarray) -> OcpResult:
     return _OCP.solve(x0, name)
 
 
+def _pack(ocp: TaskOcp, g: Guess) -> np.ndarray:
+    """The NLP's start of guess ``g``: a solved motion (velocities and accelerations given)
+    exactly, its interval lengths too on a free mesh; else its positions, re-timed."""
+    if g.qd is None:
+        return ocp.pack(g.q, g.durations)
+    return ocp.pack(g.q, g.durations, qd=g.qd, qdd=g.qdd, h=g.h if ocp.free_mesh else None)
+
+
 def _feasible(r: OcpResult) -> bool:
     return r.success and not r.worst_groups(1e-6)
 
@@ -312,11 +320,11 @@ def plan_ocp(
             [("waypoint pose", float("inf"))],
         ) from None
     if start_from is not None:
-        starts.append(guess_from_plan(start_from, opt.nodes_per_segment, "from_plan"))
+        starts.append(guess_from_plan(start_from, opt.nodes_per_segment, "from_plan", exact=True))
     starts.extend(extra_starts)
     if solved:
         starts.append(guess_from_blocks(scenario, solved, opt.nodes_per_segment, "blocks"))
-    x0s = [(g.name, ocp.pack(g.q, g.durations)) for g in starts]
+    x0s = [(g.name, _pack(ocp, g)) for g in starts]
     results = _solve_all(ocp, x0s, parallel)
     runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]
     feasible = [(name, r) for name, r in runs if _feasible(r)]
