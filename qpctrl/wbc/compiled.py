@@ -104,7 +104,7 @@ class CFunction:
         self._keep: dict[tuple[str, int], Any] = {}
         # f(arg, res, iw, w, 0) through <name>_call(&context): the context made once
         self._context = _CallContext(
-            *map(ctypes.addressof, (self.arg, self.res, self._iw, self._w))
+            *(ctypes.addressof(a) for a in (self.arg, self.res, self._iw, self._w))
         )
         self._context_ref = ctypes.byref(self._context)
         self.index_in = {f.name_in(i): i for i in range(f.n_in())}

@@ -48,7 +48,7 @@ class _GradientKernel:
         self.fn.bind_out("grad", self._out)
         self._bound: dict[str, np.ndarray] = {}
 
-    def __call__(self, **arrays: np.ndarray) -> np.ndarray:
+    def __call__(self, **arrays: Any) -> np.ndarray:
         m_u = arrays.pop("m_u")
         for name, a in arrays.items():
             a = np.asfortranarray(a)  # the same array when it is column-major already
