@@ -109,26 +109,31 @@ class CFunction:
         self._context_ref = ctypes.byref(self._context)
         self.index_in = {f.name_in(i): i for i in range(f.n_in())}
         self.index_out = {f.name_out(i): i for i in range(f.n_out())}
+        # sizes read once: a CasADi query from Python costs microseconds, and the host tasks
+        # bind fresh arrays while the controller runs
+        self._nnz_in = [int(f.nnz_in(i)) for i in range(f.n_in())]
+        self._nnz_out = [int(f.nnz_out(i)) for i in range(f.n_out())]
 
     def _check(self, a: np.ndarray, numel: int, name: str, writable: bool) -> None:
-        f = self.f.name()
         if a.dtype != np.float64 or a.size != numel:
-            raise SafemotionError(f"{f}.{name}: needs {numel} float64, got {a.dtype} {a.shape}")
+            raise SafemotionError(
+                f"{self.f.name()}.{name}: needs {numel} float64, got {a.dtype} {a.shape}"
+            )
         # column-major, as CasADi (a symmetric H reads the same either way)
         if not a.flags["F_CONTIGUOUS"] and not (name == "H" and a.flags["C_CONTIGUOUS"]):
-            raise SafemotionError(f"{f}.{name}: needs contiguous column-major memory")
+            raise SafemotionError(f"{self.f.name()}.{name}: needs contiguous column-major memory")
         if writable and not a.flags["WRITEABLE"]:
-            raise SafemotionError(f"{f}.{name}: needs writable memory")
+            raise SafemotionError(f"{self.f.name()}.{name}: needs writable memory")
 
     def bind_in(self, name: str, a: np.ndarray) -> None:
         i = self.index_in[name]
-        self._check(a, self.f.nnz_in(i), name, False)
+        self._check(a, self._nnz_in[i], name, False)
         self._keep[("in", i)] = a
         self.arg[i] = a.ctypes.data
 
     def bind_out(self, name: str, a: np.ndarray) -> None:
         i = self.index_out[name]
-        self._check(a, self.f.nnz_out(i), name, True)
+        self._check(a, self._nnz_out[i], name, True)
         self._keep[("out", i)] = a
         self.res[i] = a.ctypes.data
 
