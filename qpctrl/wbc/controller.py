@@ -43,7 +43,7 @@ The QP solver is proxsuite (warm-started, the fast path) or, by choice, daqp or 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -675,7 +675,7 @@ class QPTrackingController:
         :meth:`QPProblem.residuals`, τ = M q̈ + h finite and within its limits); (status, τ),
         τ None when the solver or either check fails. The check also records the step for
         the observer."""
-        solver = cast(ProxQPSolver, self.solver)  # _fast_check: proxsuite only
+        solver: ProxQPSolver = self.solver  # type: ignore[assignment]  # _fast_check: proxsuite
         status = solver.solve_status(problem)
         if solver.qp is not self._check_qp:  # first solve or a cold restart: a new result
             self._check_qp = solver.qp
