@@ -341,6 +341,10 @@ def ipopt_options(opt: OcpOptions) -> dict[str, Any]:
         "mu_init": 1e-2,
         "linear_solver": "mumps",
         "mumps_pivot_order": 2,  # AMF: faster KKT factorisations than MUMPS' automatic choice
+        # MUMPS' work space: IPOPT's default (1000 % above MUMPS' estimate) is allocated anew
+        # at every factorisation and faulted in page by page (about 15 % of a solve's CPU in
+        # system time); 200 % keeps it in the heap, and IPOPT doubles it if MUMPS asks
+        "mumps_mem_percent": 200,
         "nlp_scaling_method": "gradient-based",
         "bound_relax_factor": 1e-10,
         "hessian_approximation": opt.hessian,
