@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import hashlib
+import json
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,17 +31,42 @@ if TYPE_CHECKING:
 METHODS = ("ocp", "toppra", "nosafety")
 
 
+@functools.cache
 def planner_fingerprint() -> str:
     """sha256 of the planner's code (sub-packages included): a cached Plan is reused only by
     the same code. Each file counts by its syntax tree without docstrings (``ast.dump``), so
     a change of wording or comments keeps the plans; a change of any statement, name or
-    string the code uses does not."""
+    string the code uses does not. Computed once per process; each file's tree digest is
+    kept on disk by the sha256 of its text (:func:`_tree_digest`)."""
     h = hashlib.sha256()
     root = Path(__file__).resolve().parent
     for f in sorted(root.rglob("*.py")):
         h.update(str(f.relative_to(root)).encode())
-        h.update(_code_of(f.read_text(encoding="utf-8")).encode())
+        h.update(_tree_digest(f.read_text(encoding="utf-8")).encode())
     return h.hexdigest()
+
+
+def _tree_digest(source: str) -> str:
+    """sha256 of :func:`_code_of` ``(source)``, read from the code cache's digest file when
+    this exact text was seen before: parsing and dumping the planner's trees costs about a
+    second per process, its digest file a millisecond."""
+    from safemotion.codegen import cache_dir
+
+    key = hashlib.sha256(source.encode()).hexdigest()
+    path = Path(cache_dir()) / "planner_tree_digests.json"
+    try:
+        known = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        known = {}
+    if key not in known:
+        known[key] = hashlib.sha256(_code_of(source).encode()).hexdigest()
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        try:  # written whole and renamed: a concurrent reader sees the old or the new file
+            tmp.write_text(json.dumps(known), encoding="utf-8")
+            os.replace(tmp, path)
+        except OSError:
+            pass
+    return str(known[key])
 
 
 def _code_of(source: str) -> str:

@@ -50,7 +50,7 @@ def small():
 
 
 def test_toy_group_changes_the_optimum(small):
-    free, st_free = plan_ocp(small)
+    free, _ = plan_ocp(small)
     lo, hi = free.q[:, JOINT].min() - 0.1, free.q[:, JOINT].max() - 0.05  # binds by 0.05 rad
     box = JointBox(JOINT, lo, hi)
     plan, st = plan_ocp(small, extra_groups=(box,))
@@ -58,9 +58,10 @@ def test_toy_group_changes_the_optimum(small):
     # one segment, no dwell: the plan's knots are the OCP's nodes
     assert plan.q.shape[0] == small.spec.planner.nodes_per_segment + 1
     assert np.all(plan.q[:, JOINT] <= hi + 1e-7) and np.all(plan.q[:, JOINT] >= lo - 1e-7)
-    # it binds: another optimum (not necessarily slower, both are local: on the free mesh the
-    # boxed problem found 0.4637 s against the unboxed start's 0.4643 s)
-    assert abs(st.T_s - st_free.T_s) > 1e-5 and free.q[:, JOINT].max() > hi + 0.04
+    # it binds: the free optimum leaves the box, so the boxed one is another point (its time
+    # need not differ: a null-space posture can cost no time)
+    assert free.q[:, JOINT].max() > hi + 0.04
+    assert np.max(np.abs(plan.q[:, JOINT] - free.q[:, JOINT])) > 0.04
 
 
 def test_toy_group_is_looked_up_by_name(small):

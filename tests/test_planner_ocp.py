@@ -122,13 +122,15 @@ def test_separated_bounds_lie_below_the_optimum():
     assert d is not None and not d["failed_segments"]
     assert all(di >= ci for di, ci in zip(d["segments_s"], c["segments_s"], strict=True))
     assert d["optima_s"][0] > 1.02 * c["segments_s"][0], (d, c)
+    # a segment solved alone from its own start ends in a local optimum, which may be slower
+    # than the same segment in the cycle's: started from the cycle too (as the certificate
+    # does), no relaxed segment is slower than the cycle's own, and (d) lies below the cycle
     plan, st = plan_ocp(sc)
-    assert c["total_s"] <= d["total_s"] <= st.T_s + 1e-6, (c, d, st.T_s)
-    # started from the cycle too, no relaxed segment is slower than the cycle's own
     d2 = separated_bound(sc, c["segments_s"], safety=True, cycle=plan)
     assert d2 is not None
     for s_i, seg in zip(d2["optima_s"], plan.segments, strict=True):
         assert s_i <= seg.duration + 1e-9, (d2, seg.duration)
+    assert c["total_s"] <= d2["total_s"] <= st.T_s + 1e-6, (c, d2, st.T_s)
 
 
 def test_a_detour_is_solved_first_and_starts_the_cycle():
