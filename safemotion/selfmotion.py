@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -347,3 +348,16 @@ def _axis_seeds(
             if abs(goal - q[axis]) < 1e-9:
                 seeds[i] = q.copy()
     return seeds
+
+
+def pick_pose(scenario: Any) -> tuple[str, int]:
+    """The pose paper 1's Fig. 2b traces the self-motion at, for a
+    :class:`~safemotion.scenario.Scenario`: the low waypoint of the task's first downward
+    segment (its end waypoint, the pick pose, where the arm arrives moving down) and that
+    segment's index; without a downward segment, the first waypoint and segment 0.
+    "Downward": the segment's direction has a negative z component larger than half its
+    length."""
+    for i in range(len(scenario.segments)):
+        if float(scenario.segment_direction(i)[2]) < -0.5:
+            return scenario.sequence[i + 1], i
+    return scenario.sequence[0], 0

@@ -273,7 +273,7 @@ def _curve_by_name(name: str) -> Any:
 
 def cmd_curves(args: argparse.Namespace) -> int:
     from safemotion.safety import curve_from_spec
-    from safemotion_app.figures.kernel import plot_curves
+    from safemotion_app.report.kernel_figures import plot_curves
 
     curves = []
     if args.scenario:
@@ -342,7 +342,7 @@ def cmd_massmap(args: argparse.Namespace) -> int:
     from safemotion.reflected_mass import reflected_mass
     from safemotion.scenario import load_scenario
     from safemotion.selfmotion import mass_grid_linear_axis, trace_self_motion
-    from safemotion_app.figures.kernel import plot_mass_grid, plot_self_motion
+    from safemotion_app.report.kernel_figures import plot_mass_grid, plot_self_motion
 
     sc = load_scenario(Path(args.file))
     robot = sc.robot

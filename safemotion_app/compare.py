@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 from safemotion.artifacts import Log, Plan, software_versions
 from safemotion.exceptions import PlannerError, SafemotionError
 from safemotion.metric_types import Metrics
-from safemotion.metrics import evaluate
+from safemotion.metrics import CheckSeries, metrics_from_series, series
 from safemotion.scenario import Scenario
 
 if TYPE_CHECKING:
@@ -43,13 +43,27 @@ SCHEMA = "safemotion.comparison/1"
 
 @dataclass
 class Run:
-    """One controller's result: its artifact (Log or Plan), the checker's metrics and what
-    the run itself measured (``extra``: controller timing, tracking, planner statistics)."""
+    """One controller's result: its artifact (Log or Plan), the checker's series and metrics
+    of it, and what the run itself measured (``extra``: controller timing, tracking, planner
+    statistics). The report and its figures render ``series``; nothing judges it again."""
 
     label: str
     artifact: Log | Plan
+    series: CheckSeries
     metrics: Metrics
     extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def judge(
+        cls,
+        scenario: Scenario,
+        label: str,
+        artifact: Log | Plan,
+        extra: dict[str, Any] | None = None,
+    ) -> Run:
+        """The checker on ``artifact`` (its series on the 1 ms grid, then its metrics)."""
+        s = series(scenario, artifact)
+        return cls(label, artifact, s, metrics_from_series(scenario, artifact, s), extra or {})
 
     def to_json(self) -> dict[str, Any]:
         return {**self.metrics.to_json(), **self.extra}
@@ -81,9 +95,9 @@ class Comparison:
         self.notes.append(text)
         return text
 
-    def as_json(self) -> dict[str, Any]:
-        """The documented ``metrics.json`` object (schema ``safemotion.comparison/1``)."""
-        sc = self.scenario
+    def controllers_json(self) -> dict[str, dict[str, Any]]:
+        """Every run's metrics and measurements by label (the plans as ``plan:<method>``),
+        with its cycle time's ratio to the lower bound: ``metrics.json``'s ``controllers``."""
         lb = self.lower_bound_s
         controllers = {}
         for label, run in {**self.runs, **{f"plan:{k}": v for k, v in self.plans.items()}}.items():
@@ -91,6 +105,13 @@ class Comparison:
             cycle = run.metrics.cycle_time_s
             m["ratio_to_lower_bound"] = cycle / lb if (lb and cycle) else None
             controllers[label] = m
+        return controllers
+
+    def as_json(self) -> dict[str, Any]:
+        """The documented ``metrics.json`` object (schema ``safemotion.comparison/1``)."""
+        sc = self.scenario
+        lb = self.lower_bound_s
+        controllers = self.controllers_json()
         return {
             "schema": SCHEMA,
             "scenario": sc.name,
@@ -204,7 +225,7 @@ def _run_comparison(
             _say(quiet, f"\r  {comp.fail(c, e)}")
             continue
         _say(quiet, f"\r  {c}: done in {time.perf_counter() - t0:.1f} s")
-        comp.runs[c] = Run(c, log, evaluate(scenario, log), _controller_timing(log))
+        comp.runs[c] = Run.judge(scenario, c, log, _controller_timing(log))
     if scenario.trocar is not None and any(c in comp.runs for c in LOCAL):
         comp.notes.append(
             "the local scheme (nominal, smu, smu+massmin) is paper 1's: a Cartesian impedance "
@@ -246,15 +267,15 @@ def _run_comparison(
         except Exception as e:  # keep the runs that finished
             _say(quiet, f"  {comp.fail(f'{label} (planning, {method})', e)}")
             continue
-        pm = evaluate(scenario, plan)
         solve_time = float(plan.meta["solve_time_s"])
         status = str(plan.meta.get("planner_stats", {}).get("status", ""))
-        comp.plans[method] = Run(
+        comp.plans[method] = Run.judge(
+            scenario,
             f"plan:{method}",
             plan,
-            pm,
             {"planner_solve_time_s": solve_time, "planner_status": status},
         )
+        pm = comp.plans[method].metrics
         _say(
             quiet,
             f"  {method}: T = {pm.cycle_time_s or float('nan'):.3f} s, solved in "
@@ -265,8 +286,8 @@ def _run_comparison(
         except Exception as e:  # the plan is kept; the failure is reported
             _say(quiet, f"  {comp.fail(f'{label} (tracking)', e)}")
             continue
-        comp.runs[label] = Run(
-            label, log, evaluate(scenario, log), {**extra, "planner_solve_time_s": solve_time}
+        comp.runs[label] = Run.judge(
+            scenario, label, log, {**extra, "planner_solve_time_s": solve_time}
         )
     if not certificate:
         comp.certificate = "not computed"
@@ -315,7 +336,7 @@ def _certify(
         # the safe plan is feasible for the relaxed problem: one more start for it
         with problem("bound (b) no-safety cycle"):
             nosafety = plan_for("nosafety", start_from=ocp_plan)
-        comp.plans["nosafety"] = Run("plan:nosafety", nosafety, evaluate(scenario, nosafety))
+        comp.plans["nosafety"] = Run.judge(scenario, "plan:nosafety", nosafety)
         if "lower_bound" in cached:
             bound = LowerBound(**cached["lower_bound"])
             reused.append("lower bound")
@@ -436,19 +457,3 @@ def _controller_timing(log: Log) -> dict[str, Any]:
             "period_us": period_us,
         }
     return out
-
-
-def save_artifacts(comp: Comparison, out_dir: Path) -> None:
-    """Logs and Plans next to the report (atomic writes)."""
-    for label, run in comp.runs.items():
-        run.artifact.save(Path(out_dir) / f"{label.replace('+', '_')}.npz")
-    for method, run in comp.plans.items():
-        run.artifact.save(Path(out_dir) / f"plan_{method}.npz")
-    if comp.certificate_cache is not None and comp.certificate_cache["parts"]:
-        from safemotion_app.certificate import FILE, save_certificate
-
-        cache = comp.certificate_cache
-        save_certificate(Path(out_dir) / FILE, cache["key"], cache["parts"])
-    from safemotion_app.view import write_comparison_view
-
-    write_comparison_view(comp, Path(out_dir))  # view.html: the 3D view (a failure: comp.fail)

@@ -564,8 +564,9 @@ API_PAGES: tuple[tuple[str, str, str, str], ...] = (
         "api/app.md",
         "safemotion_app",
         "Application API",
-        "The application layer: the command line, the comparison, the reports, the studies "
-        "and the 3D view.",
+        "The application layer: the command line, the comparison and the studies, which "
+        "compute, and the output wing `safemotion_app.report` (reports, figures, the 3D "
+        "view), which renders what their runs carry.",
     ),
 )
 

@@ -17,8 +17,9 @@ import pytest
 import yaml
 
 from safemotion.scenario import Scenario, load_scenario_dict
-from safemotion_app.compare import run_comparison, save_artifacts
-from safemotion_app.report import write_report
+from safemotion_app.compare import run_comparison
+from safemotion_app.report.artifacts import save_artifacts
+from safemotion_app.report.comparison import write_report
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
 
@@ -139,7 +140,6 @@ def test_certificate_is_cached_by_fingerprint(
 def test_the_command_line_flag_reaches_the_comparison(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import safemotion_app.commands.compare as cmd
     import safemotion_app.compare
     from safemotion_app.cli import main
 
@@ -150,7 +150,6 @@ def test_the_command_line_flag_reaches_the_comparison(
         raise KeyboardInterrupt  # stop there: nothing else runs, nothing is written
 
     monkeypatch.setattr(safemotion_app.compare, "run_comparison", run_comparison)
-    monkeypatch.setattr(cmd, "figures", lambda comp, out: [])
     for extra, expected in (([], True), (["--no-certificate"], False)):
         out = tmp_path / f"cmp{len(seen)}"
         assert main(["compare", str(SCENARIO), "--out", str(out), *extra]) == 130

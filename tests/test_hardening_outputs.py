@@ -203,9 +203,11 @@ class _FakeComparison:
 @pytest.fixture
 def fake_compare(monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
     """``compare``'s steps replaced by file writers (no simulation); ``state`` steers them."""
-    import safemotion_app.commands.compare as cmd
     import safemotion_app.compare
-    import safemotion_app.report
+    import safemotion_app.report.artifacts
+    import safemotion_app.report.compare_figures
+    import safemotion_app.report.comparison
+    import safemotion_app.report.console
 
     state: dict[str, Any] = {"interrupt_after_save": False, "failures": []}
 
@@ -219,16 +221,18 @@ def fake_compare(monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
         if state["interrupt_after_save"]:
             raise KeyboardInterrupt
 
-    def write_report(comp: Any, out_dir: Path, figs: list[Path]) -> dict[str, Path]:
+    def write_report(comp: Any, out_dir: Path, figs: list[Path], data: Any) -> dict[str, Path]:
         (out_dir / "metrics.json").write_text(json.dumps({"run": "new", "notes": comp.notes}))
         (out_dir / "report.md").write_text("# new\n")
         return {"json": out_dir / "metrics.json", "md": out_dir / "report.md"}
 
     monkeypatch.setattr(safemotion_app.compare, "run_comparison", run_comparison)
-    monkeypatch.setattr(safemotion_app.compare, "save_artifacts", save_artifacts)
-    monkeypatch.setattr(safemotion_app.report, "write_report", write_report)
-    monkeypatch.setattr(safemotion_app.report, "console_table", lambda d: "table", raising=False)
-    monkeypatch.setattr(cmd, "figures", lambda comp, out: [])
+    report = safemotion_app.report
+    monkeypatch.setattr(report.artifacts, "save_artifacts", save_artifacts)
+    monkeypatch.setattr(report.compare_figures, "comparison_figures", lambda comp, out: [])
+    monkeypatch.setattr(report.comparison, "report_json", lambda comp: {"notes": comp.notes})
+    monkeypatch.setattr(report.comparison, "write_report", write_report)
+    monkeypatch.setattr(report.console, "console_table", lambda comp: "table")
     return state
 
 
@@ -384,7 +388,8 @@ def test_run_comparison_keeps_the_runs_that_finished(monkeypatch: pytest.MonkeyP
         return f"log of {c}"
 
     monkeypatch.setattr(qpctrl.local.scheme, "run_local", run_local)
-    monkeypatch.setattr(compare, "evaluate", lambda sc, log: f"metrics of {log}")
+    judged = classmethod(lambda cls, sc, label, log, extra=None: f"run of {log}")
+    monkeypatch.setattr(compare.Run, "judge", judged)
     monkeypatch.setattr(compare, "_controller_timing", lambda log: {})
     comp = compare.run_comparison(
         load_scenario(SCENARIO), quiet=True, controllers=("nominal", "smu", "smu+massmin")

@@ -1,7 +1,9 @@
-"""The layers only point down: application -> planner | qpctrl -> kernel.
+"""The layers only point down: application -> planner | qpctrl -> kernel, and the
+application's files import each other without a circle.
 
 Walks every module's AST (imports inside functions and ``TYPE_CHECKING`` blocks included) and
-fails on an upward or sideways import, naming the file and line.
+fails on an upward or sideways import, naming the file and line, or on a circle of imports
+between files of the application, naming them.
 """
 
 from __future__ import annotations
@@ -56,6 +58,60 @@ def violations(package: str) -> list[str]:
 def test_imports_only_point_down(package: str) -> None:
     assert (ROOT / package / "__init__.py").exists()
     assert violations(package) == []
+
+
+def module_imports(package: str) -> dict[str, set[str]]:
+    """Each module of ``package`` (dotted name) -> the modules of ``package`` it imports."""
+    modules = {
+        ".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__"): p
+        for p in (ROOT / package).rglob("*.py")
+    }
+
+    def owner(name: str) -> str | None:  # the module that defines ``name``
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        targets: set[str | None] = set()
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                targets |= {owner(a.name) for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                targets |= {owner(f"{node.module}.{a.name}") for a in node.names}
+        graph[name] = {m for m in targets if m is not None and m != name}
+    return graph
+
+
+def circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles of ``graph``: its strongly connected parts of two or more modules."""
+    reach = {m: _reachable(graph, m) for m in graph}
+    found: list[list[str]] = []
+    for m in sorted(graph):
+        part = sorted(n for n in reach[m] if m in reach[n])
+        if len(part) > 1 and part not in found:
+            found.append(part)
+    return found
+
+
+def _reachable(graph: dict[str, set[str]], start: str) -> set[str]:
+    """``start`` and every module it imports, directly or not."""
+    seen, todo = {start}, [start]
+    while todo:
+        for m in graph[todo.pop()] - seen:
+            seen.add(m)
+            todo.append(m)
+    return seen
+
+
+def test_no_import_circle_in_the_application() -> None:
+    assert circles(module_imports(APP)) == []
+
+
+def test_the_circle_finder_finds_a_circle() -> None:
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert circles(graph) == [["a", "b", "c"]]
 
 
 def test_the_walker_sees_lazy_imports(tmp_path: Path) -> None:

@@ -28,7 +28,7 @@ from safemotion.metrics import (
 from safemotion.model import RobotModel
 from safemotion.robots import load_robot
 from safemotion.safety import POI, Face, SafetyCurve, energy_limit
-from safemotion_app.summary import format_metrics
+from safemotion_app.report.console import format_metrics
 
 ROBOT = load_robot("iiwa14")
 E_MAX, M_H = 0.02, 2.0  # sharp face: E_max [J], m_H [kg]

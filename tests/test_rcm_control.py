@@ -79,7 +79,7 @@ def test_hybrid_regulates_the_contact_force(runs: dict) -> None:
 
 def test_log_carries_rcm_error_and_force_series(runs: dict, tmp_path: Path) -> None:
     from safemotion.artifacts import Log
-    from safemotion_app.figures.rcm import plot_rcm_error, plot_rcm_path
+    from safemotion_app.report.rcm_figures import plot_rcm_error, plot_rcm_path
 
     _, run = runs["impedance"]
     log = run.log

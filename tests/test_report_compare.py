@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import yaml
 
-from safemotion.metrics import evaluate
 from safemotion.scenario import load_scenario_dict
 from safemotion_app.compare import Comparison, Run
-from safemotion_app.report import plot_cycle_times, plot_speed_and_mass, write_report
+from safemotion_app.report.compare_figures import plot_cycle_times, plot_speed_and_mass
+from safemotion_app.report.comparison import write_report
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "pick_place_iiwa.yaml"
 
@@ -37,7 +37,7 @@ def short_comparison() -> Comparison:
     comp = Comparison(sc)
     for c in ("nominal", "smu"):
         log = run_local(sc, c)
-        comp.runs[c] = Run(c, log, evaluate(sc, log))
+        comp.runs[c] = Run.judge(sc, c, log)
     comp.lower_bound_s = 0.1
     return comp
 
@@ -87,7 +87,7 @@ def test_metrics_json_never_meets_a_non_finite_number() -> None:
 
     import numpy as np
 
-    from safemotion_app.report import finite_json
+    from safemotion_app.report.comparison import finite_json
 
     data = {"lower_bound": {"v_safe_max_m_s": [[0.3, float("inf")], []]}, "x": np.float64("nan")}
     out = json.loads(json.dumps(finite_json(data), allow_nan=False))

@@ -15,7 +15,8 @@ import pytest
 from safemotion.artifacts import Log, Plan, Segment
 from safemotion.scenario import load_scenario
 from safemotion_app.compare import _controller_timing
-from safemotion_app.report import _violation_table, console_table, violation_cell
+from safemotion_app.report.comparison import _violation_table, violation_cell
+from safemotion_app.report.console import console_table
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "pick_place_iiwa.yaml"
@@ -87,7 +88,13 @@ def test_report_has_every_violation_kind_per_controller() -> None:
 
 
 def test_console_table_has_every_violation_kind() -> None:
-    text = console_table(_data())
+    from types import SimpleNamespace
+
+    data = _data()
+    comp = SimpleNamespace(
+        lower_bound_s=data["lower_bound_s"], controllers_json=lambda: data["controllers"]
+    )
+    text = console_table(comp)  # type: ignore[arg-type]
     head, ocp, plan = text.splitlines()[:3]
     assert head.split()[-5:] == ["pos", "vel", "acc", "tau", "deadline"]
     assert ocp.split()[-5:] == ["3@joint2", "87@joint7", "n/a", "5@joint4", "4"]
@@ -96,15 +103,14 @@ def test_console_table_has_every_violation_kind() -> None:
 
 
 def test_report_md_from_committed_data_has_the_violation_section(tmp_path: Path) -> None:
-    from safemotion.metrics import evaluate
     from safemotion_app.compare import Comparison, Run
-    from safemotion_app.report import write_report
+    from safemotion_app.report.comparison import write_report
 
     sc = load_scenario(ROOT / "scenarios" / "linear_axis_iiwa.yaml")
     res = ROOT / "results" / "linear_axis_iiwa"
     plan = Plan.load(res / "plan_toppra.npz")
     comp = Comparison(sc)
-    comp.plans["toppra"] = Run("plan:toppra", plan, evaluate(sc, plan))
+    comp.plans["toppra"] = Run.judge(sc, "plan:toppra", plan)
     md = write_report(comp, tmp_path, [])["md"].read_text()
     section = md.split("## Violations", 1)[1].split("\n## ", 1)[0]
     assert "| position | velocity | acceleration | torque | deadline misses |" in section
@@ -134,7 +140,8 @@ def _fake_log(sc: Any, times: list[float], step_us: np.ndarray | None = None) ->
 
 
 def test_fig5_segment_boundaries_come_from_each_runs_own_segments(tmp_path: Path) -> None:
-    from safemotion_app.figures.local import _save, fig5_figure, segment_marks
+    from safemotion_app.report.local_figures import fig5_figure, segment_marks
+    from safemotion_app.report.style import save_png
 
     sc = load_scenario(SCENARIO)
     logs = {"nominal": _fake_log(sc, [0.0, 0.2, 0.3]), "ocp+qp": _fake_log(sc, [0.0, 0.1, 0.25])}
@@ -149,7 +156,7 @@ def test_fig5_segment_boundaries_come_from_each_runs_own_segments(tmp_path: Path
             if gid.startswith("segment|"):
                 _, label, name = gid.split("|")
                 drawn.setdefault(label, {})[name] = float(line.get_xdata()[0])
-    out = _save(fig, tmp_path / "fig5.png")  # what plot_fig5 writes
+    out = save_png(fig, tmp_path / "fig5.png")  # what plot_fig5 writes
     for label, log in logs.items():
         assert drawn[label] == {seg.name: seg.t0 for seg in log.segments}
     assert drawn["nominal"] != drawn["ocp+qp"]
@@ -167,7 +174,7 @@ def test_deadline_misses_are_counted_against_the_control_period() -> None:
 
 
 def test_format_step_time_reports_deadline_misses() -> None:
-    from safemotion_app.summary import format_step_time
+    from safemotion_app.report.console import format_step_time
 
     text = format_step_time(
         {
@@ -195,7 +202,7 @@ def test_curves_do_not_warn_at_zero_mass_and_keep_their_values() -> None:
 
 
 def test_mass_axis_is_clipped_only_for_a_spike() -> None:
-    from safemotion_app.report import MASS_CLIP_FACTOR, mass_axis_top
+    from safemotion_app.report.compare_figures import MASS_CLIP_FACTOR, mass_axis_top
 
     rng = np.random.default_rng(0)
     useful = rng.uniform(5.0, 15.0, 2000)
@@ -208,7 +215,7 @@ def test_mass_axis_is_clipped_only_for_a_spike() -> None:
 
 
 def test_fig2b_is_drawn_at_the_pick_pose() -> None:
-    from safemotion_app.figures.kernel import pick_pose
+    from safemotion.selfmotion import pick_pose
 
     sc = load_scenario(SCENARIO)
     wp, seg = pick_pose(sc)
@@ -223,7 +230,7 @@ def test_cycle_time_bars_carry_their_values(
 ) -> None:
     from types import SimpleNamespace
 
-    import safemotion_app.report as report
+    import safemotion_app.report.compare_figures as report
 
     sc = load_scenario(SCENARIO)
     runs = {
@@ -232,13 +239,13 @@ def test_cycle_time_bars_carry_their_values(
     }
     comp = SimpleNamespace(scenario=sc, runs=runs, lower_bound_s=4.38)
     texts: list[str] = []
-    save = report._save
+    save = report.save_png
 
     def keep(fig: Any, out: Path) -> Path:
         texts.extend(t.get_text() for ax in fig.axes for t in ax.texts)
         return save(fig, out)
 
-    monkeypatch.setattr(report, "_save", keep)
+    monkeypatch.setattr(report, "save_png", keep)
     report.plot_cycle_times(comp, tmp_path)  # type: ignore[arg-type]
     assert texts == ["8.088 s", "5.012 s"]
 
@@ -249,16 +256,18 @@ def test_active_limits_say_which_poi_binds_with_several_pois() -> None:
     import json
     from types import SimpleNamespace
 
+    from safemotion.metrics import series
     from safemotion_app.compare import Comparison
-    from safemotion_app.report import _utilisation_table, poi_segment_ratios
+    from safemotion_app.report.comparison import _utilisation_table, poi_segment_ratios
 
     sc = load_scenario(ROOT / "scenarios" / "rcm_panda.yaml")
     res = ROOT / "results" / "rcm_panda"
     plan = Plan.load(res / "plan_ocp.npz")
     m = json.loads((res / "metrics.json").read_text())["controllers"]["plan:ocp"]
     comp = Comparison(sc)
-    comp.plans["ocp"] = SimpleNamespace(artifact=plan)  # type: ignore[assignment]
-    per_poi = poi_segment_ratios(comp, plan, m["segments"])
+    s = series(sc, plan)
+    comp.plans["ocp"] = SimpleNamespace(artifact=plan, series=s)  # type: ignore[assignment]
+    per_poi = poi_segment_ratios(s, m["segments"])
     for seg in m["segments"]:
         assert set(per_poi[seg["name"]]) == {p.name for p in sc.pois}
         # the committed utilisation is one machine's checker run: the same plan judged here

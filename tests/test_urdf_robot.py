@@ -40,7 +40,7 @@ from safemotion.robots.urdf import (
     build_urdf_robot,
 )
 from safemotion.scenario import load_scenario, load_scenario_dict
-from safemotion_app.view import robot_visuals
+from safemotion_app.report.view import robot_visuals
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM7 = ROOT / "tests" / "data" / "arm7.urdf"

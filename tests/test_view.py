@@ -36,7 +36,7 @@ from plans import joint_plan, recorded
 
 from safemotion.artifacts import Plan
 from safemotion.scenario import Scenario, load_scenario, load_scenario_dict
-from safemotion_app.view import (
+from safemotion_app.report.view import (
     _window_max,
     build_view_html,
     ratio_colours,
@@ -440,12 +440,12 @@ def test_the_page_shows_the_robot_moving_offline_without_console_errors(
 def test_compare_writes_view_html_next_to_the_report_and_links_it(
     tiny: Tiny, tmp_path: Path
 ) -> None:
-    from safemotion.metrics import evaluate
-    from safemotion_app.compare import Comparison, Run, save_artifacts
-    from safemotion_app.report import write_report
+    from safemotion_app.compare import Comparison, Run
+    from safemotion_app.report.artifacts import save_artifacts
+    from safemotion_app.report.comparison import write_report
 
     comp = Comparison(tiny.scenario)
-    comp.runs["ocp+qp"] = Run("ocp+qp", tiny.plan, evaluate(tiny.scenario, tiny.plan))
+    comp.runs["ocp+qp"] = Run.judge(tiny.scenario, "ocp+qp", tiny.plan)
     save_artifacts(comp, tmp_path)
     paths = write_report(comp, tmp_path, [])
     assert (tmp_path / "view.html").is_file() and not comp.failures
@@ -453,9 +453,9 @@ def test_compare_writes_view_html_next_to_the_report_and_links_it(
     assert _page_data((tmp_path / "view.html").read_text())["runs"][0]["label"] == "ocp+qp"
     # a view that cannot be made is a failure of the comparison, not a lost run
     broken = Comparison(tiny.scenario)
-    names = [f"other_{n}" for n in tiny.plan.joint_names]  # not this robot's joints
-    bad = dataclasses.replace(tiny.plan, joint_names=names)
-    broken.runs["x"] = Run("x", bad, evaluate(tiny.scenario, tiny.plan))
+    good = comp.runs["ocp+qp"]
+    bad = dataclasses.replace(good.series, q=good.series.q[:, :2])  # not this robot's joints
+    broken.runs["x"] = Run("x", tiny.plan, bad, good.metrics)
     out = tmp_path / "broken"
     out.mkdir()
     save_artifacts(broken, out)

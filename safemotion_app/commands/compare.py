@@ -11,7 +11,6 @@ nothing else.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -43,37 +42,15 @@ def register(subparsers: Any) -> None:
     s.set_defaults(func=cmd_compare)
 
 
-def figures(comp: Any, out_dir: Path) -> list[Path]:
-    """Every figure of the report (files in ``out_dir``)."""
-    from safemotion_app.figures.kernel import plot_fig2b
-    from safemotion_app.figures.local import plot_fig5, plot_fig6
-    from safemotion_app.report import plot_cycle_times, plot_rcm, plot_speed_and_mass
-
-    sc = comp.scenario
-    logs = {label: run.artifact for label, run in comp.runs.items()}
-    paths = [plot_cycle_times(comp, out_dir)]
-    paths.append(plot_fig5(sc, logs, out_dir / "fig5.png"))
-    paths += plot_speed_and_mass(comp, out_dir)
-    if sc.trocar is not None:
-        paths.append(plot_rcm(comp, out_dir))
-    robot = sc.robot
-    leading = robot.n - 7
-    fig2b = plot_fig2b(sc, out_dir)  # at the pick pose (figures.kernel.pick_pose)
-    if fig2b is not None:
-        paths.append(fig2b)
-    if leading == 1 and robot.joint_kind(0) == "prismatic":
-        pair = {k: v for k, v in logs.items() if k in ("smu", "smu+massmin")}
-        if pair:
-            paths.append(plot_fig6(sc, pair, out_dir / "fig6.png"))
-    return paths
-
-
 def cmd_compare(args: Any) -> int:
     from safemotion.scenario import load_scenario
-    from safemotion_app.compare import CONTROLLERS, run_comparison, save_artifacts
+    from safemotion_app.compare import CONTROLLERS, run_comparison
     from safemotion_app.outputs import check_out_dir, locked_dir, staged_dir
     from safemotion_app.reach import require_reachable, warn_nominal_path
-    from safemotion_app.report import console_table, write_report
+    from safemotion_app.report.artifacts import save_artifacts
+    from safemotion_app.report.compare_figures import comparison_figures
+    from safemotion_app.report.comparison import json_text, report_json, write_report
+    from safemotion_app.report.console import console_table
 
     scenario = load_scenario(Path(args.file)).with_planner(
         nodes_per_segment=args.nodes, multistart=args.multistart
@@ -93,18 +70,18 @@ def cmd_compare(args: Any) -> int:
         )
         save_artifacts(comp, stage)
         try:
-            figs = figures(comp, stage)
+            figs = comparison_figures(comp, stage)
         except Exception as e:  # the runs and the report are written all the same
             comp.fail("figures", e)
             figs = []
-        written = write_report(comp, stage, figs)
-    paths = {key: out_dir / p.name for key, p in written.items()}
+        data = report_json(comp)
+        written = write_report(comp, stage, figs, data)
     code = 1 if comp.failures else 0
     for failure in comp.failures:
         print(f"safemotion compare: {failure}", file=sys.stderr)
     if args.json:
-        print(paths["json"].read_text())
+        print(json_text(data))
         return code
-    print(console_table(json.loads(paths["json"].read_text())))
-    print(f"report: {paths['md']}")
+    print(console_table(comp))
+    print(f"report: {out_dir / written['md'].name}")
     return code

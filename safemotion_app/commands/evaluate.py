@@ -122,7 +122,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from safemotion.metrics import evaluate
     from safemotion.scenario import load_scenario
     from safemotion_app.reach import require_reachable
-    from safemotion_app.summary import format_metrics
+    from safemotion_app.report.console import format_metrics
 
     max_samples, max_bytes = _limits(args)
     path = Path(args.trajectory)

@@ -53,7 +53,7 @@ def cmd_local(args: argparse.Namespace) -> int:
     from safemotion.metrics import metrics_from_series, series
     from safemotion_app.outputs import check_out_dir, check_out_file, locked_file
     from safemotion_app.reach import load_reachable
-    from safemotion_app.summary import format_metrics
+    from safemotion_app.report.console import format_metrics
 
     sc = load_reachable(args.file)
     out_dir = check_out_dir(Path(args.out) if args.out else Path("results") / sc.name)
@@ -70,9 +70,10 @@ def cmd_local(args: argparse.Namespace) -> int:
     metrics = {**checked.to_json(), "path_deviation": deviation, "log": str(path)}
     figures: list[str] = []
     if args.figures:
-        from safemotion_app.figures.local import figures_for
+        from safemotion_app.report.local_figures import figures_for
 
-        figures = metrics["figures"] = [str(p) for p in figures_for(sc, out_dir)]
+        judged = {str(log.meta.get("controller", target.stem)): s}
+        figures = metrics["figures"] = [str(p) for p in figures_for(sc, out_dir, judged)]
     code = 0 if checked.finished else 1
     if args.json:
         print(json.dumps(metrics, indent=2))

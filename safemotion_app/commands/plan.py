@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
 def _run(sc: Scenario, args: argparse.Namespace, out: Path | None) -> int:
     from safemotion.io import atomic_write_text
     from safemotion.metrics import evaluate
-    from safemotion_app.summary import format_metrics
+    from safemotion_app.report.console import format_metrics
 
     verbose = not args.json
     try:

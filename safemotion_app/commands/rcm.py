@@ -74,7 +74,7 @@ def handle(args: argparse.Namespace) -> int:
 def _handle(args: argparse.Namespace, sc: Any, out_dir: Path) -> int:
     from qpctrl.rcm.control import simulate
     from safemotion.metrics import evaluate
-    from safemotion_app.summary import format_metrics
+    from safemotion_app.report.console import format_metrics
 
     quiet = bool(args.json)
 
@@ -88,7 +88,7 @@ def _handle(args: argparse.Namespace, sc: Any, out_dir: Path) -> int:
     log_path = run.log.save(out_dir / f"rcm_{args.controller}.npz")
     figures: list[str] = []
     if not args.no_figures:
-        from safemotion_app.figures.rcm import plot_rcm_error, plot_rcm_path
+        from safemotion_app.report.rcm_figures import plot_rcm_error, plot_rcm_path
 
         title = f"{sc.name}: {args.controller} control through the trocar"
         figures.append(

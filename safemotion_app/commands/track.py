@@ -51,7 +51,7 @@ def cmd_track(args: Any) -> int:
     from safemotion.scenario import load_scenario
     from safemotion_app.outputs import check_out_file, locked_file
     from safemotion_app.reach import require_reachable
-    from safemotion_app.summary import format_metrics, format_step_time
+    from safemotion_app.report.console import format_metrics, format_step_time
 
     if not math.isfinite(args.mass_min) or args.mass_min < 0:
         raise SafemotionError(

@@ -1,6 +1,6 @@
 """``safemotion view RESULTS_DIR_OR_ARTIFACT... [--scenario FILE] [--out HTML] [--only LABEL ...]
 [--layout side|overlay] [--fps F] [--force]``: the 3D view of runs, one self-contained HTML
-file (:mod:`safemotion_app.view`: the robot animated by every Plan or Log on one time axis,
+file (:mod:`safemotion_app.report.view`: the robot animated by every Plan or Log on one time axis,
 POI trails coloured by the checker's ‖v‖/v_safe, the current m_u and v_safe, the trocar).
 
 A folder stands for its Logs (``compare``'s ``nominal.npz``, ``smu.npz``, ...,
@@ -26,7 +26,7 @@ from safemotion.exceptions import SafemotionError
 
 
 def register(subparsers: Any) -> None:
-    from safemotion_app.view import DEFAULT_FPS, LAYOUTS
+    from safemotion_app.report.view import DEFAULT_FPS, LAYOUTS
 
     s = subparsers.add_parser(
         "view", help="3D view of Plans and Logs: one self-contained HTML file"
@@ -129,7 +129,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     from safemotion.artifacts import load_artifact
     from safemotion.scenario import load_scenario
     from safemotion_app.outputs import check_out_file, locked_file
-    from safemotion_app.view import write_view
+    from safemotion_app.report.view import write_view
 
     paths = [Path(p) for p in args.paths]
     files = collect(paths)

@@ -6,7 +6,7 @@ and a report (``safemotion sweep``).
 * :mod:`~safemotion_app.sweep.tasks`: the work of one (point, method), run on a worker;
 * :mod:`~safemotion_app.sweep.records`: record keys, atomic records, the table;
 * :mod:`~safemotion_app.sweep.engine`: the Dask client, submission, resume, progress;
-* :mod:`~safemotion_app.sweep.figures`, :mod:`~safemotion_app.sweep.report`: the outputs.
+* :mod:`~safemotion_app.report.study_figures`, :mod:`~safemotion_app.report.study`: the outputs.
 """
 
 from safemotion_app.sweep.engine import SweepSummary, run_study

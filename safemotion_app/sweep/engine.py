@@ -316,8 +316,8 @@ def run_study(
     Returns:
         The summary; no cluster is started when every record already exists.
     """
-    from safemotion_app.sweep.figures import write_figures
-    from safemotion_app.sweep.report import write_report
+    from safemotion_app.report.study import write_report
+    from safemotion_app.report.study_figures import write_figures
 
     t0 = time.perf_counter()
     fingerprint = code_fingerprint()

@@ -18,7 +18,7 @@ its ``cycle_time_s`` column is the bound), ``toppra+qp`` and
 plan already made by the same study's ``toppra`` / ``ocp`` task of the point is passed in, not
 solved again), ``nominal``, ``smu``, ``smu+massmin`` (paper 1's local scheme,
 :func:`qpctrl.local.scheme.run_local`), ``selfmotion`` (the reflected mass over the self-motion
-at the pick pose, :func:`safemotion_app.figures.kernel.pick_pose`).
+at the pick pose, :func:`safemotion.selfmotion.pick_pose`).
 
 OCP multistart in a Dask worker: the planner forks one process per start
 (:mod:`planner.solve`), and a daemonic process cannot have children. ``safemotion sweep``'s own
@@ -90,7 +90,6 @@ _FINGERPRINTED = ("safemotion", "planner", "qpctrl")
 _FINGERPRINTED_FILES = (
     "safemotion_app/sweep/tasks.py",
     "safemotion_app/reach.py",
-    "safemotion_app/figures/kernel.py",
 )
 
 
@@ -137,7 +136,7 @@ def warm_up(methods: tuple[str, ...] = METHODS) -> None:
     if wanted & set(LOCAL):
         modules.append("qpctrl.local.scheme")
     if "selfmotion" in wanted:
-        modules += ["safemotion.selfmotion", "safemotion_app.figures.kernel"]
+        modules.append("safemotion.selfmotion")
     for name in modules:
         importlib.import_module(name)
 
@@ -386,8 +385,7 @@ def _selfmotion(sc: Any) -> dict[str, Any]:
     segment that arrives there: min and max within the joint limits, at the IK posture, and
     the safe-speed gain v_safe(m_min) / v_safe(m_nominal)."""
     from safemotion.exceptions import SafemotionError
-    from safemotion.selfmotion import trace_self_motion
-    from safemotion_app.figures.kernel import pick_pose
+    from safemotion.selfmotion import pick_pose, trace_self_motion
 
     robot = sc.robot
     leading = robot.n - 7

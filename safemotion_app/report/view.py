@@ -71,9 +71,11 @@ with warnings.catch_warnings():  # meshcat imports its ZMQ server, which pyzmq c
 
 from safemotion.artifacts import Log, Plan
 from safemotion.exceptions import SafemotionError
-from safemotion.metrics import UNSAFE_TOL, CheckSeries, series
+from safemotion.metrics import UNSAFE_TOL, CheckSeries
 from safemotion.model import RobotModel
 from safemotion.scenario import Scenario
+from safemotion_app.report.style import COLOURS
+from safemotion_app.report.style import checked as _checked
 
 if TYPE_CHECKING:
     from safemotion_app.compare import Comparison
@@ -392,12 +394,10 @@ def ratio_colours(ratio: np.ndarray) -> np.ndarray:
 
 
 def _colour(label: str, k: int) -> tuple[float, float, float]:
-    """The run's colour: the report's (:data:`safemotion_app.report.COLOURS`), lightened so
+    """The run's colour: the report's (:data:`safemotion_app.report.style.COLOURS`), lightened so
     that a black one shows on the dark background."""
     from matplotlib import colormaps
     from matplotlib.colors import to_rgb
-
-    from safemotion_app.report import COLOURS
 
     base = COLOURS.get(label) or colormaps["tab10"](k % 10)
     rgb = np.asarray(to_rgb(base))
@@ -567,6 +567,7 @@ def build_view_html(
     fps: float = DEFAULT_FPS,
     layout: str = "side",
     title: str | None = None,
+    checked: Mapping[str, CheckSeries] | None = None,
 ) -> str:
     """The 3D view of ``runs`` (label -> artifact) on ``scenario``'s robot, as one HTML page.
 
@@ -577,6 +578,8 @@ def build_view_html(
         fps: Frames per second of the animation, trails and panel [1/s].
         layout: One of :data:`LAYOUTS`.
         title: The page's title (default: the scenario's name).
+        checked: The checker's series of the runs, by label, where they are known (a
+            comparison's runs carry them); computed for the others.
 
     Returns:
         The HTML text (self-contained: opens without a network).
@@ -593,7 +596,7 @@ def build_view_html(
         raise SafemotionError(f"view: layout {layout!r} (expected one of {', '.join(LAYOUTS)})")
 
     robot = scenario.robot
-    frames = [_sample(scenario, label, series(scenario, art), fps) for label, art in runs.items()]
+    frames = [_sample(scenario, k, s, fps) for k, s in _checked(scenario, runs, checked).items()]
     duration = max(float(f.t[-1]) for f in frames)
     # side by side: offsets along world y from the motion's own extent
     ys = np.concatenate(
@@ -942,11 +945,12 @@ def write_view(
     *,
     fps: float = DEFAULT_FPS,
     layout: str = "side",
+    checked: Mapping[str, CheckSeries] | None = None,
 ) -> Path:
     """Write :func:`build_view_html` to ``out`` atomically; returns the path."""
     from safemotion.io import atomic_write_text
 
-    text = build_view_html(scenario, runs, fps=fps, layout=layout)
+    text = build_view_html(scenario, runs, fps=fps, layout=layout, checked=checked)
     return atomic_write_text(Path(out), text)
 
 
@@ -954,13 +958,15 @@ def write_comparison_view(comp: Comparison, out_dir: Path) -> Path | None:
     """``view.html`` of every run of a comparison in ``out_dir`` (the controllers' Logs; the
     Plans when no controller ran). A failure is recorded in the comparison (``comp.fail``,
     then ``compare`` exits 1) and writes nothing: it never loses the runs."""
-    runs: dict[str, Plan | Log] = {label: r.artifact for label, r in comp.runs.items()}
-    if not runs:
-        runs = {f"plan:{m}": r.artifact for m, r in comp.plans.items()}
-    if not runs:
+    done = {label: r for label, r in comp.runs.items()}
+    if not done:
+        done = {f"plan:{m}": r for m, r in comp.plans.items()}
+    if not done:
         return None
+    runs: dict[str, Plan | Log] = {label: r.artifact for label, r in done.items()}
+    checked = {label: r.series for label, r in done.items()}
     try:
-        return write_view(comp.scenario, runs, Path(out_dir) / "view.html")
+        return write_view(comp.scenario, runs, Path(out_dir) / "view.html", checked=checked)
     except Exception as e:  # the view must not cost the comparison its results
         comp.fail("3D view (view.html)", e)
         return None

@@ -21,17 +21,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from safemotion.io import atomic_path  # noqa: E402
+from safemotion_app.report.style import save_png  # noqa: E402
 
 __all__ = ["plot_rcm_error", "plot_rcm_path"]
-
-
-def _save(fig: Any, out: Path) -> Path:
-    out = Path(out)
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=130, bbox_inches="tight", format="png")
-    plt.close(fig)
-    return out
 
 
 def _segment_marks(ax: Any, log: Any) -> None:
@@ -66,7 +58,7 @@ def plot_rcm_error(log: Any, out: Path, title: str, tolerance_m: float = 1e-4) -
     ax2.grid(alpha=0.3)
     ax2.legend(fontsize=8, loc="upper right")
     _segment_marks(ax2, log)
-    return _save(fig, out)
+    return save_png(fig, out, dpi=130)
 
 
 def plot_rcm_path(log: Any, out: Path, title: str, tissue_height_m: float | None = None) -> Path:
@@ -103,4 +95,4 @@ def plot_rcm_path(log: Any, out: Path, title: str, tissue_height_m: float | None
     ax2.set_title("end-effector tracking error")
     ax2.grid(alpha=0.3, which="both")
     _segment_marks(ax2, log)
-    return _save(fig, out)
+    return save_png(fig, out, dpi=130)

@@ -1,6 +1,7 @@
 """The comparison report: ``report.md`` (tables, figures inline), ``metrics.json`` (schema
-``safemotion.comparison/1``, see ``safemotion/data/comparison.schema.json``), ``metrics.csv``
-(long format: scenario, controller, metric, value) and PNG figures, all written atomically.
+``safemotion.comparison/1``, see ``safemotion/data/comparison.schema.json``) and
+``metrics.csv`` (long format: scenario, controller, metric, value), all written atomically,
+from a :class:`~safemotion_app.compare.Comparison` and the checker's series its runs carry.
 """
 
 from __future__ import annotations
@@ -12,23 +13,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from safemotion.io import atomic_path, atomic_write_text  # noqa: E402
-from safemotion.metrics import series  # noqa: E402
-from safemotion_app.compare import Comparison  # noqa: E402
-
-COLOURS = {
-    "nominal": "black",
-    "smu": "tab:blue",
-    "smu+massmin": "tab:green",
-    "toppra+qp": "tab:orange",
-    "ocp+qp": "tab:red",
-}
+from safemotion.io import atomic_write_text
+from safemotion.metrics import CheckSeries
+from safemotion_app.compare import Comparison
 
 
 def _num(x: Any, fmt: str = ".3f") -> str:
@@ -85,133 +74,6 @@ def metrics_csv(data: dict[str, Any]) -> str:
     return buf.getvalue()
 
 
-def _save(fig: Any, out: Path) -> Path:
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
-    plt.close(fig)
-    return out
-
-
-MASS_CLIP_FACTOR = 3.0
-"""The m_u axis of ``speed_mass_*`` is clipped at this many times the 99th percentile of the
-moving samples' m_u when the peak exceeds it (a near-singular direction can reach hundreds of
-kg and squash the useful range); the axis label says so and triangles mark the clipped
-samples."""
-
-
-def mass_axis_top(m_u: np.ndarray) -> float | None:
-    """Upper limit [kg] of the m_u axis, or None when the peak needs no clipping: the peak
-    above :data:`MASS_CLIP_FACTOR` × the 99th percentile of the finite values."""
-    m = np.asarray(m_u, dtype=float)
-    m = m[np.isfinite(m)]
-    if not m.size:
-        return None
-    top = MASS_CLIP_FACTOR * float(np.percentile(m, 99))
-    return top if float(m.max()) > top > 0 else None
-
-
-def plot_speed_and_mass(comp: Comparison, out_dir: Path) -> list[Path]:
-    """Speed against safe speed and reflected mass over time, per POI, all controllers (the
-    m_u axis clipped, and labelled so, when a spike would squash it: :func:`mass_axis_top`)."""
-    sc = comp.scenario
-    paths = []
-    runs = {label: series(sc, run.artifact) for label, run in comp.runs.items()}
-    for i, poi in enumerate(sc.pois):
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-        for label, s in runs.items():
-            ps = s.pois[i]
-            c = COLOURS.get(label)
-            a1.plot(s.t, ps.speed, color=c, lw=1.2, label=f"{label}: ‖v‖")
-            vs = np.where(np.isfinite(ps.v_safe), ps.v_safe, np.nan)
-            a1.plot(s.t, vs, color=c, lw=0.8, ls="--")
-            a2.plot(s.t, ps.m_u, color=c, lw=1.2, label=label)
-        m_label = f"{poi.name}: m_u in direction\nof motion [kg]"
-        m_cat = np.concatenate([s.pois[i].m_u for s in runs.values()] or [np.zeros(0)])
-        top = mass_axis_top(m_cat)
-        if top is not None:
-            a2.set_ylim(0, top)
-            peak = float(np.nanmax(m_cat))
-            m_label += f"\n(clipped at {top:.3g} kg, ▲; peak {peak:.4g} kg)"
-            for label, s in runs.items():
-                m_u = s.pois[i].m_u
-                over = np.isfinite(m_u) & (m_u > top)
-                if over.any():
-                    a2.scatter(
-                        s.t[over],
-                        np.full(int(over.sum()), top),
-                        marker="^",
-                        s=12,
-                        color=COLOURS.get(label),
-                        clip_on=False,
-                        zorder=5,
-                    )
-        a1.set_ylabel(f"{poi.name}: speed [m/s]\n(dashed: safe speed)")
-        a2.set_ylabel(m_label)
-        a2.set_xlabel("time [s]")
-        a1.legend(fontsize=7, ncol=2)
-        a2.legend(fontsize=7, ncol=3)
-        for a in (a1, a2):
-            a.grid(alpha=0.3)
-        a1.set_title(f"{sc.name}: speed vs safe speed and reflected mass ({poi.name})")
-        paths.append(_save(fig, out_dir / f"speed_mass_{poi.name}.png"))
-    return paths
-
-
-def plot_rcm(comp: Comparison, out_dir: Path) -> Path:
-    """Lateral RCM error [mm] and the body wall's force [N] over time, all controllers."""
-    sc = comp.scenario
-    if sc.trocar is None:
-        raise ValueError(f"scenario {sc.name!r} has no trocar: no RCM figure")
-    k = float(sc.trocar.lateral_stiffness)
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    for label, run in comp.runs.items():
-        s = series(sc, run.artifact)
-        if s.rcm_lateral_error is None:
-            continue
-        c = COLOURS.get(label)
-        a1.plot(s.t, s.rcm_lateral_error * 1e3, color=c, lw=1.2, label=label)
-        a2.plot(s.t, k * s.rcm_lateral_error, color=c, lw=1.2, label=label)
-    a1.set_ylabel("lateral RCM error [mm]")
-    a2.set_ylabel(f"trocar force [N]\n(body wall {k:g} N/m)")
-    a2.set_xlabel("time [s]")
-    for a in (a1, a2):
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7)
-    a1.set_title(f"{sc.name}: distance of the shaft line from the trocar, and its force")
-    return _save(fig, out_dir / "rcm_error_force.png")
-
-
-def plot_cycle_times(comp: Comparison, out_dir: Path) -> Path:
-    """Bar chart: cycle time per controller (value on each bar), unsafe ones hatched, lower
-    bound as a line."""
-    labels = list(comp.runs)
-    times = [comp.runs[k].metrics.cycle_time_s or 0.0 for k in labels]
-    unsafe = [comp.runs[k].metrics.unsafe_samples > 0 for k in labels]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    bars = ax.bar(labels, times, color=[COLOURS.get(k, "grey") for k in labels])
-    for b, u in zip(bars, unsafe, strict=True):
-        if u:
-            b.set_hatch("//")
-            b.set_edgecolor("white")
-    ax.bar_label(
-        bars,
-        labels=[
-            f"{t:.3f} s" if comp.runs[k].metrics.cycle_time_s is not None else "not finished"
-            for k, t in zip(labels, times, strict=True)
-        ],
-        fontsize=8,
-        padding=2,
-    )
-    ax.margins(y=0.12)
-    if comp.lower_bound_s:
-        ax.axhline(comp.lower_bound_s, color="k", ls=":", label="lower bound")
-        ax.legend()
-    ax.set_ylabel("cycle time [s]")
-    ax.set_title(f"{comp.scenario.name}: cycle time (hatched: unsafe samples)")
-    ax.grid(axis="y", alpha=0.3)
-    return _save(fig, out_dir / "cycle_times.png")
-
-
 LIMIT_KINDS = ("position", "velocity", "acceleration", "torque")
 """The checker's joint-limit kinds, in the order of the report's violation columns."""
 
@@ -240,36 +102,6 @@ def deadline_cell(m: dict[str, Any], short: bool = False) -> str:
     if short:
         return str(dm["count"])
     return f"{dm['count']} / {dm['steps']} (> {dm['period_us']:.0f} µs)"
-
-
-def console_table(data: dict[str, Any]) -> str:
-    """The table ``compare`` prints (from ``metrics.json``'s object): per controller the
-    cycle time, its ratio to the lower bound, unsafe samples, the largest speed ratio and
-    every violation kind (samples@worst joint for position, velocity, acceleration, torque;
-    deadline misses of the controller step). Multi-line text, no trailing newline."""
-    lb = data.get("lower_bound_s")
-    kinds = ("pos", "vel", "acc", "tau")
-    head = (
-        f"{'controller':<14} {'cycle [s]':>9} {'/ bound':>8} {'unsafe':>7} {'max ratio':>9}  "
-        + " ".join(f"{k:>12}" for k in kinds)
-        + f" {'deadline':>8}"
-    )
-    lines = [head]
-    for label, m in data["controllers"].items():
-        cycle = m.get("cycle_time_s")
-        ratio = f"{cycle / lb:8.2f}" if (lb and cycle) else f"{'-':>8}"
-        cyc = f"{cycle:9.3f}" if cycle is not None else f"{'-':>9}"
-        lv = m.get("limit_violations") or {}
-        cells = " ".join(f"{violation_cell(lv.get(k), short=True):>12}" for k in LIMIT_KINDS)
-        lines.append(
-            f"{label:<14} {cyc} {ratio} {m.get('unsafe_samples', 0):7d} "
-            f"{m.get('max_speed_ratio') or 0:9.3f}  {cells} {deadline_cell(m, short=True):>8}"
-        )
-    lines.append(
-        "violations: samples@worst joint per limit kind (n/a: not checked, a Log has no "
-        "acceleration); deadline: controller steps longer than the control period"
-    )
-    return "\n".join(lines)
 
 
 def _violation_table(data: dict[str, Any]) -> list[str]:
@@ -307,14 +139,25 @@ def finite_json(obj: Any) -> Any:
     return obj
 
 
-def write_report(comp: Comparison, out_dir: Path, figures: list[Path]) -> dict[str, Path]:
-    """Write report.md, metrics.json and metrics.csv into ``out_dir``; return their paths."""
+def report_json(comp: Comparison) -> dict[str, Any]:
+    """``metrics.json``'s object: :meth:`Comparison.as_json` with non-finite numbers as None."""
+    return dict(finite_json(comp.as_json()))
+
+
+def json_text(data: dict[str, Any]) -> str:
+    """``metrics.json``'s text (what ``compare --json`` prints)."""
+    return json.dumps(data, indent=2, allow_nan=False, default=float)
+
+
+def write_report(
+    comp: Comparison, out_dir: Path, figures: list[Path], data: dict[str, Any] | None = None
+) -> dict[str, Path]:
+    """Write report.md, metrics.json and metrics.csv into ``out_dir``; return their paths.
+    ``data``: :func:`report_json` of ``comp`` when the caller has it already."""
     out_dir = Path(out_dir)
-    data = finite_json(comp.as_json())
+    data = report_json(comp) if data is None else data
     paths = {
-        "json": atomic_write_text(
-            out_dir / "metrics.json", json.dumps(data, indent=2, allow_nan=False, default=float)
-        ),
+        "json": atomic_write_text(out_dir / "metrics.json", json_text(data)),
         "csv": atomic_write_text(out_dir / "metrics.csv", metrics_csv(data)),
     }
     paths["md"] = atomic_write_text(out_dir / "report.md", _markdown(comp, data, figures, out_dir))
@@ -327,13 +170,11 @@ limit, 0.931, by less than the margins' spread)."""
 
 
 def poi_segment_ratios(
-    comp: Comparison, artifact: Any, segments: list[dict[str, Any]]
+    s: CheckSeries, segments: list[dict[str, Any]]
 ) -> dict[str, dict[str, float]]:
     """Per segment (metrics.json's ``segments``: name, ``t0_s``, ``t1_s``) and POI the
-    largest speed ratio ‖v‖/v_safe of the checker's series (the segment's ``safety``
+    largest speed ratio ‖v‖/v_safe of the checker's series ``s`` (the segment's ``safety``
     utilisation is the maximum of these over the POIs)."""
-    sc = comp.scenario
-    s = series(sc, artifact)
     t_end = max((seg["t1_s"] for seg in segments), default=0.0)
     out: dict[str, dict[str, float]] = {}
     for seg in segments:
@@ -364,7 +205,7 @@ def _utilisation_table(
         if several and comp is not None:
             run = comp.plans.get(label.removeprefix("plan:"))
             if run is not None:
-                per_poi = poi_segment_ratios(comp, run.artifact, m.get("segments", []))
+                per_poi = poi_segment_ratios(run.series, m.get("segments", []))
         cells = []
         for n in seg_names:
             u = by_name.get(n, {})
@@ -485,7 +326,7 @@ def _markdown(comp: Comparison, data: dict[str, Any], figures: list[Path], out_d
     if comp.notes:
         lines += ["", "## Notes", "", *[f"- {n}" for n in comp.notes]]
     lines += ["", "## Figures", ""]
-    if (out_dir / "view.html").is_file():  # written by compare (safemotion_app.view)
+    if (out_dir / "view.html").is_file():  # written first (safemotion_app.report.artifacts)
         lines += ["3D view of every run (opens offline in a browser): [view.html](view.html)", ""]
     for f in figures:
         lines.append(f"![{f.stem}]({Path(f).relative_to(out_dir)})")

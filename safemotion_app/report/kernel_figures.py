@@ -15,18 +15,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from safemotion.io import atomic_path  # noqa: E402
 from safemotion.safety import SafetyCurve  # noqa: E402
 from safemotion.scenario import Scenario  # noqa: E402
 from safemotion.selfmotion import MassGrid, SelfMotion  # noqa: E402
-
-
-def _save(fig: plt.Figure, out: Path) -> Path:
-    out = Path(out)
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=130, bbox_inches="tight", format="png")
-    plt.close(fig)
-    return out
+from safemotion_app.report.style import save_png  # noqa: E402
 
 
 def plot_curves(
@@ -44,7 +36,7 @@ def plot_curves(
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out)
+    return save_png(fig, out, dpi=130)
 
 
 def plot_self_motion(sm: SelfMotion, out: Path, title: str) -> Path:
@@ -94,26 +86,16 @@ def plot_self_motion(sm: SelfMotion, out: Path, title: str) -> Path:
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out)
-
-
-def pick_pose(scenario: Scenario) -> tuple[str, int]:
-    """The pose Fig. 2b shows: the low waypoint of the task's first downward segment (its end
-    waypoint, the pick pose, where the arm arrives moving down) and that segment's index;
-    without a downward segment, the first waypoint and segment 0. "Downward": the segment's
-    direction has a negative z component larger than half its length."""
-    for i in range(len(scenario.segments)):
-        if float(scenario.segment_direction(i)[2]) < -0.5:
-            return scenario.sequence[i + 1], i
-    return scenario.sequence[0], 0
+    return save_png(fig, out, dpi=130)
 
 
 def plot_fig2b(scenario: Scenario, out_dir: Path) -> Path | None:
-    """Fig. 2b at the scenario's pick pose (:func:`pick_pose`): m_u of the first POI in the
-    direction of that segment along the self-motion, written to ``fig2b_pick_pose.png``;
+    """Fig. 2b at the scenario's pick pose (:func:`safemotion.selfmotion.pick_pose`): m_u of
+    the first POI in the direction of that segment along the self-motion, written to
+    ``fig2b_pick_pose.png``;
     None for a robot without a one-dimensional self-motion of a 7-joint arm (with at most
     one leading prismatic axis, held fixed)."""
-    from safemotion.selfmotion import trace_self_motion
+    from safemotion.selfmotion import pick_pose, trace_self_motion
 
     robot = scenario.robot
     leading = robot.n - 7
@@ -152,4 +134,4 @@ def plot_mass_grid(grid: MassGrid, out: Path, title: str) -> Path:
     ax.set_xlabel(r"$\Delta q_3$ [rad]")
     ax.set_ylabel("linear axis $q_x$ [m]")
     ax.set_title(title + " (hatched: outside joint limits)")
-    return _save(fig, out)
+    return save_png(fig, out, dpi=130)

@@ -24,18 +24,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from safemotion.io import atomic_path  # noqa: E402
+from safemotion_app.report.style import save_png  # noqa: E402
 from safemotion_app.sweep.study import RATIO, Study  # noqa: E402
 
 MAX_PANELS = 6
-
-
-def _save(fig: Any, out: Path) -> Path:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
-    plt.close(fig)
-    return out
 
 
 def _slug(text: str) -> str:
@@ -149,7 +141,7 @@ def _curve(
     ax.set_title(f"{study.name}: {entry}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out_dir / _name(entry, None))
+    return save_png(fig, out_dir / _name(entry, None))
 
 
 def _heatmap(
@@ -212,7 +204,7 @@ def _heatmap(
     fig.suptitle(
         f"{study.name}: {entry}" + ("" if RATIO.match(entry) else f" ({label})") + " (×: no value)"
     )
-    return _save(fig, out_dir / _name(entry, None if RATIO.match(entry) else label))
+    return save_png(fig, out_dir / _name(entry, None if RATIO.match(entry) else label))
 
 
 def _scatter(
@@ -241,4 +233,4 @@ def _scatter(
     ax.set_xlabel(cols[0])
     ax.set_title(f"{study.name}: {entry} ({label})")
     ax.grid(alpha=0.3)
-    return _save(fig, out_dir / _name(entry, None if RATIO.match(entry) else label))
+    return save_png(fig, out_dir / _name(entry, None if RATIO.match(entry) else label))

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from safemotion.io import atomic_write_text
-from safemotion_app.sweep.figures import series
+from safemotion_app.report.study_figures import series
 from safemotion_app.sweep.records import FINAL
 from safemotion_app.sweep.study import RATIO, Study
 

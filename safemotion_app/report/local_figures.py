@@ -26,22 +26,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from safemotion.artifacts import Log, Plan  # noqa: E402
-from safemotion.io import atomic_path  # noqa: E402
-from safemotion.metrics import CLASSES, series  # noqa: E402
-from safemotion.scenario import Scenario
+from safemotion.metrics import CLASSES, CheckSeries  # noqa: E402
+from safemotion.scenario import Scenario  # noqa: E402
+from safemotion_app.report.style import COLOURS, checked, save_png  # noqa: E402
 
-COLOURS = {
-    "local_nominal": "black",
-    "local_smu": "tab:blue",
-    "local_smu+massmin_potential": "tab:green",
-    "local_smu+massmin_gradient": "tab:olive",
-    # labels of the comparison (safemotion_app.compare)
-    "nominal": "black",
-    "smu": "tab:blue",
-    "smu+massmin": "tab:green",
-    "toppra+qp": "tab:orange",
-    "ocp+qp": "tab:red",
-}
 CLASS_COLOURS = {"idle": "0.82", "nominal": "tab:green", "slowed": "gold", "unsafe": "tab:red"}
 #: Legend labels of the checker's classes (:data:`safemotion.metrics.CLASSES`) in Fig. 5. The
 #: class ``nominal`` (the nominal speed is allowed) is shown as "unrestricted" so that it does
@@ -63,15 +51,6 @@ def task_axes(scenario: Scenario) -> list[int]:
     return [k for k in range(3) if np.ptp(p[:, k]) > MOVING_AXIS_M] or [2]
 
 
-def _save(fig: Any, out: Path) -> Path:
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight", pad_inches=0.05, format="png")
-    plt.close(fig)
-    return out
-
-
 def segment_marks(logs: Mapping[str, Log | Plan]) -> dict[str, list[tuple[str, float, float]]]:
     """Each run's own segments as (name, t0, t1) [s], by label: Fig. 5 draws every run's
     boundaries and labels at its own times (the runs' segment times differ)."""
@@ -81,14 +60,19 @@ def segment_marks(logs: Mapping[str, Log | Plan]) -> dict[str, list[tuple[str, f
     }
 
 
-def fig5_figure(scenario: Scenario, logs: Mapping[str, Log | Plan]) -> Any:
+def fig5_figure(
+    scenario: Scenario,
+    logs: Mapping[str, Log | Plan],
+    series: Mapping[str, CheckSeries] | None = None,
+) -> Any:
     """The Fig. 5 figure (not saved): task-frame position along every axis that moves, speed
     of the first POI with its safe speed (dashed; the speed axis reaches every run's peak),
     m_u in the current direction of motion, and one classification bar per run with that
     run's own segment boundaries (black ticks, gid ``segment|<label>|<segment>``) and names.
+    ``series``: the checker's series of the runs where known (computed for the others).
     """
     n = len(logs)
-    data = {label: series(scenario, log) for label, log in logs.items()}
+    data = checked(scenario, logs, series)
     moving = task_axes(scenario)
     rows = len(moving) + 2
     fig, axes = plt.subplots(
@@ -155,16 +139,28 @@ def fig5_figure(scenario: Scenario, logs: Mapping[str, Log | Plan]) -> Any:
     return fig
 
 
-def plot_fig5(scenario: Scenario, logs: Mapping[str, Log | Plan], out: Path) -> Path:
+def plot_fig5(
+    scenario: Scenario,
+    logs: Mapping[str, Log | Plan],
+    out: Path,
+    series: Mapping[str, CheckSeries] | None = None,
+) -> Path:
     """Fig. 5 layout for Logs (or Plans) by label (controller name), written to ``out``; see
     :func:`fig5_figure`."""
-    return _save(fig5_figure(scenario, logs), out)
+    return save_png(fig5_figure(scenario, logs, series), out, pad_inches=0.05)
 
 
 def plot_fig6(
-    scenario: Scenario, logs: dict[str, Log], out: Path, n_qx: int = 9, n_q3: int = 48
+    scenario: Scenario,
+    logs: Mapping[str, Log | Plan],
+    out: Path,
+    n_qx: int = 9,
+    n_q3: int = 48,
+    *,
+    series: Mapping[str, CheckSeries] | None = None,
 ) -> Path:
-    """Fig. 6: m_u in the first segment's direction over (q_x, Δq3), and m_u(t) per Log."""
+    """Fig. 6: m_u in the first segment's direction over (q_x, Δq3), and m_u(t) per Log
+    (``series``: the checker's series of the Logs where known)."""
     from safemotion.selfmotion import mass_grid_linear_axis
 
     robot = scenario.robot
@@ -183,19 +179,21 @@ def plot_fig6(
     a1.set_title(
         f"m_u in u = {np.round(u, 2).tolist()} at the start pose (hatched: outside joint limits)"
     )
-    for label, log in logs.items():
-        s = series(scenario, log)
+    for label, s in checked(scenario, logs, series).items():
         a2.plot(s.t, s.pois[0].m_u, color=COLOURS.get(label), label=label)
     a2.set_xlabel("time [s]")
     a2.set_ylabel("$m_u$ in the direction of motion [kg]")
     a2.grid(alpha=0.3)
     a2.legend(fontsize=8)
     fig.suptitle(f"{scenario.name}: reflected mass without / with minimisation")
-    return _save(fig, out)
+    return save_png(fig, out, pad_inches=0.05)
 
 
-def figures_for(scenario: Scenario, out_dir: Path) -> list[Path]:
-    """Draw the figures for the Logs ``local_*.npz`` found in ``out_dir``."""
+def figures_for(
+    scenario: Scenario, out_dir: Path, series: Mapping[str, CheckSeries] | None = None
+) -> list[Path]:
+    """Draw the figures for the Logs ``local_*.npz`` found in ``out_dir`` (``series``: the
+    checker's series of those already judged, by controller label)."""
     out_dir = Path(out_dir)
     logs: dict[str, Log] = {}
     for path in sorted(out_dir.glob("local_*.npz")):
@@ -213,5 +211,5 @@ def figures_for(scenario: Scenario, out_dir: Path) -> list[Path]:
     if not logs:
         return []
     if scenario.robot.n - 6 == 2:
-        return [plot_fig6(scenario, logs, out_dir / "local_fig6.png")]
-    return [plot_fig5(scenario, logs, out_dir / "local_fig5.png")]
+        return [plot_fig6(scenario, logs, out_dir / "local_fig6.png", series=series)]
+    return [plot_fig5(scenario, logs, out_dir / "local_fig5.png", series)]

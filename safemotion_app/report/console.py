@@ -1,10 +1,19 @@
-"""The checker's metrics as a compact plain-text table for the terminal."""
+"""The terminal's tables: the checker's metrics of one run (:func:`format_metrics`), a run's
+controller timing (:func:`format_step_time`) and a comparison (:func:`console_table`), all
+from the objects the runs return."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from safemotion.metric_types import Metrics
+from safemotion_app.compare import Comparison
+from safemotion_app.report.comparison import (
+    LIMIT_KINDS,
+    deadline_cell,
+    finite_json,
+    violation_cell,
+)
 
 
 def _num(x: Any, fmt: str = ".3f", none: str = "-") -> str:
@@ -132,3 +141,34 @@ def format_step_time(extra: dict[str, Any]) -> str:
             " (deadline misses)"
         )
     return text
+
+
+def console_table(comp: Comparison) -> str:
+    """The table ``compare`` prints, from the comparison's runs: per controller the cycle
+    time, its ratio to the lower bound, unsafe samples, the largest speed ratio and every
+    violation kind (samples@worst joint for position, velocity, acceleration, torque;
+    deadline misses of the controller step). Multi-line text, no trailing newline."""
+    lb = comp.lower_bound_s
+    controllers = finite_json(comp.controllers_json())
+    kinds = ("pos", "vel", "acc", "tau")
+    head = (
+        f"{'controller':<14} {'cycle [s]':>9} {'/ bound':>8} {'unsafe':>7} {'max ratio':>9}  "
+        + " ".join(f"{k:>12}" for k in kinds)
+        + f" {'deadline':>8}"
+    )
+    lines = [head]
+    for label, m in controllers.items():
+        cycle = m.get("cycle_time_s")
+        ratio = f"{cycle / lb:8.2f}" if (lb and cycle) else f"{'-':>8}"
+        cyc = f"{cycle:9.3f}" if cycle is not None else f"{'-':>9}"
+        lv = m.get("limit_violations") or {}
+        cells = " ".join(f"{violation_cell(lv.get(k), short=True):>12}" for k in LIMIT_KINDS)
+        lines.append(
+            f"{label:<14} {cyc} {ratio} {m.get('unsafe_samples', 0):7d} "
+            f"{m.get('max_speed_ratio') or 0:9.3f}  {cells} {deadline_cell(m, short=True):>8}"
+        )
+    lines.append(
+        "violations: samples@worst joint per limit kind (n/a: not checked, a Log has no "
+        "acceleration); deadline: controller steps longer than the control period"
+    )
+    return "\n".join(lines)

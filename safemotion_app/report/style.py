@@ -1,0 +1,54 @@
+"""What every figure shares: the colour of each run and the atomic PNG writer."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from safemotion.artifacts import Log, Plan  # noqa: E402
+from safemotion.io import atomic_path  # noqa: E402
+from safemotion.metrics import CheckSeries, series  # noqa: E402
+from safemotion.scenario import Scenario  # noqa: E402
+
+COLOURS: dict[str, str] = {
+    # the comparison's labels (safemotion_app.compare)
+    "nominal": "black",
+    "smu": "tab:blue",
+    "smu+massmin": "tab:green",
+    "toppra+qp": "tab:orange",
+    "ocp+qp": "tab:red",
+    # the local scheme's own Logs (safemotion local)
+    "local_nominal": "black",
+    "local_smu": "tab:blue",
+    "local_smu+massmin_potential": "tab:green",
+    "local_smu+massmin_gradient": "tab:olive",
+}
+"""Matplotlib colour of a run, by label."""
+
+
+def save_png(fig: Any, out: Path, *, dpi: int = 120, pad_inches: float | None = None) -> Path:
+    """Write ``fig`` to ``out`` (PNG, tight bounding box) atomically, close it; ``out``."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    extra = {} if pad_inches is None else {"pad_inches": pad_inches}
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png", **extra)
+    plt.close(fig)
+    return out
+
+
+def checked(
+    scenario: Scenario,
+    artifacts: Mapping[str, Plan | Log],
+    given: Mapping[str, CheckSeries] | None = None,
+) -> dict[str, CheckSeries]:
+    """The checker's series of each artifact, by label: taken from ``given`` (what a run
+    carries), computed only for the labels it lacks (artifacts read from files)."""
+    given = given or {}
+    return {k: given[k] if k in given else series(scenario, a) for k, a in artifacts.items()}
