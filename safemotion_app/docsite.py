@@ -7,7 +7,7 @@
   (:func:`safemotion_app.cli.build_parser`), so a new command or option appears by itself;
 * ``reference/scenario.md``: every field of the scenario schema with its type, default, range,
   unit, description and an example, read from the pydantic models
-  (:class:`safemotion.scenario.ScenarioSpec`) and :mod:`safemotion.scenario_doc`;
+  (:class:`safemotion.scenario.ScenarioSpec`) and :mod:`safemotion.scenario.fields`;
 * ``results.md``: the results tables of ``results/*/metrics.json``
   (:mod:`safemotion_app.readme`'s tables) and the claims table;
 * ``benchmarks.md``: the JSON of ``bench/out/*.json`` (``make bench``), or that there is none;
@@ -276,7 +276,7 @@ def _yaml_inline(value: Any) -> str:
 def scenario_reference() -> str:
     """The scenario file's reference: one table per block, every field of the schema."""
     from safemotion.scenario import SCHEMA_VERSION
-    from safemotion.scenario_doc import FIELDS, GROUPS
+    from safemotion.scenario.fields import FIELDS, GROUPS
 
     fields = schema_fields()
     _FIELDS_CACHE[:] = fields
@@ -287,7 +287,7 @@ def scenario_reference() -> str:
         GENERATED_NOTE,
         f"Schema version {SCHEMA_VERSION}, generated from the schema "
         "(`safemotion.scenario.ScenarioSpec`: type, default, range) and the field "
-        "descriptions (`safemotion.scenario_doc`). SI units and radians throughout, world z "
+        "descriptions (`safemotion.scenario.fields`). SI units and radians throughout, world z "
         "up. Examples are taken from the shipped scenarios where one sets the field.",
         "",
         "How a file is read: [Scenario files](scenarios.md). Two fields a new scenario most "
@@ -309,7 +309,7 @@ def scenario_reference() -> str:
         out += ["| --- | --- | --- | --- | --- | --- | --- |"]
         for f in rows:
             doc = FIELDS.get(f["path"])
-            text = doc.text if doc else "**(undocumented: add it to safemotion/scenario_doc.py)**"
+            text = doc.text if doc else "**(undocumented: add it to safemotion.scenario.fields)**"
             unit = f["unit"] or (doc.unit if doc else "")
             block = _models_at(f["path"])
             if f["required"]:
@@ -365,7 +365,7 @@ _FIELDS_CACHE: list[dict[str, Any]] = []
 
 def undocumented_fields() -> tuple[list[str], list[str]]:
     """(schema fields without a description, descriptions naming no schema field)."""
-    from safemotion.scenario_doc import FIELDS
+    from safemotion.scenario.fields import FIELDS
 
     paths = [f["path"] for f in schema_fields()]
     return [p for p in paths if p not in FIELDS], [p for p in FIELDS if p not in paths]

@@ -44,8 +44,8 @@ def test_the_site_builds_strictly(tmp_path: Path) -> None:
 
 def test_every_scenario_field_is_documented() -> None:
     missing, stale = docsite.undocumented_fields()
-    assert not missing, f"add these fields to safemotion/scenario_doc.py: {missing}"
-    assert not stale, f"safemotion/scenario_doc.py names fields the schema has not: {stale}"
+    assert not missing, f"add these fields to safemotion/scenario/fields.py: {missing}"
+    assert not stale, f"safemotion/scenario/fields.py names fields the schema has not: {stale}"
 
 
 #: Numbers whose range is not the schema's to state: per-name or per-joint ranges checked

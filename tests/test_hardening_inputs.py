@@ -16,7 +16,8 @@ import yaml
 from cli_run import run_cli
 
 from safemotion.exceptions import IKError, NoSolutionError, SafemotionError, ScenarioError
-from safemotion.scenario import MAX_FILE_BYTES, _show, load_scenario
+from safemotion.scenario import MAX_FILE_BYTES, load_scenario
+from safemotion.scenario.schema import shown
 from safemotion_app.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -105,7 +106,7 @@ def test_show_is_bounded_before_it_truncates() -> None:
     for _ in range(5000):
         deep = [deep]
     t0 = time.perf_counter()
-    texts = [_show(x), _show(deep), _show("z" * 10**6), _show({i: i for i in range(10**5)})]
+    texts = [shown(x), shown(deep), shown("z" * 10**6), shown({i: i for i in range(10**5)})]
     assert time.perf_counter() - t0 < 0.1
     assert all(len(t) <= 60 for t in texts), texts
 

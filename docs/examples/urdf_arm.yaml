@@ -1,6 +1,6 @@
 # Bring your own robot: a pick-and-place task on an arm described by a URDF file, with no
 # builder in the package (the robot is read, checked and built by safemotion/robots/urdf.py;
-# every field is documented in safemotion/scenario.py, "robot").
+# every field is documented in the scenario reference, "robot").
 #
 #   safemotion check docs/examples/urdf_arm.yaml
 #   safemotion compare docs/examples/urdf_arm.yaml --out /tmp/urdf_arm

@@ -342,7 +342,7 @@ def scenario_digest(data: Mapping[str, Any]) -> str:
 def _read_yaml(path: Path, source: str) -> Any:
     """A YAML file read the way scenario files are (names as written, ``1e-3`` a number,
     duplicate keys and size limits reported): the scenario loader's own parser."""
-    from safemotion.scenario import _parse_yaml  # the kernel's reader: one YAML dialect
+    from safemotion.scenario import parse_yaml  # the kernel's reader: one YAML dialect
 
     try:
         text = path.read_text(encoding="utf-8")
@@ -354,7 +354,7 @@ def _read_yaml(path: Path, source: str) -> Any:
         raise StudyFileError(
             [_line(source, "(file)", f"cannot read: {exc}", "a UTF-8 YAML file")]
         ) from None
-    data, problems = _parse_yaml(text, source)
+    data, problems = parse_yaml(text, source)
     if problems:
         raise StudyFileError(problems)
     return data
@@ -493,7 +493,7 @@ def _created(base: dict[str, Any], parts: Sequence[str | int]) -> str | None:
     """Why ``parts`` may not create the key it misses in ``base``, if it misses one: only a
     scenario field the base leaves at its default may be added (not a new waypoint, curve or
     parameter: add those with ``overrides``, which are validated with the base)."""
-    from safemotion.scenario import _model_at  # the scenario schema's own walker
+    from safemotion.scenario import spec_at  # the scenario schema's own walker
 
     node: Any = base
     for k, part in enumerate(parts):
@@ -503,7 +503,7 @@ def _created(base: dict[str, Any], parts: Sequence[str | int]) -> str | None:
         if isinstance(node, Mapping) and part in node:
             node = node[part]
             continue
-        model = _model_at(list(parts[:k]))
+        model = spec_at(list(parts[:k]))
         if model is None or part not in model.model_fields:
             where = ".".join(map(str, parts[: k + 1]))
             return f"{where} is not in the base scenario"
