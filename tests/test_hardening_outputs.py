@@ -520,7 +520,7 @@ def test_curves_unknown_name_exits_2(capsys: pytest.CaptureFixture[str]) -> None
 
 
 def test_robots_table_shows_limits(capsys: pytest.CaptureFixture[str]) -> None:
-    from safemotion_app.cli import _limits_text
+    from safemotion_app.commands.robots import _limits_text
 
     code, out, _, _ = _run(capsys, "robots")
     assert code == 0 and "limits" in out and "τ " in out
