@@ -133,16 +133,6 @@ class Comparison:
         }
 
 
-def _progress(label: str, quiet: bool) -> Callable[[float, float], None] | None:
-    if quiet:
-        return None
-
-    def report(t: float, t_max: float) -> None:
-        print(f"\r  {label}: simulated {t:6.2f} s", end="", file=sys.stderr, flush=True)
-
-    return report
-
-
 def _say(quiet: bool, text: str) -> None:
     if not quiet:
         print(text, file=sys.stderr, flush=True)
@@ -207,6 +197,7 @@ def _run_comparison(
 ) -> Comparison:
     """:func:`run_comparison`'s runs, in order."""
     from qpctrl.local.scheme import run_local
+    from qpctrl.sim import stderr_progress
     from qpctrl.wbc import run_tracking
 
     comp = Comparison(scenario)
@@ -216,7 +207,8 @@ def _run_comparison(
         _say(quiet, f"[{c}] local scheme in MuJoCo")
         t0 = time.perf_counter()
         try:
-            log = run_local(scenario, c, "potential", progress=_progress(c, quiet))
+            progress = None if quiet else stderr_progress(f"  {c}")
+            log = run_local(scenario, c, "potential", progress=progress)
         except (SafemotionError, ValueError) as e:  # e.g. more redundancy than the scheme has
             comp.notes.append(f"{c} omitted: {e}")
             _say(quiet, f"\r  {c}: not applicable: {e}")

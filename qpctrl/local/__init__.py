@@ -11,7 +11,6 @@ from qpctrl.local.scheme import (
     LocalOptions,
     path_deviation,
     run_local,
-    stderr_progress,
 )
 
 run = run_local
@@ -23,5 +22,4 @@ __all__ = [
     "path_deviation",
     "run",
     "run_local",
-    "stderr_progress",
 ]

@@ -22,7 +22,6 @@ direction of motion above :data:`U_SPEED`, else the direction of the current (or
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -309,13 +308,6 @@ def run_local(
         meta=meta,
         progress=progress,
     )
-
-
-def stderr_progress(label: str) -> Callable[[float, float], None]:
-    def report(t: float, t_max: float) -> None:
-        print(f"\r{label}: t = {t:6.2f} s", end="", file=sys.stderr, flush=True)
-
-    return report
 
 
 def path_deviation(

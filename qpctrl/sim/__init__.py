@@ -10,6 +10,7 @@ from qpctrl.sim.simulator import (
     Simulator,
     StepOutput,
     run_closed_loop,
+    stderr_progress,
 )
 
 __all__ = [
@@ -21,4 +22,5 @@ __all__ = [
     "StepOutput",
     "TissueSurface",
     "run_closed_loop",
+    "stderr_progress",
 ]

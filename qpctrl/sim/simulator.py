@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -264,6 +265,17 @@ def run_closed_loop(
     """
     with _gc_paused():
         return _loop(robot, sim, controller, q0, t_max, pois, with_armature, settle, meta, progress)
+
+
+def stderr_progress(label: str) -> Callable[[float, float], None]:
+    """A ``progress`` callback of :func:`run_closed_loop`: one stderr line, rewritten in
+    place, ``<label>: simulated <t> / <t_max> s``."""
+
+    def report(t: float, t_max: float) -> None:
+        text = f"\r{label}: simulated {t:6.2f} / {t_max:.2f} s"
+        print(text, end="", file=sys.stderr, flush=True)
+
+    return report
 
 
 @contextlib.contextmanager

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from qpctrl.sim.simulator import SimOptions, Simulator, run_closed_loop
+from qpctrl.sim.simulator import SimOptions, Simulator, run_closed_loop, stderr_progress
 from qpctrl.wbc.controller import QPTrackingController, WBCGains
 from qpctrl.wbc.qp import STATUS_NAMES
 from safemotion.artifacts import Log, Plan
@@ -62,9 +62,6 @@ def run_tracking(
     sim = Simulator(scenario.bare_robot, scenario.task_frame, options)
     margin = float(scenario.spec.simulation.duration_margin)
 
-    def report(t: float, t_max: float) -> None:
-        print(f"\rsimulated {t:6.2f} / {t_max:.2f} s", end="", file=sys.stderr, flush=True)
-
     wall = time.perf_counter()
     log = run_closed_loop(
         robot,
@@ -81,7 +78,7 @@ def run_tracking(
             "scenario_spec": scenario.plan_relevant_spec(),
             "plan": plan.meta.get("method", ""),
         },
-        progress=report if progress else None,
+        progress=stderr_progress("  tracking") if progress else None,
     )
     wall = time.perf_counter() - wall
     if progress:

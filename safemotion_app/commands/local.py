@@ -49,7 +49,8 @@ def register(subparsers: Any) -> None:
 
 
 def cmd_local(args: argparse.Namespace) -> int:
-    from qpctrl.local.scheme import path_deviation, run_local, stderr_progress
+    from qpctrl.local.scheme import path_deviation, run_local
+    from qpctrl.sim import stderr_progress
     from safemotion.metrics import metrics_from_series, series
     from safemotion_app.outputs import check_out_dir, check_out_file, locked_file
     from safemotion_app.reach import load_reachable

@@ -73,15 +73,13 @@ def handle(args: argparse.Namespace) -> int:
 
 def _handle(args: argparse.Namespace, sc: Any, out_dir: Path) -> int:
     from qpctrl.rcm.control import simulate
+    from qpctrl.sim import stderr_progress
     from safemotion.metrics import evaluate
     from safemotion_app.report.console import format_metrics
 
     quiet = bool(args.json)
 
-    def progress(t: float, t_max: float) -> None:
-        if not quiet:
-            print(f"\r  simulating {t:6.2f} / {t_max:.2f} s", end="", file=sys.stderr, flush=True)
-
+    progress = None if quiet else stderr_progress(f"  {args.controller}")
     run = simulate(sc, args.controller, progress=progress)
     if not quiet:
         print(file=sys.stderr)
