@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from safemotion.artifacts import Segment
-from safemotion.path import Line, TimeLaw
+from safemotion.path import TimeLaw, task_lines
 from safemotion.scenario import Scenario
 
 
@@ -73,9 +73,8 @@ class CartesianReference:
 
     def __init__(self, scenario: Scenario, dt: float = 1e-3):
         self.dt = float(dt)
-        wps = scenario.waypoints  # type: ignore[attr-defined]
         self.pairs: list[tuple[str, str]] = list(scenario.segments)  # type: ignore[attr-defined]
-        self.lines = [Line(wps[a], wps[b]) for a, b in self.pairs]
+        self.lines = task_lines(scenario)
         v = float(scenario.nominal_speed)  # type: ignore[attr-defined]
         a = float(scenario.nominal_acceleration)  # type: ignore[attr-defined]
         self.laws = [TimeLaw(line.length, v, a) for line in self.lines]

@@ -73,7 +73,7 @@ from qpctrl.sim.simulator import StepOutput
 from safemotion.artifacts import Log, Segment
 from safemotion.exceptions import RcmError, unknown_choice
 from safemotion.model import RobotModel
-from safemotion.path import Line, TimeLaw
+from safemotion.path import TimeLaw, task_lines
 from safemotion.rcm import LOCAL, PaperRcm, RcmConstraint, RcmState, rcm_ik
 from safemotion.scenario import Scenario
 
@@ -185,9 +185,7 @@ class RcmPath:
 
     def __init__(self, scenario: Scenario) -> None:
         task = scenario.spec.task
-        self.lines = [
-            Line(scenario.waypoints[a], scenario.waypoints[b]) for a, b in scenario.segments
-        ]
+        self.lines = task_lines(scenario)
         self.names = list(scenario.segments)
         # per line: start, displacement, length, start rotation, rotation vector, direction,
         # angular rate per metre (precomputed: the control loop evaluates this every step)
