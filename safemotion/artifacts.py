@@ -66,7 +66,7 @@ from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -574,8 +574,52 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------
 
 
+def uniform_grid(t0: float, t1: float, dt: float) -> FloatArray:
+    """``t0 + k dt`` [s] up to and including ``t1``, shape (K,): the last step shorter when
+    the duration is not a multiple of ``dt`` (one shorter than ``1e-6 dt`` is merged)."""
+    n_steps = int(math.floor((t1 - t0) / dt + 1e-9))
+    grid = t0 + np.arange(n_steps + 1, dtype=np.float64) * dt
+    if t1 - grid[-1] > 1e-6 * dt:
+        grid = np.append(grid, t1)
+    else:
+        grid[-1] = t1
+    return grid
+
+
+class _Artifact:
+    """What a Plan and a Log share: loading from the ``.npz`` file :meth:`save` wrote."""
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Self:
+        """Load a file written by ``save`` (a Plan file into a Plan, a Log file into a Log).
+
+        Args:
+            path: The ``.npz`` file (``.npz`` may be omitted).
+
+        Raises:
+            ArtifactError: Missing or corrupt file, unknown format or version, the other
+                kind of artifact, missing arrays or invalid content.
+        """
+        p, header, arrays = _read_npz(path)
+        return cls._from_parts(p, header, arrays)
+
+    @classmethod
+    def _from_parts(cls, p: Path, header: dict[str, Any], arrays: dict[str, Any]) -> Self:
+        raise NotImplementedError
+
+    @classmethod
+    def _built(cls, p: Path, **fields: Any) -> Self:
+        """``cls(**fields)``, an :class:`ArtifactError` naming the file ``p``."""
+        try:
+            return cls(**fields)
+        except ArtifactError as e:
+            if str(e).startswith(str(p)):
+                raise
+            raise ArtifactError(f"{p}: {e}") from None
+
+
 @dataclasses.dataclass(frozen=True, eq=False, repr=False)
-class Plan:
+class Plan(_Artifact):
     """A planned joint trajectory sampled at N knots for n joints.
 
     Interpolation between knots (``interpolation``):
@@ -750,13 +794,7 @@ class Plan:
         """
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ArtifactError(f"Plan.resample: dt must be a positive finite number, got {dt!r}")
-        t0, t1 = float(self.t[0]), float(self.t[-1])
-        n_steps = int(math.floor((t1 - t0) / dt + 1e-9))
-        grid = t0 + np.arange(n_steps + 1, dtype=np.float64) * dt
-        if t1 - grid[-1] > 1e-6 * dt:
-            grid = np.append(grid, t1)
-        else:
-            grid[-1] = t1
+        grid = uniform_grid(float(self.t[0]), float(self.t[-1]), dt)
         q, qd, qdd = self.sample(grid)
         tau = np.column_stack(
             [np.interp(grid, self.t, self.tau[:, j]) for j in range(self.n_joints)]
@@ -801,40 +839,19 @@ class Plan:
         return _write_npz(path, self._header(), arrays, compress)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> Plan:
-        """Load a Plan file written by :meth:`save`.
-
-        Args:
-            path: The ``.npz`` file (``.npz`` may be omitted).
-
-        Returns:
-            The Plan.
-
-        Raises:
-            ArtifactError: Missing or corrupt file, unknown format or version, a Log file,
-                missing arrays or invalid content.
-        """
-        p, header, arrays = _read_npz(path)
-        return cls._from_parts(p, header, arrays)
-
-    @classmethod
     def _from_parts(cls, p: Path, header: dict[str, Any], arrays: dict[str, Any]) -> Plan:
         _check_kind(p, header, PLAN_FORMAT, "Plan")
         _require_arrays(p, arrays, cls._ARRAYS, PLAN_FORMAT)
-        try:
-            return cls(
-                **{name: arrays[name] for name in cls._ARRAYS},
-                joint_names=_header_get(p, header, "joint_names", list, None),
-                segments=_load_segments(p, header),
-                interpolation=_header_get(
-                    p, header, "interpolation", str, "piecewise_constant_acceleration"
-                ),
-                meta=_header_get(p, header, "meta", dict, {}),
-            )
-        except ArtifactError as e:
-            if str(e).startswith(str(p)):
-                raise
-            raise ArtifactError(f"{p}: {e}") from None
+        return cls._built(
+            p,
+            **{name: arrays[name] for name in cls._ARRAYS},
+            joint_names=_header_get(p, header, "joint_names", list, None),
+            segments=_load_segments(p, header),
+            interpolation=_header_get(
+                p, header, "interpolation", str, "piecewise_constant_acceleration"
+            ),
+            meta=_header_get(p, header, "meta", dict, {}),
+        )
 
     # -- dunder ---------------------------------------------------------------------
 
@@ -864,7 +881,7 @@ class Plan:
 
 
 @dataclasses.dataclass(frozen=True, eq=False, repr=False)
-class Log:
+class Log(_Artifact):
     """A controller log: T samples (nominally at 1 kHz) for n joints.
 
     Arrays are stored as read-only copies (float64; ``qp_status`` int64). Non-finite
@@ -1101,23 +1118,6 @@ class Log:
         return _write_npz(path, header, arrays, compress)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> Log:
-        """Load a Log file written by :meth:`save`.
-
-        Args:
-            path: The ``.npz`` file (``.npz`` may be omitted).
-
-        Returns:
-            The Log.
-
-        Raises:
-            ArtifactError: Missing or corrupt file, unknown format or version, a Plan file,
-                missing arrays or invalid content.
-        """
-        p, header, arrays = _read_npz(path)
-        return cls._from_parts(p, header, arrays)
-
-    @classmethod
     def _from_parts(cls, p: Path, header: dict[str, Any], arrays: dict[str, Any]) -> Log:
         _check_kind(p, header, LOG_FORMAT, "Log")
         poi_index = _header_get(p, header, "poi", list, [])
@@ -1133,24 +1133,20 @@ class Log:
             entry["name"]: {key: arrays[f"poi.{i}.{key}"] for key in entry["keys"]}
             for i, entry in enumerate(poi_index)
         }
-        try:
-            return cls(
-                **{name: arrays[name] for name in cls._ARRAYS},
-                joint_names=_header_get(p, header, "joint_names", list, None),
-                segments=_load_segments(p, header),
-                meta=_header_get(p, header, "meta", dict, {}),
-                poi=poi,
-                rcm_error=arrays.get("rcm_error"),
-                controller_step_us=arrays.get("controller_step_us"),
-                qp_status=arrays.get("qp_status"),
-                qp_status_names=_header_get(p, header, "qp_status_names", dict, {}),
-                events=_header_get(p, header, "events", list, []),
-                series={key: arrays[f"series.{key}"] for key in series_keys},
-            )
-        except ArtifactError as e:
-            if str(e).startswith(str(p)):
-                raise
-            raise ArtifactError(f"{p}: {e}") from None
+        return cls._built(
+            p,
+            **{name: arrays[name] for name in cls._ARRAYS},
+            joint_names=_header_get(p, header, "joint_names", list, None),
+            segments=_load_segments(p, header),
+            meta=_header_get(p, header, "meta", dict, {}),
+            poi=poi,
+            rcm_error=arrays.get("rcm_error"),
+            controller_step_us=arrays.get("controller_step_us"),
+            qp_status=arrays.get("qp_status"),
+            qp_status_names=_header_get(p, header, "qp_status_names", dict, {}),
+            events=_header_get(p, header, "events", list, []),
+            series={key: arrays[f"series.{key}"] for key in series_keys},
+        )
 
     # -- dunder ---------------------------------------------------------------------
 

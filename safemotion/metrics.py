@@ -142,7 +142,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from safemotion.artifacts import Log, Plan, Segment
+from safemotion.artifacts import Log, Plan, Segment, uniform_grid
 from safemotion.exceptions import ArtifactError, SafemotionError, unknown_choice
 from safemotion.metric_types import (
     CONSISTENCY_ATOL_A,
@@ -367,17 +367,6 @@ def _check_dt(dt: float) -> float:
     ):
         raise SafemotionError(f"metrics: dt must be a positive finite number [s], got {dt!r}")
     return float(dt)
-
-
-def _uniform_grid(t0: float, t1: float, dt: float) -> FloatArray:
-    """``t0 + k dt`` up to and including ``t1`` (shorter last step; one within 1e-6 dt merged)."""
-    n_steps = int(math.floor((t1 - t0) / dt + 1e-9))
-    grid = t0 + np.arange(n_steps + 1, dtype=np.float64) * dt
-    if t1 - grid[-1] > 1e-6 * dt:
-        grid = np.append(grid, t1)
-    else:
-        grid[-1] = t1
-    return grid
 
 
 def _weights(t: FloatArray) -> FloatArray:
@@ -638,7 +627,7 @@ def plan_grid(plan: Plan, dt: float) -> FloatArray:
     interval (velocities are piecewise linear and accelerations piecewise constant, so
     their extrema are at knots)."""
     t = np.asarray(plan.t, dtype=float)
-    parts = [_uniform_grid(float(t[0]), float(t[-1]), dt), t]
+    parts = [uniform_grid(float(t[0]), float(t[-1]), dt), t]
     if plan.interpolation == _PCA and t.shape[0] > 1:
         with np.errstate(divide="ignore", invalid="ignore"):
             tau = -plan.qd[:-1] / plan.qdd[:-1]
@@ -773,7 +762,7 @@ def series(
     if res.assumed:
         from scipy.interpolate import CubicSpline
 
-        grid = np.unique(np.concatenate([_uniform_grid(float(t[0]), float(t[-1]), dt), t]))
+        grid = np.unique(np.concatenate([uniform_grid(float(t[0]), float(t[-1]), dt), t]))
         good = np.all(np.isfinite(q), axis=1)
         spline = CubicSpline(t[good], q[good], axis=0)
         q_g, qd_g, qdd_g = spline(grid), spline(grid, 1), spline(grid, 2)
@@ -824,6 +813,57 @@ def _poi_fields(
     return v, speed, moving, m_u.copy(), v_safe, ratio
 
 
+def _frames_to_check(scenario: Scenario) -> list[str]:
+    """The frames each sample evaluates, once each: the POI frames, the task frame, the
+    trocar scenario's shaft frame."""
+    frames: list[str] = []
+    for name in [p.frame for p in scenario.pois] + [scenario.task_frame]:
+        if name not in frames:
+            frames.append(name)
+    trocar = scenario.trocar
+    if trocar is not None and trocar.shaft_frame not in frames:
+        frames.append(trocar.shaft_frame)
+    return frames
+
+
+def _poi_series(
+    poi: Any,
+    vel: FloatArray,
+    m_u: FloatArray,
+    vel2: FloatArray | None,
+    m_u2: FloatArray | None,
+    rot: FloatArray,
+    valid: NDArray[np.bool_],
+) -> PoiSeries:
+    """One POI's safety over the series: velocity (T, 3) [m/s], reflected mass (T,) [kg] and
+    rotation (T, 3, 3) of its frame; with the stored velocities' ``vel2``, ``m_u2``, per
+    sample the worse of the two (the larger speed ratio)."""
+    fields = _poi_fields(poi, vel, m_u, rot, valid)
+    if vel2 is not None and m_u2 is not None:  # the worse of stored and reconstructed
+        alt = _poi_fields(poi, vel2, m_u2, rot, valid)
+        r0, r1 = fields[-1], alt[-1]
+        pick = np.isnan(r1) | (np.nan_to_num(r1, nan=0.0) > np.nan_to_num(r0, nan=0.0))
+        fields = tuple(
+            np.where(pick[:, None] if a.ndim == 2 else pick, b, a)
+            for a, b in zip(fields, alt, strict=True)
+        )
+    v, speed, moving, mu, v_safe, ratio = fields
+    for arr in fields:
+        arr.setflags(write=False)
+    return PoiSeries(poi.name, poi.frame, v, speed, moving, mu, v_safe, ratio)
+
+
+def _lateral_error(trocar: Any, pos: FloatArray, rot: FloatArray) -> FloatArray:
+    """Distance [m] of the trocar point from the shaft line per sample, shape (T,), from the
+    shaft frame's positions (T, 3) [m] and rotations (T, 3, 3)."""
+    axis_local = np.asarray(trocar.shaft_axis, dtype=float).reshape(3)
+    axis_local = axis_local / np.linalg.norm(axis_local)
+    axis_w = np.einsum("tij,j->ti", rot, axis_local)
+    d = np.asarray(trocar.position, dtype=float).reshape(1, 3) - pos
+    lateral = d - np.sum(d * axis_w, axis=1, keepdims=True) * axis_w
+    return np.asarray(np.linalg.norm(lateral, axis=1))
+
+
 def _series_on(
     scenario: Scenario,
     robot: RobotModel,
@@ -848,6 +888,10 @@ def _series_on(
     gives the larger speed ratio, and each joint's velocity on the larger in magnitude (the
     worse of the two, so a stored q̇ can neither hide nor add a finding below what its
     positions imply).
+
+    Longer than most functions on purpose: one loop over the samples fills every per-frame
+    array at once (positions, rotations, velocities, reflected masses, torques); split, the
+    parts would hand a dozen arrays to each other.
     """
     notes = list(notes)
     q = np.ascontiguousarray(q, dtype=float)
@@ -872,14 +916,8 @@ def _series_on(
     m_model, m_data = rm.model, rm.data
     zero = np.zeros(n)
 
-    # Unique frames to evaluate each sample: the POI frames, the task frame, the shaft.
-    frames: list[str] = []
-    for name in [p.frame for p in pois] + [scenario.task_frame]:
-        if name not in frames:
-            frames.append(name)
+    frames = _frames_to_check(scenario)
     trocar = scenario.trocar
-    if trocar is not None and trocar.shaft_frame not in frames:
-        frames.append(trocar.shaft_frame)
     fids = [robot.frame_id(f) for f in frames]
     poi_slot = [frames.index(p.frame) for p in pois]
     task_slot = frames.index(scenario.task_frame)
@@ -927,22 +965,18 @@ def _series_on(
         tau = tau + qdd * armature[None, :]
 
     # Vectorised safety over the series.
-    poi_series: list[PoiSeries] = []
-    for i, (poi, s) in enumerate(zip(pois, poi_slot, strict=True)):
-        fields = _poi_fields(poi, vel[s], m_u[i], rot[s], valid)
-        if vel2 is not None and m_u2 is not None:  # the worse of stored and reconstructed
-            alt = _poi_fields(poi, vel2[s], m_u2[i], rot[s], valid)
-            r0, r1 = fields[-1], alt[-1]
-            pick = np.isnan(r1) | (np.nan_to_num(r1, nan=0.0) > np.nan_to_num(r0, nan=0.0))
-            fields = tuple(
-                np.where(pick[:, None] if a.ndim == 2 else pick, b, a)
-                for a, b in zip(fields, alt, strict=True)
-            )
-        v, speed, moving, mu, v_safe, ratio = fields
-        for arr in fields:
-            arr.setflags(write=False)
-        poi_series.append(PoiSeries(poi.name, poi.frame, v, speed, moving, mu, v_safe, ratio))
-
+    poi_series = [
+        _poi_series(
+            poi,
+            vel[s],
+            m_u[i],
+            None if vel2 is None else vel2[s],
+            None if m_u2 is None else m_u2[i],
+            rot[s],
+            valid,
+        )
+        for i, (poi, s) in enumerate(zip(pois, poi_slot, strict=True))
+    ]
     unsafe = ~valid.copy()
     slowed = np.zeros(T, dtype=bool)
     nominal = float(scenario.nominal_speed)
@@ -962,13 +996,7 @@ def _series_on(
     rcm: FloatArray | None = None
     if trocar is not None:
         s = frames.index(trocar.shaft_frame)
-        axis_local = np.asarray(trocar.shaft_axis, dtype=float).reshape(3)
-        axis_local = axis_local / np.linalg.norm(axis_local)
-        axis_w = np.einsum("tij,j->ti", rot[s], axis_local)
-        d = np.asarray(trocar.position, dtype=float).reshape(1, 3) - pos[s]
-        lateral = d - np.sum(d * axis_w, axis=1, keepdims=True) * axis_w
-        rcm = np.linalg.norm(lateral, axis=1)
-
+        rcm = _lateral_error(trocar, pos[s], rot[s])
     return CheckSeries(
         artifact=kind,
         t=t,
@@ -1298,51 +1326,12 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
 
     max_ratio_series = s.max_ratio
     mr, mr_k = _max_ratio(max_ratio_series)
-    pois: dict[str, PoiMetrics] = {}
-    for ps in s.pois:
-        mean, mn, mx = _stats(ps.m_u)
-        pr, _ = _max_ratio(ps.ratio)
-        speeds = ps.speed[s.valid]
-        pois[ps.name] = PoiMetrics(
-            frame=ps.frame,
-            max_speed_m_s=float(speeds.max()) if speeds.size else 0.0,
-            max_speed_ratio=_f(pr),
-            unsafe_samples=int(ps.unsafe.sum()),
-            moving_samples=int(ps.moving.sum()),
-            exposed_samples=int(ps.exposed.sum()),
-            mean_reflected_mass_kg=mean,
-            min_reflected_mass_kg=mn,
-            max_reflected_mass_kg=mx,
-        )
-
+    pois = {ps.name: _poi_metrics(ps, s.valid) for ps in s.pois}
     lim = robot.limits
-    names = s.joint_names
-    seg_out = []
-    for seg in segments:
-        last = seg is segments[-1]
-        sel = _in_segment(t, seg, last)
-        seg_ratio, _ = _max_ratio(max_ratio_series[sel])
-        seg_out.append(
-            SegmentMetrics(
-                name=seg.name,
-                start=seg.start,
-                end=seg.end,
-                t0_s=float(seg.t0),
-                t1_s=float(seg.t1),
-                duration_s=float(seg.duration),
-                samples=int(sel.sum()),
-                unsafe_samples=int((s.unsafe & sel).sum()),
-                max_speed_ratio=_f(seg_ratio),
-                mean_reflected_mass_kg={ps.name: _stats(ps.m_u[sel])[0] for ps in s.pois},
-                # which limits are active where: largest value / limit over the segment
-                utilisation={
-                    "safety": _f(seg_ratio),
-                    "velocity": _utilisation(s.qd, lim.v_max, sel, names),
-                    "acceleration": _utilisation(s.qdd, lim.a_max, sel, names),
-                    "torque": _utilisation(s.tau, lim.tau_max, sel, names),
-                },
-            )
-        )
+    seg_out = [
+        _segment_metrics(s, seg, _in_segment(t, seg, seg is segments[-1]), max_ratio_series, lim)
+        for seg in segments
+    ]
 
     classification = {
         name: {
@@ -1352,46 +1341,17 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
         for c, name in enumerate(CLASSES)
     }
 
-    position = _limit_block(s.q, lim.q_min, lim.q_max, names, t)
-    velocity = _limit_block(s.qd, -lim.v_max, lim.v_max, names, t)
-    assert position is not None and velocity is not None  # every artifact has q and q̇
-    limits = LimitViolations(
-        position=position,
-        velocity=velocity,
-        acceleration=_limit_block(s.qdd, -lim.a_max, lim.a_max, names, t),
-        torque=_limit_block(s.tau, -lim.tau_max, lim.tau_max, names, t),
-    )
+    limits = _limit_violations(s, lim)
     total = limits.total
 
-    wp: list[dict[str, Any]] = [
-        {
-            "waypoint": v.waypoint,
-            "reached": True,
-            "time_s": float(t[v.arrive]),
-            "leave_s": float(t[v.leave]),
-            "dwell_s": float(t[v.leave] - t[v.arrive]),
-            "position_error_m": v.position_error_m,
-            "rotation_error_rad": v.rotation_error_rad,
-        }
-        for v in visits
-    ]
-    if missing is not None:
-        wp.append({**missing, "reached": False, "leave_s": None, "dwell_s": None})
+    wp = _waypoint_entries(t, visits, missing)
     pos_err = [e["position_error_m"] for e in wp if e["position_error_m"] is not None]
     rot_err = [e["rotation_error_rad"] for e in wp if e["rotation_error_rad"] is not None]
     completed = len(segments)
     expected = len(scenario.segments)
     is_plan = isinstance(artifact, Plan)
     closure = _closure(artifact, s, is_plan and bool(getattr(scenario, "is_cycle", False)))
-    reason: str | None = None
-    if missing is not None:
-        i = len(visits)
-        reason = (
-            f"waypoint {missing['waypoint']!r} (number {i + 1} of the sequence) is never "
-            f"reached within task.arrival_tolerance = {scenario.spec.task.arrival_tolerance:g} m"
-            f" and {arrival_rotation_tolerance(scenario):g} rad (closest: "
-            f"{_num(missing['position_error_m'])} m, {_num(missing['rotation_error_rad'])} rad)"
-        )
+    reason = None if missing is None else _missed(scenario, missing, len(visits))
     if closure["required"] and not closure["closes"]:
         notes.append(
             f"the scenario's sequence is a cycle (task.periodic) but the motion does not "
@@ -1411,48 +1371,10 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
             + ": no cycle time"
         )
 
-    trocar = scenario.trocar
-    rcm_max = rcm_force = None
-    if trocar is not None and s.rcm_lateral_error is not None:
-        finite = s.rcm_lateral_error[np.isfinite(s.rcm_lateral_error)]
-        rcm_max = float(finite.max()) if finite.size else None
-        if rcm_max is not None:
-            rcm_force = float(trocar.lateral_stiffness) * rcm_max
-
-    if mr == math.inf:
-        notes.append("a POI moved while its safe speed was 0: max_speed_ratio is infinite (null)")
-    if isinstance(artifact, Log):
-        stops = [e for e in artifact.events if e.get("kind") == "hard stop"]
-        if stops:
-            notes.append(
-                f"the simulated robot reached a hard stop {len(stops)} times (first: "
-                f"{stops[0]['message']} at t = {float(stops[0]['time']):.3f} s)"
-            )
-    if s.simulation_mismatch:
-        notes.append(
-            "the log's recorded simulation differs from the scenario's: "
-            + "; ".join(s.simulation_mismatch)
-        )
-
+    rcm_max, rcm_force = _rcm_extremes(scenario, s)
+    notes += _run_notes(artifact, s, mr)
     unsafe_samples = int(s.unsafe.sum())
-    if not s.consistency.consistent:
-        verdict = "inconsistent"
-    elif unsafe_samples:
-        verdict = "unsafe"
-    elif total:
-        verdict = "limit violations"
-    elif not finished:
-        verdict = "not finished"
-    else:
-        verdict = "safe"
-    qualifiers = []
-    if s.resolution is not None and s.resolution.qualifier():
-        qualifiers.append(s.resolution.qualifier())
-    if s.simulation_mismatch:
-        fields = ", ".join(m.split(":")[0] for m in s.simulation_mismatch)
-        qualifiers.append(f"simulation differs from the scenario: {fields}")
-    if qualifiers:
-        verdict = f"{verdict} ({'; '.join(str(q) for q in qualifiers)})"
+    verdict = _verdict(s, unsafe_samples, total, finished)
     return Metrics(
         scenario=scenario.name,
         artifact=s.artifact,
@@ -1489,6 +1411,158 @@ def metrics_from_series(scenario: Scenario, artifact: Plan | Log, s: CheckSeries
         unfinished_reason=reason,
         recorded_segments=recorded,
         simulation_mismatch=list(s.simulation_mismatch),
+    )
+
+
+def _poi_metrics(ps: PoiSeries, valid: NDArray[np.bool_]) -> PoiMetrics:
+    """One POI's summary of its series (``valid``: the finite samples)."""
+    mean, mn, mx = _stats(ps.m_u)
+    pr, _ = _max_ratio(ps.ratio)
+    speeds = ps.speed[valid]
+    return PoiMetrics(
+        frame=ps.frame,
+        max_speed_m_s=float(speeds.max()) if speeds.size else 0.0,
+        max_speed_ratio=_f(pr),
+        unsafe_samples=int(ps.unsafe.sum()),
+        moving_samples=int(ps.moving.sum()),
+        exposed_samples=int(ps.exposed.sum()),
+        mean_reflected_mass_kg=mean,
+        min_reflected_mass_kg=mn,
+        max_reflected_mass_kg=mx,
+    )
+
+
+def _segment_metrics(
+    s: CheckSeries,
+    seg: Segment,
+    sel: NDArray[np.bool_],
+    max_ratio: FloatArray,
+    lim: Any,
+) -> SegmentMetrics:
+    """One segment's summary over its samples ``sel`` (``max_ratio``: :attr:`CheckSeries.max_ratio`;
+    ``lim``: the robot's limits)."""
+    seg_ratio, _ = _max_ratio(max_ratio[sel])
+    names = s.joint_names
+    return SegmentMetrics(
+        name=seg.name,
+        start=seg.start,
+        end=seg.end,
+        t0_s=float(seg.t0),
+        t1_s=float(seg.t1),
+        duration_s=float(seg.duration),
+        samples=int(sel.sum()),
+        unsafe_samples=int((s.unsafe & sel).sum()),
+        max_speed_ratio=_f(seg_ratio),
+        mean_reflected_mass_kg={ps.name: _stats(ps.m_u[sel])[0] for ps in s.pois},
+        # which limits are active where: largest value / limit over the segment
+        utilisation={
+            "safety": _f(seg_ratio),
+            "velocity": _utilisation(s.qd, lim.v_max, sel, names),
+            "acceleration": _utilisation(s.qdd, lim.a_max, sel, names),
+            "torque": _utilisation(s.tau, lim.tau_max, sel, names),
+        },
+    )
+
+
+def _waypoint_entries(
+    t: FloatArray, visits: list[Visit], missing: dict[str, Any] | None
+) -> list[dict[str, Any]]:
+    """``waypoint_errors``: every visit in sequence order, then the waypoint never reached."""
+    wp: list[dict[str, Any]] = [
+        {
+            "waypoint": v.waypoint,
+            "reached": True,
+            "time_s": float(t[v.arrive]),
+            "leave_s": float(t[v.leave]),
+            "dwell_s": float(t[v.leave] - t[v.arrive]),
+            "position_error_m": v.position_error_m,
+            "rotation_error_rad": v.rotation_error_rad,
+        }
+        for v in visits
+    ]
+    if missing is not None:
+        wp.append({**missing, "reached": False, "leave_s": None, "dwell_s": None})
+    return wp
+
+
+def _run_notes(artifact: Plan | Log, s: CheckSeries, max_ratio: float) -> list[str]:
+    """The notes on what the run did: an infinite speed ratio, hard stops, a simulation that
+    differs from the scenario."""
+    notes = []
+    if max_ratio == math.inf:
+        notes.append("a POI moved while its safe speed was 0: max_speed_ratio is infinite (null)")
+    if isinstance(artifact, Log):
+        stops = [e for e in artifact.events if e.get("kind") == "hard stop"]
+        if stops:
+            notes.append(
+                f"the simulated robot reached a hard stop {len(stops)} times (first: "
+                f"{stops[0]['message']} at t = {float(stops[0]['time']):.3f} s)"
+            )
+    if s.simulation_mismatch:
+        notes.append(
+            "the log's recorded simulation differs from the scenario's: "
+            + "; ".join(s.simulation_mismatch)
+        )
+    return notes
+
+
+def _verdict(s: CheckSeries, unsafe_samples: int, violations: int, finished: bool) -> str:
+    """The verdict: the first of inconsistent, unsafe, limit violations, not finished, safe;
+    with its qualifiers (resolution, a simulation that differs from the scenario)."""
+    if not s.consistency.consistent:
+        verdict = "inconsistent"
+    elif unsafe_samples:
+        verdict = "unsafe"
+    elif violations:
+        verdict = "limit violations"
+    elif not finished:
+        verdict = "not finished"
+    else:
+        verdict = "safe"
+    qualifiers = []
+    if s.resolution is not None and s.resolution.qualifier():
+        qualifiers.append(s.resolution.qualifier())
+    if s.simulation_mismatch:
+        fields = ", ".join(m.split(":")[0] for m in s.simulation_mismatch)
+        qualifiers.append(f"simulation differs from the scenario: {fields}")
+    if qualifiers:
+        verdict = f"{verdict} ({'; '.join(str(q) for q in qualifiers)})"
+    return verdict
+
+
+def _limit_violations(s: CheckSeries, lim: Any) -> LimitViolations:
+    """The joint-limit blocks of the series against the robot's limits ``lim``."""
+    names, t = s.joint_names, s.t
+    position = _limit_block(s.q, lim.q_min, lim.q_max, names, t)
+    velocity = _limit_block(s.qd, -lim.v_max, lim.v_max, names, t)
+    assert position is not None and velocity is not None  # every artifact has q and q̇
+    return LimitViolations(
+        position=position,
+        velocity=velocity,
+        acceleration=_limit_block(s.qdd, -lim.a_max, lim.a_max, names, t),
+        torque=_limit_block(s.tau, -lim.tau_max, lim.tau_max, names, t),
+    )
+
+
+def _rcm_extremes(scenario: Scenario, s: CheckSeries) -> tuple[float | None, float | None]:
+    """The largest lateral RCM error [m] and its body-wall force [N]; None without a trocar."""
+    trocar = scenario.trocar
+    if trocar is None or s.rcm_lateral_error is None:
+        return None, None
+    finite = s.rcm_lateral_error[np.isfinite(s.rcm_lateral_error)]
+    if not finite.size:
+        return None, None
+    rcm_max = float(finite.max())
+    return rcm_max, float(trocar.lateral_stiffness) * rcm_max
+
+
+def _missed(scenario: Scenario, missing: dict[str, Any], i: int) -> str:
+    """Why the run did not finish: waypoint number ``i + 1`` of the sequence is not reached."""
+    return (
+        f"waypoint {missing['waypoint']!r} (number {i + 1} of the sequence) is never "
+        f"reached within task.arrival_tolerance = {scenario.spec.task.arrival_tolerance:g} m"
+        f" and {arrival_rotation_tolerance(scenario):g} rad (closest: "
+        f"{_num(missing['position_error_m'])} m, {_num(missing['rotation_error_rad'])} rad)"
     )
 
 

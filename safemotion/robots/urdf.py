@@ -611,6 +611,9 @@ def build_urdf_robot(
     Raises:
         UrdfError: The file or the options cannot make a robot; the message names the URDF
             element (or the option) and ``field`` the scenario field.
+
+    Longer than most functions on purpose: the steps from file to robot in the order they
+    check it, each a helper; what is left is their hand-over.
     """
     path = Path(path)
     root, digest = _read(path)
