@@ -67,7 +67,7 @@ Two layers, one module:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -78,6 +78,7 @@ import pinocchio as pin
 
 from safemotion.exceptions import ModelError, RcmError
 from safemotion.model import LWA, RobotModel
+from safemotion.num import NumOrSym
 
 __all__ = [
     "PaperRcm",
@@ -134,8 +135,15 @@ def _skew_ca(x: Any) -> Any:
 
 
 def lateral_terms(
-    o: Any, R: Any, Jv: Any, Jw: Any, p_t: Any, B: Any, d: Any, skew: Any
-) -> tuple[Any, Any, Any]:
+    o: NumOrSym,
+    R: NumOrSym,
+    Jv: NumOrSym,
+    Jw: NumOrSym,
+    p_t: NumOrSym,
+    B: NumOrSym,
+    d: NumOrSym,
+    skew: Callable[[NumOrSym], NumOrSym],
+) -> tuple[NumOrSym, NumOrSym, NumOrSym]:
     """The one definition: (e (2,), s, J_rcm (2, n)) from the shaft frame's kinematics.
 
     Works on numpy arrays and CasADi expressions alike (``skew`` picks the backend).

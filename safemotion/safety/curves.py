@@ -44,6 +44,7 @@ import numpy as np
 import yaml
 
 from safemotion.exceptions import CurveError, unknown_choice
+from safemotion.num import NumOrSym
 
 __all__ = [
     "SafetyCurve",
@@ -66,8 +67,6 @@ __all__ = [
     "GEOMETRY_BODY_M_H_KG",
 ]
 
-#: Anything a curve accepts: python float, numpy array or CasADi expression.
-CurveArg = Any
 
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM)
 
@@ -92,7 +91,7 @@ class _Ops:
     fmin: Callable[[Any, Any], Any]
     fmax: Callable[[Any, Any], Any]
 
-    def prepare(self, x: Any) -> Any:
+    def prepare(self, x: NumOrSym) -> NumOrSym:
         """Convert an input to the backend's working type.
 
         Floats become ``np.float64`` so that a division by zero yields ``inf`` instead of
@@ -106,7 +105,7 @@ class _Ops:
             return np.float64(x)
         return np.asarray(x, dtype=float)
 
-    def finish(self, y: Any) -> Any:
+    def finish(self, y: NumOrSym) -> NumOrSym:
         """Convert a result back to the caller's type (float, ndarray or casadi)."""
         if self.kind == "float":
             return float(y)
@@ -120,7 +119,7 @@ _NUMPY_ARRAY = _Ops("numpy", np.sqrt, np.minimum, np.maximum)
 _CASADI = _Ops("casadi", ca.sqrt, ca.fmin, ca.fmax)
 
 
-def _ops(*xs: Any) -> _Ops:
+def _ops(*xs: NumOrSym) -> _Ops:
     """Pick the backend for the given operands.
 
     Any CasADi operand selects CasADi; otherwise any array-like (ndarray, list, tuple)
@@ -236,7 +235,7 @@ class SafetyCurve(ABC):
         """Human-readable name of the curve."""
         return self._name
 
-    def __call__(self, m: CurveArg) -> CurveArg:
+    def __call__(self, m: NumOrSym) -> NumOrSym:
         """Evaluate the safe speed.
 
         Args:
@@ -254,10 +253,10 @@ class SafetyCurve(ABC):
             return ops.finish(self._v(ops.prepare(m), ops))
 
     @abstractmethod
-    def _v(self, m: Any, ops: _Ops) -> Any:
+    def _v(self, m: NumOrSym, ops: _Ops) -> NumOrSym:
         """The curve formula, written once against ``ops`` (numpy or casadi)."""
 
-    def speed_residual(self, s: CurveArg, w: CurveArg) -> CurveArg:
+    def speed_residual(self, s: NumOrSym, w: NumOrSym) -> NumOrSym:
         """A constraint expression that is ``<= 0`` iff the speed is safe.
 
         With the Cartesian velocity ``v`` [m/s] of the point of interest and the operational
@@ -283,7 +282,7 @@ class SafetyCurve(ABC):
         with np.errstate(divide="ignore"):  # as in __call__: 1/0 = inf is the intended value
             return ops.finish(self._residual(ops.prepare(s), ops.prepare(w), ops))
 
-    def _residual(self, s: Any, w: Any, ops: _Ops) -> Any:
+    def _residual(self, s: NumOrSym, w: NumOrSym, ops: _Ops) -> NumOrSym:
         m = ops.fmax(s / (w + self.RESIDUAL_EPS), self.RESIDUAL_MASS_FLOOR)
         return s - self._v(m, ops) ** 2
 
@@ -360,10 +359,10 @@ class ReducedMassCurve(SafetyCurve):
         """Limit of ``v_safe`` for ``m -> inf``: ``sqrt(C / m_H)`` [m/s] (0 if m_H = inf)."""
         return math.sqrt(self._C * self._inv_m_H)
 
-    def _v(self, m: Any, ops: _Ops) -> Any:
+    def _v(self, m: NumOrSym, ops: _Ops) -> NumOrSym:
         return ops.sqrt(self._C * (self._inv_m_H + 1.0 / m))
 
-    def _residual(self, s: Any, w: Any, ops: _Ops) -> Any:
+    def _residual(self, s: NumOrSym, w: NumOrSym, ops: _Ops) -> NumOrSym:
         return s * s - self._C * (w + self._inv_m_H * s)
 
     def describe(self) -> str:
@@ -444,7 +443,7 @@ class TableCurve(SafetyCurve):
         """Tabulated speeds [m/s] (copy) [(N,)]."""
         return self._speeds.copy()
 
-    def _v(self, m: Any, ops: _Ops) -> Any:
+    def _v(self, m: NumOrSym, ops: _Ops) -> NumOrSym:
         # There is at least one segment, so ``out`` takes the type and shape of ``m``.
         out: Any = float(self._speeds[0])
         for m_i, dm_i, slope_i in zip(self._m0, self._dm, self._slopes, strict=True):
@@ -523,10 +522,10 @@ class ShiftedCurve(SafetyCurve):
         """Additive offset [m/s]."""
         return self._offset
 
-    def _v(self, m: Any, ops: _Ops) -> Any:
+    def _v(self, m: NumOrSym, ops: _Ops) -> NumOrSym:
         return ops.fmax(self._scale * self._base._v(m, ops) + self._offset, 0.0)
 
-    def _residual(self, s: Any, w: Any, ops: _Ops) -> Any:
+    def _residual(self, s: NumOrSym, w: NumOrSym, ops: _Ops) -> NumOrSym:
         if self._offset == 0.0:
             k = 1.0 / (self._scale * self._scale)
             return self._base._residual(k * s, k * w, ops)
