@@ -67,7 +67,10 @@ def write_report(
     out_dir: Path,
     stale: int = 0,
 ) -> Path:
-    """Write ``<out_dir>/report.md`` (atomic); returns its path."""
+    """Write ``<out_dir>/report.md`` (atomic); returns its path.
+
+    Longer than most functions on purpose: the page's sections in the order a reader meets
+    them, each a few lines of text."""
     spec = study.spec
     lines = [f"# Study `{study.name}`", ""]
     if spec.description:

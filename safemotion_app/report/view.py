@@ -560,6 +560,102 @@ def _json_series(x: np.ndarray) -> list[Any]:
     return out
 
 
+def _draw_trails(scene: _Scene, node: str, f: _Frames, offset: np.ndarray) -> list[dict[str, Any]]:
+    """The POI trails of one run, coloured by the checker's ratio (the page grows them with
+    the time); where passes overlap (down and back up the same line) the samples at half the
+    safe speed or more are drawn again over the others, and the unsafe ones larger over
+    everything (the page draws trails without depth test, in this order: never hidden by a
+    robot). Returns the page's trail entries (scene path, frames each point stands for)."""
+    trails: list[dict[str, Any]] = []
+    for name, pos in f.poi_positions.items():
+        xyz = (pos + offset).T.astype(np.float32)
+        worst = f.ratio_max[name]
+        col = ratio_colours(worst).T.astype(np.float32)
+        trail = ("meshcat", "runs", node, "trails", name)
+        scene.set_object(
+            (*trail, "line"),
+            g.Line(g.PointsGeometry(xyz, col), g.LineBasicMaterial(vertexColors=True)),
+        )
+        trails.append({"path": [*trail, "line"], "frames": None})
+        unsafe = np.isnan(worst) | (np.nan_to_num(worst) > 1.0 + UNSAFE_TOL)
+        for part, keep, size in (
+            ("points", None, 0.02),
+            ("high", np.isnan(worst) | (np.nan_to_num(worst) >= 0.5), 0.02),
+            ("unsafe", unsafe, 0.035),
+        ):
+            idx = np.arange(len(worst)) if keep is None else np.flatnonzero(keep)
+            if not len(idx):
+                continue
+            scene.set_object(
+                (*trail, part),
+                g.Points(
+                    g.PointsGeometry(np.ascontiguousarray(xyz[:, idx]), col[:, idx]),
+                    g.PointsMaterial(size=size),
+                ),
+            )
+            frames_ = None if keep is None else idx.tolist()
+            trails.append({"path": [*trail, part], "frames": frames_})
+    return trails
+
+
+def _draw_trocar(
+    scene: _Scene,
+    anim: _Animation,
+    root: tuple[str, ...],
+    trocar: Any,
+    t: np.ndarray,
+    shaft_pose: np.ndarray,
+    shift: np.ndarray,
+) -> None:
+    """The trocar point and one robot's shaft line (its axis extended beyond the shaft),
+    animated with the shaft's poses (K, 4, 4) at the frame times ``t`` (K,) [s]."""
+    scene.set_transform((*root, "trocar"), _se3_matrix(np.eye(3), trocar.position + shift[:3, 3]))
+    scene.set_object((*root, "trocar"), g.Mesh(g.Sphere(0.01), g.MeshPhongMaterial(color=0xFF8800)))
+    axis = np.asarray(trocar.shaft_axis, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    a, b = (min(trocar.depth_min, 0.0) - 0.1) * axis, (trocar.depth_max + 0.1) * axis
+    seg = _segment(0, a, b, 0.0015)
+    if seg is None:
+        return
+    line = (*root, "shaft_line")
+    scene.set_transform((*line, "axis"), seg.placement)
+    scene.set_object(
+        (*line, "axis"),
+        g.Mesh(
+            g.Cylinder(seg.size[0], seg.size[1]),
+            g.MeshBasicMaterial(color=0xFFEE00, opacity=0.7, transparent=True),
+        ),
+    )
+    anim.add(line, t, shift @ shaft_pose)
+
+
+def _offsets(frames: list[_Frames], visuals: list[Visual], layout: str) -> list[np.ndarray]:
+    """Where each run stands [m]: side by side along world y, spaced by the motion's own
+    extent (and what stands in the world, a linear axis's rail); all at 0 for ``overlay``."""
+    ys = np.concatenate(
+        [f.joint_poses[:, 1:, 1, 3].ravel() for f in frames]
+        + [p[:, 1] for f in frames for p in f.poi_positions.values()]
+    )
+    for v in visuals:
+        if v.joint == 0 and v.shape == "box":
+            half = 0.5 * np.abs(v.placement[:3, :3]) @ np.asarray(v.size)
+            ys = np.r_[ys, v.placement[1, 3] - half[1], v.placement[1, 3] + half[1]]
+    spacing = float(ys.max() - ys.min()) + _MARGIN_Y if layout == "side" else 0.0
+    n = len(frames)
+    return [np.array([0.0, (k - (n - 1) / 2) * spacing, 0.0]) for k in range(n)]
+
+
+def _camera(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eye and target [m] of a view from +x, a little from -y and above, that fits the box
+    ``lo``..``hi`` of the whole layout."""
+    centre = (lo + hi) / 2
+    span = hi - lo
+    tan_h, tan_v = math.tan(math.radians(37.5)) * 1.4, math.tan(math.radians(37.5))
+    dist = 0.9 * max(span[1] / (2 * tan_h), span[2] / (2 * tan_v), 1.6) + span[0] / 2
+    view = np.array([1.0, -0.08, 0.5])
+    return centre + dist * view / np.linalg.norm(view), centre
+
+
 def build_view_html(
     scenario: Scenario,
     runs: Mapping[str, Plan | Log],
@@ -598,19 +694,8 @@ def build_view_html(
     robot = scenario.robot
     frames = [_sample(scenario, k, s, fps) for k, s in _checked(scenario, runs, checked).items()]
     duration = max(float(f.t[-1]) for f in frames)
-    # side by side: offsets along world y from the motion's own extent
-    ys = np.concatenate(
-        [f.joint_poses[:, 1:, 1, 3].ravel() for f in frames]
-        + [p[:, 1] for f in frames for p in f.poi_positions.values()]
-    )
     visuals = robot_visuals(robot)
-    for v in visuals:  # what stands in the world (a linear axis's rail) takes room too
-        if v.joint == 0 and v.shape == "box":
-            half = 0.5 * np.abs(v.placement[:3, :3]) @ np.asarray(v.size)
-            ys = np.r_[ys, v.placement[1, 3] - half[1], v.placement[1, 3] + half[1]]
-    spacing = float(ys.max() - ys.min()) + _MARGIN_Y if layout == "side" else 0.0
-    n = len(frames)
-    offsets = [np.array([0.0, (k - (n - 1) / 2) * spacing, 0.0]) for k in range(n)]
+    offsets = _offsets(frames, visuals, layout)
 
     scene = _Scene()
     anim = _Animation(duration)
@@ -634,62 +719,9 @@ def build_view_html(
         )
         lo = np.minimum(lo, pts.min(axis=0) + offset)
         hi = np.maximum(hi, pts.max(axis=0) + offset)
-        # POI trails, coloured by the checker's ratio (the page grows them with the time);
-        # where passes overlap (down and back up the same line) the samples at half the
-        # safe speed or more are drawn again over the others, and the unsafe ones larger
-        # over everything (the page draws trails without depth test, in this order: never
-        # hidden by a robot)
-        trails: list[dict[str, Any]] = []
-        for name, pos in f.poi_positions.items():
-            xyz = (pos + offset).T.astype(np.float32)
-            worst = f.ratio_max[name]
-            col = ratio_colours(worst).T.astype(np.float32)
-            trail = ("meshcat", "runs", node, "trails", name)
-            scene.set_object(
-                (*trail, "line"),
-                g.Line(g.PointsGeometry(xyz, col), g.LineBasicMaterial(vertexColors=True)),
-            )
-            trails.append({"path": [*trail, "line"], "frames": None})
-            unsafe = np.isnan(worst) | (np.nan_to_num(worst) > 1.0 + UNSAFE_TOL)
-            for part, keep, size in (
-                ("points", None, 0.02),
-                ("high", np.isnan(worst) | (np.nan_to_num(worst) >= 0.5), 0.02),
-                ("unsafe", unsafe, 0.035),
-            ):
-                idx = np.arange(len(worst)) if keep is None else np.flatnonzero(keep)
-                if not len(idx):
-                    continue
-                scene.set_object(
-                    (*trail, part),
-                    g.Points(
-                        g.PointsGeometry(np.ascontiguousarray(xyz[:, idx]), col[:, idx]),
-                        g.PointsMaterial(size=size),
-                    ),
-                )
-                frames_ = None if keep is None else idx.tolist()
-                trails.append({"path": [*trail, part], "frames": frames_})
-        # the trocar and this robot's shaft line
-        trocar = scenario.trocar
-        if trocar is not None and f.shaft_pose is not None:
-            scene.set_transform((*root, "trocar"), _se3_matrix(np.eye(3), trocar.position + offset))
-            scene.set_object(
-                (*root, "trocar"), g.Mesh(g.Sphere(0.01), g.MeshPhongMaterial(color=0xFF8800))
-            )
-            axis = np.asarray(trocar.shaft_axis, dtype=float)
-            axis = axis / np.linalg.norm(axis)
-            a, b = (min(trocar.depth_min, 0.0) - 0.1) * axis, (trocar.depth_max + 0.1) * axis
-            seg = _segment(0, a, b, 0.0015)
-            if seg is not None:
-                line = (*root, "shaft_line")
-                scene.set_transform((*line, "axis"), seg.placement)
-                scene.set_object(
-                    (*line, "axis"),
-                    g.Mesh(
-                        g.Cylinder(seg.size[0], seg.size[1]),
-                        g.MeshBasicMaterial(color=0xFFEE00, opacity=0.7, transparent=True),
-                    ),
-                )
-                anim.add(line, f.t, shift @ f.shaft_pose)
+        trails = _draw_trails(scene, node, f, offset)
+        if scenario.trocar is not None and f.shaft_pose is not None:
+            _draw_trocar(scene, anim, root, scenario.trocar, f.t, f.shaft_pose, shift)
         top = offset + np.array([0.0, 0.0, float(f.joint_poses[0, :, 2, 3].max()) + 0.35])
         labels.append({"node": node, "label": f.label, "at": top.tolist(), "colour": _hex(rgb)})
         panel.append(
@@ -717,14 +749,7 @@ def build_view_html(
     # a light background: the dark end of the trail colours shows on it
     scene.set_property(("Background",), "top_color", [0.97, 0.97, 0.98])
     scene.set_property(("Background",), "bottom_color", [0.72, 0.75, 0.8])
-    # the grid at the floor of the robots' bases (meshcat's grid is at z = 0 already)
-    centre = (lo + hi) / 2
-    span = hi - lo
-    # a view from +x, a little from -y and above, that fits the whole layout
-    tan_h, tan_v = math.tan(math.radians(37.5)) * 1.4, math.tan(math.radians(37.5))
-    dist = 0.9 * max(span[1] / (2 * tan_h), span[2] / (2 * tan_v), 1.6) + span[0] / 2
-    view = np.array([1.0, -0.08, 0.5])
-    eye = centre + dist * view / np.linalg.norm(view)
+    eye, centre = _camera(lo, hi)
     page_data = {
         "scenario": scenario.name,
         "robot": robot.name,
@@ -958,7 +983,7 @@ def write_comparison_view(comp: Comparison, out_dir: Path) -> Path | None:
     """``view.html`` of every run of a comparison in ``out_dir`` (the controllers' Logs; the
     Plans when no controller ran). A failure is recorded in the comparison (``comp.fail``,
     then ``compare`` exits 1) and writes nothing: it never loses the runs."""
-    done = {label: r for label, r in comp.runs.items()}
+    done = dict(comp.runs)
     if not done:
         done = {f"plan:{m}": r for m, r in comp.plans.items()}
     if not done:
