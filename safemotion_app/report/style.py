@@ -1,4 +1,5 @@
-"""What every figure shares: the colour of each run and the atomic PNG writer."""
+"""What every figure shares: the colour of each run, the atomic PNG writer and the series of
+the runs. Imports no matplotlib itself (the 3D view and the commands that load it need none)."""
 
 from __future__ import annotations
 
@@ -6,15 +7,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from safemotion.artifacts import Log, Plan  # noqa: E402
-from safemotion.io import atomic_path  # noqa: E402
-from safemotion.metrics import CheckSeries, series  # noqa: E402
-from safemotion.scenario import Scenario  # noqa: E402
+from safemotion.artifacts import Log, Plan
+from safemotion.io import atomic_path
+from safemotion.metrics import CheckSeries, series
+from safemotion.scenario import Scenario
 
 COLOURS: dict[str, str] = {
     # the comparison's labels (safemotion_app.compare)
@@ -34,6 +30,8 @@ COLOURS: dict[str, str] = {
 
 def save_png(fig: Any, out: Path, *, dpi: int = 120, pad_inches: float | None = None) -> Path:
     """Write ``fig`` to ``out`` (PNG, tight bounding box) atomically, close it; ``out``."""
+    import matplotlib.pyplot as plt  # the figure modules chose the Agg backend
+
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     extra = {} if pad_inches is None else {"pad_inches": pad_inches}
