@@ -73,22 +73,20 @@ def handle(args: argparse.Namespace) -> int:
 
 def _handle(args: argparse.Namespace, sc: Any, out_dir: Path) -> int:
     from qpctrl.rcm.control import simulate
+    from qpctrl.sim import stderr_progress
     from safemotion.metrics import evaluate
-    from safemotion_app.summary import format_metrics
+    from safemotion_app.report.console import format_metrics
 
     quiet = bool(args.json)
 
-    def progress(t: float, t_max: float) -> None:
-        if not quiet:
-            print(f"\r  simulating {t:6.2f} / {t_max:.2f} s", end="", file=sys.stderr, flush=True)
-
+    progress = None if quiet else stderr_progress(f"  {args.controller}")
     run = simulate(sc, args.controller, progress=progress)
     if not quiet:
         print(file=sys.stderr)
     log_path = run.log.save(out_dir / f"rcm_{args.controller}.npz")
     figures: list[str] = []
     if not args.no_figures:
-        from safemotion_app.figures.rcm import plot_rcm_error, plot_rcm_path
+        from safemotion_app.report.rcm_figures import plot_rcm_error, plot_rcm_path
 
         title = f"{sc.name}: {args.controller} control through the trocar"
         figures.append(

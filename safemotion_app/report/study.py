@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from safemotion.io import atomic_write_text
-from safemotion_app.sweep.figures import series
+from safemotion_app.report.study_figures import series
 from safemotion_app.sweep.records import FINAL
 from safemotion_app.sweep.study import RATIO, Study
 
@@ -67,7 +67,10 @@ def write_report(
     out_dir: Path,
     stale: int = 0,
 ) -> Path:
-    """Write ``<out_dir>/report.md`` (atomic); returns its path."""
+    """Write ``<out_dir>/report.md`` (atomic); returns its path.
+
+    Longer than most functions on purpose: the page's sections in the order a reader meets
+    them, each a few lines of text."""
     spec = study.spec
     lines = [f"# Study `{study.name}`", ""]
     if spec.description:
