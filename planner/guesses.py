@@ -50,10 +50,7 @@ __all__ = [
     "guess_from_blocks",
     "guess_from_plan",
     "guesses",
-    "line_path",
     "plan_on_grid",
-    "rcm_of",
-    "trocar_cycle",
     "toppra_guess",
     "trocar_min_mass",
 ]

@@ -31,7 +31,6 @@ from planner.guesses import (
     guess_from_plan,
     guesses,
     plan_on_grid,
-    rcm_of,
 )
 from planner.ocp import (
     DURATION_CAP_FACTOR,
@@ -46,6 +45,7 @@ from planner.stats import PlanStats, StartRecord
 from safemotion.artifacts import Plan, Segment, standard_meta
 from safemotion.exceptions import PlannerError
 from safemotion.metric_types import Metrics
+from safemotion.nominal import rcm_of
 from safemotion.scenario import Scenario
 
 __all__ = ["plan_from_result", "plan_ocp", "segments_of"]

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.guesses import guesses, rcm_of
+from planner.guesses import guesses
 from planner.ocp import exposure_table
 from planner.toppra_baseline import plan_toppra
 from safemotion.metrics import evaluate
+from safemotion.nominal import rcm_of
 from safemotion.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
