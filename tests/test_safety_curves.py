@@ -239,15 +239,12 @@ def test_reduced_mass_residual_is_division_free() -> None:
     s, w = ca.SX.sym("s"), ca.SX.sym("w")
     expr = c.speed_residual(s, w)
     assert "/" not in str(expr)
-    # explicit formula: s - a - sqrt(a^2 + C w), a = C / (2 m_H), whose sign is that of the
-    # polynomial m_H s^2 - C (m_H w + s)
+    # explicit formula m_H s^2 - C (m_H w + s) up to the positive factor m_H
     sv, wv = 0.7, 0.3
-    a = c.C / (2 * c.m_H)
-    root = sv - a - math.sqrt(a * a + c.C * wv)
-    assert float(ca.Function("r", [s, w], [expr])(sv, wv)) == pytest.approx(root, rel=1e-12)
-    assert np.sign(root) == np.sign(c.m_H * sv**2 - c.C * (c.m_H * wv + sv))
-    # defined and safe at zero velocity (s = w = 0)
-    assert c.speed_residual(0.0, 0.0) == pytest.approx(-2 * a)
+    brief = c.m_H * sv**2 - c.C * (c.m_H * wv + sv)
+    assert float(ca.Function("r", [s, w], [expr])(sv, wv)) == pytest.approx(brief / c.m_H)
+    # defined at zero velocity (s = w = 0)
+    assert c.speed_residual(0.0, 0.0) == 0.0
     # scale-only ShiftedCurve reuses the division-free form
     sh = ShiftedCurve(c, scale=0.5)
     assert "/" not in str(sh.speed_residual(s, w))

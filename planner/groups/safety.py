@@ -22,9 +22,8 @@ from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
 if TYPE_CHECKING:
     from planner.ocp import TaskOcp
 
-RESIDUAL_SCALE = 0.25
-"""The residual in units of (0.5 m/s)² (O(1) near the limit; the curves' residuals are in
-m²/s², :meth:`safemotion.safety.curves.SafetyCurve.speed_residual`)."""
+RESIDUAL_SCALE = 0.0625
+"""The residual in units of (0.5 m/s)⁴ (O(1) near the limit)."""
 
 SPEED_SMOOTHING = 1e-3
 """ε [m/s] of the smooth speed bounds ``sqrt(|v|² + ε²) (− ε)`` of the hidden-face row."""

@@ -308,23 +308,22 @@ class ReducedMassCurve(SafetyCurve):
     limit ``C = F^2 / k``, for a pressure limit ``C = (p A)^2 / k``, for an energy limit
     ``C = 2 E_max``.
 
-    Speed residual: the speed is safe iff ``s * mu <= C`` where ``s = ||v||^2`` and ``mu`` is
-    evaluated at ``m = s / w`` (``w = v^T Λ_v^{-1} v``)::
+    Division-free speed residual: the speed is safe iff ``s * mu <= C`` where ``s = ||v||^2``
+    and ``mu`` is evaluated at ``m = s / w`` (``w = v^T Λ_v^{-1} v``)::
 
         mu = (1/m_H + w/s)^-1 = m_H s / (s + m_H w)
 
         s * mu <= C  <=>  m_H s^2 <= C (m_H w + s)          (multiply by s + m_H w > 0)
-                     <=>  s^2 - (C / m_H) s - C w <= 0      (divide by m_H > 0)
-                     <=>  s <= a + sqrt(a^2 + C w),  a = C / (2 m_H)
+                     <=>  m_H s^2 - C (m_H w + s) <= 0
+                     <=>  s^2 - C (w + s / m_H) <= 0          (divide by m_H > 0)
 
-    (the quadratic in ``s`` has one root <= 0 <= s). :meth:`speed_residual` returns the last
-    form, ``s - a - sqrt(a^2 + C w)`` [m^2/s^2]: division-free, smooth and defined at
-    ``v = 0`` (where it is ``-2a < 0``), and of degree 2 in ``v`` where the polynomial
-    ``s^2 - C (w + s/m_H)`` is of degree 4; the planner's IPOPT needs markedly fewer
-    iterations with it (``bench/bench_planner.py``). For ``m_H = inf`` (a clamped human who
-    cannot recoil, ``mu = m``) ``a = 0`` and the root is not smooth at ``v = 0``: the
-    polynomial ``s^2 - C w`` [m^4/s^4] is returned instead. Either way its sign equals the
-    sign of ``s - v_safe(s/w)^2`` for ``s > 0``.
+    :meth:`speed_residual` returns the last form, ``s^2 - C (w + s/m_H)``: a polynomial in
+    ``(s, w)`` (``1/m_H`` is a constant), smooth and defined at ``v = 0``, and valid for
+    ``m_H = inf`` (a clamped human who cannot recoil, ``mu = m``). For ``s > 0`` its sign
+    equals the sign of ``s - v_safe(s/w)^2`` (it is that times ``s > 0``). Its root form
+    ``s - a - sqrt(a^2 + C w)`` (``a = C / (2 m_H)``, degree 2 in the velocity instead of 4)
+    was tried as the planner's row: fewer IPOPT iterations on some shipped scenarios, many
+    more and a longer cycle on a trocar one; the polynomial stays (CHANGELOG).
 
     Args:
         C: ``2 E_max`` [J = kg m^2/s^2], e.g. ``F^2 / k``; positive, finite.
@@ -367,10 +366,7 @@ class ReducedMassCurve(SafetyCurve):
         return ops.sqrt(self._C * (self._inv_m_H + 1.0 / m))
 
     def _residual(self, s: NumOrSym, w: NumOrSym, ops: _Ops) -> NumOrSym:
-        if self._inv_m_H == 0.0:
-            return s * s - self._C * w
-        a = 0.5 * self._C * self._inv_m_H
-        return s - a - ops.sqrt(a * a + self._C * w)
+        return s * s - self._C * (w + self._inv_m_H * s)
 
     def describe(self) -> str:
         text = (
