@@ -181,8 +181,26 @@ class ProxQPSolver:
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
             self._initialised = True
+        elif b is not None:
+            # by keyword: positional arrays are converted for the overload without box
+            # constraints first, rejected at its 8th argument, then converted again
+            qp.update(
+                H=p.H,
+                g=p.g,
+                A=A,
+                b=b,
+                C=C,
+                l=l,
+                u=u,
+                l_box=p.lb,
+                u_box=p.ub,
+                update_preconditioner=False,
+            )
+            qp.solve()
         else:
-            qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, False)  # the preconditioner kept
+            qp.update(
+                H=p.H, g=p.g, C=C, l=l, u=u, l_box=p.lb, u_box=p.ub, update_preconditioner=False
+            )  # the preconditioner kept
             qp.solve()
         out = self._info.status
         if out == _PROX_SOLVED:  # the common case, without a dictionary look-up
