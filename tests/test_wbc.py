@@ -164,7 +164,8 @@ def test_controller_safe_speed_is_the_checkers() -> None:
 
 @pytest.mark.parametrize("name", ["iiwa14", "iiwa14_linear_axis", "panda_rcm"])
 def test_fast_mass_gradient_matches_the_kernel(name: str) -> None:
-    """The controller's ∇m_u from its own pinocchio pass equals the kernel's gradient."""
+    """The controller's ∇m_u (compiled on the CasADi twin from this step's y and m_u) equals
+    the kernel's analytic gradient (pinocchio derivatives)."""
     import pinocchio as pin
 
     from qpctrl.wbc.tasks import ReflectedMassTask
@@ -192,7 +193,7 @@ def test_fast_mass_gradient_matches_the_kernel(name: str) -> None:
         y = pin.cholesky.solve(ctrl.model, ctrl.data, f)
         m = 1.0 / float(f @ y)
         task.reset()
-        grad = task.gradient(q, fid, u, J, y, m)
+        grad = task.gradient(q, fid, u, y, m)
         m_ref, grad_ref = rm.mass_and_gradient_unchecked(q, fid, u)
         assert m == pytest.approx(m_ref, rel=1e-10)
         np.testing.assert_allclose(grad, grad_ref, rtol=1e-8, atol=1e-10 * np.abs(grad_ref).max())
