@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import proxsuite
@@ -137,6 +138,7 @@ class ProxQPSolver:
         # reference to its member; a new one with every new solver object)
         self._info = self.qp.results.info
         self._initialised = False
+        self._views: tuple[Any, ...] | None = None  # _model_views of self.qp
         self.cold_restarts = 0
 
     def _new_qp(self) -> proxsuite.proxqp.dense.QP:
@@ -168,12 +170,15 @@ class ProxQPSolver:
     def solve_status(self, p: QPProblem) -> int:
         """Update and solve; the status code, with the solution left in ``self.qp.results.x``
         (a view of fixed address until a cold restart replaces ``self.qp``). The caller
-        checks the solution (:meth:`solve` does, with :meth:`QPProblem.residuals`)."""
-        A, b = (p.A, p.b) if p.b.size else (None, None)
-        C, l, u = (p.C, p.l, p.u) if p.l.size else (None, None, None)
+        checks the solution (:meth:`solve` does, with :meth:`QPProblem.residuals`).
+
+        An update writes g, the constraints and the bounds straight into the solver's model
+        (:meth:`_model_views`) and passes H alone to ``update``, which marks the matrices
+        changed and scales the whole model again: the solver's state is the one a full
+        ``update`` leaves, without converting eight more arrays at every call."""
         qp = self.qp
         if not self._initialised:
-            qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
+            qp.init(*self._init_args(p))
             qp.solve()
             # warm start only once a previous result exists: asking for it before the first
             # solve crashes proxsuite 0.8 (segmentation fault)
@@ -181,26 +186,22 @@ class ProxQPSolver:
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
             self._initialised = True
-        elif b is not None:
-            # by keyword: positional arrays are converted for the overload without box
-            # constraints first, rejected at its 8th argument, then converted again
-            qp.update(
-                H=p.H,
-                g=p.g,
-                A=A,
-                b=b,
-                C=C,
-                l=l,
-                u=u,
-                l_box=p.lb,
-                u_box=p.ub,
-                update_preconditioner=False,
-            )
-            qp.solve()
         else:
-            qp.update(
-                H=p.H, g=p.g, C=C, l=l, u=u, l_box=p.lb, u_box=p.ub, update_preconditioner=False
-            )  # the preconditioner kept
+            views = self._views
+            if views is None or views[0] is not qp:
+                views = self._views = self._model_views(qp)
+            _, g, A, b, C, l, u, lb, ub = views
+            g[...] = p.g
+            if b.size:
+                A[...] = p.A
+                b[...] = p.b
+            if l.size:
+                C[...] = p.C
+                l[...] = p.l
+                u[...] = p.u
+            lb[...] = p.lb
+            ub[...] = p.ub
+            qp.update(H=p.H, update_preconditioner=False)  # the preconditioner kept
             qp.solve()
         out = self._info.status
         if out == _PROX_SOLVED:  # the common case, without a dictionary look-up
@@ -214,13 +215,27 @@ class ProxQPSolver:
             self.cold_restarts += 1
             self.qp = qp = self._new_qp()
             self._info = qp.results.info
-            qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
+            qp.init(*self._init_args(p))
             qp.solve()
             qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
             status = _PROX_STATUS.get(qp.results.info.status, NOT_RUN)
         return status
+
+    @staticmethod
+    def _init_args(p: QPProblem) -> tuple[np.ndarray | None, ...]:
+        """``init``'s arguments: H, g, A, b, C, l, u, lb, ub (None for absent rows)."""
+        A, b = (p.A, p.b) if p.b.size else (None, None)
+        C, l, u = (p.C, p.l, p.u) if p.l.size else (None, None, None)
+        return p.H, p.g, A, b, C, l, u, p.lb, p.ub
+
+    @staticmethod
+    def _model_views(qp: proxsuite.proxqp.dense.QP) -> tuple[Any, ...]:
+        """(qp, then writable views of its model's g, A, b, C, l, u, l_box, u_box): fixed
+        addresses for the life of ``qp`` (assignments of the same size do not reallocate)."""
+        m = qp.model
+        return qp, m.g, m.A, m.b, m.C, m.l, m.u, m.l_box, m.u_box
 
 
 def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
