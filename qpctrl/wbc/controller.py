@@ -313,6 +313,7 @@ class QPTrackingController:
         self._M_prev = self._prev[n : n + n * n].reshape((n, n), order="F")
         self._c_prev = self._prev[n + n * n :]
         self._flags = np.zeros(2)  # [observer on, integrate]
+        self._flag_values: tuple[bool, bool] | None = None  # what _flags holds
         self._s = np.zeros(2 * n)  # the state [q, q̇]
         self._s_q, self._s_qd = self._s[:n], self._s[n:]
         self._tabulate_reference()
@@ -653,9 +654,9 @@ class QPTrackingController:
         self._s_qd[...] = qd
         build = self._cbuild
         build.arg[self._ref_arg] = self._ref_base + k * self._ref_stride
-        flags = self._flags
-        flags[0] = self._has_prev and self._observing
-        flags[1] = not self.stopped
+        flags = (self._has_prev and self._observing, not self.stopped)
+        if flags != self._flag_values:  # written when they change (twice a run, or a stop)
+            self._flags[:] = self._flag_values = flags
         build()
         self._state[...] = self._state_out
         info: dict[str, dict[str, Any]] = {}
