@@ -50,8 +50,10 @@ class _GradientKernels:
         self._out = np.zeros(n)
         fids = list(dict.fromkeys(fids))
         functions = [_gradient_function(robot, robot.model.frames[f].name) for f in fids]
-        lib = compile_functions(functions) if functions else None
-        self._fns: dict[int, Any] = {}
+        self._fns: dict[int, CFunction] = {}
+        if not functions:
+            return
+        lib = compile_functions(functions)
         for fid, f in zip(fids, functions, strict=True):
             fn = CFunction(lib, f)
             for name, a in (("q", self._q), ("u", self._u), ("y", self._y), ("m_u", self._m)):
