@@ -142,6 +142,11 @@ def _instrument(ctrl: Any, timer: PhaseTimer) -> None:
         inner = getattr(ctrl, attr, None)
         if inner is not None:
             setattr(ctrl, attr, _TimedCall(inner, timer.wrap(name, inner.__call__)))
+    # a checkout that calls the compiled functions' ctypes entry points directly
+    for attr, name in (("_build_entry", "QP build"), ("_check_entry", "check")):
+        entry = getattr(ctrl, attr, None)
+        if entry is not None:
+            setattr(ctrl, attr, timer.wrap(name, entry))
     methods = {
         "_build_compiled": "build glue",
         "_solve_checked": "solve glue",

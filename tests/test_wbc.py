@@ -535,3 +535,40 @@ def test_reference_row_is_the_nearest_grid_time(scenario: Scenario) -> None:
     for t in ties:
         assert float(t) / ctrl.dt % 1.0 == 0.5
         assert ctrl._ref_index(float(t)) == min(round(float(t) / ctrl.dt), last)
+
+
+def test_call_copy_transposes_column_major_into_row_major() -> None:
+    """A compiled function's ``_call_copy`` entry runs it, then copies each column-major
+    source into its row-major destination (a matrix transposed in memory, a vector as is)."""
+    import casadi as ca
+
+    from qpctrl.wbc.compiled import CFunction, compile_functions
+
+    x = ca.SX.sym("x", 3, 2)
+    f = ca.Function("test_call_copy", [x], [2 * x, x[:, 0]], ["x"], ["y", "c"])
+    fn = CFunction(compile_functions([f]), f)
+    x_in = np.asfortranarray(np.arange(6.0).reshape(3, 2))
+    y, c = np.zeros((3, 2), order="F"), np.zeros(3)
+    fn.bind_in("x", x_in)
+    fn.bind_out("y", y)
+    fn.bind_out("c", c)
+    y_rows, c_copy = np.zeros((3, 2)), np.zeros(3)  # row-major destinations
+    fn.set_copies([(y, y_rows), (c, c_copy)])
+    entry, arg = fn.copy_entry
+    assert entry(arg) == 0
+    np.testing.assert_array_equal(y_rows, 2 * x_in)
+    np.testing.assert_array_equal(c_copy, x_in[:, 0])
+    with pytest.raises(Exception, match="row-major destination"):
+        fn.set_copies([(y, np.zeros((3, 2), order="F"))])
+
+
+def test_build_writes_the_solver_model(scenario: Scenario) -> None:
+    """After a tracked run the compiled build has written the last step's rows and bounds
+    into proxsuite's model (the update copied g alone): they equal the controller's QP."""
+    sc = scenario
+    plan = _plan(sc, 1.0)
+    log, ctrl = _run(sc, plan)
+    assert ctrl._rows_qp is ctrl.solver.qp
+    views = ctrl.solver.model_views()
+    for name in ("g", "C", "l", "u", "lb", "ub"):
+        np.testing.assert_array_equal(views[name], getattr(ctrl._qp, name))

@@ -211,7 +211,7 @@ def _add_payload(xml: str, robot: RobotModel, frame: str, mass: float) -> str:
     return xml[:end] + body + xml[end:]
 
 
-@dataclass
+@dataclass(slots=True)  # made at every control step: no instance dictionary
 class StepOutput:
     """What a controller returns every step.
 

@@ -71,6 +71,33 @@ _CALL_FN = """CASADI_SYMBOL_EXPORT int {name}_call(const safemotion_call_t* c) {
 """
 
 
+# and ``<name>_call_copy(&context)``: the call, then copies of buffers (a column-major
+# rows × cols source into a row-major destination; a vector is rows × 1), so that the
+# Python around the call needs no numpy assignment (~1 µs each)
+_COPY_TYPE = """typedef struct {
+  safemotion_call_t call;
+  long long n; const casadi_real** src; casadi_real** dst; const long long* rows;
+  const long long* cols;
+} safemotion_copy_call_t;
+"""
+_COPY_FN = """CASADI_SYMBOL_EXPORT int {name}_call_copy(const safemotion_copy_call_t* c) {{
+  long long k, i, j, m, n;
+  int r = {name}(c->call.arg, c->call.res, c->call.iw, c->call.w, 0);
+  if (r) return r;
+  for (k = 0; k < c->n; ++k) {{
+    const casadi_real* s = c->src[k];
+    casadi_real* d = c->dst[k];
+    m = c->rows[k];
+    n = c->cols[k];
+    for (i = 0; i < m; ++i)
+      for (j = 0; j < n; ++j) d[i * n + j] = s[j * m + i];
+  }}
+  return 0;
+}}
+"""
+MAX_COPIES = 16  # copies one ``_call_copy`` context holds
+
+
 class _CallContext(ctypes.Structure):
     """``safemotion_call_t``: the four pointer arguments of a CasADi function."""
 
@@ -78,12 +105,21 @@ class _CallContext(ctypes.Structure):
     _fields_ += [("iw", ctypes.c_void_p), ("w", ctypes.c_void_p)]
 
 
+class _CopyCallContext(ctypes.Structure):
+    """``safemotion_copy_call_t``: a call context and its list of copies."""
+
+    _fields_ = [("call", _CallContext), ("n", ctypes.c_longlong)]
+    _fields_ += [(f, ctypes.c_void_p) for f in ("src", "dst", "rows", "cols")]
+
+
 def compile_functions(
     functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",)
 ) -> ctypes.PyDLL:
     """The functions and their entry points ``<name>_call`` as one shared library
     (``safemotion.codegen``), loaded with ctypes."""
-    extra = _CALL_TYPE + "".join(_CALL_FN.format(name=f.name()) for f in functions)
+    extra = _CALL_TYPE + _COPY_TYPE
+    extra += "".join(_CALL_FN.format(name=f.name()) for f in functions)
+    extra += "".join(_COPY_FN.format(name=f.name()) for f in functions)
     # PyDLL: the call keeps the GIL (no release/re-acquire around a microsecond function)
     return ctypes.PyDLL(compile_library(functions, flags, extra))
 
@@ -107,6 +143,21 @@ class CFunction:
             *(ctypes.addressof(a) for a in (self.arg, self.res, self._iw, self._w))
         )
         self._context_ref = ctypes.byref(self._context)
+        # the call followed by copies (set_copies)
+        self._fn_copy = getattr(lib, f.name() + "_call_copy")
+        self._fn_copy.restype = ctypes.c_int
+        self._src, self._dst = (_P * MAX_COPIES)(), (_P * MAX_COPIES)()
+        self._rows, self._cols = (
+            (ctypes.c_longlong * MAX_COPIES)(),
+            (ctypes.c_longlong * MAX_COPIES)(),
+        )
+        self._copy_context = _CopyCallContext(
+            self._context,
+            0,
+            *(ctypes.addressof(a) for a in (self._src, self._dst, self._rows, self._cols)),
+        )
+        self._copy_context_ref = ctypes.byref(self._copy_context)
+        self._copies: list[tuple[np.ndarray, np.ndarray]] = []
         self.index_in = {f.name_in(i): i for i in range(f.n_in())}
         self.index_out = {f.name_out(i): i for i in range(f.n_out())}
         # sizes read once: a CasADi query from Python costs microseconds, and the host tasks
@@ -139,6 +190,44 @@ class CFunction:
 
     def address(self, name: str) -> int:
         return int(self.arg[self.index_in[name]] or 0)
+
+    def set_copies(self, pairs: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        """After each call through :attr:`copy_entry`, copy each ``src`` into its ``dst``
+        (float64 arrays of one shape, ``src`` column-major, ``dst`` row-major: a matrix is
+        transposed in memory, a vector copied). The arrays must stay alive and keep their
+        addresses; replaces the previous list."""
+        if len(pairs) > MAX_COPIES:
+            raise SafemotionError(f"{self.f.name()}: {len(pairs)} copies, at most {MAX_COPIES}")
+        for k, (src, dst) in enumerate(pairs):
+            if src.dtype != np.float64 or dst.dtype != np.float64 or src.shape != dst.shape:
+                raise SafemotionError(
+                    f"{self.f.name()}: copy {k} needs float64 arrays of one shape, got "
+                    f"{src.dtype} {src.shape} and {dst.dtype} {dst.shape}"
+                )
+            if src.ndim > 2 or not src.flags["F_CONTIGUOUS"] or not dst.flags["C_CONTIGUOUS"]:
+                raise SafemotionError(
+                    f"{self.f.name()}: copy {k} needs a column-major source and a row-major "
+                    "destination (vectors or matrices)"
+                )
+            if not dst.flags["WRITEABLE"]:
+                raise SafemotionError(f"{self.f.name()}: copy {k} needs a writable destination")
+            self._src[k], self._dst[k] = src.ctypes.data, dst.ctypes.data
+            self._rows[k] = src.shape[0] if src.ndim else 1
+            self._cols[k] = src.shape[1] if src.ndim == 2 else 1
+        self._copies = list(pairs)  # kept alive
+        self._copy_context.n = len(pairs)
+
+    @property
+    def copy_entry(self) -> tuple[Any, Any]:
+        """(the ctypes entry point of the call followed by the copies of
+        :meth:`set_copies`, its argument): ``fn(arg)`` returns the call's status (0: done)."""
+        return self._fn_copy, self._copy_context_ref
+
+    @property
+    def entry(self) -> tuple[Any, Any]:
+        """(the ctypes entry point, its argument): ``fn(arg)`` runs the function and returns
+        its status (0: done), for a caller that saves the Python frame of :meth:`__call__`."""
+        return self._fn, self._context_ref
 
     def __call__(self) -> None:
         if self._fn(self._context_ref):

@@ -640,7 +640,14 @@ class QPTrackingController:
         check.bind_out("tau", self._tau_buf)
         check.bind_out("prev", self._prev)
         self._cbuild, self._ccheck = build, check
+        # called straight through ctypes on the 1 kHz path (status 0: done); the build then
+        # copies its memory into the state it reads and, once the solver exists, the QP's
+        # rows and bounds into the solver's model (_bind_solver_model)
+        build.set_copies([(self._state_out, self._state)])
+        self._build_entry, self._build_arg = build.copy_entry
+        self._check_entry, self._check_arg = check.entry
         self._check_qp: Any = None  # the proxsuite object whose results.x ``check`` reads
+        self._rows_qp: Any = None  # the proxsuite object whose model the build writes
 
     def _build_compiled(
         self, q: np.ndarray, qd: np.ndarray, k: int
@@ -652,13 +659,12 @@ class QPTrackingController:
         pin.updateFramePlacements(model, data)
         self._s_q[...] = q  # views of fixed address (``[...]``: no view made per step)
         self._s_qd[...] = qd
-        build = self._cbuild
-        build.arg[self._ref_arg] = self._ref_base + k * self._ref_stride
+        self._cbuild.arg[self._ref_arg] = self._ref_base + k * self._ref_stride
         flags = (self._has_prev and self._observing, not self.stopped)
         if flags != self._flag_values:  # written when they change (twice a run, or a stop)
             self._flags[:] = self._flag_values = flags
-        build()
-        self._state[...] = self._state_out
+        if self._build_entry(self._build_arg):
+            raise QPError("the compiled build failed")
         info: dict[str, dict[str, Any]] = {}
         for name, poi, v, scalars in self._host_rows:
             m_u, v_safe, active = scalars.tolist()
@@ -677,15 +683,31 @@ class QPTrackingController:
         τ None when the solver or either check fails. The check also records the step for
         the observer."""
         solver: ProxQPSolver = self.solver  # type: ignore[assignment]  # _fast_check: proxsuite
-        status = solver.solve_status(problem)
+        status = solver.solve_status(problem, rows_written=solver.qp is self._rows_qp)
         if solver.qp is not self._check_qp:  # first solve or a cold restart: a new result
             self._check_qp = solver.qp
             self._ccheck.bind_in("x", solver.qp.results.x)
-        self._ccheck()
+            self._bind_solver_model(solver)
+        if self._check_entry(self._check_arg):
+            raise QPError("the compiled check failed")
         r, tau_ok = self._check_out.tolist()
         if status != SOLVED or r > FEASIBILITY_TOL or not tau_ok:
             return status, None
         return status, self._tau_buf.copy()
+
+    def _bind_solver_model(self, solver: ProxQPSolver) -> None:
+        """Let the compiled build write the QP's rows and bounds (A, b, C, l, u, lb, ub) into
+        the model of ``solver.qp`` too (:meth:`ProxQPSolver.model_views`), so that its
+        update copies g alone (``rows_written``)."""
+        views, qp = solver.model_views(), self._qp
+        copies = [(self._state_out, self._state)]
+        copies += [
+            (getattr(qp, name), views[name])
+            for name in ("A", "b", "C", "l", "u", "lb", "ub")
+            if views[name].size
+        ]
+        self._cbuild.set_copies(copies)
+        self._rows_qp = solver.qp
 
     def _tau(self, sol: QPSolution) -> np.ndarray | None:
         """τ = M q̈ + h, or None when it is not finite or exceeds the torque limits."""

@@ -138,7 +138,7 @@ class ProxQPSolver:
         # reference to its member; a new one with every new solver object)
         self._info = self.qp.results.info
         self._initialised = False
-        self._views: tuple[Any, ...] | None = None  # _model_views of self.qp
+        self._views: tuple[Any, dict[str, np.ndarray]] | None = None  # (qp, its views)
         self.cold_restarts = 0
 
     def _new_qp(self) -> proxsuite.proxqp.dense.QP:
@@ -167,15 +167,17 @@ class ProxQPSolver:
             x=x, status=status, iterations=self.qp.results.info.iter, residual=p.residuals(x)
         )
 
-    def solve_status(self, p: QPProblem) -> int:
+    def solve_status(self, p: QPProblem, rows_written: bool = False) -> int:
         """Update and solve; the status code, with the solution left in ``self.qp.results.x``
         (a view of fixed address until a cold restart replaces ``self.qp``). The caller
         checks the solution (:meth:`solve` does, with :meth:`QPProblem.residuals`).
 
         An update writes g, the constraints and the bounds straight into the solver's model
-        (:meth:`_model_views`) and passes H alone to ``update``, which marks the matrices
+        (:meth:`model_views`) and passes H alone to ``update``, which marks the matrices
         changed and scales the whole model again: the solver's state is the one a full
-        ``update`` leaves, without converting eight more arrays at every call."""
+        ``update`` leaves, without converting eight more arrays at every call.
+        ``rows_written``: the caller has already written p's A, b, C, l, u, lb and ub into
+        the views of this ``self.qp`` (then only g is copied)."""
         qp = self.qp
         if not self._initialised:
             qp.init(*self._init_args(p))
@@ -187,20 +189,18 @@ class ProxQPSolver:
             )
             self._initialised = True
         else:
-            views = self._views
-            if views is None or views[0] is not qp:
-                views = self._views = self._model_views(qp)
-            _, g, A, b, C, l, u, lb, ub = views
-            g[...] = p.g
-            if b.size:
-                A[...] = p.A
-                b[...] = p.b
-            if l.size:
-                C[...] = p.C
-                l[...] = p.l
-                u[...] = p.u
-            lb[...] = p.lb
-            ub[...] = p.ub
+            views = self.model_views()
+            views["g"][...] = p.g
+            if not rows_written:
+                if p.b.size:
+                    views["A"][...] = p.A
+                    views["b"][...] = p.b
+                if p.l.size:
+                    views["C"][...] = p.C
+                    views["l"][...] = p.l
+                    views["u"][...] = p.u
+                views["lb"][...] = p.lb
+                views["ub"][...] = p.ub
             qp.update(H=p.H, update_preconditioner=False)  # the preconditioner kept
             qp.solve()
         out = self._info.status
@@ -230,12 +230,16 @@ class ProxQPSolver:
         C, l, u = (p.C, p.l, p.u) if p.l.size else (None, None, None)
         return p.H, p.g, A, b, C, l, u, p.lb, p.ub
 
-    @staticmethod
-    def _model_views(qp: proxsuite.proxqp.dense.QP) -> tuple[Any, ...]:
-        """(qp, then writable views of its model's g, A, b, C, l, u, l_box, u_box): fixed
-        addresses for the life of ``qp`` (assignments of the same size do not reallocate)."""
-        m = qp.model
-        return qp, m.g, m.A, m.b, m.C, m.l, m.u, m.l_box, m.u_box
+    def model_views(self) -> dict[str, np.ndarray]:
+        """Writable views of the model of ``self.qp`` by :class:`QPProblem` field name (g,
+        A, b, C, l, u, lb, ub; A and C row-major): fixed addresses for the life of that
+        solver object (proxsuite's assignments of the same size do not reallocate)."""
+        qp = self.qp
+        if self._views is None or self._views[0] is not qp:
+            m = qp.model
+            names = {"g": m.g, "A": m.A, "b": m.b, "C": m.C, "l": m.l, "u": m.u}
+            self._views = (qp, names | {"lb": m.l_box, "ub": m.u_box})
+        return self._views[1]
 
 
 def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
