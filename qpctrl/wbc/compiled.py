@@ -23,6 +23,12 @@ hash of its source):
 * ``wbc_check``: the independent residual check of a solution and τ = M q̈ + h with its
   limit check, and the observer's memory of the step.
 
+Each function has two entry points taking one context pointer: ``<name>_call`` and
+``<name>_call_copy``, the call followed by a list of buffer copies done in C
+(:meth:`CFunction.set_copies`): the controller's build copies its new memory into the state
+it reads and the QP's rows and bounds into proxsuite's model, where numpy assignments cost
+about a microsecond each.
+
 :meth:`QPTrackingController.build_reference` (numpy and pinocchio) is the reference these are
 tested against (``tests/test_wbc.py``: 1e-10 on recorded states).
 """
