@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import proxsuite
@@ -137,6 +138,7 @@ class ProxQPSolver:
         # reference to its member; a new one with every new solver object)
         self._info = self.qp.results.info
         self._initialised = False
+        self._views: tuple[Any, dict[str, np.ndarray]] | None = None  # (qp, its views)
         self.cold_restarts = 0
 
     def _new_qp(self) -> proxsuite.proxqp.dense.QP:
@@ -165,15 +167,20 @@ class ProxQPSolver:
             x=x, status=status, iterations=self.qp.results.info.iter, residual=p.residuals(x)
         )
 
-    def solve_status(self, p: QPProblem) -> int:
+    def solve_status(self, p: QPProblem, rows_written: bool = False) -> int:
         """Update and solve; the status code, with the solution left in ``self.qp.results.x``
         (a view of fixed address until a cold restart replaces ``self.qp``). The caller
-        checks the solution (:meth:`solve` does, with :meth:`QPProblem.residuals`)."""
-        A, b = (p.A, p.b) if p.b.size else (None, None)
-        C, l, u = (p.C, p.l, p.u) if p.l.size else (None, None, None)
+        checks the solution (:meth:`solve` does, with :meth:`QPProblem.residuals`).
+
+        An update writes g, the constraints and the bounds straight into the solver's model
+        (:meth:`model_views`) and passes H alone to ``update``, which marks the matrices
+        changed and scales the whole model again: the solver's state is the one a full
+        ``update`` leaves, without converting eight more arrays at every call.
+        ``rows_written``: the caller has already written p's A, b, C, l, u, lb and ub into
+        the views of this ``self.qp`` (then only g is copied)."""
         qp = self.qp
         if not self._initialised:
-            qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
+            qp.init(*self._init_args(p))
             qp.solve()
             # warm start only once a previous result exists: asking for it before the first
             # solve crashes proxsuite 0.8 (segmentation fault)
@@ -182,7 +189,19 @@ class ProxQPSolver:
             )
             self._initialised = True
         else:
-            qp.update(p.H, p.g, A, b, C, l, u, p.lb, p.ub, False)  # the preconditioner kept
+            views = self.model_views()
+            views["g"][...] = p.g
+            if not rows_written:
+                if p.b.size:
+                    views["A"][...] = p.A
+                    views["b"][...] = p.b
+                if p.l.size:
+                    views["C"][...] = p.C
+                    views["l"][...] = p.l
+                    views["u"][...] = p.u
+                views["lb"][...] = p.lb
+                views["ub"][...] = p.ub
+            qp.update(H=p.H, update_preconditioner=False)  # the preconditioner kept
             qp.solve()
         out = self._info.status
         if out == _PROX_SOLVED:  # the common case, without a dictionary look-up
@@ -196,13 +215,31 @@ class ProxQPSolver:
             self.cold_restarts += 1
             self.qp = qp = self._new_qp()
             self._info = qp.results.info
-            qp.init(p.H, p.g, A, b, C, l, u, p.lb, p.ub)
+            qp.init(*self._init_args(p))
             qp.solve()
             qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
             status = _PROX_STATUS.get(qp.results.info.status, NOT_RUN)
         return status
+
+    @staticmethod
+    def _init_args(p: QPProblem) -> tuple[np.ndarray | None, ...]:
+        """``init``'s arguments: H, g, A, b, C, l, u, lb, ub (None for absent rows)."""
+        A, b = (p.A, p.b) if p.b.size else (None, None)
+        C, l, u = (p.C, p.l, p.u) if p.l.size else (None, None, None)
+        return p.H, p.g, A, b, C, l, u, p.lb, p.ub
+
+    def model_views(self) -> dict[str, np.ndarray]:
+        """Writable views of the model of ``self.qp`` by :class:`QPProblem` field name (g,
+        A, b, C, l, u, lb, ub; A and C row-major): fixed addresses for the life of that
+        solver object (proxsuite's assignments of the same size do not reallocate)."""
+        qp = self.qp
+        if self._views is None or self._views[0] is not qp:
+            m = qp.model
+            names = {"g": m.g, "A": m.A, "b": m.b, "C": m.C, "l": m.l, "u": m.u}
+            self._views = (qp, names | {"lb": m.l_box, "ub": m.u_box})
+        return self._views[1]
 
 
 def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
