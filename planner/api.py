@@ -33,16 +33,27 @@ METHODS = ("ocp", "toppra", "nosafety")
 
 @functools.cache
 def planner_fingerprint() -> str:
-    """sha256 of the planner's code (sub-packages included): a cached Plan is reused only by
-    the same code. Each file counts by its syntax tree without docstrings (``ast.dump``), so
-    a change of wording or comments keeps the plans; a change of any statement, name or
-    string the code uses does not. Computed once per process; each file's tree digest is
-    kept on disk by the sha256 of its text (:func:`_tree_digest`)."""
+    """sha256 of the code a plan depends on: the planner's (sub-packages included) and the
+    kernel's (``safemotion``: robot models, safety curves, scenario semantics, the checker
+    the refinement runs), with the kernel's data files. A cached Plan is reused only by the
+    same code: a kernel change (a curve's residual, a robot's limits) makes new plans too.
+    Each Python file counts by its syntax tree without docstrings (``ast.dump``), so a change
+    of wording or comments keeps the plans; a change of any statement, name or string the
+    code uses does not. Computed once per process; each file's tree digest is kept on disk
+    by the sha256 of its text (:func:`_tree_digest`). Not covered: the installed packages
+    (pinocchio, CasADi, IPOPT, example-robot-data), whose versions the plan's ``meta``
+    records."""
     h = hashlib.sha256()
-    root = Path(__file__).resolve().parent
-    for f in sorted(root.rglob("*.py")):
-        h.update(str(f.relative_to(root)).encode())
+    planner_root = Path(__file__).resolve().parent
+    top = planner_root.parent
+    kernel = top / "safemotion"
+    files = sorted(planner_root.rglob("*.py")) + sorted(kernel.rglob("*.py"))
+    for f in files:
+        h.update(str(f.relative_to(top)).encode())
         h.update(_tree_digest(f.read_text(encoding="utf-8")).encode())
+    for f in sorted(p for p in (kernel / "data").rglob("*") if p.is_file()):
+        h.update(str(f.relative_to(top)).encode())
+        h.update(hashlib.sha256(f.read_bytes()).digest())
     return h.hexdigest()
 
 
