@@ -79,6 +79,47 @@ def _critical_direction(scenario: Scenario, name: str, exposure: list[list[list[
     return None
 
 
+#: self-motion loops already traced, by robot (identity), waypoint configuration, direction
+#: and frames: the certificate's one-segment problems and the guesses' ranks ask for the same
+#: waypoint's loop again (a trace takes 0.3 s). Bounded; the robot is kept with its entry so
+#: that its id is not reused.
+_LOOPS: dict[tuple[Any, ...], tuple[Any, Any]] = {}
+_LOOPS_MAX = 256
+
+
+def _self_motion(scenario: Scenario, q_nom: np.ndarray, u: np.ndarray, poi_frame: str) -> Any:
+    """The self-motion loop through ``q_nom`` (:func:`trace_self_motion`, memoised), or None
+    when it cannot be traced."""
+    robot = scenario.robot
+    key = (
+        id(robot),
+        q_nom.tobytes(),
+        np.asarray(u, float).tobytes(),
+        scenario.task_frame,
+        poi_frame,
+        bool(scenario.with_armature),
+    )
+    hit = _LOOPS.get(key)
+    if hit is not None and hit[0] is robot:
+        return hit[1]
+    try:
+        sm = trace_self_motion(
+            robot,
+            q_nom,
+            u,
+            frame=scenario.task_frame,
+            poi_frame=poi_frame,
+            step=0.02,
+            with_armature=bool(scenario.with_armature),
+        )
+    except SafemotionError:
+        sm = None
+    if len(_LOOPS) >= _LOOPS_MAX:
+        _LOOPS.clear()
+    _LOOPS[key] = (robot, sm)
+    return sm
+
+
 def branch_configurations(
     scenario: Scenario, exposure: list[list[list[str]]], rank: int = 0
 ) -> dict[str, np.ndarray]:
@@ -89,20 +130,8 @@ def branch_configurations(
     for name in dict.fromkeys(scenario.sequence):
         q_nom = scenario.waypoint_configuration(name)
         u = _critical_direction(scenario, name, exposure)
-        if u is None or robot.n - 6 != 1:
-            out[name] = q_nom
-            continue
-        try:
-            sm = trace_self_motion(
-                robot,
-                q_nom,
-                u,
-                frame=scenario.task_frame,
-                poi_frame=poi_frame,
-                step=0.02,
-                with_armature=bool(scenario.with_armature),
-            )
-        except SafemotionError:
+        sm = None if u is None or robot.n - 6 != 1 else _self_motion(scenario, q_nom, u, poi_frame)
+        if sm is None:
             out[name] = q_nom
             continue
         mins = sorted(

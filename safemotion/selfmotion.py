@@ -204,15 +204,26 @@ def trace_self_motion(
     rm = ReflectedMass(robot, with_armature)
     qs, errs = [q.copy()], [0.0]
     start = q[coordinate]
+    revolute = np.array([robot.joint_kind(k) == "revolute" for k in range(robot.n)])
+    w_prev: np.ndarray | None = None
+    turned = False  # q[coordinate] has turned back at least once: the loop is not monotone in it
     for _ in range(max_steps):
         J = robot.frame_jacobian(q, frame)[:, free]
         w = np.zeros(robot.n)
         w[free] = kernel_vector(J, int(np.flatnonzero(free).tolist().index(coordinate)))
+        if w_prev is not None and w @ w_prev < 0:
+            # the kernel's sign follows the loop, not q[coordinate]: where q[coordinate]
+            # turns back (the xArm7 at its pick poses) the rule w[coordinate] >= 0 alone would
+            # reverse the trace there and never close the loop
+            w, turned = -w, True
+        w_prev = w
         q_next = q + step * w
         q_next, err = correct_pose(robot, q_next, frame, target, free, tol=pose_tol)
         if q_next[coordinate] - start >= 2 * np.pi:
             # land exactly on the start of the loop: interpolate the last partial step
             break
+        if turned and len(qs) > 4 and _wrapped_norm(q_next - q0, revolute) < 1.5 * step:
+            break  # a loop that does not wind q[coordinate] once: back at q0 itself
         q = q_next
         qs.append(q.copy())
         errs.append(err)
@@ -221,7 +232,6 @@ def trace_self_motion(
     Q = np.array(qs)
     dq3 = Q[:, coordinate] - start
     closure = Q[-1] + step * w - q0  # one more step returns to the start
-    revolute = np.array([robot.joint_kind(k) == "revolute" for k in range(robot.n)])
     closure[revolute] = np.angle(np.exp(1j * closure[revolute]))
     closed = bool(np.linalg.norm(closure) < 10 * step)
     m_u = np.array([rm.mass(qk, poi_frame, u) for qk in Q])
@@ -231,6 +241,13 @@ def trace_self_motion(
     )
     sm.extrema = find_extrema(sm)
     return sm
+
+
+def _wrapped_norm(dq: np.ndarray, revolute: np.ndarray) -> float:
+    """‖dq‖ with the revolute joints' differences wrapped into (-π, π] [rad]."""
+    d = dq.copy()
+    d[revolute] = np.angle(np.exp(1j * d[revolute]))
+    return float(np.linalg.norm(d))
 
 
 def find_extrema(sm: SelfMotion) -> list[Extremum]:

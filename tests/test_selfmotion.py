@@ -118,3 +118,22 @@ def test_wrap_into_limits_keeps_the_pose() -> None:
     p1, R1 = panda.frame_pose(w, panda.tcp_frame)
     np.testing.assert_allclose(p0, p1, atol=1e-12)
     np.testing.assert_allclose(R0, R1, atol=1e-12)
+
+
+def test_trace_follows_a_loop_on_which_q3_turns_back() -> None:
+    """The xArm7 gripper down at (0.41, -0.12, 0.31) m: q3 rises, turns back and falls on its
+    self-motion, so the kernel's sign follows the loop (not q3's sign) and the trace closes
+    at its start instead of reversing at the turn."""
+    from safemotion.robots.inspect import example_robot_data_arm
+
+    xarm = example_robot_data_arm("xarm7")
+    q0 = np.array([-0.1358, -0.05, -0.15456, 0.834615, -0.009955, 0.884044, -0.283852])
+    sm = trace_self_motion(xarm, q0, np.array([0.0, 0.0, -1.0]), frame="link_eef", step=0.02)
+    assert sm.closed and len(sm.q) < 2000
+    assert sm.pose_error.max() <= 1e-6
+    assert not np.all(np.diff(sm.dq3) > 0) and np.ptp(sm.dq3) > 1.0  # q3 not monotone
+    p0, R0 = xarm.frame_pose(q0, "link_eef")
+    for q in sm.q[:: len(sm.q) // 10]:
+        p, R = xarm.frame_pose(q, "link_eef")
+        assert np.linalg.norm(p - p0) < 1e-6 and np.linalg.norm(R - R0) < 1e-6
+    assert sum(e.kind == "min" for e in sm.extrema) >= 2
