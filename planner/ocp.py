@@ -114,7 +114,7 @@ import numpy as np
 
 from planner.budget import IterationMonitor, SharedCaps
 from planner.groups import ConstraintGroup, Nlp, Point, default_groups
-from planner.groups.base import REF_ROWS
+from planner.groups.base import REF_ROWS, GroupContext
 from safemotion.exceptions import PlannerError
 from safemotion.path import Line, task_lines
 from safemotion.scenario import Scenario
@@ -425,7 +425,24 @@ class TaskOcp:
         dup = sorted({nm for nm in names if names.count(nm) > 1})
         if dup or "" in names:
             raise PlannerError(f"constraint group names must be unique and set: {names}")
-        self.constraint_groups: list[ConstraintGroup] = [g for g in groups if g.active(self)]
+        #: what the constraint groups see (planner.groups.base.GroupContext)
+        self.context = GroupContext(
+            sc=scenario,
+            robot=self.robot,
+            opt=options,
+            n=self.n,
+            N=self.N,
+            S=self.S,
+            K=self.K,
+            lines=tuple(self.lines),
+            exposure=self.exposure,
+            use_safety=self.use_safety,
+            fractions=tuple(self.fractions()),
+            rest_nodes=tuple(self.rest_nodes()),
+        )
+        self.constraint_groups: list[ConstraintGroup] = [
+            g for g in groups if g.active(self.context)
+        ]
         self._build()
         self.build_time_s = time.perf_counter() - t0
 
@@ -453,14 +470,14 @@ class TaskOcp:
         (``f_node_z``, ``f_mid_z``: compiled derivatives)."""
         n, sc, use = self.n, self.sc, self.use_safety
         ys = [ca.SX.sym(f"y{j}", n) for j in range(len(sc.pois))] if use else []
-        pt = Point(self, ys)
+        pt = Point(self.context, ys)
         node_out: dict[str, Any] = {}
         mid_out: dict[str, Any] = {}
         order = sorted(enumerate(self.constraint_groups), key=lambda ig: (ig[1].point_rank, ig[0]))
         for _, grp in order:
             for outs, new in (
-                (node_out, grp.node_outputs(self, pt)),
-                (mid_out, grp.mid_outputs(self, pt)),
+                (node_out, grp.node_outputs(self.context, pt)),
+                (mid_out, grp.mid_outputs(self.context, pt)),
             ):
                 for name, expr in new.items():
                     if name in outs and outs[name] is not expr:
@@ -474,7 +491,8 @@ class TaskOcp:
             raise PlannerError("no constraint group has a node output (the waypoint group?)")
         q, v, a_in, a_out, ref = pt.q, pt.v, pt.a_in, pt.a_out, pt.ref
         self._node_outputs = _layout(node_out)
-        self._node_rows = np.cumsum([0] + [int(o.numel()) for o in node_out.values()])
+        #: row offsets of the outputs in the stacked node (check-point) function, (outputs + 1,)
+        self.node_output_rows = np.cumsum([0] + [int(o.numel()) for o in node_out.values()])
         self.f_node = ca.Function("node", [q, v, a_in, a_out, ref, *ys], list(node_out.values()))
         self.f_node_z = ca.Function(
             "node_z", [ca.vertcat(q, v, a_in, a_out, *ys), ref], [ca.vertcat(*node_out.values())]
@@ -482,7 +500,7 @@ class TaskOcp:
         self.f_mid: ca.Function | None = None
         self.f_mid_z: ca.Function | None = None
         self._mid_outputs = _layout(mid_out)
-        self._mid_rows = np.cumsum([0] + [int(o.numel()) for o in mid_out.values()])
+        self.mid_output_rows = np.cumsum([0] + [int(o.numel()) for o in mid_out.values()])
         if mid_out:
             mid_in = [q, v, ref, *ys]
             self.f_mid = ca.Function("mid", mid_in, list(mid_out.values()))
@@ -559,7 +577,7 @@ class TaskOcp:
         parts = [Q, V, A, T, *Yn, *Ym] + ([Hv] if free else [])
         self._shapes = [(x.shape, x.name()) for x in parts]
         x = ca.vertcat(*[ca.vec(p) for p in parts])
-        self._nx = x.shape[0]
+        self.nx = x.shape[0]
 
         seg_of_int = np.repeat(np.arange(S), N)  # segment of each interval
         sel = np.zeros((S, S * N))
@@ -584,6 +602,7 @@ class TaskOcp:
             pose_hi=pose_hi,
             waypoint_nodes=np.flatnonzero(wp).tolist(),
             inner_nodes=np.flatnonzero(~wp).tolist(),
+            has_checks=self.has_checks,
         )
 
         # the point functions at every node and check point, by output name
@@ -623,7 +642,7 @@ class TaskOcp:
                 self.blocks.append(("interval lengths", count, count + e_mesh.shape[0]))
                 count += e_mesh.shape[0]
         for grp in self.constraint_groups:
-            for r in grp.rows(self, nlp):
+            for r in grp.rows(self.context, nlp):
                 if r.kind is None:
                     e = ca.vec(r.expr)
                     rest.append((count, e))
@@ -764,12 +783,12 @@ class TaskOcp:
         """
         from planner.compiled import points_hessian, points_jacobian
 
-        n, K, nx = self.n, self.K, self._nx
+        n, K, nx = self.n, self.K, self.nx
         ng = self.g.shape[0]
         Mmid = self.S * self.N * len(fr)
         lam: dict[str, Any] = {
-            "node": np.full((int(self._node_rows[-1]), K), -1),
-            "mid": np.full((int(self._mid_rows[-1]), Mmid), -1) if Mmid else None,
+            "node": np.full((int(self.node_output_rows[-1]), K), -1),
+            "mid": np.full((int(self.mid_output_rows[-1]), Mmid), -1) if Mmid else None,
         }
         for kind, rows, cols, start in srcs:
             idx = start + np.arange(len(rows) * len(cols)).reshape(len(cols), len(rows))
@@ -975,7 +994,7 @@ class TaskOcp:
             vals.append(lengths.reshape(1, -1))
         out = [np.asarray(v, float).reshape(-1, order="F") for v in vals]
         x0 = np.concatenate(out)
-        assert x0.shape[0] == self._nx, (x0.shape, self._nx)
+        assert x0.shape[0] == self.nx, (x0.shape, self.nx)
         del n, K
         return x0
 

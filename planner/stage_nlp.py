@@ -104,7 +104,7 @@ class StageNlp:
         P = len(ocp.sc.pois) if ocp.use_safety else 0
         C = len(ocp.fractions()) if ocp.has_checks else 0
         Mmid = S * N * C
-        nx_old = ocp._nx
+        nx_old = ocp.nx
         old_at = ocp.index  # TaskOcp's layout
         old: list[np.ndarray] = []  # per new variable: the old index it equals
         idx: dict[str, list[Any]] = {k: [None] * K for k in ("q", "v", "p", "tau", "a", "sig")}
@@ -223,8 +223,8 @@ class StageNlp:
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
 
         # the point functions on the stage layout
-        lam_node = np.full((int(ocp._node_rows[-1]), K), -1)
-        lam_mid = np.full((int(ocp._mid_rows[-1]), max(Mmid, 1)), -1)
+        lam_node = np.full((int(ocp.node_output_rows[-1]), K), -1)
+        lam_mid = np.full((int(ocp.mid_output_rows[-1]), max(Mmid, 1)), -1)
         for row, new in new_row_of_old.items():
             kind, r, pt = point_of_row[row]
             (lam_node if kind == "node" else lam_mid)[r, pt] = new

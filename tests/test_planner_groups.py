@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from planner.groups import DEFAULT_GROUPS, ConstraintGroup, Nlp, Point, Rows
+from planner.groups import DEFAULT_GROUPS, ConstraintGroup, GroupContext, Nlp, Point, Rows
 from planner.ocp import OcpOptions, TaskOcp
 from planner.solve import plan_ocp
 from safemotion.exceptions import PlannerError
@@ -30,16 +30,16 @@ class JointBox(ConstraintGroup):
     def __init__(self, joint: int, lo: float, hi: float):
         self.joint, self.lo, self.hi = joint, lo, hi
 
-    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+    def node_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
         return {"box": pt.q[self.joint]}
 
-    def mid_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+    def mid_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
         return {"box": pt.q[self.joint]}
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
         label = f"joint box (q{self.joint + 1})"
         out = [Rows.at_nodes(label, "box", self.lo, self.hi)]
-        if ocp.has_checks:
+        if nlp.has_checks:
             out.append(Rows.at_checks(label, "box", self.lo, self.hi))
         return out
 

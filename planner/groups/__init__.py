@@ -8,7 +8,7 @@ Adding a group: a subclass of :class:`ConstraintGroup` in a new file here, and i
 
 from __future__ import annotations
 
-from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Point, Rows
 from planner.groups.cone import DirectionCone
 from planner.groups.dynamics import Dynamics
 from planner.groups.limits import MidpointPositionLimits
@@ -21,7 +21,15 @@ from planner.groups.torque import TorqueLimits
 from planner.groups.tube import LineTube
 from planner.groups.waypoint import WaypointPose
 
-__all__ = ["DEFAULT_GROUPS", "ConstraintGroup", "Nlp", "Point", "Rows", "default_groups"]
+__all__ = [
+    "DEFAULT_GROUPS",
+    "ConstraintGroup",
+    "GroupContext",
+    "Nlp",
+    "Point",
+    "Rows",
+    "default_groups",
+]
 
 DEFAULT_GROUPS: tuple[type[ConstraintGroup], ...] = (
     Dynamics,

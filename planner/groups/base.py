@@ -32,9 +32,12 @@ import casadi as ca
 import numpy as np
 
 if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+    from planner.ocp import OcpOptions
+    from safemotion.model import RobotModel
+    from safemotion.path import Line
+    from safemotion.scenario import Scenario
 
-__all__ = ["ConstraintGroup", "Nlp", "Point", "Rows"]
+__all__ = ["ConstraintGroup", "GroupContext", "Nlp", "Point", "Rows"]
 
 REF_ROWS = 25
 """Rows of a node's line reference: start p0 (3), basis e1, e2 (3 + 3), direction d (3),
@@ -45,6 +48,37 @@ def orientation_error(R: Any, R_ref: Any) -> Any:
     """Sine-vector ½ vee(R_refᵀ R − Rᵀ R_ref) (3,) [-] (≈ rotation vector for small errors)."""
     E = R_ref.T @ R
     return 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
+
+
+@dataclasses.dataclass(frozen=True)
+class GroupContext:
+    """What a constraint group may read: the task, the options and the grid's sizes, nothing
+    of the transcription that places the points (that comes as :class:`Nlp`).
+
+    Attributes:
+        sc: The scenario (task, POIs and their curves, trocar, robot).
+        robot: The robot (its limits, as planned, and its CasADi twin ``robot.casadi``).
+        opt: The OCP's options (:class:`planner.ocp.OcpOptions`).
+        n: Joints; N: intervals per segment; S: segments; K: nodes (S N + 1).
+        lines: The task frame's line of every segment.
+        exposure: Per segment and POI, the kind of every face (:func:`planner.ocp.exposure_table`).
+        use_safety: Safety rows are part of the OCP (``opt.safety`` and some POI).
+        fractions: Where in an interval the check points lie ([-], empty: none).
+        rest_nodes: The nodes where the robot rests (v = 0).
+    """
+
+    sc: Scenario
+    robot: RobotModel
+    opt: OcpOptions
+    n: int
+    N: int
+    S: int
+    K: int
+    lines: tuple[Line, ...]
+    exposure: list[list[list[str]]]
+    use_safety: bool
+    fractions: tuple[float, ...]
+    rest_nodes: tuple[int, ...]
 
 
 class Point:
@@ -58,9 +92,9 @@ class Point:
         ys: Lifted variables ``y`` (n,) per POI (empty without safety).
     """
 
-    def __init__(self, ocp: TaskOcp, ys: list[Any]):
-        n = ocp.n
-        self.ocp = ocp
+    def __init__(self, ctx: GroupContext, ys: list[Any]):
+        n = ctx.n
+        self.ctx = ctx
         self.q, self.v, self.a_in, self.a_out = (
             ca.SX.sym(s, n) for s in ("q", "v", "a_in", "a_out")
         )
@@ -99,8 +133,8 @@ class Point:
         Reference (as the line's ``pose(s)``): ``R_start exp(φ [a]x)``, ``φ = κ d·(p − p0)``,
         by Rodrigues (smooth at κ = 0).
         """
-        twin, ref = self.ocp.robot.casadi, self.ref
-        p, R = twin.frame_pose_expr(self.q, self.ocp.sc.task_frame)
+        twin, ref = self.ctx.robot.casadi, self.ref
+        p, R = twin.frame_pose_expr(self.q, self.ctx.sc.task_frame)
         dp = p - self.p0
         A = ca.skew(ref[21:24])
         phi = ref[24] * ca.dot(self.d, dp)
@@ -127,6 +161,7 @@ class Nlp:
         pose_lo, pose_hi: (6, K) bounds of the task pose error per node.
         waypoint_nodes: Nodes at a waypoint (pose equalities).
         inner_nodes: The other nodes.
+        has_checks: There are check points between the nodes (and outputs there).
     """
 
     Q: Any
@@ -141,6 +176,7 @@ class Nlp:
     pose_hi: np.ndarray
     waypoint_nodes: list[int]
     inner_nodes: list[int]
+    has_checks: bool
 
 
 @dataclasses.dataclass(frozen=True)
@@ -211,19 +247,19 @@ class ConstraintGroup:
     name: ClassVar[str] = ""
     point_rank: ClassVar[int] = 0
 
-    def active(self, ocp: TaskOcp) -> bool:
+    def active(self, ctx: GroupContext) -> bool:
         """Whether the group is part of this OCP (default: always)."""
         return True
 
-    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+    def node_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
         """Named SX outputs at a node, of ``pt``'s symbols (default: none)."""
         return {}
 
-    def mid_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+    def mid_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
         """Named SX outputs at a check point, of ``pt.q, pt.v, pt.ref, pt.ys`` (default: none)."""
         return {}
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
         """The group's rows of ``g`` and their bounds."""
         raise NotImplementedError
 

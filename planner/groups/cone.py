@@ -6,15 +6,12 @@ points is one of low reflected mass while between them it is not."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Point, Rows
 
 CONE = "direction cone"
 
@@ -25,14 +22,14 @@ class DirectionCone(ConstraintGroup):
 
     name = "cone"
 
-    def active(self, ocp: TaskOcp) -> bool:
-        return ocp.sc.spec.task.path == "line"
+    def active(self, ctx: GroupContext) -> bool:
+        return ctx.sc.spec.task.path == "line"
 
-    def _cone(self, ocp: TaskOcp, pt: Point) -> Any:
+    def _cone(self, ctx: GroupContext, pt: Point) -> Any:
         def build() -> Any:
-            Jt = ocp.robot.casadi.frame_jacobian_expr(pt.q, ocp.sc.task_frame)[:3, :]
+            Jt = ctx.robot.casadi.frame_jacobian_expr(pt.q, ctx.sc.task_frame)[:3, :]
             vt = Jt @ pt.v
-            kc = float(np.tan(ocp.opt.direction_cone))
+            kc = float(np.tan(ctx.opt.direction_cone))
             along = ca.dot(pt.d, vt)
             return ca.vertcat(
                 ca.dot(pt.e1, vt) - kc * along,
@@ -43,17 +40,17 @@ class DirectionCone(ConstraintGroup):
 
         return pt.shared(CONE, build)
 
-    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
-        return {CONE: self._cone(ocp, pt)}
+    def node_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
+        return {CONE: self._cone(ctx, pt)}
 
-    def mid_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
-        return {CONE: self._cone(ocp, pt)}
+    def mid_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
+        return {CONE: self._cone(ctx, pt)}
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
-        moving = np.ones(ocp.K, bool)
-        moving[ocp.rest_nodes()] = False
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
+        moving = np.ones(ctx.K, bool)
+        moving[list(ctx.rest_nodes)] = False
         ck = np.flatnonzero(moving).tolist()
         out = [Rows.at_nodes("direction of motion (cone)", CONE, -np.inf, 0.0, points=ck)]
-        if ocp.has_checks:
+        if nlp.has_checks:
             out.append(Rows.at_checks("direction of motion (cone)", CONE, -np.inf, 0.0))
         return out

@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from planner.groups.base import ConstraintGroup, Nlp, Rows
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Rows
 
 
 class Dynamics(ConstraintGroup):
@@ -15,7 +10,7 @@ class Dynamics(ConstraintGroup):
 
     name = "dynamics"
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
         Q, V, Hn, Ap = nlp.Q, nlp.V, nlp.Hn, nlp.Aphys
         q0, v0 = Q[:, :-1], V[:, :-1]
         return [

@@ -2,14 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from planner.groups.base import ConstraintGroup, Nlp, Rows
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Rows
 
 
 class MidpointPositionLimits(ConstraintGroup):
@@ -20,11 +15,11 @@ class MidpointPositionLimits(ConstraintGroup):
 
     name = "limits"
 
-    def active(self, ocp: TaskOcp) -> bool:
-        return ocp.opt.midpoints
+    def active(self, ctx: GroupContext) -> bool:
+        return ctx.opt.midpoints
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
-        lim, SN = ocp.robot.limits, ocp.S * ocp.N
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
+        lim, SN = ctx.robot.limits, ctx.S * ctx.N
         q0, v0, Hn = nlp.Q[:, :-1], nlp.V[:, :-1], nlp.Hn
         Qh = q0 + 0.5 * Hn * v0 + 0.125 * Hn**2 * nlp.Aphys
         lo, hi = np.tile(lim.q_min, SN), np.tile(lim.q_max, SN)

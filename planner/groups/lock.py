@@ -4,15 +4,10 @@ self-motion."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import casadi as ca
 import numpy as np
 
-from planner.groups.base import ConstraintGroup, Nlp, Rows
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Rows
 
 
 class LockedNullSpace(ConstraintGroup):
@@ -21,17 +16,17 @@ class LockedNullSpace(ConstraintGroup):
 
     name = "lock"
 
-    def active(self, ocp: TaskOcp) -> bool:
-        return ocp.opt.lock_path is not None
+    def active(self, ctx: GroupContext) -> bool:
+        return ctx.opt.lock_path is not None
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
-        assert ocp.opt.lock_path is not None
-        N, j = ocp.N, ocp.opt.lock_joint
-        qs = ca.SX.sym("q", ocp.n)
-        p_sx, _ = ocp.robot.casadi.frame_pose_expr(qs, ocp.sc.task_frame)
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
+        assert ctx.opt.lock_path is not None
+        N, j = ctx.N, ctx.opt.lock_joint
+        qs = ca.SX.sym("q", ctx.n)
+        p_sx, _ = ctx.robot.casadi.frame_pose_expr(qs, ctx.sc.task_frame)
         f_pos = ca.Function("pos", [qs], [p_sx])
         out = []
-        for i, (line, qpath) in enumerate(zip(ocp.lines, ocp.opt.lock_path, strict=True)):
+        for i, (line, qpath) in enumerate(zip(ctx.lines, ctx.opt.lock_path, strict=True)):
             grid = np.linspace(0.0, 1.0, qpath.shape[0])
             interp = ca.interpolant(f"lock{i}", "bspline", [grid.tolist()], qpath[:, j].tolist())
             d = line.direction

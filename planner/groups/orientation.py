@@ -3,13 +3,10 @@ orientation at its own progress, at every inner node."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Point, Rows
 from planner.groups.waypoint import TASK_POSE
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
 
 
 class OrientationHold(ConstraintGroup):
@@ -17,13 +14,13 @@ class OrientationHold(ConstraintGroup):
 
     name = "orientation"
 
-    def active(self, ocp: TaskOcp) -> bool:
-        return ocp.sc.spec.task.orientation == "hold"
+    def active(self, ctx: GroupContext) -> bool:
+        return ctx.sc.spec.task.orientation == "hold"
 
-    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+    def node_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
         return {TASK_POSE: pt.task_pose_error}
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
         k = nlp.inner_nodes
         lo, hi = nlp.pose_lo[3:, k], nlp.pose_hi[3:, k]
         return [Rows.at_nodes("orientation hold", TASK_POSE, lo, hi, range(3, 6), k)]

@@ -4,12 +4,7 @@ first's, so the plan can be run again and again (``Scenario.is_cycle``: the sequ
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from planner.groups.base import ConstraintGroup, Nlp, Rows
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Rows
 
 
 class Periodic(ConstraintGroup):
@@ -22,13 +17,13 @@ class Periodic(ConstraintGroup):
 
     name = "periodic"
 
-    def active(self, ocp: TaskOcp) -> bool:
-        return ocp.sc.is_cycle
+    def active(self, ctx: GroupContext) -> bool:
+        return ctx.sc.is_cycle
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
         Q, V = nlp.Q, nlp.V
         out = [Rows.of("periodic (position)", Q[:, -1] - Q[:, 0], 0, 0)]
-        rest = ocp.rest_nodes()
-        if not (0 in rest and ocp.K - 1 in rest):
+        rest = list(ctx.rest_nodes)
+        if not (0 in rest and ctx.K - 1 in rest):
             out.append(Rows.of("periodic (velocity)", V[:, -1] - V[:, 0], 0, 0))
         return out

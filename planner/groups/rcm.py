@@ -3,15 +3,12 @@ insertion depth within its range."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 
-from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Point, Rows
 from safemotion.rcm import RcmConstraint
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
 
 RCM = "rcm"
 """Output (3,): lateral RCM error e(q) [m] (2) and insertion depth s(q) [m] (1) of
@@ -35,35 +32,35 @@ class TrocarRcm(ConstraintGroup):
     name = "rcm"
     point_rank = 1  # after the safety outputs in the point functions
 
-    def active(self, ocp: TaskOcp) -> bool:
-        return ocp.sc.trocar is not None
+    def active(self, ctx: GroupContext) -> bool:
+        return ctx.sc.trocar is not None
 
-    def _rcm(self, ocp: TaskOcp, pt: Point) -> Any:
+    def _rcm(self, ctx: GroupContext, pt: Point) -> Any:
         def build() -> Any:
-            assert ocp.sc.trocar is not None
-            rc = RcmConstraint.from_trocar(ocp.robot, ocp.sc.trocar)
+            assert ctx.sc.trocar is not None
+            rc = RcmConstraint.from_trocar(ctx.robot, ctx.sc.trocar)
             e, depth, _ = rc.error_expr(pt.q)
             return ca.vertcat(e, depth)
 
         return pt.shared(RCM, build)
 
-    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
-        return {RCM: self._rcm(ocp, pt)}
+    def node_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
+        return {RCM: self._rcm(ctx, pt)}
 
-    def mid_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
-        return {RCM: self._rcm(ocp, pt)}
+    def mid_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
+        return {RCM: self._rcm(ctx, pt)}
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
-        tr = ocp.sc.trocar
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
+        tr = ctx.sc.trocar
         assert tr is not None
         wpk = nlp.waypoint_nodes
-        eqk = [k for k in range(ocp.K) if k not in set(wpk)]
+        eqk = [k for k in range(ctx.K) if k not in set(wpk)]
         lat = "RCM lateral error"
         out = [
             Rows.at_nodes(lat, RCM, 0, 0, range(2), eqk),
             Rows.at_nodes(lat, RCM, -RCM_BAND, RCM_BAND, range(2), wpk),
             Rows.at_nodes("insertion depth", RCM, tr.depth_min, tr.depth_max, [2]),
         ]
-        if ocp.has_checks:
+        if nlp.has_checks:
             out.append(Rows.at_checks(lat, RCM, -RCM_BAND, RCM_BAND, range(2)))
         return out

@@ -12,15 +12,12 @@ At rest nodes both are off: the residual's gradient vanishes there and it holds 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Point, Rows
 
 RESIDUAL_SCALE = 0.0625
 """The residual in units of (0.5 m/s)⁴ (O(1) near the limit)."""
@@ -47,13 +44,13 @@ class Safety(ConstraintGroup):
 
     name = "safety"
 
-    def active(self, ocp: TaskOcp) -> bool:
-        return ocp.use_safety
+    def active(self, ctx: GroupContext) -> bool:
+        return ctx.use_safety
 
-    def _outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+    def _outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
         def build() -> dict[str, Any]:
-            twin, sc, n = ocp.robot.casadi, ocp.sc, ocp.n
-            k = 1.0 / (1.0 - ocp.opt.safety_margin) ** 2
+            twin, sc, n = ctx.robot.casadi, ctx.sc, ctx.n
+            k = 1.0 / (1.0 - ctx.opt.safety_margin) ** 2
             zero = ca.DM.zeros(n)
             out: dict[str, Any] = {}
             for poi, y in zip(sc.pois, pt.ys, strict=True):
@@ -64,7 +61,7 @@ class Safety(ConstraintGroup):
                 f = Jv.T @ vp
                 My = twin.rnea_expr(pt.q, zero, y, gravity=False)
                 if sc.with_armature:
-                    My = My + ca.DM(ocp.robot.armature) * y
+                    My = My + ca.DM(ctx.robot.armature) * y
                 s = ca.dot(vp, vp)
                 w = ca.dot(f, y)
                 res, dots = [], []
@@ -74,7 +71,7 @@ class Safety(ConstraintGroup):
                         dots.append(ca.SX(0))
                     else:
                         va = ca.dot(vp, Rp @ ca.DM(face.axis))
-                        factor = face.exposure_cos - ocp.opt.grazing_cos
+                        factor = face.exposure_cos - ctx.opt.grazing_cos
                         dots.append(hidden_row(va, s, factor))
                 lifted, safety, exposure = _names(poi.name)
                 out[lifted] = My - f
@@ -84,17 +81,17 @@ class Safety(ConstraintGroup):
 
         return dict(pt.shared("safety", build))
 
-    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
-        return self._outputs(ocp, pt)
+    def node_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
+        return self._outputs(ctx, pt)
 
-    def mid_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
-        return self._outputs(ocp, pt)
+    def mid_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
+        return self._outputs(ctx, pt)
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
-        rest_nodes = ocp.rest_nodes()
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
+        rest_nodes = list(ctx.rest_nodes)
         out: list[Rows] = []
-        for j, poi in enumerate(ocp.sc.pois):
-            lo_r, hi_r, lo_d, hi_d = self.bounds(ocp, j, len(poi.faces), rest_nodes)
+        for j, poi in enumerate(ctx.sc.pois):
+            lo_r, hi_r, lo_d, hi_d = self.bounds(ctx, j, len(poi.faces), rest_nodes)
             lifted, safety, exposure = _names(poi.name)
             eq = f"lifted M y = Jv^T v ({poi.name})"
             res, exp = f"safety ({poi.name})", f"exposure prediction ({poi.name})"
@@ -103,7 +100,7 @@ class Safety(ConstraintGroup):
                 Rows.at_nodes(res, safety, lo_r[0], hi_r[0]),
                 Rows.at_nodes(exp, exposure, lo_d[0], hi_d[0]),
             ]
-            if ocp.has_checks:
+            if nlp.has_checks:
                 out += [
                     Rows.at_checks(eq, lifted, 0, 0),
                     Rows.at_checks(res, safety, lo_r[1], hi_r[1]),
@@ -113,17 +110,17 @@ class Safety(ConstraintGroup):
 
     @staticmethod
     def bounds(
-        ocp: TaskOcp, j: int, F: int, rest_nodes: list[int]
+        ctx: GroupContext, j: int, F: int, rest_nodes: list[int]
     ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
         """Bounds (nodes, check points) of the residual and exposure rows of POI j."""
-        N, S, K = ocp.N, ocp.S, ocp.K
+        N, S, K = ctx.N, ctx.S, ctx.K
         inf = np.inf
         lo_r = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
         hi_r = [np.full((F, K), inf), np.full((F, S * N), inf)]
         lo_d = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
         hi_d = [np.full((F, K), inf), np.full((F, S * N), inf)]
         for i in range(S):
-            kinds = ocp.exposure[i][j]
+            kinds = ctx.exposure[i][j]
             node_idx = np.arange(i * N, (i + 1) * N + 1)
             mid_idx = np.arange(i * N, (i + 1) * N)
             for f, kind in enumerate(kinds):
@@ -141,7 +138,7 @@ class Safety(ConstraintGroup):
         # where one face is hidden on one side of a non-rest node and exposed on the other,
         # the exposed side wins (the hidden prediction is dropped)
         hi_d[0][np.isfinite(hi_r[0])] = inf
-        reps = max(len(ocp.fractions()), 1)
+        reps = max(len(ctx.fractions), 1)
         for arrs in (lo_r, hi_r, lo_d, hi_d):
             arrs[1] = np.tile(arrs[1], (1, reps))
         return (

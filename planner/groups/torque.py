@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Point, Rows
 
 
 class TorqueLimits(ConstraintGroup):
@@ -20,21 +17,21 @@ class TorqueLimits(ConstraintGroup):
 
     name = "torque"
 
-    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
-        twin, lim, robot = ocp.robot.casadi, ocp.robot.limits, ocp.robot
+    def node_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
+        twin, lim, robot = ctx.robot.casadi, ctx.robot.limits, ctx.robot
         amax, taumax = ca.DM(lim.a_max), ca.DM(lim.tau_max)
 
         def tau(acc: Any) -> Any:
             t = twin.rnea_expr(pt.q, pt.v, acc * amax)
-            if ocp.sc.with_armature:
+            if ctx.sc.with_armature:
                 t = t + ca.DM(robot.armature) * acc * amax
             return t / taumax
 
         return {"tau_in": tau(pt.a_in), "tau_out": tau(pt.a_out)}
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
-        n, K = ocp.n, ocp.K
-        lim_t = 1.0 - ocp.opt.torque_margin
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
+        n, K = ctx.n, ctx.K
+        lim_t = 1.0 - ctx.opt.torque_margin
         lo_in, hi_in = np.full((n, K), -lim_t), np.full((n, K), lim_t)
         lo_out, hi_out = lo_in.copy(), hi_in.copy()
         lo_in[:, 0], hi_in[:, 0] = -np.inf, np.inf

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from planner.groups.base import ConstraintGroup, Nlp, Point, Rows
-
-if TYPE_CHECKING:
-    from planner.ocp import TaskOcp
+from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Point, Rows
 
 TASK_POSE = "task pose"
 """The node output shared by the waypoint, tube and orientation groups:
@@ -23,11 +20,11 @@ class WaypointPose(ConstraintGroup):
 
     name = "waypoint"
 
-    def node_outputs(self, ocp: TaskOcp, pt: Point) -> dict[str, Any]:
+    def node_outputs(self, ctx: GroupContext, pt: Point) -> dict[str, Any]:
         return {TASK_POSE: pt.task_pose_error}
 
-    def rows(self, ocp: TaskOcp, nlp: Nlp) -> list[Rows]:
-        wp = [k for k in nlp.waypoint_nodes if not (ocp.sc.is_cycle and k == ocp.K - 1)]
+    def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
+        wp = [k for k in nlp.waypoint_nodes if not (ctx.sc.is_cycle and k == ctx.K - 1)]
         return [
             Rows.at_nodes(
                 "waypoint pose", TASK_POSE, nlp.pose_lo[:, wp], nlp.pose_hi[:, wp], points=wp
