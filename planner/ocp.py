@@ -115,6 +115,7 @@ import numpy as np
 from planner.budget import IterationMonitor, SharedCaps
 from planner.groups import ConstraintGroup, Nlp, Point, default_groups
 from planner.groups.base import REF_ROWS, GroupContext
+from planner.layout import VariableLayout
 from safemotion.exceptions import PlannerError
 from safemotion.path import Line, task_lines
 from safemotion.scenario import Scenario
@@ -431,14 +432,9 @@ class TaskOcp:
             robot=self.robot,
             opt=options,
             n=self.n,
-            N=self.N,
-            S=self.S,
-            K=self.K,
             lines=tuple(self.lines),
             exposure=self.exposure,
             use_safety=self.use_safety,
-            fractions=tuple(self.fractions()),
-            rest_nodes=tuple(self.rest_nodes()),
         )
         self.constraint_groups: list[ConstraintGroup] = [
             g for g in groups if g.active(self.context)
@@ -578,6 +574,17 @@ class TaskOcp:
         self._shapes = [(x.shape, x.name()) for x in parts]
         x = ca.vertcat(*[ca.vec(p) for p in parts])
         self.nx = x.shape[0]
+        #: where every variable lies in x (shared with the stage-ordered NLP)
+        self.layout = VariableLayout(
+            n=n,
+            N=N,
+            S=S,
+            K=K,
+            P=len(Yn),
+            C=len(fr) if Ym else 0,
+            free_mesh=free,
+        )
+        assert self.layout.nx == self.nx, (self.layout.nx, self.nx)
 
         seg_of_int = np.repeat(np.arange(S), N)  # segment of each interval
         sel = np.zeros((S, S * N))
@@ -589,6 +596,7 @@ class TaskOcp:
         Hn = ca.repmat(h_int, n, 1)
         ref, pose_lo, pose_hi = self._node_references()
         wp = np.isfinite(pose_lo[0]) & (pose_lo[0] == pose_hi[0])
+        rest_k = self.rest_nodes()
         nlp = Nlp(
             Q=Q,
             V=V,
@@ -603,6 +611,17 @@ class TaskOcp:
             waypoint_nodes=np.flatnonzero(wp).tolist(),
             inner_nodes=np.flatnonzero(~wp).tolist(),
             has_checks=self.has_checks,
+            nodes=list(range(K)),
+            first_node=0,
+            last_node=K - 1,
+            rest_nodes=rest_k,
+            moving_nodes=[k for k in range(K) if k not in set(rest_k)],
+            closing_node=K - 1 if sc.is_cycle else None,
+            segment_nodes=[list(range(i * N, (i + 1) * N + 1)) for i in range(S)],
+            segment_checks=[
+                [c * S * N + j for c in range(len(fr)) for j in range(i * N, (i + 1) * N)]
+                for i in range(S)
+            ],
         )
 
         # the point functions at every node and check point, by output name
@@ -828,38 +847,9 @@ class TaskOcp:
         return hess, jac
 
     def index(self, block: str, k: int, p: int = 0, c: int = 0) -> np.ndarray | None:
-        """Indices into ``x`` of one block at node or interval ``k``: ``q``, ``v`` (n,) of node
-        k; ``a_in`` / ``a_out`` (n,) the acceleration of the interval before / after node k
-        (None at the cycle's first / last node); ``tau`` (1,) the duration of the segment
-        of interval k; ``yn`` (n,) POI p's lifted y at node k; ``ym`` (n,) at check c of
-        interval k; ``h`` (1,) the length of interval k (free mesh only). The layout of ``x``
-        is (Q, V, A, T, Yn..., Ym..., H) (:meth:`_build`)."""
-        n, N, S, K = self.n, self.N, self.S, self.K
-        P = len(self.sc.pois) if self.use_safety else 0
-        j = np.arange(n)
-        off_v, off_a = n * K, 2 * n * K
-        off_t = off_a + n * S * N
-        off_yn = off_t + S
-        off_ym = off_yn + P * n * K
-        off_h = off_ym + P * n * S * N * len(self.fractions())
-        if block == "q":
-            return k * n + j
-        if block == "v":
-            return off_v + k * n + j
-        if block == "a_in":
-            return off_a + (k - 1) * n + j if k > 0 else None
-        if block == "a_out":
-            return off_a + k * n + j if k < K - 1 else None
-        if block == "tau":
-            return np.array([off_t + min(k // N, S - 1)])
-        if block == "yn":
-            return off_yn + (p * K + k) * n + j
-        if block == "ym":
-            m = c * S * N + k  # check point m of TaskOcp's order: check c of interval k
-            return off_ym + (p * S * N * len(self.fractions()) + m) * n + j
-        if block == "h" and self.free_mesh:
-            return np.array([off_h + k])
-        raise KeyError(block)
+        """Indices into ``x`` of one block at node or interval ``k``
+        (:meth:`planner.layout.VariableLayout.index`)."""
+        return self.layout.index(block, k, p, c)
 
     def point_kinds(
         self,

@@ -104,8 +104,8 @@ class StageNlp:
         P = len(ocp.sc.pois) if ocp.use_safety else 0
         C = len(ocp.fractions()) if ocp.has_checks else 0
         Mmid = S * N * C
-        nx_old = ocp.nx
-        old_at = ocp.index  # TaskOcp's layout
+        nx_old = ocp.layout.nx
+        old_at = ocp.layout.index  # TaskOcp's layout of x
         old: list[np.ndarray] = []  # per new variable: the old index it equals
         idx: dict[str, list[Any]] = {k: [None] * K for k in ("q", "v", "p", "tau", "a", "sig")}
         idx["yn"] = [[None] * P for _ in range(K)]

@@ -59,26 +59,22 @@ class GroupContext:
         sc: The scenario (task, POIs and their curves, trocar, robot).
         robot: The robot (its limits, as planned, and its CasADi twin ``robot.casadi``).
         opt: The OCP's options (:class:`planner.ocp.OcpOptions`).
-        n: Joints; N: intervals per segment; S: segments; K: nodes (S N + 1).
+        n: Joints.
         lines: The task frame's line of every segment.
         exposure: Per segment and POI, the kind of every face (:func:`planner.ocp.exposure_table`).
         use_safety: Safety rows are part of the OCP (``opt.safety`` and some POI).
-        fractions: Where in an interval the check points lie ([-], empty: none).
-        rest_nodes: The nodes where the robot rests (v = 0).
+
+    Where the points lie (how many nodes, which of them a segment has) is the transcription's
+    and comes with its :class:`Nlp`.
     """
 
     sc: Scenario
     robot: RobotModel
     opt: OcpOptions
     n: int
-    N: int
-    S: int
-    K: int
     lines: tuple[Line, ...]
     exposure: list[list[list[str]]]
     use_safety: bool
-    fractions: tuple[float, ...]
-    rest_nodes: tuple[int, ...]
 
 
 class Point:
@@ -148,7 +144,10 @@ class Point:
 
 @dataclasses.dataclass
 class Nlp:
-    """The NLP's decision variables and the expressions that rows of ``g`` are written in.
+    """The transcription: the NLP's decision variables, the expressions that rows of ``g``
+    are written in, and where its points lie. A group names points only through the lists
+    here (a node's id is its column of Q and V, a check point's its column of the check
+    outputs), so that another transcription can place them differently.
 
     Attributes:
         Q, V: MX (n, K) node positions and velocities.
@@ -162,6 +161,11 @@ class Nlp:
         waypoint_nodes: Nodes at a waypoint (pose equalities).
         inner_nodes: The other nodes.
         has_checks: There are check points between the nodes (and outputs there).
+        nodes: Every node, in time order; first_node, last_node: its ends.
+        rest_nodes: Nodes where the robot rests (v = 0); moving_nodes: the others.
+        closing_node: In a cycle, the last node (its configuration is the first's), else None.
+        segment_nodes: Per segment, its nodes from its start to its end waypoint.
+        segment_checks: Per segment, its check points.
     """
 
     Q: Any
@@ -177,6 +181,14 @@ class Nlp:
     waypoint_nodes: list[int]
     inner_nodes: list[int]
     has_checks: bool
+    nodes: list[int]
+    first_node: int
+    last_node: int
+    rest_nodes: list[int]
+    moving_nodes: list[int]
+    closing_node: int | None
+    segment_nodes: list[list[int]]
+    segment_checks: list[list[int]]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -47,9 +47,7 @@ class DirectionCone(ConstraintGroup):
         return {CONE: self._cone(ctx, pt)}
 
     def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
-        moving = np.ones(ctx.K, bool)
-        moving[list(ctx.rest_nodes)] = False
-        ck = np.flatnonzero(moving).tolist()
+        ck = nlp.moving_nodes
         out = [Rows.at_nodes("direction of motion (cone)", CONE, -np.inf, 0.0, points=ck)]
         if nlp.has_checks:
             out.append(Rows.at_checks("direction of motion (cone)", CONE, -np.inf, 0.0))

@@ -19,7 +19,7 @@ class MidpointPositionLimits(ConstraintGroup):
         return ctx.opt.midpoints
 
     def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
-        lim, SN = ctx.robot.limits, ctx.S * ctx.N
+        lim, SN = ctx.robot.limits, nlp.Hn.shape[1]
         q0, v0, Hn = nlp.Q[:, :-1], nlp.V[:, :-1], nlp.Hn
         Qh = q0 + 0.5 * Hn * v0 + 0.125 * Hn**2 * nlp.Aphys
         lo, hi = np.tile(lim.q_min, SN), np.tile(lim.q_max, SN)

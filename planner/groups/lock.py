@@ -21,7 +21,7 @@ class LockedNullSpace(ConstraintGroup):
 
     def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
         assert ctx.opt.lock_path is not None
-        N, j = ctx.N, ctx.opt.lock_joint
+        j = ctx.opt.lock_joint
         qs = ca.SX.sym("q", ctx.n)
         p_sx, _ = ctx.robot.casadi.frame_pose_expr(qs, ctx.sc.task_frame)
         f_pos = ca.Function("pos", [qs], [p_sx])
@@ -31,7 +31,7 @@ class LockedNullSpace(ConstraintGroup):
             interp = ca.interpolant(f"lock{i}", "bspline", [grid.tolist()], qpath[:, j].tolist())
             d = line.direction
             p0 = line.start.translation
-            for k in range(i * N + 1, (i + 1) * N):
+            for k in nlp.segment_nodes[i][1:-1]:
                 lam = ca.dot(ca.DM(d), f_pos(nlp.Q[:, k]) - p0) / line.length
                 lam = ca.fmin(ca.fmax(lam, 0), 1)
                 out.append(Rows.of("locked null space", nlp.Q[j, k] - interp(lam), 0, 0))

@@ -22,8 +22,8 @@ class Periodic(ConstraintGroup):
 
     def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
         Q, V = nlp.Q, nlp.V
-        out = [Rows.of("periodic (position)", Q[:, -1] - Q[:, 0], 0, 0)]
-        rest = list(ctx.rest_nodes)
-        if not (0 in rest and ctx.K - 1 in rest):
-            out.append(Rows.of("periodic (velocity)", V[:, -1] - V[:, 0], 0, 0))
+        first, last = nlp.first_node, nlp.last_node
+        out = [Rows.of("periodic (position)", Q[:, last] - Q[:, first], 0, 0)]
+        if not (first in nlp.rest_nodes and last in nlp.rest_nodes):
+            out.append(Rows.of("periodic (velocity)", V[:, last] - V[:, first], 0, 0))
         return out

@@ -54,7 +54,7 @@ class TrocarRcm(ConstraintGroup):
         tr = ctx.sc.trocar
         assert tr is not None
         wpk = nlp.waypoint_nodes
-        eqk = [k for k in range(ctx.K) if k not in set(wpk)]
+        eqk = [k for k in nlp.nodes if k not in set(wpk)]
         lat = "RCM lateral error"
         out = [
             Rows.at_nodes(lat, RCM, 0, 0, range(2), eqk),

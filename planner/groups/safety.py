@@ -88,10 +88,9 @@ class Safety(ConstraintGroup):
         return self._outputs(ctx, pt)
 
     def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
-        rest_nodes = list(ctx.rest_nodes)
         out: list[Rows] = []
         for j, poi in enumerate(ctx.sc.pois):
-            lo_r, hi_r, lo_d, hi_d = self.bounds(ctx, j, len(poi.faces), rest_nodes)
+            lo_r, hi_r, lo_d, hi_d = self.bounds(ctx, nlp, j, len(poi.faces))
             lifted, safety, exposure = _names(poi.name)
             eq = f"lifted M y = Jv^T v ({poi.name})"
             res, exp = f"safety ({poi.name})", f"exposure prediction ({poi.name})"
@@ -110,20 +109,22 @@ class Safety(ConstraintGroup):
 
     @staticmethod
     def bounds(
-        ctx: GroupContext, j: int, F: int, rest_nodes: list[int]
+        ctx: GroupContext, nlp: Nlp, j: int, F: int
     ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
-        """Bounds (nodes, check points) of the residual and exposure rows of POI j."""
-        N, S, K = ctx.N, ctx.S, ctx.K
+        """Bounds (nodes, check points) of the residual and exposure rows of POI j, point by
+        point (F faces each) in the order of ``nlp.nodes`` and of the check points."""
         inf = np.inf
-        lo_r = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
-        hi_r = [np.full((F, K), inf), np.full((F, S * N), inf)]
-        lo_d = [np.full((F, K), -inf), np.full((F, S * N), -inf)]
-        hi_d = [np.full((F, K), inf), np.full((F, S * N), inf)]
-        for i in range(S):
-            kinds = ctx.exposure[i][j]
-            node_idx = np.arange(i * N, (i + 1) * N + 1)
-            mid_idx = np.arange(i * N, (i + 1) * N)
-            for f, kind in enumerate(kinds):
+        n_checks = sum(len(c) for c in nlp.segment_checks)
+        col = {k: c for c, k in enumerate(nlp.nodes)}
+        shapes = ((F, len(nlp.nodes)), (F, n_checks))
+        lo_r = [np.full(sh, -inf) for sh in shapes]
+        hi_r = [np.full(sh, inf) for sh in shapes]
+        lo_d = [np.full(sh, -inf) for sh in shapes]
+        hi_d = [np.full(sh, inf) for sh in shapes]
+        for i, kinds in enumerate(ctx.exposure):
+            node_idx = [col[k] for k in nlp.segment_nodes[i]]
+            mid_idx = nlp.segment_checks[i]
+            for f, kind in enumerate(kinds[j]):
                 for arr_r, arr_d, idx in (
                     (hi_r[0], hi_d[0], node_idx),
                     (hi_r[1], hi_d[1], mid_idx),
@@ -132,15 +133,12 @@ class Safety(ConstraintGroup):
                         arr_d[f, idx] = np.minimum(arr_d[f, idx], 0.0)
                     else:
                         arr_r[f, idx] = 0.0
-        for k in rest_nodes:
-            hi_r[0][:, k] = inf
-            hi_d[0][:, k] = inf
+        for k in nlp.rest_nodes:
+            hi_r[0][:, col[k]] = inf
+            hi_d[0][:, col[k]] = inf
         # where one face is hidden on one side of a non-rest node and exposed on the other,
         # the exposed side wins (the hidden prediction is dropped)
         hi_d[0][np.isfinite(hi_r[0])] = inf
-        reps = max(len(ctx.fractions), 1)
-        for arrs in (lo_r, hi_r, lo_d, hi_d):
-            arrs[1] = np.tile(arrs[1], (1, reps))
         return (
             [x.T.reshape(-1) for x in lo_r],
             [x.T.reshape(-1) for x in hi_r],

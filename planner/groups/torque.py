@@ -30,13 +30,14 @@ class TorqueLimits(ConstraintGroup):
         return {"tau_in": tau(pt.a_in), "tau_out": tau(pt.a_out)}
 
     def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
-        n, K = ctx.n, ctx.K
+        n, K = ctx.n, len(nlp.nodes)
         lim_t = 1.0 - ctx.opt.torque_margin
         lo_in, hi_in = np.full((n, K), -lim_t), np.full((n, K), lim_t)
         lo_out, hi_out = lo_in.copy(), hi_in.copy()
-        lo_in[:, 0], hi_in[:, 0] = -np.inf, np.inf
-        lo_out[:, -1], hi_out[:, -1] = -np.inf, np.inf
+        first, last = nlp.nodes.index(nlp.first_node), nlp.nodes.index(nlp.last_node)
+        lo_in[:, first], hi_in[:, first] = -np.inf, np.inf
+        lo_out[:, last], hi_out[:, last] = -np.inf, np.inf
         return [
-            Rows.at_nodes("torque limits", "tau_in", lo_in, hi_in),
-            Rows.at_nodes("torque limits", "tau_out", lo_out, hi_out),
+            Rows.at_nodes("torque limits", "tau_in", lo_in, hi_in, points=nlp.nodes),
+            Rows.at_nodes("torque limits", "tau_out", lo_out, hi_out, points=nlp.nodes),
         ]

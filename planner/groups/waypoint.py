@@ -24,7 +24,7 @@ class WaypointPose(ConstraintGroup):
         return {TASK_POSE: pt.task_pose_error}
 
     def rows(self, ctx: GroupContext, nlp: Nlp) -> list[Rows]:
-        wp = [k for k in nlp.waypoint_nodes if not (ctx.sc.is_cycle and k == ctx.K - 1)]
+        wp = [k for k in nlp.waypoint_nodes if k != nlp.closing_node]
         return [
             Rows.at_nodes(
                 "waypoint pose", TASK_POSE, nlp.pose_lo[:, wp], nlp.pose_hi[:, wp], points=wp
