@@ -555,6 +555,13 @@ class TaskOcp:
         return ref, lo, hi
 
     def _build(self) -> None:
+        """The NLP: x, the point functions at every node and check point, the rows of every
+        active group, the bounds, the cost and the IPOPT instance.
+
+        Longer than most functions on purpose: the steps share the symbols of x and the
+        point outputs (a dozen names); split, each part would take most of them as
+        arguments. The point functions, the references and the compiled derivatives are
+        helpers."""
         self._point_functions()
         n, N, S, K = self.n, self.N, self.S, self.K
         opt, sc, lim = self.opt, self.sc, self.robot.limits

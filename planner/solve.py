@@ -297,6 +297,10 @@ def plan_ocp(
 
     Raises:
         PlannerError: No start converged to a feasible point.
+
+    Longer than most functions on purpose: the multistart in the order it runs (blocks,
+    starts, solves, the choice, the diagnosis of a failure, the refinement, the statistics),
+    each step a helper; what is left is their hand-over and the failure's message.
     """
     t0 = time.perf_counter()
     kw: dict[str, Any] = {"safety": safety, "verbose": verbose, **overrides}
