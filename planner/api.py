@@ -209,14 +209,6 @@ def lower_bound(
     return bound(scenario, nosafety_T=nosafety_T, cycle=cycle, verbose=verbose)
 
 
-def worker_pool(workers: int) -> Any:
-    """A pool of ``workers`` forked processes that inherit this one's state and die with it
-    (:func:`planner.solve.worker_pool`)."""
-    from planner.solve import worker_pool as pool
-
-    return pool(workers)
-
-
 def discretisation_error(
     scenario: Scenario, plan: Plan, factor: int = 2, verbose: bool = False
 ) -> dict[str, Any]:

@@ -48,7 +48,7 @@ from safemotion.metric_types import Metrics
 from safemotion.nominal import rcm_of
 from safemotion.scenario import Scenario
 
-__all__ = ["plan_from_result", "plan_ocp", "segments_of", "worker_pool"]
+__all__ = ["plan_from_result", "plan_ocp", "segments_of"]
 
 
 def segments_of(scenario: Scenario, durations: np.ndarray, dwell: float = 0.0) -> list[Segment]:
@@ -141,10 +141,9 @@ def _start_worker(parent_pid: int) -> None:
         os._exit(1)
 
 
-def worker_pool(workers: int) -> Any:
+def _pool(workers: int) -> Any:
     """A pool of ``workers`` forked processes that inherit this one's state (the built NLP)
-    and die with it (:func:`_start_worker`): the starts, the detour blocks, and ``compare``'s
-    discretisation check beside the lower bound."""
+    and die with it (:func:`_start_worker`)."""
     return mp.get_context("fork").Pool(workers, initializer=_start_worker, initargs=(os.getpid(),))
 
 
@@ -211,7 +210,7 @@ def _solve_all(
         return out
     _OCP = ocp
     try:
-        with worker_pool(workers) as pool:
+        with _pool(workers) as pool:
             pending = [pool.apply_async(_solve_one, start) for start in starts]
             results: list[OcpResult | None] = [None] * len(starts)
             while any(r is None for r in results):
@@ -495,7 +494,7 @@ def _solve_blocks(
     _BLOCKS = (scenario, kw, parallel and not forked)
     try:
         if forked:
-            with worker_pool(workers) as pool:
+            with _pool(workers) as pool:
                 out = pool.starmap(_solve_block, spans)
         else:
             out = [_solve_block(i, j) for i, j in spans]

@@ -17,7 +17,6 @@ cached by fingerprint in the output folder like the plans (:mod:`safemotion_app.
 
 from __future__ import annotations
 
-import contextlib
 import platform
 import sys
 import time
@@ -303,19 +302,6 @@ def _run_comparison(
     return comp
 
 
-_CHECK: tuple[Scenario, Plan, bool] | None = None
-"""The scenario, plan and verbosity of the discretisation check being forked."""
-
-
-def _discretisation_in_child() -> dict[str, Any]:
-    """The discretisation check in :func:`_certify_parts`' forked process."""
-    from planner.api import discretisation_error
-
-    assert _CHECK is not None
-    scenario, plan, verbose = _CHECK
-    return discretisation_error(scenario, plan, verbose=verbose)
-
-
 def _certify(
     comp: Comparison,
     ocp_plan: Plan,
@@ -326,22 +312,7 @@ def _certify(
     """The certificate of ``ocp_plan`` into ``comp``: the lower bound (with the no-safety
     plan, from ``plan_for``) and the discretisation error, each reused from ``cache_dir``'s
     certificate.json when its key matches (:mod:`safemotion_app.certificate`)."""
-    with contextlib.ExitStack() as stack:  # the discretisation check's process ends with it
-        _certify_parts(comp, ocp_plan, plan_for, quiet, cache_dir, stack)
-
-
-def _certify_parts(
-    comp: Comparison,
-    ocp_plan: Plan,
-    plan_for: Callable[..., Plan],
-    quiet: bool,
-    cache_dir: Path | None,
-    stack: contextlib.ExitStack,
-) -> None:
-    """:func:`_certify`'s work; ``stack`` holds the discretisation check's process."""
-    import multiprocessing as mp
-
-    from planner.api import discretisation_error, lower_bound, worker_pool
+    from planner.api import discretisation_error, lower_bound
     from planner.lower_bound import LowerBound
     from planner.progress import problem
     from safemotion_app.certificate import FILE, certificate_key, load_certificate
@@ -352,25 +323,6 @@ def _certify_parts(
     cached = (load_certificate(source, key) if source is not None else None) or {}
     parts: dict[str, Any] = {}
     reused: list[str] = []
-    N = int(scenario.spec.planner.nodes_per_segment)
-    # the discretisation check runs in a forked process beside the lower bound, whose
-    # phases leave a core idle for tens of seconds (a start that runs alone to its patience,
-    # a compilation, the kinematic bound): on the xArm7's pick and place it hid most of the
-    # check's 45 s
-    background = None
-    if "discretisation" not in cached and "fork" in mp.get_all_start_methods():
-        _say(
-            quiet,
-            f"[discretisation] the OCP at N = {2 * N} nodes per segment, from its plan, "
-            "beside the lower bound",
-        )
-        global _CHECK
-        _CHECK = (scenario, ocp_plan, not quiet)  # inherited by the fork, not pickled
-        try:
-            pool = stack.enter_context(worker_pool(1))
-        finally:
-            _CHECK = None
-        background = pool.apply_async(_discretisation_in_child)
     _say(quiet, "[lower bound] kinematic bound, no-safety optimum, segments separated (± safety)")
     try:
         # the safe plan is feasible for the relaxed problem: one more start for it
@@ -393,15 +345,13 @@ def _certify_parts(
         comp.notes.append(f"lower bound not available: {e}")
     except Exception as e:
         comp.fail("lower bound", e)
-    if background is None:
-        _say(quiet, f"[discretisation] the OCP at N = {2 * N} nodes per segment, from its plan")
+    N = int(scenario.spec.planner.nodes_per_segment)
+    _say(quiet, f"[discretisation] the OCP at N = {2 * N} nodes per segment, from its plan")
     try:
         if "discretisation" in cached:
             d = cached["discretisation"]
             reused.append("discretisation error")
             _say(quiet, f"  reusing the discretisation error of {source}")
-        elif background is not None:
-            d = background.get()
         else:
             d = discretisation_error(scenario, ocp_plan, verbose=not quiet)
         comp.discretisation = parts["discretisation"] = d
