@@ -107,8 +107,11 @@ class LowerBound:
         return dataclasses.asdict(self)
 
 
-def kinematic_bound(scenario: Scenario, samples: int = 7, step: float = 0.02) -> dict[str, Any]:
-    """Bound (a) (module docstring): per-segment times and the sum [s]."""
+def kinematic_bound(
+    scenario: Scenario, samples: int = 7, step: float = 0.02, verbose: bool = False
+) -> dict[str, Any]:
+    """Bound (a) (module docstring): per-segment times and the sum [s]; ``verbose``: one
+    progress line per exposed segment (each traces ``samples`` self-motions per POI)."""
     exposure = exposure_table(scenario)
     robot = scenario.robot
     r = float(scenario.spec.planner.tube_radius)
@@ -126,6 +129,7 @@ def kinematic_bound(scenario: Scenario, samples: int = 7, step: float = 0.02) ->
             out.append(0.0)
             vmax_series.append([])
             continue
+        say(f"  [bound (a)] segment {a}->{b}: {samples} samples x {len(faces)} faces", verbose)
         d = scenario.segment_direction(i)
         L = scenario.segment_length(i)
         qs = line_path(scenario, i, wq[a], wq[b], samples - 1)
@@ -225,7 +229,7 @@ def lower_bound(
     verbose = bool(kw.get("verbose"))
     t0 = time.perf_counter()
     say("  [bound (a)] kinematic safety bound (self-motion of every sample)", verbose)
-    a = kinematic_bound(scenario)
+    a = kinematic_bound(scenario, verbose=verbose)
     say(f"  [bound (a)] {a['total_s']:.3f} s, {time.perf_counter() - t0:.1f} s", verbose)
     if nosafety_T is None:  # the cycle: motion (PlanStats.T_s) and the dwells
         with problem("bound (b) no-safety cycle"):
