@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -124,13 +125,19 @@ def plot_fig2b(scenario: Scenario, out_dir: Path) -> Path | None:
     )
 
 
-def plot_mass_grid(grid: MassGrid, out: Path, title: str) -> Path:
-    """m_u over (q_x, Δq3) for the linear-axis robot (like paper 1, Fig. 6 upper)."""
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+def draw_mass_grid(fig: Any, ax: Any, grid: MassGrid, label: str) -> None:
+    """m_u over (Δq3, q_x) on ``ax``, hatched outside the joint limits, with a colour bar
+    labelled ``label``."""
     mesh = ax.pcolormesh(grid.dq3, grid.qx, grid.m_u, shading="nearest", cmap="viridis")
     masked = np.where(grid.reachable, np.nan, 1.0)
     ax.contourf(grid.dq3, grid.qx, masked, levels=[0.5, 1.5], colors="none", hatches=["//"])
-    fig.colorbar(mesh, ax=ax, label="reflected mass $m_u$ [kg]")
+    fig.colorbar(mesh, ax=ax, label=label)
+
+
+def plot_mass_grid(grid: MassGrid, out: Path, title: str) -> Path:
+    """m_u over (q_x, Δq3) for the linear-axis robot (like paper 1, Fig. 6 upper)."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    draw_mass_grid(fig, ax, grid, "reflected mass $m_u$ [kg]")
     ax.set_xlabel(r"$\Delta q_3$ [rad]")
     ax.set_ylabel("linear axis $q_x$ [m]")
     ax.set_title(title + " (hatched: outside joint limits)")

@@ -28,6 +28,7 @@ import numpy as np  # noqa: E402
 from safemotion.artifacts import Log, Plan  # noqa: E402
 from safemotion.metrics import CLASSES, CheckSeries  # noqa: E402
 from safemotion.scenario import Scenario  # noqa: E402
+from safemotion_app.report.kernel_figures import draw_mass_grid  # noqa: E402
 from safemotion_app.report.style import COLOURS, checked, save_png  # noqa: E402
 
 CLASS_COLOURS = {"idle": "0.82", "nominal": "tab:green", "slowed": "gold", "unsafe": "tab:red"}
@@ -170,10 +171,7 @@ def plot_fig6(
     qx = np.linspace(max(lo, q0[0] - 0.4), min(hi, q0[0] + 0.4), n_qx)
     grid = mass_grid_linear_axis(robot, q0, u, qx, n_q3=n_q3)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 8))
-    mesh = a1.pcolormesh(grid.dq3, grid.qx, grid.m_u, shading="nearest", cmap="viridis")
-    masked = np.where(grid.reachable, np.nan, 1.0)
-    a1.contourf(grid.dq3, grid.qx, masked, levels=[0.5, 1.5], colors="none", hatches=["//"])
-    fig.colorbar(mesh, ax=a1, label="$m_u$ [kg]")
+    draw_mass_grid(fig, a1, grid, "$m_u$ [kg]")
     a1.set_xlabel(r"$\Delta q_3$ [rad]")
     a1.set_ylabel("$q_x$ [m]")
     a1.set_title(
