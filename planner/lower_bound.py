@@ -185,6 +185,8 @@ def separated_bound(
     N = int(kw.get("nodes_per_segment") or scenario.spec.planner.nodes_per_segment)
     part = "(d)" if safety else "(c)"
     verbose = bool(kw.get("verbose"))
+    # every start runs to its end: a relaxation stopped early may end higher than its optimum
+    relax = {**kw, "stop_beaten_starts": False}
     opt: list[float] = []
     failed: list[str] = []
     for i, name in enumerate(scenario.segment_names()):
@@ -195,7 +197,7 @@ def separated_bound(
         say(f"  [bound {part}] segment {name} {'with' if safety else 'without'} safety", verbose)
         try:
             with problem(f"bound {part} segment {name}"):
-                T_i = float(plan_ocp(sub, safety=safety, extra_starts=extra, **kw)[1].T_s)
+                T_i = float(plan_ocp(sub, safety=safety, extra_starts=extra, **relax)[1].T_s)
             opt.append(min([T_i, *known]))
         except PlannerError:  # no converged start: the cycle's, else 0 (valid, weaker)
             opt.append(min(known, default=0.0))

@@ -172,6 +172,9 @@ class OcpOptions:
             derivatives (:mod:`planner.compiled`; off with ``jit``).
         extra_groups: Constraint groups added to the registered ones
             (:data:`planner.groups.DEFAULT_GROUPS`) for this OCP, after them.
+        start_time_limit_s, start_patience: A start's budget (:mod:`planner.budget`).
+        stop_beaten_starts: End a start whose cost is not below the objective of one that
+            converged (:mod:`planner.budget`); off for the lower bound's relaxations.
     """
 
     nodes_per_segment: int
@@ -202,6 +205,7 @@ class OcpOptions:
     extra_groups: tuple[ConstraintGroup, ...] = ()
     start_time_limit_s: float = 600.0
     start_patience: float = 4.0
+    stop_beaten_starts: bool = True
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, **overrides: Any) -> OcpOptions:
@@ -746,6 +750,7 @@ class TaskOcp:
             self.caps,
             float(opt.start_time_limit_s),
             opt.verbose,
+            opt.stop_beaten_starts,
         )
         solver_opts: dict[str, Any] = {
             opt.solver: ipopt,

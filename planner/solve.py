@@ -20,7 +20,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -187,41 +187,92 @@ def _feasible(r: OcpResult) -> bool:
     return r.success and not r.worst_groups(1e-6)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Detours:
+    """The detour blocks of a cycle (:func:`detour_blocks`) solved beside its starts: the
+    scenario, the options of :func:`plan_ocp`, the blocks' segment ranges, and ``more``,
+    which gives the starts made from the solved blocks (Plans by first segment)."""
+
+    scenario: Scenario
+    kw: dict[str, Any]
+    spans: list[tuple[int, int]]
+    more: Callable[[dict[int, Plan]], list[Guess]]
+
+    def cancelled(self, span: tuple[int, int]) -> dict[str, Any]:
+        names = self.scenario.segments_scenario(*span).segment_names()
+        return {"segments": names, "status": "not needed: a start converged first"}
+
+
 def _solve_all(
-    ocp: TaskOcp, starts: list[tuple[str, np.ndarray]], parallel: bool
-) -> list[OcpResult]:
-    """Solve from every start ``(name, x0)``; in forked processes (built NLP inherited)
-    where it pays. The first start that converges sets the others' patience
-    (:mod:`planner.budget`)."""
-    global _OCP
+    ocp: TaskOcp, starts: list[Guess], parallel: bool, detours: _Detours | None = None
+) -> tuple[list[Guess], list[OcpResult], list[dict[str, Any]]]:
+    """Solve from every start, in forked processes (built NLP inherited) where it pays. The
+    first start that converges sets the others' patience and ends the beaten ones
+    (:mod:`planner.budget`).
+
+    ``detours``: the detour blocks are solved beside the starts (in one process: after them),
+    and with ``stop_beaten_starts`` only while no start has converged; the starts made from
+    them join when they are done (``detours.more``). Returns the starts (with those), their
+    results and one record per block."""
+    global _OCP, _BLOCKS
     caps, patience, t0 = ocp.caps, ocp.opt.start_patience, time.time()
     caps.reset()
+    starts, records = list(starts), []
+    won: list[OcpResult] = []  # the starts that converged, when they end the race
 
     def note(r: OcpResult) -> None:
         if _feasible(r):
-            caps.set_after_converged(r.iterations, r.solve_time_s, patience, t0)
+            caps.set_after_converged(r.iterations, r.solve_time_s, patience, t0, r.objective)
+            if ocp.opt.stop_beaten_starts:
+                won.append(r)
 
-    workers = min(len(starts), os.cpu_count() or 1)
+    spans = detours.spans if detours else []
+    workers = min(len(starts) + len(spans), os.cpu_count() or 1)
     if not parallel or workers < 2 or "fork" not in mp.get_all_start_methods():
         out = []
-        for name, x0 in starts:
-            out.append(_solve_here(ocp, x0, name))
+        for g in starts:
+            out.append(_solve_here(ocp, _pack(ocp, g), g.name))
             note(out[-1])
-        return out
+        if detours and won:
+            records = [detours.cancelled(span) for span in spans]
+        elif detours:
+            solved, records = _solve_blocks(detours.scenario, detours.kw, parallel)
+            for g in detours.more(solved):
+                starts.append(g)
+                out.append(_solve_here(ocp, _pack(ocp, g), g.name))
+                note(out[-1])
+        return starts, out, records
     _OCP = ocp
+    _BLOCKS = (detours.scenario, detours.kw, False) if detours else None
     try:
         with _pool(workers) as pool:
-            pending = [pool.apply_async(_solve_one, start) for start in starts]
-            results: list[OcpResult | None] = [None] * len(starts)
-            while any(r is None for r in results):
-                for i, job in enumerate(pending):
+            jobs = [pool.apply_async(_solve_one, (g.name, _pack(ocp, g))) for g in starts]
+            blocks = [pool.apply_async(_solve_block, span) for span in spans] if detours else None
+            results: list[OcpResult | None] = [None] * len(jobs)
+            while blocks is not None or any(r is None for r in results):
+                for i, job in enumerate(jobs):
                     if results[i] is None and job.ready():
                         results[i] = done = job.get()
                         note(done)
+                if detours and blocks is not None and (won or all(b.ready() for b in blocks)):
+                    finished = [b.get() if b.ready() else None for b in blocks]
+                    records = [
+                        o[1] if o else detours.cancelled(span)
+                        for o, span in zip(finished, spans, strict=True)
+                    ]
+                    if not won:
+                        solved = {
+                            i: o[0] for (i, _), o in zip(spans, finished, strict=True) if o and o[0]
+                        }
+                        for g in detours.more(solved):
+                            starts.append(g)
+                            jobs.append(pool.apply_async(_solve_one, (g.name, _pack(ocp, g))))
+                            results.append(None)
+                    blocks = None  # the pool's exit ends the blocks still solving
                 time.sleep(0.05)
-            return [r for r in results if r is not None]
+            return starts, [r for r in results if r is not None], records
     finally:
-        _OCP = None
+        _OCP = _BLOCKS = None
 
 
 def diagnose(
@@ -284,8 +335,11 @@ def plan_ocp(
         nodes_per_segment: Override of ``planner.nodes_per_segment``.
         multistart: Override of ``planner.multistart`` (number of initial guesses).
         verbose: IPOPT progress on stderr.
-        parallel: Solve the starts in forked worker processes (one per core) when there are
-            several starts and cores; results do not depend on it.
+        parallel: Solve the starts (and the detour blocks beside them) in forked worker
+            processes, one per core, when there are several and cores. Which of two starts
+            is kept can depend on it and on their timing: a start ends when it is beaten by
+            one that converged first (:mod:`planner.budget`), and the detour blocks' start
+            runs only when no start converged before the blocks were solved.
         start_from: A plan of the same task used as one more start (``from_plan``): the
             no-safety optimum is started from the safe one too, which is feasible for it.
         extra_starts: More starts of the same task (:func:`planner.guesses.guess_from_blocks`).
@@ -298,25 +352,28 @@ def plan_ocp(
     Raises:
         PlannerError: No start converged to a feasible point.
 
-    Longer than most functions on purpose: the multistart in the order it runs (blocks,
-    starts, solves, the choice, the diagnosis of a failure, the refinement, the statistics),
-    each step a helper; what is left is their hand-over and the failure's message.
+    Longer than most functions on purpose: the multistart in the order it runs (starts,
+    the solves beside the detour blocks, the choice, the diagnosis of a failure, the
+    refinement, the statistics), each step a helper; what is left is their hand-over and
+    the failure's message.
     """
     t0 = time.perf_counter()
-    kw: dict[str, Any] = {"safety": safety, "verbose": verbose, **overrides}
+    # a beaten start ends (planner.budget) in the safe plan's multistart, never in a relaxation
+    kw: dict[str, Any] = {
+        "safety": safety,
+        "verbose": verbose,
+        "stop_beaten_starts": safety,
+        **overrides,
+    }
     if nodes_per_segment is not None:
         kw["nodes_per_segment"] = int(nodes_per_segment)
     opt = OcpOptions.from_scenario(scenario, **kw)
     ocp = TaskOcp(scenario, opt)
     count = int(multistart if multistart is not None else scenario.spec.planner.multistart)
-    blocks: list[dict[str, Any]] = []
-    solved: dict[int, Plan] = {}
-    if scenario.spec.planner.block_starts and detour_blocks(scenario):
-        solved, blocks = _solve_blocks(scenario, kw, parallel)
+    spans = detour_blocks(scenario) if scenario.spec.planner.block_starts else []
+    N = opt.nodes_per_segment
     try:
-        starts = guesses(
-            scenario, ocp.exposure, opt.nodes_per_segment, BLOCK_STARTS if solved else count
-        )
+        starts = guesses(scenario, ocp.exposure, N, BLOCK_STARTS if spans else count)
     except Exception as exc:  # noqa: BLE001 - IK failures of an unreachable waypoint
         raise PlannerError(
             f"initial guess: inverse kinematics failed ({exc}); constraint group not met: "
@@ -324,12 +381,17 @@ def plan_ocp(
             [("waypoint pose", float("inf"))],
         ) from None
     if start_from is not None:
-        starts.append(guess_from_plan(start_from, opt.nodes_per_segment, "from_plan", exact=True))
+        starts.append(guess_from_plan(start_from, N, "from_plan", exact=True))
     starts.extend(extra_starts)
-    if solved:
-        starts.append(guess_from_blocks(scenario, solved, opt.nodes_per_segment, "blocks"))
-    x0s = [(g.name, _pack(ocp, g)) for g in starts]
-    results = _solve_all(ocp, x0s, parallel)
+
+    def after_blocks(solved: dict[int, Plan]) -> list[Guess]:
+        """The ``blocks`` start, else (no block solved) the branches left out for it."""
+        if solved:
+            return [guess_from_blocks(scenario, solved, N, "blocks")]
+        return guesses(scenario, ocp.exposure, N, count)[BLOCK_STARTS:]
+
+    detours = _Detours(scenario, kw, spans, after_blocks) if spans else None
+    starts, results, blocks = _solve_all(ocp, starts, parallel, detours)
     runs: list[tuple[str, OcpResult]] = [(g.name, r) for g, r in zip(starts, results, strict=True)]
     feasible = [(name, r) for name, r in runs if _feasible(r)]
     start_stats = tuple(

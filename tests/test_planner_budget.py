@@ -1,5 +1,6 @@
-"""The OCP's per-start budget (planner.budget): a time limit, a divergence test and the
-patience that ends the other starts once one has converged; one progress line per start."""
+"""The OCP's per-start budget (planner.budget): a time limit, a divergence test, the
+patience that ends the other starts once one has converged and the end of a beaten start; one
+progress line per start."""
 
 from __future__ import annotations
 
@@ -20,8 +21,8 @@ def _two_starts():
     return load_scenario_dict(data, "small")
 
 
-def _monitor(caps: SharedCaps, limit: float = 60.0) -> IterationMonitor:
-    return IterationMonitor(2, 1, np.zeros(1), np.zeros(1), caps, limit, verbose=False)
+def _monitor(caps: SharedCaps, limit: float = 60.0, beaten: bool = False) -> IterationMonitor:
+    return IterationMonitor(2, 1, np.zeros(1), np.zeros(1), caps, limit, False, beaten)
 
 
 def _iterate(mon: IterationMonitor, lam_g: float = 1.0, f: float = 1.0) -> int:
@@ -43,11 +44,32 @@ def test_monitor_stops_at_the_shared_iteration_cap() -> None:
     mon = _monitor(caps)
     assert all(_iterate(mon) == 0 for _ in range(150))
     # another start converged after 30 iterations: patience 4 -> 120, floor 100 -> 120
-    caps.set_after_converged(30, 1.0, 4.0, t0=1e18)
+    caps.set_after_converged(30, 1.0, 4.0, t0=1e18, objective=-np.inf)
     mon.begin("other")
     results = [_iterate(mon) for _ in range(130)]
     assert results.index(1) == 119  # the 120th iteration stops
     assert "patience" in str(mon.stop_reason)
+
+
+def test_monitor_ends_a_beaten_start_only_when_asked() -> None:
+    caps = SharedCaps()
+    caps.set_after_converged(1000, 1.0, 4.0, t0=1e18, objective=2.0)
+    for beaten, stops in ((False, False), (True, True)):
+        mon = _monitor(caps, beaten=beaten)
+        assert _iterate(mon, f=1.9) == 0  # below the converged objective: it may still win
+        assert _iterate(mon, f=2.0) == int(stops)
+        if stops:
+            assert "beaten: cost 2.0000 not below a converged start's 2.0000" in str(
+                mon.stop_reason
+            )
+
+
+def test_a_beaten_start_ends_and_the_plan_keeps_the_converged_one() -> None:
+    plan, st = plan_ocp(_two_starts(), parallel=False)
+    first, second = st.starts
+    assert first.feasible and not second.feasible
+    assert second.status.startswith("stopped: beaten")
+    assert st.T_s == pytest.approx(first.T_s)
 
 
 def test_patience_ends_the_other_start_and_the_plan_keeps_the_converged_one(
@@ -55,7 +77,9 @@ def test_patience_ends_the_other_start_and_the_plan_keeps_the_converged_one(
 ) -> None:
     monkeypatch.setattr(budget, "MIN_PATIENCE_ITERATIONS", 1)
     monkeypatch.setattr(budget, "MIN_PATIENCE_S", 0.0)
-    plan, st = plan_ocp(_two_starts(), parallel=False, start_patience=0.2, verbose=True)
+    plan, st = plan_ocp(
+        _two_starts(), parallel=False, start_patience=0.2, verbose=True, stop_beaten_starts=False
+    )
     first, second = st.starts
     assert first.feasible and not second.feasible
     assert second.status.startswith("stopped: patience")

@@ -137,7 +137,9 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
     """Sequence 1, 2, 1, 2: the detour 1 -> 2 -> 1 is a block (segments 0, 1), solved alone;
     the cycle gets the ``blocks`` start made of its nodes and the line 1 -> 2 from the block's
     end (a feasible start), and keeps the best of its starts: toppra's and the blocks start
-    (the minimum-mass branches are left out where a block was solved, BLOCK_STARTS)."""
+    (the minimum-mass branches are left out where a block was solved, BLOCK_STARTS), when every
+    start runs to its end. As the planner runs them, a converged start ends the beaten ones, and
+    in one process the blocks are left out once the toppra start has converged."""
     from planner.guesses import guess_from_blocks
     from planner.solve import BLOCK_STARTS, detour_blocks
 
@@ -157,7 +159,7 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
         samples = block.sample(seg.t0 + np.arange(N + 1) * seg.duration / N)[0]
         np.testing.assert_allclose(g.q[j * N : (j + 1) * N + 1], samples, atol=1e-12)
     np.testing.assert_allclose(g.q[3 * N], sc.waypoint_configuration("2"), atol=1e-9)
-    _, st = plan_ocp(sc)
+    _, st = plan_ocp(sc, stop_beaten_starts=False)
     assert [r["segments"] for r in st.blocks] == [["1->2", "2->1"]]
     assert st.blocks[0]["status"] == "Solve_Succeeded"
     starts = {r.guess: r for r in st.starts}
@@ -165,6 +167,10 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
     assert list(starts) == ["toppra", "blocks"], starts
     assert starts["blocks"].feasible, starts
     assert st.T_s == min(r.T_s for r in st.starts if r.feasible)
+    _, race = plan_ocp(sc, parallel=False)
+    assert [r.guess for r in race.starts] == ["toppra"] and race.starts[0].feasible
+    assert race.blocks[0]["status"] == "not needed: a start converged first"
+    assert race.T_s == starts["toppra"].T_s
 
 
 def test_detour_blocks_solved_in_parallel_give_the_same_plans():
