@@ -20,7 +20,7 @@ One diverging start must not hold the plan: a start that IPOPT cannot bring home
   not below the objective of a start that has converged: it is beaten. Its cost can still
   fall below, so this trades a possibly better local optimum for the time: on the shipped
   scenarios every later start that converged ended within 0.004 % of the first converged
-  one's cycle time (better or worse), after up to twice its solve time.
+  one's cycle time (better or worse), in up to 1.6 times its solve time.
 
 The caps are shared with the forked workers through shared memory written only by the parent
 (:class:`SharedCaps`); a worker's :class:`IterationMonitor` (CasADi's ``iteration_callback``)
