@@ -21,9 +21,19 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from safemotion.codegen import compile_functions
+from safemotion.codegen import FLAGS, compile_functions
 
-__all__ = ["PointKind", "points_hessian", "points_jacobian"]
+__all__ = ["RELAXATION_FLAGS", "PointKind", "points_hessian", "points_jacobian"]
+
+RELAXATION_FLAGS: tuple[str, ...] = ("-O0",)
+"""Compiler flags of the point functions of an OCP without safety rows (the certificate's
+relaxations, ``plan --method nosafety``); the safe OCP's, which every plan calls, keep
+:data:`safemotion.codegen.FLAGS`. Why: the node Hessian without safety is the one source on
+which GCC's register allocation takes a minute at ``-O1`` (on the 2-core machine, another
+job running: example-robot-data's xArm7 33 s CPU, 2.4 s at ``-O0``; the iiwa 67 s against
+3.0 s; the safe node Hessians 11 s), and these problems run a few hundred iterations each,
+where ``-O0`` calls take 1.2-1.7 times as long (xArm7 144 against 86 µs per point, the least
+of three runs). The results are bitwise the same (no flag here reorders arithmetic)."""
 
 
 @dataclasses.dataclass
@@ -85,7 +95,14 @@ def _gather(xe: Any, index: np.ndarray) -> Any:
     return ca.reshape(xe[np.asarray(index, int).reshape(-1, order="F").tolist()], *index.shape)
 
 
-def points_hessian(kinds: list[PointKind], x: Any, lam_g: Any, nx: int, name: str = "pts") -> Any:
+def points_hessian(
+    kinds: list[PointKind],
+    x: Any,
+    lam_g: Any,
+    nx: int,
+    name: str = "pts",
+    flags: tuple[str, ...] = FLAGS,
+) -> Any:
     """Upper triangle (nx, nx) of ``Σ_points S_kᵀ ∇²(λ_kᵀ F) S_k`` as an MX of ``x``, ``λ_g``.
 
     Args:
@@ -93,6 +110,7 @@ def points_hessian(kinds: list[PointKind], x: Any, lam_g: Any, nx: int, name: st
         x: MX (nx,) decision variables; lam_g: MX (ng,) constraint multipliers.
         nx: Number of decision variables.
         name: Prefix of the compiled functions.
+        flags: Compiler flags (:data:`RELAXATION_FLAGS` for an OCP without safety).
     """
     xe = ca.vertcat(x, ca.MX.zeros(1, 1))
     ng = lam_g.shape[0]
@@ -104,7 +122,7 @@ def points_hessian(kinds: list[PointKind], x: Any, lam_g: Any, nx: int, name: st
     offset = 0
     local = [(kind, *_local_hessian(kind, f"{name}_hess{i}")) for i, kind in enumerate(kinds)]
     local = [(kind, hfun, sp) for kind, hfun, sp in local if sp.nnz()]
-    compiled = compile_functions([hfun for _, hfun, _ in local])
+    compiled = compile_functions([hfun for _, hfun, _ in local], flags)
     for (kind, _, sp), hfun in zip(local, compiled, strict=True):
         P = kind.z_index.shape[1]
         zi = np.asarray(kind.z_index, int)
@@ -125,11 +143,17 @@ def points_hessian(kinds: list[PointKind], x: Any, lam_g: Any, nx: int, name: st
 
 
 def points_jacobian(
-    kinds: list[PointKind], x: Any, nx: int, ng: int, name: str = "pts"
+    kinds: list[PointKind],
+    x: Any,
+    nx: int,
+    ng: int,
+    name: str = "pts",
+    flags: tuple[str, ...] = FLAGS,
 ) -> tuple[Any, Any]:
     """The point functions' rows of ``g`` (sparse (ng, 1)) and of ``∂g/∂x`` (sparse (ng, nx)).
 
-    Rows of ``g`` are the point outputs with ``lam_index >= 0`` (each row from one point).
+    Rows of ``g`` are the point outputs with ``lam_index >= 0`` (each row from one point);
+    ``flags``: as :func:`points_hessian`'s.
     """
     xe = ca.vertcat(x, ca.MX.zeros(1, 1))
     g_rows: list[np.ndarray] = []
@@ -141,7 +165,7 @@ def points_jacobian(
     j_vals: list[Any] = []
     g_off = j_off = 0
     local = [_local_jacobian(kind, f"{name}_jac{i}") for i, kind in enumerate(kinds)]
-    compiled = compile_functions([jfun for jfun, _ in local])
+    compiled = compile_functions([jfun for jfun, _ in local], flags)
     for kind, (_, sp), jfun in zip(kinds, local, compiled, strict=True):
         P = kind.z_index.shape[1]
         zi = np.asarray(kind.z_index, int)

@@ -835,7 +835,9 @@ class TaskOcp:
         h_rest = ca.Function(
             "h_rest", [xs, lfs, lgs], [ca.triu(ca.hessian(f_rest(xs, lfs, lgs), xs)[0])]
         )
-        H = h_rest(x, lam_f, lam_g) + points_hessian(kinds, x, lam_g, nx, f"ocp{n}")
+        H = h_rest(x, lam_f, lam_g) + points_hessian(
+            kinds, x, lam_g, nx, f"ocp{n}", self.point_flags
+        )
         p = ca.MX.sym("p", 0, 1)
         hess = ca.Function(
             "nlp_hess_l",
@@ -851,12 +853,21 @@ class TaskOcp:
         g_rest = ca.Function("g_rest", [x], [ca.vertcat(*[e for _, e in rest])]).expand()
         gs = g_rest(xs)
         j_rest = ca.Function("j_rest", [xs], [place @ gs, place @ ca.jacobian(gs, xs)])
-        g_p, J_p = points_jacobian(kinds, x, nx, ng, f"ocp{n}")
+        g_p, J_p = points_jacobian(kinds, x, nx, ng, f"ocp{n}", self.point_flags)
         g_r, J_r = j_rest(x)
         jac = ca.Function(
             "nlp_jac_g", [x, p], [ca.densify(g_p + g_r), J_p + J_r], ["x", "p"], ["g", "jac_g_x"]
         )
         return hess, jac
+
+    @property
+    def point_flags(self) -> tuple[str, ...]:
+        """Compiler flags of the point functions: :data:`planner.compiled.RELAXATION_FLAGS`
+        without safety rows, else the default."""
+        from planner.compiled import RELAXATION_FLAGS
+        from safemotion.codegen import FLAGS
+
+        return FLAGS if self.use_safety else RELAXATION_FLAGS
 
     def index(self, block: str, k: int, p: int = 0, c: int = 0) -> np.ndarray | None:
         """Indices into ``x`` of one block at node or interval ``k``

@@ -315,9 +315,10 @@ class StageNlp:
         l_rest = lf * cost_s + ca.dot(ca.mtimes(place.T, lg), gd)
         h_rest = ca.Function("h_rest", [xs, lf, lg], [ca.triu(ca.hessian(l_rest, xs)[0])])
         j_rest = ca.Function("j_rest", [xs], [place @ gd, place @ ca.jacobian(gd, xs)])
-        g_p, J_p = points_jacobian(kinds, x, nx, ng, f"ocp{n}")
+        flags = self.ocp.point_flags
+        g_p, J_p = points_jacobian(kinds, x, nx, ng, f"ocp{n}", flags)
         g_r, J_r = j_rest(x)
-        H = ca.triu(h_rest(x, lam_f, lam_g) + points_hessian(kinds, x, lam_g, nx, f"ocp{n}"))
+        H = ca.triu(h_rest(x, lam_f, lam_g) + points_hessian(kinds, x, lam_g, nx, f"ocp{n}", flags))
         p = ca.MX.sym("p", 0, 1)
         jac = ca.Function(
             "nlp_jac_g", [x, p], [ca.densify(g_p + g_r), J_p + J_r], ["x", "p"], ["g", "jac_g_x"]

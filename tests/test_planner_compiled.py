@@ -72,3 +72,33 @@ def test_compiled_derivatives_equal_casadis(name, kw):
         2 * eps
     )
     np.testing.assert_allclose(Jc @ dx, fd, rtol=1e-5, atol=1e-5 * max(1.0, np.abs(fd).max()))
+
+
+def test_the_relaxations_point_functions_compile_at_their_own_flags_to_the_same_numbers(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Without safety rows the point functions are compiled with RELAXATION_FLAGS (quick to
+    compile), with them at the default flags; the relaxation's derivatives are bitwise those
+    that the default flags give."""
+    import planner.compiled as pc
+    from safemotion.codegen import FLAGS
+
+    sc = load_scenario_dict(_small(), "small")
+
+    def derivatives(safety: bool) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+        ocp = TaskOcp(sc, OcpOptions.from_scenario(sc, nodes_per_segment=3, safety=safety))
+        rng = np.random.default_rng(3)
+        x = rng.uniform(-1.0, 1.0, size=ocp.lbx.shape)
+        lam = rng.normal(size=ocp.g.shape[0])
+        H = ca.DM(ocp.solver.get_function("nlp_hess_l")(x, [], 0.7, lam)).full()
+        J = ca.DM(ocp.solver.get_function("nlp_jac_g")(x, [])[1]).full()
+        return H, J, ocp.point_flags
+
+    assert derivatives(True)[2] == FLAGS
+    H0, J0, flags = derivatives(False)
+    assert flags == pc.RELAXATION_FLAGS != FLAGS
+    monkeypatch.setattr(pc, "RELAXATION_FLAGS", FLAGS)
+    H1, J1, flags = derivatives(False)
+    assert flags == FLAGS
+    np.testing.assert_array_equal(H0, H1)
+    np.testing.assert_array_equal(J0, J1)
