@@ -8,8 +8,9 @@ controller's step). A library is built once per source and flags, in the code ca
 compiled in parallel, one compiler per core. Every compilation says so on stderr (name, size
 of its C, flags) when it starts and when it ends: on a robot the cache has not seen, this is
 the part of the first plan that a cached run does not have. ``-O1`` is the default: it runs
-the OCP's derivatives about as fast as ``-O2`` at a fraction of the compile time, and several
-times faster than ``-O0`` (``bench/bench_codegen.py`` measures both).
+the OCP's derivatives about as fast as ``-O2`` at a fraction of the compile time, and up to
+twice as fast as ``-O0`` (``bench/bench_codegen.py`` measures both); the OCP without safety
+rows compiles at ``-O0`` (``planner.compiled.RELAXATION_FLAGS`` says why).
 """
 
 from __future__ import annotations
