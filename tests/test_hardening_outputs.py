@@ -10,6 +10,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
@@ -337,6 +338,10 @@ class _SlowOcp:
 
     class opt:  # noqa: N801
         start_patience = 1.0
+        stop_beaten_starts = True
+
+    def pack(self, q: Any, durations: Any) -> None:
+        return None
 
     def solve(self, x0: Any, name: str) -> Any:
         time.sleep(60)
@@ -361,7 +366,8 @@ def test_ctrl_c_terminates_the_forked_start_pool() -> None:
     t0 = time.perf_counter()
     try:
         with pytest.raises(KeyboardInterrupt):
-            planner.solve._solve_all(_SlowOcp(), [("a", None), ("b", None)], parallel=True)  # type: ignore[arg-type]
+            starts = [SimpleNamespace(name=n, q=None, durations=None, qd=None) for n in "ab"]
+            planner.solve._solve_all(_SlowOcp(), starts, parallel=True)  # type: ignore[arg-type]
     finally:
         timer.cancel()
         signal.signal(signal.SIGINT, previous)
@@ -464,8 +470,6 @@ def _fake_bound() -> Any:
 def test_plan_oracle_out_writes_the_bound_and_prints_its_parts(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from types import SimpleNamespace
-
     import planner.api
 
     cycle = (SimpleNamespace(duration=2.9), SimpleNamespace(solve_time_s=1.0))
