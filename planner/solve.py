@@ -385,10 +385,14 @@ def plan_ocp(
     starts.extend(extra_starts)
 
     def after_blocks(solved: dict[int, Plan]) -> list[Guess]:
-        """The ``blocks`` start, else (no block solved) the branches left out for it."""
+        """The ``blocks`` start, else (no block solved) the branches left out for it; none
+        where their inverse kinematics fails (the starts already made stand)."""
         if solved:
             return [guess_from_blocks(scenario, solved, N, "blocks")]
-        return guesses(scenario, ocp.exposure, N, count)[BLOCK_STARTS:]
+        try:
+            return guesses(scenario, ocp.exposure, N, count)[BLOCK_STARTS:]
+        except Exception:  # noqa: BLE001 - as above: IK failures of a branch
+            return []
 
     detours = _Detours(scenario, kw, spans, after_blocks) if spans else None
     starts, results, blocks = _solve_all(ocp, starts, parallel, detours)

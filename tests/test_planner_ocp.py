@@ -173,6 +173,30 @@ def test_a_detour_is_solved_first_and_starts_the_cycle():
     assert race.T_s == starts["toppra"].T_s
 
 
+def test_without_a_solved_block_or_a_branch_start_the_starts_made_stand(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """No detour block solved and the minimum-mass branches not made (their IK fails): the
+    cycle keeps the start it has, and a start that does not converge is the planner's own
+    error, naming the starts."""
+    import planner.solve as ps
+
+    sc = load_scenario_dict(_small(task__sequence=[1, 2, 1, 2], planner__multistart=2), "detour")
+    real, counts = ps.guesses, []
+
+    def guesses(*args, **kw):
+        counts.append(args[3])
+        if len(counts) > 1:
+            raise RuntimeError("IK did not converge")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(ps, "guesses", guesses)
+    monkeypatch.setattr(ps, "_solve_block", lambda i, j: (None, {"status": "failed"}))
+    with pytest.raises(PlannerError, match="infeasible from all 1 starts"):
+        ps.plan_ocp(sc, parallel=False, max_iter=3)
+    assert counts == [ps.BLOCK_STARTS, 2]
+
+
 def test_detour_blocks_solved_in_parallel_give_the_same_plans():
     """Two detours (1 -> 2 -> 1 -> 3 -> 1): the blocks solved in forked processes give the
     sequential run's plans and records, in the order of the blocks."""
