@@ -11,7 +11,17 @@ from plans import joint_plan
 
 from qpctrl.sim.simulator import ForcePulse, SimOptions, Simulator, run_closed_loop
 from qpctrl.wbc.controller import QPTrackingController
-from qpctrl.wbc.qp import FALLBACK, SOLVED, SOLVED_BY_BACKUP, solve_reference
+from qpctrl.wbc.qp import (
+    FALLBACK,
+    MAX_ITER,
+    PRIMAL_INFEASIBLE,
+    SOLVED,
+    SOLVED_BY_BACKUP,
+    DaqpSolver,
+    ProxQPSolver,
+    QPProblem,
+    solve_reference,
+)
 from safemotion.artifacts import Log, Plan, Segment
 from safemotion.metrics import evaluate
 from safemotion.scenario import Scenario, load_scenario
@@ -40,6 +50,17 @@ def _run(
     return log, ctrl
 
 
+def _assert_solvers_agree(ctrl: QPTrackingController, p: QPProblem) -> None:
+    """The controller's daqp, a fresh proxsuite and quadprog give one solution of p (1e-6)."""
+    assert isinstance(ctrl.solver, DaqpSolver)
+    sol = ctrl.solver.solve(p)
+    assert sol.ok, sol
+    x_prox = ProxQPSolver(p.g.size, p.b.size, p.l.size).solve(p)
+    assert x_prox.ok
+    np.testing.assert_allclose(sol.x, x_prox.x, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(solve_reference(p, "quadprog"), sol.x, rtol=0, atol=1e-6)
+
+
 def _ee_error(sc: Scenario, log: Log, ctrl: QPTrackingController) -> np.ndarray:
     err = []
     for t, q in zip(log.t, log.q, strict=True):
@@ -61,11 +82,9 @@ def test_tracks_a_safe_plan_within_a_millimetre(scenario: Scenario) -> None:
     err = _ee_error(scenario, log, ctrl)
     assert np.sqrt(np.mean(err**2)) <= 1e-3
     assert np.all(log.qp_status == SOLVED)
-    # proxsuite and a second backend agree on recorded QPs
+    # daqp (the controller's, on its own buffers), proxsuite and quadprog agree on recorded QPs
     for p in ctrl.recorded[:: len(ctrl.recorded) // 25]:
-        x_prox = ctrl.solver.solve(p).x
-        for backend in ("daqp", "quadprog"):
-            np.testing.assert_allclose(solve_reference(p, backend), x_prox, atol=1e-6)
+        _assert_solvers_agree(ctrl, p)
 
 
 def test_keeps_the_poi_safe_when_the_plan_is_not(scenario: Scenario) -> None:
@@ -288,9 +307,7 @@ def test_compiled_build_equals_the_reference(name: str, w_mass: float) -> None:
             for key in ("v", "m_u", "v_safe"):
                 np.testing.assert_allclose(d[key], ref_info[poi][key], rtol=1e-10, atol=1e-14)
     for p, *_ in ctrl.pairs[::3]:
-        x_prox = ctrl.solver.solve(p).x
-        for backend in ("daqp", "quadprog"):
-            np.testing.assert_allclose(solve_reference(p, backend), x_prox, atol=1e-6)
+        _assert_solvers_agree(ctrl, p)
 
 
 @pytest.mark.parametrize("name", ["pick_place_iiwa", "rcm_panda"])
@@ -350,7 +367,7 @@ def test_compiled_check_equals_the_residuals_and_torque_check(scenario: Scenario
     rng = np.random.default_rng(2)
     x = np.zeros(sc.robot.n)
     ctrl._ccheck.bind_in("x", x)
-    ctrl._check_qp = None  # rebind to the solver at the next solve
+    ctrl._check_gen = None  # rebind to the solver at the next solve
     seen = set()
     for k in range(0, 2000, 100):
         q, qd = plan.q[k] + 1e-3 * rng.normal(size=sc.robot.n), plan.qd[k]
@@ -562,13 +579,67 @@ def test_call_copy_transposes_column_major_into_row_major() -> None:
         fn.set_copies([(y, np.zeros((3, 2), order="F"))])
 
 
-def test_build_writes_the_solver_model(scenario: Scenario) -> None:
+@pytest.mark.parametrize("qp_solver", ["daqp", "proxqp"])
+def test_build_writes_the_solver_model(scenario: Scenario, qp_solver: str) -> None:
     """After a tracked run the compiled build has written the last step's rows and bounds
-    into proxsuite's model (the update copied g alone): they equal the controller's QP."""
+    into the solver's own buffers (its solve read them there): they equal the controller's
+    QP, and the solution the compiled check read is the solver's."""
     sc = scenario
     plan = _plan(sc, 1.0)
-    log, ctrl = _run(sc, plan)
-    assert ctrl._rows_qp is ctrl.solver.qp
+    ctrl = QPTrackingController(
+        sc.robot, plan, sc.task_frame, sc.pois, sc.waypoints, qp_solver=qp_solver
+    )
+    sim = Simulator(sc.robot, sc.task_frame, SimOptions())
+    run_closed_loop(sc.robot, sim, ctrl, plan.q[0], plan.t[-1] + 0.5, sc.pois, settle=0.05)
+    assert ctrl._rows_gen == ctrl._check_gen == ctrl.solver.generation
     views = ctrl.solver.model_views()
-    for name in ("g", "C", "l", "u", "lb", "ub"):
-        np.testing.assert_array_equal(views[name], getattr(ctrl._qp, name))
+    assert {name for name, _ in views} >= {"C", "l", "u", "lb", "ub"}
+    for name, view in views:
+        np.testing.assert_array_equal(view, getattr(ctrl._qp, name))
+    x = ctrl.solver.solution_buffer()
+    assert ctrl._ccheck.address("x") == x.ctypes.data
+
+
+def test_daqp_reports_an_infeasible_qp_and_no_solution() -> None:
+    """A QP whose row contradicts its bounds (x₀ ≥ 1 by a row, x₀ ≤ 0 by a bound): daqp's
+    status is primal infeasible and its solution NaN, so no check can pass it."""
+    n = 3
+    p = QPProblem(
+        H=np.eye(n),
+        g=np.zeros(n),
+        A=np.zeros((0, n)),
+        b=np.zeros(0),
+        C=np.array([[1.0, 0.0, 0.0]]),
+        l=np.array([1.0]),
+        u=np.array([1e20]),
+        lb=np.full(n, -1.0),
+        ub=np.array([0.0, 1.0, 1.0]),
+    )
+    sol = DaqpSolver(n, 0, 1).solve(p)
+    assert sol.status == PRIMAL_INFEASIBLE and not sol.ok
+    assert np.all(np.isnan(sol.x))
+
+
+def test_a_failed_daqp_step_is_solved_by_proxsuite(
+    scenario: Scenario, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """When daqp fails on a step, the same QP is solved from scratch by proxsuite (the
+    backup), checked, and logged as solved by the backup; the run goes on with daqp."""
+    plan = _plan(scenario, 1.5)
+    solve_status = DaqpSolver.solve_status
+    calls = [0]
+
+    def failing_once(self: DaqpSolver, p: QPProblem, rows_written: bool = False) -> int:
+        calls[0] += 1
+        status = solve_status(self, p, rows_written)
+        if calls[0] == 200:
+            self.x[...] = np.nan
+            return MAX_ITER
+        return status
+
+    monkeypatch.setattr(DaqpSolver, "solve_status", failing_once)
+    log, ctrl = _run(scenario, plan)
+    assert ctrl.backup_solves == 1
+    assert log.qp_status is not None and log.qp_status[199] == SOLVED_BY_BACKUP
+    assert np.count_nonzero(log.qp_status != SOLVED) == 1
+    assert not ctrl.stopped

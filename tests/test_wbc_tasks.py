@@ -15,7 +15,7 @@ from plans import joint_plan
 from qpctrl.wbc import run_tracking
 from qpctrl.wbc.constraints import CONSTRAINTS
 from qpctrl.wbc.controller import QPTrackingController
-from qpctrl.wbc.qp import SOLVED, QPProblem, QpsolversSolver, solve_reference
+from qpctrl.wbc.qp import SOLVED, ProxQPSolver, QPProblem, QpsolversSolver, solve_reference
 from qpctrl.wbc.step import Cost, Ops, StepData
 from qpctrl.wbc.tasks import TASKS, Task
 from safemotion.artifacts import Plan
@@ -120,32 +120,37 @@ def test_every_object_has_a_repr(scenario: Scenario) -> None:
         assert name in text
 
 
-def test_a_daqp_scenario_tracks_with_daqp(
-    scenario: Scenario, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("qp_solver", ["proxqp", "quadprog"])
+def test_the_scenario_chooses_the_qp_solver(
+    scenario: Scenario, monkeypatch: pytest.MonkeyPatch, qp_solver: str
 ) -> None:
-    """controller.qp_solver: daqp selects daqp (through qpsolvers) as the controller's solver;
-    on a short plan (too fast: the safe-speed rows slow it down) every QP is solved and
-    checked, and the closed loop is proxsuite's (the two solvers agree to ~1e-8)."""
+    """controller.qp_solver: proxqp selects proxsuite, quadprog quadprog (through qpsolvers)
+    in place of daqp (the default); on a short plan (too fast: the safe-speed rows slow it
+    down) every QP is solved by the chosen solver and checked, and the closed loop is
+    daqp's (the solvers agree to ~1e-8)."""
     data = yaml.safe_load((SCENARIOS / "pick_place_iiwa.yaml").read_text())
     data.setdefault("simulation", {})["duration_margin"] = 0.2
-    data.setdefault("controller", {})["qp_solver"] = "proxqp"
-    sc_prox = load_scenario_dict(data)
-    data["controller"]["qp_solver"] = "daqp"
+    data.setdefault("controller", {})["qp_solver"] = "daqp"
+    sc_daqp = load_scenario_dict(data)
+    data["controller"]["qp_solver"] = qp_solver
     sc = load_scenario_dict(data)
+    cls, method = (
+        (ProxQPSolver, "solve_status") if qp_solver == "proxqp" else (QpsolversSolver, "solve")
+    )
     calls = []
-    solve = QpsolversSolver.solve
+    solve = getattr(cls, method)
 
-    def spy(self: QpsolversSolver, p: QPProblem) -> Any:
-        calls.append(self.name)
-        return solve(self, p)
+    def spy(self: Any, p: QPProblem, *args: Any, **kwargs: Any) -> Any:
+        calls.append(type(self).__name__)
+        return solve(self, p, *args, **kwargs)
 
     plan = _plan(sc, 0.6)
-    log_prox, extra_prox = run_tracking(sc_prox, plan)
+    monkeypatch.setattr(cls, method, spy)
+    log_daqp, extra_daqp = run_tracking(sc_daqp, plan)
     assert not calls
-    monkeypatch.setattr(QpsolversSolver, "solve", spy)
     log, extra = run_tracking(sc, plan)
     assert log.qp_status is not None and np.all(log.qp_status == SOLVED)
-    assert len(calls) == len(log.t) and set(calls) == {"daqp"}
-    assert log.t.shape == log_prox.t.shape
-    np.testing.assert_allclose(log.q, log_prox.q, rtol=0, atol=1e-6)
-    assert extra["tracking"]["rms_m"] == pytest.approx(extra_prox["tracking"]["rms_m"], abs=1e-6)
+    assert len(calls) == len(log.t) and set(calls) == {cls.__name__}
+    assert log.t.shape == log_daqp.t.shape
+    np.testing.assert_allclose(log.q, log_daqp.q, rtol=0, atol=1e-6)
+    assert extra["tracking"]["rms_m"] == pytest.approx(extra_daqp["tracking"]["rms_m"], abs=1e-6)

@@ -24,9 +24,10 @@ checks exactly); the trocar equality on trocar scenarios (``TrocarEquality``).
 
 When the QP fails (solver status or the independent residual check): the soft tasks cannot
 make it infeasible, so the hard constraints are; the controller then tries the backup solver
-(daqp), then brakes (safe stop): q̈ = −q̇ / T_stop within the torque limits and the safety
-rows, or, if even that fails, τ = g(q) − D q̇ saturated at the torque limits; the reference
-is frozen and an event logged. No unchecked torque is ever applied: every τ is checked finite
+(proxsuite from scratch behind daqp, daqp behind proxsuite), then brakes (safe stop):
+q̈ = −q̇ / T_stop within the torque limits and the safety rows, or, if even that fails,
+τ = g(q) − D q̇ saturated at the torque limits; the reference is frozen and an event
+logged. No unchecked torque is ever applied: every τ is checked finite
 and within its limits.
 
 Implementation: the tasks and constraints are objects created from the registries
@@ -37,7 +38,8 @@ and the check of the solution (residuals, τ) are compiled C generated from the 
 (``qpctrl.wbc.compiled``) reading pinocchio's data and the controller's buffers in place;
 :meth:`QPTrackingController.build_reference` loops over the objects in numpy: it is the
 reference the compiled build is tested against, and the path used with armature in the model.
-The QP solver is proxsuite (warm-started, the fast path) or, by choice, daqp or quadprog.
+The QP solver is daqp (called on buffers the compiled build writes: the fast path) or, by
+choice, proxsuite (warm-started, also on the fast path) or quadprog.
 """
 
 from __future__ import annotations
@@ -54,17 +56,16 @@ from qpctrl.wbc.constraints.base import BOUNDS, EQUALITY, INEQUALITY, Constraint
 from qpctrl.wbc.qp import (
     FALLBACK,
     FEASIBILITY_TOL,
-    NOT_RUN,
     QP_SOLVERS,
     SOLVED,
     SOLVED_BY_BACKUP,
     STATUS_NAMES,
+    DaqpSolver,
     ProxQPSolver,
     QPError,
     QPProblem,
     QPSolution,
     make_solver,
-    solve_reference,
 )
 from qpctrl.wbc.step import (
     BIG,
@@ -193,9 +194,10 @@ class QPTrackingController:
         compiled: the QP build and solution check as compiled C (``qpctrl.wbc.compiled``;
             the same QP as :meth:`build_reference` to rounding); without armature only,
             else the numpy reference.
-        qp_solver: ``"proxqp"`` (warm-started proxsuite: the fast path), ``"daqp"`` or
-            ``"quadprog"`` (through qpsolvers); every solution gets the same residual and
-            torque checks.
+        qp_solver: ``"daqp"`` (the default) or ``"proxqp"`` (warm-started proxsuite), both
+            on the fast path (the compiled build writes the QP into the solver's buffers),
+            or ``"quadprog"`` (through qpsolvers); every solution gets the same residual
+            and torque checks.
     """
 
     robot: RobotModel
@@ -210,7 +212,7 @@ class QPTrackingController:
     trocar: Trocar | None = None
     name: str = "qp"
     compiled: bool = True
-    qp_solver: str = "proxqp"
+    qp_solver: str = "daqp"
 
     def __post_init__(self) -> None:
         from qpctrl.wbc.constraints import CONSTRAINTS
@@ -323,8 +325,10 @@ class QPTrackingController:
         self._cbuild: Any = None
         if self.compiled and self.fast_mass:
             self._bind_compiled()
-        # proxsuite's solution checked in compiled C; else the numpy checks
-        self._fast_check = self._cbuild is not None and isinstance(self.solver, ProxQPSolver)
+        # daqp's or proxsuite's solution checked in compiled C; else the numpy checks
+        self._fast_check = self._cbuild is not None and isinstance(
+            self.solver, (DaqpSolver, ProxQPSolver)
+        )
 
     def __repr__(self) -> str:
         return (
@@ -386,8 +390,8 @@ class QPTrackingController:
                 status, ok = sol.status, sol.ok and tau is not None
             if not ok:
                 # relaxation order, fixed: the solver (proxsuite: warm start, then from
-                # scratch inside ProxQPSolver) -> the active-set backup daqp -> safe stop; every
-                # candidate passes the same independent residual and torque checks
+                # scratch inside ProxQPSolver) -> the other method (_backup) -> safe stop;
+                # every candidate passes the same independent residual and torque checks
                 sol = self._backup(problem)
                 tau = self._tau(sol) if sol.ok else None
                 status = SOLVED_BY_BACKUP
@@ -397,8 +401,8 @@ class QPTrackingController:
                     {
                         "time": t,
                         "kind": "qp_failure",
-                        "message": f"QP failed with {self.qp_solver} and daqp (backup residual "
-                        f"{sol.residual:.2e}): safe stop, reference frozen",
+                        "message": f"QP failed with {self.qp_solver} and {self._backup_name} "
+                        f"(backup residual {sol.residual:.2e}): safe stop, reference frozen",
                     }
                 )
                 tau, status = self.safe_stop(t, q, qd, problem)
@@ -646,8 +650,8 @@ class QPTrackingController:
         build.set_copies([(self._state_out, self._state)])
         self._build_entry, self._build_arg = build.copy_entry
         self._check_entry, self._check_arg = check.entry
-        self._check_qp: Any = None  # the proxsuite object whose results.x ``check`` reads
-        self._rows_qp: Any = None  # the proxsuite object whose model the build writes
+        self._check_gen: int | None = None  # the solver generation whose x ``check`` reads
+        self._rows_gen: int | None = None  # the solver generation whose rows the build writes
 
     def _build_compiled(
         self, q: np.ndarray, qd: np.ndarray, k: int
@@ -678,15 +682,15 @@ class QPTrackingController:
         return self._qp, info
 
     def _solve_checked(self, problem: QPProblem) -> tuple[int, np.ndarray | None]:
-        """Solve with proxsuite and check the solution in compiled C (the residuals of
+        """Solve (daqp or proxsuite) and check the solution in compiled C (the residuals of
         :meth:`QPProblem.residuals`, τ = M q̈ + h finite and within its limits); (status, τ),
         τ None when the solver or either check fails. The check also records the step for
         the observer."""
-        solver: ProxQPSolver = self.solver  # type: ignore[assignment]  # _fast_check: proxsuite
-        status = solver.solve_status(problem, rows_written=solver.qp is self._rows_qp)
-        if solver.qp is not self._check_qp:  # first solve or a cold restart: a new result
-            self._check_qp = solver.qp
-            self._ccheck.bind_in("x", solver.qp.results.x)
+        solver: DaqpSolver | ProxQPSolver = self.solver  # type: ignore[assignment]  # _fast_check
+        status = solver.solve_status(problem, rows_written=solver.generation == self._rows_gen)
+        if solver.generation != self._check_gen:  # first solve or a cold restart: new buffers
+            self._check_gen = solver.generation
+            self._ccheck.bind_in("x", solver.solution_buffer())
             self._bind_solver_model(solver)
         if self._check_entry(self._check_arg):
             raise QPError("the compiled check failed")
@@ -695,19 +699,15 @@ class QPTrackingController:
             return status, None
         return status, self._tau_buf.copy()
 
-    def _bind_solver_model(self, solver: ProxQPSolver) -> None:
+    def _bind_solver_model(self, solver: DaqpSolver | ProxQPSolver) -> None:
         """Let the compiled build write the QP's rows and bounds (A, b, C, l, u, lb, ub) into
-        the model of ``solver.qp`` too (:meth:`ProxQPSolver.model_views`), so that its
-        update copies g alone (``rows_written``)."""
-        views, qp = solver.model_views(), self._qp
+        the solver's buffers too (``solver.model_views()``), so that its solve reads them
+        there (``rows_written``)."""
+        qp = self._qp
         copies = [(self._state_out, self._state)]
-        copies += [
-            (getattr(qp, name), views[name])
-            for name in ("A", "b", "C", "l", "u", "lb", "ub")
-            if views[name].size
-        ]
+        copies += [(getattr(qp, name), v) for name, v in solver.model_views() if v.size]
         self._cbuild.set_copies(copies)
-        self._rows_qp = solver.qp
+        self._rows_gen = solver.generation
 
     def _tau(self, sol: QPSolution) -> np.ndarray | None:
         """τ = M q̈ + h, or None when it is not finite or exceeds the torque limits."""
@@ -717,13 +717,19 @@ class QPTrackingController:
             return None
         return tau
 
+    @property
+    def _backup_name(self) -> str:
+        return "daqp" if self.qp_solver == "proxqp" else "proxqp"
+
     def _backup(self, problem: QPProblem) -> QPSolution:
-        try:
-            x = solve_reference(problem, "daqp")
-        except QPError:
-            return QPSolution(np.full(self.robot.n, np.nan), NOT_RUN, 0, float("inf"))
-        self.backup_solves += 1
-        return QPSolution(x=x, status=SOLVED, iterations=0, residual=problem.residuals(x))
+        """The same QP by the other method, from scratch: daqp behind proxsuite, proxsuite
+        behind daqp or quadprog."""
+        n, (n_eq, n_in) = self.robot.n, (problem.b.shape[0], problem.l.shape[0])
+        backup = DaqpSolver if self._backup_name == "daqp" else ProxQPSolver
+        sol = backup(n, n_eq, n_in).solve(problem)
+        if sol.status == SOLVED:
+            self.backup_solves += 1
+        return sol
 
     # --------------------------------------------------------------- fallback
     def safe_stop(

@@ -2,12 +2,20 @@
 
     minimise ½ xᵀ H x + gᵀ x   s.t.  A x = b,  l ≤ C x ≤ u,  lb ≤ x ≤ ub
 
-:class:`ProxQPSolver` wraps proxsuite's dense API: built once for fixed dimensions, then
-``update`` + warm-started ``solve`` every step (``qpsolvers.solve_qp`` would rebuild the solver
-at every call); it is the controller's default. :class:`QpsolversSolver` solves with daqp or
-quadprog through qpsolvers (:func:`make_solver` picks one of :data:`QP_SOLVERS`). Tolerances
-are tight and the duality gap is checked, so that a second backend (:func:`solve_reference`,
-qpsolvers with daqp or quadprog) agrees to 1e-6 on recorded problems.
+:class:`DaqpSolver` calls daqp's dual active-set method directly on buffers laid out once for
+fixed dimensions; it is the controller's default. :class:`ProxQPSolver` wraps proxsuite's dense
+API: built once, then ``update`` + warm-started ``solve`` every step (``qpsolvers.solve_qp``
+would rebuild the solver at every call); it is the backup of daqp and a choice of its own.
+:class:`QpsolversSolver` solves with quadprog through qpsolvers (:func:`make_solver` picks one
+of :data:`QP_SOLVERS`). Tolerances are tight (proxsuite checks its duality gap), so that a
+second backend (:func:`solve_reference`, qpsolvers with daqp or quadprog) agrees to 1e-6 on
+recorded problems.
+
+Why daqp by default: the control QP is small and dense (n = 7-9 accelerations, 8-20 rows).
+On the iiwa's recorded QPs daqp solves one in about 7 µs, proxsuite's update and warm-started
+solve take about 20 µs, and the solutions agree to 5e-9; under callgrind 57 % of a whole
+control step's instructions were proxsuite's, most of them its fixed cost per solve
+(``bench/bench_wbc.py`` measures the step with either solver).
 
 A solution is never trusted because a solver says "solved": :meth:`QPProblem.residuals`
 recomputes the constraint violation independently, and :class:`QPSolution.ok` requires both.
@@ -19,6 +27,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import daqp
 import numpy as np
 import proxsuite
 
@@ -39,10 +48,10 @@ STATUS_NAMES = {
     NOT_RUN: "not_run",
     RESIDUAL_CHECK_FAILED: "residual_check_failed",
     FALLBACK: "fallback_safe_stop",
-    SOLVED_BY_BACKUP: "solved_by_backup_daqp",
+    SOLVED_BY_BACKUP: "solved_by_backup",
     BACKEND_FAILED: "backend_failed",
 }
-QP_SOLVERS = ("proxqp", "daqp", "quadprog")  # the controller's choices (scenario qp_solver)
+QP_SOLVERS = ("daqp", "proxqp", "quadprog")  # the controller's choices (scenario qp_solver)
 _PROX_STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: SOLVED,
     proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: MAX_ITER,
@@ -52,6 +61,10 @@ _PROX_STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_NOT_RUN: NOT_RUN,
 }
 _PROX_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+# daqp's exit flags (https://darnstrom.github.io/daqp/parameters): 1 optimal, -1 infeasible,
+# -4 iteration limit; the others (cycling, unbounded, non-convex, ...) a backend failure
+_DAQP_STATUS = {1: SOLVED, -1: PRIMAL_INFEASIBLE, -4: MAX_ITER}
+_DAQP_EQUALITY = 5  # daqp's ``sense`` of an equality row
 FEASIBILITY_TOL = 1e-6  # absolute constraint violation accepted on a solution [units of rows]
 
 
@@ -122,6 +135,76 @@ class QPSolution:
         return self.status == SOLVED and self.residual <= FEASIBILITY_TOL
 
 
+class DaqpSolver:
+    """daqp's dual active-set method (its ``solve``) for fixed dimensions, on buffers laid out
+    once: the rows ``rows`` = [C (n_in); A (n_eq)] (row-major), their bounds ``bu``/``bl`` =
+    [x bounds (n); C's (n_in); b (n_eq)] (daqp reads the first n as simple bounds) and the
+    solution ``x`` [(n,)], all of fixed address.
+
+    Each solve starts from an empty working set: a warm start (daqp's ``Model``, keyword
+    ``update``) measured slower than this cold call on these sizes. ``primal_tol`` = 1e-9:
+    a row violated by more is added to the working set (daqp's default 1e-6 would let a
+    solution through at the residual check's own limit)."""
+
+    def __init__(self, n: int, n_eq: int, n_in: int, primal_tol: float = 1e-9) -> None:
+        self.dims = (n, n_eq, n_in)
+        self.primal_tol = primal_tol
+        m = n + n_in + n_eq
+        self.rows = np.zeros((n_in + n_eq, n))
+        self.bu, self.bl = np.zeros(m), np.zeros(m)
+        self.sense = np.zeros(m, dtype=np.intc)
+        self.sense[n + n_in :] = _DAQP_EQUALITY
+        self.x = np.zeros(n)
+        self.cold_restarts = 0  # no warm start, nothing to restart
+        self.generation = 0  # the buffers never change
+        e = n + n_in
+        self._views = [
+            ("C", self.rows[:n_in]),
+            ("A", self.rows[n_in:]),
+            ("lb", self.bl[:n]),
+            ("ub", self.bu[:n]),
+            ("l", self.bl[n:e]),
+            ("u", self.bu[n:e]),
+            ("b", self.bl[e:]),
+            ("b", self.bu[e:]),
+        ]
+
+    def __repr__(self) -> str:
+        return f"DaqpSolver(n, n_eq, n_in = {self.dims})"
+
+    def model_views(self) -> list[tuple[str, np.ndarray]]:
+        """(:class:`QPProblem` field name, a writable row-major view of the solver's buffers
+        that holds it) pairs; ``b`` has two (it bounds its rows from above and below)."""
+        return self._views
+
+    def solution_buffer(self) -> np.ndarray:
+        """The solution's buffer (fixed address)."""
+        return self.x
+
+    def solve(self, p: QPProblem) -> QPSolution:
+        status = self.solve_status(p)
+        x = self.x.copy()
+        return QPSolution(x=x, status=status, iterations=0, residual=p.residuals(x))
+
+    def solve_status(self, p: QPProblem, rows_written: bool = False) -> int:
+        """Solve; the status code, the solution in :attr:`x` (NaN when daqp failed). The
+        caller checks the solution. ``rows_written``: p's rows and bounds are already in the
+        buffers (:meth:`model_views`; then only H and g are read from p)."""
+        if not rows_written:
+            for name, view in self._views:
+                if view.size:
+                    view[...] = getattr(p, name)
+        x, _, flag, _ = daqp.solve(
+            p.H, p.g, self.rows, self.bu, self.bl, self.sense, primal_tol=self.primal_tol
+        )
+        status = _DAQP_STATUS.get(flag, BACKEND_FAILED)
+        if status == SOLVED:
+            self.x[...] = x
+        else:
+            self.x[...] = np.nan
+        return status
+
+
 class ProxQPSolver:
     """proxsuite dense QP for fixed dimensions, updated and warm-started every step.
 
@@ -189,7 +272,7 @@ class ProxQPSolver:
             )
             self._initialised = True
         else:
-            views = self.model_views()
+            views = self._model()
             views["g"][...] = p.g
             if not rows_written:
                 if p.b.size:
@@ -230,7 +313,7 @@ class ProxQPSolver:
         C, l, u = (p.C, p.l, p.u) if p.l.size else (None, None, None)
         return p.H, p.g, A, b, C, l, u, p.lb, p.ub
 
-    def model_views(self) -> dict[str, np.ndarray]:
+    def _model(self) -> dict[str, np.ndarray]:
         """Writable views of the model of ``self.qp`` by :class:`QPProblem` field name (g,
         A, b, C, l, u, lb, ub; A and C row-major): fixed addresses for the life of that
         solver object (proxsuite's assignments of the same size do not reallocate)."""
@@ -240,6 +323,21 @@ class ProxQPSolver:
             names = {"g": m.g, "A": m.A, "b": m.b, "C": m.C, "l": m.l, "u": m.u}
             self._views = (qp, names | {"lb": m.l_box, "ub": m.u_box})
         return self._views[1]
+
+    def model_views(self) -> list[tuple[str, np.ndarray]]:
+        """(:class:`QPProblem` field name, its view in the model of ``self.qp``) pairs of the
+        rows and bounds (A, b, C, l, u, lb, ub), valid until :attr:`generation` changes."""
+        return [(name, v) for name, v in self._model().items() if name != "g"]
+
+    def solution_buffer(self) -> np.ndarray:
+        """The solution's buffer, ``self.qp.results.x`` (valid until :attr:`generation`
+        changes)."""
+        return self.qp.results.x
+
+    @property
+    def generation(self) -> int:
+        """Changes when a cold restart replaces ``self.qp`` (its buffers with it)."""
+        return self.cold_restarts
 
 
 def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
@@ -274,13 +372,13 @@ def solve_reference(p: QPProblem, solver: str = "daqp") -> np.ndarray:
 
 
 class QpsolversSolver:
-    """daqp or quadprog through qpsolvers (:func:`solve_reference`), with the interface of
-    :class:`ProxQPSolver`: the status is SOLVED when the backend returns a solution (then
-    :class:`QPSolution` checks its residuals), else BACKEND_FAILED."""
+    """quadprog (or daqp) through qpsolvers (:func:`solve_reference`), with the interface of
+    :class:`ProxQPSolver`'s ``solve``: the status is SOLVED when the backend returns a
+    solution (then :class:`QPSolution` checks its residuals), else BACKEND_FAILED."""
 
     def __init__(self, name: str, n: int) -> None:
-        if name not in QP_SOLVERS[1:]:
-            raise QPError(f"unknown qpsolvers backend {name!r}; valid: {', '.join(QP_SOLVERS[1:])}")
+        if name not in ("quadprog", "daqp"):
+            raise QPError(f"unknown qpsolvers backend {name!r}; valid: quadprog, daqp")
         self.name, self.n = name, n
         self.cold_restarts = 0  # no warm start, nothing to restart
 
@@ -295,8 +393,12 @@ class QpsolversSolver:
         return QPSolution(x=x, status=SOLVED, iterations=0, residual=p.residuals(x))
 
 
-def make_solver(name: str, n: int, n_eq: int, n_in: int) -> ProxQPSolver | QpsolversSolver:
+def make_solver(
+    name: str, n: int, n_eq: int, n_in: int
+) -> DaqpSolver | ProxQPSolver | QpsolversSolver:
     """The QP solver ``name`` (one of :data:`QP_SOLVERS`) for these dimensions."""
+    if name == "daqp":
+        return DaqpSolver(n, n_eq, n_in)
     if name == "proxqp":
         return ProxQPSolver(n, n_eq, n_in)
     if name in QP_SOLVERS:
