@@ -3,6 +3,7 @@ and without the reflected-mass task, and on the trocar scenarios (RCM equality),
 inside the closed loop on a tracked plan.
 
     .venv/bin/python bench/bench_wbc.py [--runs R] [--baseline REV] [--cases TEXT]
+                                        [--qp-solver daqp|proxqp|quadprog]
     .venv/bin/python bench/bench_wbc.py --profile "iiwa14 (without mass task)"
 
 A control step is ``controller.step(t, q, q̇)``: model update (one pinocchio pass), QP build,
@@ -24,7 +25,9 @@ fresh interpreter per task) that imports the package from the checkout it measur
 directory (removed at the end; nothing is committed), runs every case on both checkouts in the
 same pool, alternating case by case, and prints the ratios (this checkout / REV) of the
 median and p99 wall times and of the median CPU time: a cost added to the step shows in the
-same run, under the same load.
+same run, under the same load. ``--qp-solver NAME`` runs this checkout's controller with
+another of its QP solvers (e.g. ``proxqp`` beside the default daqp); the baseline keeps its own
+default.
 
 Per-phase split (``phases``): one more run per case with each phase of the step timed
 (exclusive times, mean and median per step [µs]): ``model update`` (pinocchio's
@@ -68,7 +71,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CURVE = {"type": "energy_geometry", "body": "unconstrained_upper_arm_torso", "geometry": "edge"}
 ROBOTS = ("iiwa14", "iiwa14_linear_axis", "panda_rcm")
 TROCAR_SCENARIOS = ("rcm_ur5", "rcm_panda")  # their toppra plans, the RCM rows in the QP
-TARGET_MEDIAN_US, TARGET_P99_US = 100.0, 300.0
+TARGET_MEDIAN_US, TARGET_P99_US = 100.0, 100.0
 PREEMPTED_US = 50.0  # wall − CPU time of a step above this: the process was descheduled
 
 
@@ -249,6 +252,7 @@ def _run_once(
     from qpctrl.wbc import WBCGains
 
     cls = _controller_class(phases, profile, region)
+    solver = {"qp_solver": spec["qp_solver"]} if "qp_solver" in spec else {}  # else the default
     if "robot" in spec:
         import pinocchio as pin
         from plans import joint_plan
@@ -269,7 +273,7 @@ def _run_once(
 
         waypoints = {"a": pose(q0), "b": pose(q1)}
         gains = WBCGains(w_mass=spec["w_mass"])
-        ctrl = cls(robot, plan, robot.tcp_frame, pois, waypoints, gains=gains)
+        ctrl = cls(robot, plan, robot.tcp_frame, pois, waypoints, gains=gains, **solver)
         frame, settle, q_start = robot.tcp_frame, 0.05, q0
     else:
         from planner.toppra_baseline import plan_toppra
@@ -278,7 +282,7 @@ def _run_once(
         sc = load_scenario(Path(root) / "scenarios" / f"{spec['scenario']}.yaml")
         plan, _ = plan_toppra(sc)
         robot, pois = sc.robot, sc.pois
-        ctrl = cls(robot, plan, sc.task_frame, pois, sc.waypoints, trocar=sc.trocar)
+        ctrl = cls(robot, plan, sc.task_frame, pois, sc.waypoints, trocar=sc.trocar, **solver)
         frame, settle, q_start = sc.task_frame, 0.0, plan.q[0]
     if region is not None:
         ctrl._cb = region[1](ctrl._region_step)  # kept alive by the controller
@@ -484,6 +488,11 @@ def main() -> None:
     parser.add_argument("--cases", metavar="TEXT", help="only the cases whose key contains it")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--no-phases", action="store_true", help="skip the phase-split runs")
+    parser.add_argument(
+        "--qp-solver",
+        metavar="NAME",
+        help="this checkout's controller solver (daqp, proxqp, quadprog; default: its default)",
+    )
     parser.add_argument("--profile", metavar="CASE", help="cProfile one run of CASE and stop")
     parser.add_argument(
         "--instructions",
@@ -515,6 +524,7 @@ def main() -> None:
     base = _add_worktree(args.baseline) if args.baseline else None
     try:
         checkouts = [("this", str(ROOT))] + ([("baseline", base[0])] if base else [])
+        own = {"qp_solver": args.qp_solver} if args.qp_solver else {}  # this checkout's only
         results: dict[str, Any] = {}
         with _pool(args.jobs) as pool:
             # case by case; within a case the checkouts alternate run by run, so that both
@@ -523,7 +533,8 @@ def main() -> None:
             for key, spec in selected:
                 for i in [*range(args.runs), *([] if args.no_phases else [None])]:
                     for label, root in checkouts:
-                        futures[key, label, i] = pool.submit(measure_run, root, spec, i is None)
+                        run_spec = {**spec, **own} if label == "this" else spec
+                        futures[key, label, i] = pool.submit(measure_run, root, run_spec, i is None)
             for key, _ in selected:
                 for label, root in checkouts:
                     runs = [futures[key, label, i].result() for i in range(args.runs)]
@@ -550,6 +561,7 @@ def main() -> None:
             _git("worktree", "remove", "--force", base[0])
     results["conditions"] = {
         "runs_per_case": args.runs,
+        "qp_solver": args.qp_solver or "the controller's default",
         "jobs": args.jobs,
         "load_average_start": load_start,  # 1, 5, 15 min; this machine has os.cpu_count() cores
         "load_average_end": list(os.getloadavg()),

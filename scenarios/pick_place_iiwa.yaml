@@ -109,7 +109,7 @@ planner:
 # Online QP controller: all optional, these are the defaults.
 controller:
   rate_hz: 1000                    # Hz
-  qp_solver: proxqp                # proxqp | quadprog | daqp
+  qp_solver: daqp                  # daqp | proxqp | quadprog
 
 # MuJoCo simulation: all optional. The local-scheme runs simulate what the controller's model
 # does not know, like the paper's real robot: joint friction (Coulomb 1 % and viscous 0.5 % of

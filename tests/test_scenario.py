@@ -152,7 +152,7 @@ def test_dict_source_and_spec() -> None:
     s = load_scenario_dict(base())
     assert s.path is None and s.hash == ""
     assert isinstance(s.spec, ScenarioSpec)
-    assert s.spec.planner.nodes_per_segment == 20 and s.spec.controller.qp_solver == "proxqp"
+    assert s.spec.planner.nodes_per_segment == 20 and s.spec.controller.qp_solver == "daqp"
     assert s.spec.simulation.force_pulse is None
     assert "properties" in ScenarioSpec.model_json_schema()
     with pytest.raises(ScenarioError) as info:

@@ -399,7 +399,7 @@ FIELDS: dict[str, FieldDoc] = {
         "`1 / simulation.dt`.",
         example="1000",
     ),
-    "controller.qp_solver": FieldDoc("QP solver of the whole-body controller.", example="proxqp"),
+    "controller.qp_solver": FieldDoc("QP solver of the whole-body controller.", example="daqp"),
     "controller.rcm": FieldDoc(
         "Gains of the RCM controllers of `safemotion rcm` (`qpctrl.rcm.control`).",
         example="{rcm_gain: 100}",

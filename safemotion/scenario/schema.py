@@ -30,7 +30,7 @@ PLANNER_SOLVERS: tuple[str, ...] = ("ipopt", "fatrop")
 #: Valid ``planner.between_nodes`` values.
 BETWEEN_NODES: tuple[str, ...] = ("check", "refine")
 #: Valid ``controller.qp_solver`` values.
-QP_SOLVERS: tuple[str, ...] = ("proxqp", "quadprog", "daqp")
+QP_SOLVERS: tuple[str, ...] = ("daqp", "proxqp", "quadprog")
 
 #: Tolerance of the orthonormality check of a ``rotation`` matrix [-].
 ROTATION_TOL: float = 1e-5
@@ -544,7 +544,7 @@ class ControllerSpec(_Spec):
     """``controller``: rate and QP solver of the online controller."""
 
     rate_hz: _range(100.0, 1e4, "Hz") = 1000.0  # type: ignore[valid-type]
-    qp_solver: Literal[QP_SOLVERS] = "proxqp"  # type: ignore[valid-type]
+    qp_solver: Literal[QP_SOLVERS] = "daqp"  # type: ignore[valid-type]
     rcm: RcmControlSpec = Field(default_factory=RcmControlSpec)
 
 

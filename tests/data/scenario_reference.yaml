@@ -99,7 +99,7 @@ planner:
 # Online QP controller: all optional, these are the defaults.
 controller:
   rate_hz: 1000                    # Hz
-  qp_solver: proxqp                # proxqp | quadprog | daqp
+  qp_solver: daqp                  # daqp | proxqp | quadprog
 
 # MuJoCo simulation: all optional, these are the defaults.
 simulation:
