@@ -146,10 +146,12 @@ def make_plan(
     method: str,
     quiet: bool = False,
     start_from: Plan | None = None,
+    parallel: bool = True,
 ) -> tuple[Plan, PlanStats]:
     """Plan ``scenario`` with ``method`` (``ocp``, ``toppra`` or ``nosafety``), leaving
     ``planner.control_margin`` of the velocity and acceleration limits to the tracking
-    controller; ``start_from``: a plan of the same task as one more OCP start
+    controller; ``start_from``: a plan of the same task as one more OCP start;
+    ``parallel``: the OCP's starts in forked processes, else one after another
     (:func:`planner.solve.plan_ocp`).
 
     Returns:
@@ -168,7 +170,11 @@ def make_plan(
 
         with unless_named("cycle" if method == "ocp" else "no-safety cycle"):
             plan, stats = plan_ocp(
-                scenario, safety=method == "ocp", verbose=not quiet, start_from=start_from
+                scenario,
+                safety=method == "ocp",
+                verbose=not quiet,
+                start_from=start_from,
+                parallel=parallel,
             )
     else:
         from planner.toppra_baseline import plan_toppra

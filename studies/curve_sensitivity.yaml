@@ -4,8 +4,8 @@
 # transfer-energy curve with E_max as a parameter ({type: energy}: identical at 0.2 J), then
 # every controller of `safemotion compare` runs on every E_max.
 #   safemotion sweep studies/curve_sensitivity.yaml      -> results/curve_sensitivity/
-# The OCP solves its two starts in parallel (one forked process each, planner.multistart: 2):
-# on C cores, --workers C/2 keeps one process per core (the default, C workers, oversubscribes).
+# With one core per worker (the default: as many workers as cores) each point's OCP runs its
+# starts one after another; with --workers C/2 on C cores it forks them (planner.multistart).
 name: curve_sensitivity
 description: >-
   pick_place_iiwa with the edge curve's E_max from 0.1 to 1.0 J: cycle time and unsafe

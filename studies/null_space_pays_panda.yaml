@@ -5,8 +5,8 @@
 # (down): its minimum and maximum within the joint limits, its value at the nominal (IK)
 # posture, and what the curve gives for it, v_safe(m_min) / v_safe(m_nominal).
 #   safemotion sweep studies/null_space_pays_panda.yaml        -> results/null_space_pays_panda/
-# The OCP solves its two starts in parallel (one forked process each, planner.multistart: 2):
-# on C cores, --workers C/2 keeps one process per core (the default, C workers, oversubscribes).
+# With one core per worker (the default: as many workers as cores) each point's OCP runs its
+# starts one after another; with --workers C/2 on C cores it forks them (planner.multistart).
 name: null_space_pays_panda
 description: >-
   Pick position (waypoint 2, and waypoint 1 above it) on a 5 x 5 grid over the table at two

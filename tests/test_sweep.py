@@ -318,3 +318,41 @@ def test_a_scheduler_started_separately(
     assert {r["worker"]["pid"] for r in records}.isdisjoint({os.getpid()})
     assert all(r["worker"]["address"].startswith("tcp://127.0.0.1:") for r in records)
     assert len(jobs_of(load_study(study))) == 2
+
+
+def test_a_worker_with_one_core_runs_the_starts_one_after_another(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The engine forks an OCP's starts only where a worker has two cores or more (its own
+    LocalCluster; a scheduler's workers always); an OCP task without forked starts runs in a
+    daemonic process (nothing to fork), passes ``parallel=False`` to the planner and records
+    it."""
+    import planner.api
+    from safemotion_app.sweep.engine import forks_starts
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    assert [forks_starts(None, w) for w in (None, 1, 2)] == [False, True, False]
+    assert forks_starts("tcp://127.0.0.1:8786", 2)
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert forks_starts(None, 4) and not forks_starts(None, 5)
+
+    make_plan, seen = planner.api.make_plan, []
+
+    def planned(sc: Any, method: str, quiet: bool = False, parallel: bool = True) -> Any:
+        seen.append((method, parallel))
+        return make_plan(sc, "toppra", quiet=quiet)  # a real plan, cheaply
+
+    monkeypatch.setattr(planner.api, "make_plan", planned)
+    monkeypatch.setattr(
+        __import__("multiprocessing").current_process(), "daemon", True, raising=False
+    )
+    study = load_study(_study(tmp_path, GRID.format(name="serial")))
+    point = expand(study)[0]
+    spec = TaskSpec("k", "serial", 0, point.params, "ocp", point.data, point.digest)
+    refused = run_task(spec).record
+    assert refused["status"] == "error" and "daemonic" in refused["diagnosis"]["message"]
+    serial = TaskSpec("k", "serial", 0, point.params, "ocp", point.data, point.digest, False, False)
+    record = run_task(serial).record
+    assert record["status"] == "ok", record["diagnosis"]
+    assert record["extra"]["parallel_starts"] is False
+    assert seen == [("ocp", False)]

@@ -155,11 +155,22 @@ def _duration(s: float) -> str:
     return f"{s // 3600}h{(s % 3600) // 60:02d}m"
 
 
+def forks_starts(scheduler: str | None, workers: int | None) -> bool:
+    """Whether the OCP tasks fork their starts: on this machine's ``LocalCluster``, when each
+    worker has two cores or more (``--workers 2`` on 2 cores runs each point's starts one
+    after another: two points at a time, one process per core, instead of four processes on
+    two cores); on a scheduler's workers (their cores unknown here), yes."""
+    if scheduler is not None:
+        return True
+    cores = os.cpu_count() or 1
+    return cores // (workers or cores) >= 2
+
+
 @contextlib.contextmanager
 def open_client(scheduler: str | None, workers: int | None) -> Iterator[tuple[Any, str]]:
     """A Dask client: to ``scheduler`` if given, else to an in-process ``LocalCluster`` of
-    ``workers`` (default: cores) single-threaded, non-daemonic worker processes (the OCP forks
-    its multistart pool in them)."""
+    ``workers`` (default: cores) single-threaded, non-daemonic worker processes (the OCP may
+    fork its multistart pool in them)."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -229,7 +240,7 @@ def _invalid(job: Job, study: Study, fingerprint: str) -> dict[str, Any]:
     return r
 
 
-def _spec(job: Job, study: Study, keep_plan: bool = False) -> TaskSpec:
+def _spec(job: Job, study: Study, keep_plan: bool, parallel_starts: bool) -> TaskSpec:
     assert job.point.data is not None
     return TaskSpec(
         key=job.key,
@@ -240,6 +251,7 @@ def _spec(job: Job, study: Study, keep_plan: bool = False) -> TaskSpec:
         data=job.point.data,
         digest=job.point.digest,
         keep_plan=keep_plan,
+        parallel_starts=parallel_starts,
     )
 
 
@@ -253,9 +265,11 @@ def _submit_all(
     retries: int,
     fingerprint: str,
     progress: Progress | None,
+    parallel_starts: bool = True,
 ) -> None:
     """Submit ``jobs`` (a tracked method after the point's plan task, which hands it the
-    Plan) and write each record as its task completes."""
+    Plan) and write each record as its task completes; ``parallel_starts``: the OCP tasks
+    fork their starts (:class:`~safemotion_app.sweep.tasks.TaskSpec`)."""
     from distributed import as_completed
 
     by_point: dict[tuple[int, str], Job] = {(j.point.index, j.method): j for j in jobs}
@@ -269,7 +283,7 @@ def _submit_all(
     ordered = sorted(jobs, key=lambda j: j.method in TRACKED)  # plans first
     for job in ordered:
         keep = (job.point.index, job.method) in needed
-        args: list[Any] = [_spec(job, study, keep)]
+        args: list[Any] = [_spec(job, study, keep, parallel_starts)]
         if job.method in TRACKED and (job.point.index, TRACKED[job.method]) in plan_futures:
             args.append(plan_futures[(job.point.index, TRACKED[job.method])])
         fut = client.submit(
@@ -346,12 +360,14 @@ def run_study(
     if pending:
         with open_client(scheduler, workers) as (client, where):
             summary.cluster = where
+            forks = forks_starts(scheduler, workers)
             client.register_plugin(WarmUp(tuple(study.spec.methods)))
             if not quiet:
                 print(
                     f"[sweep {study.name}] {summary.points} points x {len(study.spec.methods)} "
                     f"methods = {len(jobs)} tasks: {summary.reused} reused, {len(pending)} to "
-                    f"run on {where}",
+                    f"run on {where} (OCP starts "
+                    f"{'forked' if forks else 'one after another in each worker'})",
                     file=sys.stderr,
                     flush=True,
                 )
@@ -360,7 +376,16 @@ def run_study(
             progress = None if quiet else Progress(study.name, methods, n_workers)
             try:
                 _submit_all(
-                    client, study, pending, records, out_dir, work, retries, fingerprint, progress
+                    client,
+                    study,
+                    pending,
+                    records,
+                    out_dir,
+                    work,
+                    retries,
+                    fingerprint,
+                    progress,
+                    forks,
                 )
             finally:
                 if progress is not None:

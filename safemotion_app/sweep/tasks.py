@@ -20,13 +20,18 @@ solved again), ``nominal``, ``smu``, ``smu+massmin`` (paper 1's local scheme,
 :func:`qpctrl.local.scheme.run_local`), ``selfmotion`` (the reflected mass over the self-motion
 at the pick pose, :func:`safemotion.selfmotion.pick_pose`).
 
-OCP multistart in a Dask worker: the planner forks one process per start
-(:mod:`planner.solve`), and a daemonic process cannot have children. ``safemotion sweep``'s own
-``LocalCluster`` starts its workers with ``distributed.worker.daemon: False``; workers started by
-hand need ``DASK_DISTRIBUTED__WORKER__DAEMON=False`` in their environment. In a daemonic worker
-an OCP method with ``planner.multistart`` > 1 is recorded as ``error`` saying so (results do not
-depend on the starts running in parallel, but the planner offers no switch through
-:func:`planner.api.make_plan`).
+OCP multistart in a Dask worker: with ``TaskSpec.parallel_starts`` the planner forks one
+process per start (:mod:`planner.solve`), and a daemonic process cannot have children.
+``safemotion sweep``'s own ``LocalCluster`` starts its workers with
+``distributed.worker.daemon: False``; workers started by hand need
+``DASK_DISTRIBUTED__WORKER__DAEMON=False`` in their environment. In a daemonic worker an OCP
+method with ``planner.multistart`` > 1 and parallel starts is recorded as ``error`` saying so.
+Without ``parallel_starts`` (the engine's choice when its workers have a core each) the
+starts run one after another in the worker: the toppra start first, the detour blocks and
+their start only when it fails (:func:`planner.solve.plan_ocp`), so a point costs one start's
+CPU time where the race of two forked starts cost about two; where the other start would have
+won the race, the point's cycle is that start's local optimum instead (the record's
+``parallel_starts`` and ``planner.starts`` say which ran).
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ EXTRA_KEYS: frozenset[str] = frozenset(
         "planner_status",
         "iterations",
         "control_margin",
+        "parallel_starts",
         "planner",
         "joint_limit_margin",
         "lower_bound_s",
@@ -154,6 +160,8 @@ class TaskSpec:
     digest: str
     #: return the Plan too (a tracked task of the same point takes it)
     keep_plan: bool = False
+    #: the OCP's starts in forked processes (else one after another, in the worker)
+    parallel_starts: bool = True
 
 
 @dataclass
@@ -276,6 +284,7 @@ def _run(
     sc = _scenario(spec)
     if (
         spec.method in OCP_METHODS
+        and spec.parallel_starts
         and multiprocessing.current_process().daemon
         and sc.spec.planner.multistart > 1
     ):
@@ -285,7 +294,7 @@ def _run(
             "DASK_DISTRIBUTED__WORKER__DAEMON=False (safemotion sweep's own cluster does)"
         )
     if spec.method in PLANS:
-        plan, extra = _plan(sc, spec.method)
+        plan, extra = _plan(sc, spec.method, spec.parallel_starts)
         return (
             evaluate(sc, plan).to_json(),
             {**extra, "joint_limit_margin": _margin(sc, plan.q)},
@@ -302,7 +311,7 @@ def _run(
         }
         return None, extra, None
     if spec.method in TRACKED:
-        return (*_tracked(sc, spec.method, upstream), None)
+        return (*_tracked(sc, spec.method, upstream, spec.parallel_starts), None)
     if spec.method in LOCAL:
         from qpctrl.local.scheme import path_deviation, run_local
 
@@ -315,11 +324,12 @@ def _run(
     return None, _selfmotion(sc), None
 
 
-def _plan(sc: Any, method: str) -> tuple[Any, dict[str, Any]]:
+def _plan(sc: Any, method: str, parallel: bool = True) -> tuple[Any, dict[str, Any]]:
     from planner.api import make_plan
 
-    plan, st = make_plan(sc, method, quiet=True)
+    plan, st = make_plan(sc, method, quiet=True, parallel=parallel)
     return plan, {
+        "parallel_starts": parallel if method != "toppra" else None,
         "solve_time_s": plan.meta["solve_time_s"],
         "planner_status": st.status,
         "iterations": st.iterations,
@@ -329,7 +339,7 @@ def _plan(sc: Any, method: str) -> tuple[Any, dict[str, Any]]:
 
 
 def _tracked(
-    sc: Any, method: str, upstream: TaskResult | None
+    sc: Any, method: str, upstream: TaskResult | None, parallel: bool = True
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     from qpctrl.wbc import run_tracking
     from safemotion.exceptions import NoSolutionError
@@ -345,7 +355,7 @@ def _tracked(
         plan, plan_extra, reused = upstream.plan, upstream.record["extra"], True
         plan_metrics = upstream.record["metrics"] or {}
     else:
-        plan, plan_extra = _plan(sc, base)
+        plan, plan_extra = _plan(sc, base, parallel)
         plan_metrics, reused = evaluate(sc, plan).to_json(), False
     log, extra = run_tracking(sc, plan)
     checked = evaluate(sc, log)
