@@ -4,6 +4,7 @@ comparison): tracking, safety under an unsafe plan, fallback, disturbances, back
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -643,3 +644,49 @@ def test_a_failed_daqp_step_is_solved_by_proxsuite(
     assert log.qp_status is not None and log.qp_status[199] == SOLVED_BY_BACKUP
     assert np.count_nonzero(log.qp_status != SOLVED) == 1
     assert not ctrl.stopped
+
+
+def test_the_compiled_daqp_solves_every_step_as_daqp_does(scenario: Scenario) -> None:
+    """The controller's daqp in C (CasADi's daqp on the buffers the build writes) gives, at
+    every step of a closed loop whose safe-speed rows and bounds become active and inactive
+    again (a plan too fast for the curve), the solution of daqp's Python ``solve`` of the same
+    QP to 1e-9."""
+    steps: list[tuple[QPProblem, np.ndarray]] = []
+
+    class Recording(QPTrackingController):
+        def _solve_checked(self, problem: QPProblem) -> Any:
+            out = super()._solve_checked(problem)
+            steps.append((problem.copy(), self.solver.solution_buffer().copy()))
+            return out
+
+    plan = _plan(scenario, 0.6)
+    ctrl = Recording(scenario.robot, plan, scenario.task_frame, scenario.pois, scenario.waypoints)
+    assert isinstance(ctrl.solver, DaqpSolver) and ctrl.solver._compiled is not None
+    sim = Simulator(scenario.robot, scenario.task_frame, SimOptions())
+    run_closed_loop(scenario.robot, sim, ctrl, plan.q[0], plan.t[-1] + 0.5, scenario.pois)
+    active_sets, constrained = set(), 0
+    for p, x in steps:
+        ref = DaqpSolver(p.g.size, p.b.size, p.l.size).solve(p)  # a copy: the Python solve
+        assert ref.ok
+        np.testing.assert_allclose(x, ref.x, rtol=0, atol=1e-9)
+        Cx = p.C @ x
+        on_rows = (Cx >= p.u - 1e-9) | (Cx <= p.l + 1e-9)
+        on_bounds = (x >= p.ub - 1e-9) | (x <= p.lb + 1e-9)
+        active_sets.add((*on_rows.tolist(), *on_bounds.tolist()))
+        constrained += bool(on_rows.any() or on_bounds.any())
+    assert len(steps) > 1000 and len(active_sets) >= 2 and constrained >= 100
+
+
+def test_without_casadis_daqp_the_controller_solves_through_daqps_python(
+    scenario: Scenario, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where CasADi's wheel has no daqp headers and library, the compiled build is made
+    without the C solver and daqp's Python ``solve`` solves every step."""
+    import qpctrl.wbc.compiled
+
+    monkeypatch.setattr(qpctrl.wbc.compiled, "daqp_c_flags", lambda: None)
+    plan = _plan(scenario, 1.5)
+    log, ctrl = _run(scenario, plan)
+    assert ctrl._cbuild is not None and isinstance(ctrl.solver, DaqpSolver)
+    assert ctrl.solver._compiled is None
+    assert log.qp_status is not None and np.all(log.qp_status == SOLVED)

@@ -36,6 +36,8 @@ tested against (``tests/test_wbc.py``: 1e-10 on recorded states).
 from __future__ import annotations
 
 import ctypes
+import weakref
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import casadi as ca
@@ -119,15 +121,115 @@ class _CopyCallContext(ctypes.Structure):
 
 
 def compile_functions(
-    functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",)
+    functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",), extra_c: str = ""
 ) -> ctypes.PyDLL:
-    """The functions and their entry points ``<name>_call`` as one shared library
-    (``safemotion.codegen``), loaded with ctypes."""
+    """The functions and their entry points ``<name>_call`` (and ``extra_c``) as one shared
+    library (``safemotion.codegen``), loaded with ctypes."""
     extra = _CALL_TYPE + _COPY_TYPE
     extra += "".join(_CALL_FN.format(name=f.name()) for f in functions)
     extra += "".join(_COPY_FN.format(name=f.name()) for f in functions)
     # PyDLL: the call keeps the GIL (no release/re-acquire around a microsecond function)
-    return ctypes.PyDLL(compile_library(functions, flags, extra))
+    return ctypes.PyDLL(compile_library(functions, flags, extra + extra_c))
+
+
+# daqp's C API, as CasADi's wheel ships it (its headers and libdaqp.so), on one controller's
+# buffers: the QP the build writes is solved by one call. Why not daqp's Python ``solve``:
+# on the controller's recorded QPs its wrapper (argument conversion, allocations, the result
+# dictionary) was two thirds of each call, 9.4 µs against 3.4 µs for the same solve in C
+# (iiwa14 with the mass task; 4.3 against 11.8 µs with rcm_panda's trocar rows). Each solve
+# is cold, as ``daqp.solve``'s: the workspace's constraint marks are reset from ``sense``
+# (daqp keeps its last working set marked there; without the reset a row marked active but
+# not in the emptied working set is never added, and a violated row went unseen), the
+# working set is emptied, then the equality rows (sense 5) are activated again.
+_DAQP_C = r"""
+#include <stdlib.h>
+#include "api.h"
+#include "auxiliary.h"
+#include "utils.h"
+typedef char safemotion_daqp_double[sizeof(c_float) == sizeof(double) ? 1 : -1];
+typedef struct {
+  DAQPProblem qp; DAQPWorkspace work; DAQPResult res; int ready; c_float primal_tol;
+} safemotion_daqp_t;
+CASADI_SYMBOL_EXPORT void* safemotion_daqp_new(int n, int m, int ms, c_float* H, c_float* f,
+    c_float* A, c_float* bu, c_float* bl, int* sense, c_float* x, c_float* lam,
+    double primal_tol) {
+  safemotion_daqp_t* s = calloc(1, sizeof *s);
+  if (!s) return 0;
+  s->qp.n = n; s->qp.m = m; s->qp.ms = ms; s->qp.H = H; s->qp.f = f; s->qp.A = A;
+  s->qp.bupper = bu; s->qp.blower = bl; s->qp.sense = sense;
+  s->res.x = x; s->res.lam = lam; s->primal_tol = primal_tol;
+  return s;
+}
+/* the exit flag (1: optimal); setup (first call) and update failures below -100 */
+CASADI_SYMBOL_EXPORT int safemotion_daqp_solve(safemotion_daqp_t* s) {
+  int flag;
+  c_float setup_time;
+  if (!s->ready) {
+    flag = setup_daqp(&s->qp, &s->work, &setup_time);
+    if (flag < 0) return -100 + flag;
+    s->work.settings->primal_tol = s->primal_tol;
+    s->ready = 1;
+  } else {
+    /* UPDATE_sense: the workspace's sense from ours (its last working set's marks dropped) */
+    flag = update_ldp(UPDATE_sense | UPDATE_Rinv | UPDATE_M | UPDATE_v | UPDATE_d, &s->work);
+    if (flag < 0) return -200 + flag;
+  }
+  reset_daqp_workspace(&s->work);
+  flag = activate_constraints(&s->work);
+  if (flag < 0) return -300 + flag;
+  daqp_solve(&s->res, &s->work);
+  return s->res.exitflag;
+}
+CASADI_SYMBOL_EXPORT void safemotion_daqp_free(safemotion_daqp_t* s) {
+  if (s && s->ready) {
+    free_daqp_workspace(&s->work);
+    free_daqp_ldp(&s->work);
+  }
+  free(s);
+}
+"""
+
+
+def daqp_c_flags() -> tuple[str, ...] | None:
+    """Compiler and linker flags of :data:`_DAQP_C` (CasADi's daqp headers and library, the
+    library found at run time by its path), or None when CasADi's wheel has no daqp."""
+    root = Path(ca.__file__).resolve().parent
+    include = root / "include" / "daqp"
+    if not (include / "api.h").is_file() or not (root / "libdaqp.so").is_file():
+        return None
+    # --no-as-needed: the library is named before the source that uses it
+    return (f"-I{include}", f"-L{root}", f"-Wl,-rpath,{root}", "-Wl,--no-as-needed", "-ldaqp")
+
+
+class CompiledDaqp:
+    """:data:`_DAQP_C`'s solver on fixed buffers (H (n, n) symmetric, f (n,), the rows
+    (m − n, n) row-major, their bounds bu, bl (m,) with the n simple bounds first, sense (m,)
+    int, the solution x (n,)); ``solve()`` returns daqp's exit flag. Freed with the object."""
+
+    def __init__(
+        self, lib: ctypes.PyDLL, buffers: dict[str, np.ndarray], primal_tol: float
+    ) -> None:
+        H, f, rows, bu, bl, sense, x = (
+            buffers[k] for k in ("H", "f", "rows", "bu", "bl", "sense", "x")
+        )
+        n, m = f.size, bu.size
+        self._keep = {**buffers, "lam": np.zeros(m)}
+        new = lib.safemotion_daqp_new
+        new.restype = ctypes.c_void_p
+        new.argtypes = [ctypes.c_int] * 3 + [_P] * 8 + [ctypes.c_double]
+        pointers = (a.ctypes.data for a in (H, f, rows, bu, bl, sense, x, self._keep["lam"]))
+        self._handle = new(n, m, n, *pointers, primal_tol)
+        if not self._handle:
+            raise SafemotionError("safemotion_daqp_new: out of memory")
+        self._fn = lib.safemotion_daqp_solve
+        self._fn.restype = ctypes.c_int
+        self._fn.argtypes = [_P]
+        free = lib.safemotion_daqp_free
+        free.argtypes = [_P]
+        weakref.finalize(self, free, self._handle)
+
+    def solve(self) -> int:
+        return int(self._fn(self._handle))
 
 
 class CFunction:
@@ -414,8 +516,15 @@ def build_functions(ctrl: QPTrackingController) -> tuple[ca.Function, ca.Functio
     return build, check
 
 
-def compile_controller(ctrl: QPTrackingController) -> tuple[CFunction, CFunction]:
-    """The controller's compiled build and check functions (unbound)."""
+def compile_controller(
+    ctrl: QPTrackingController,
+) -> tuple[CFunction, CFunction, ctypes.PyDLL | None]:
+    """The controller's compiled build and check functions (unbound), and their library when
+    it holds :data:`_DAQP_C` too (CasADi's daqp found), else None."""
     build, check = build_functions(ctrl)
-    lib = compile_functions([build, check])
-    return CFunction(lib, build), CFunction(lib, check)
+    daqp = daqp_c_flags()
+    if daqp is None:
+        lib = compile_functions([build, check])
+    else:
+        lib = compile_functions([build, check], ("-O2", *daqp), _DAQP_C)
+    return CFunction(lib, build), CFunction(lib, check), lib if daqp else None

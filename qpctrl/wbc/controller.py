@@ -574,7 +574,9 @@ class QPTrackingController:
         from qpctrl.wbc.compiled import POI_INFO, compile_controller
 
         n, data, qp = self._n, self.data, self._qp
-        build, check = compile_controller(self)
+        build, check, daqp_lib = compile_controller(self)
+        if daqp_lib is not None and isinstance(self.solver, DaqpSolver):
+            self.solver.bind_compiled(daqp_lib, self._qp.H, self._qp.g)
         for name, a in (
             ("M", data.M),
             ("nle", data.nle),

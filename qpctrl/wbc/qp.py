@@ -2,8 +2,10 @@
 
     minimise ½ xᵀ H x + gᵀ x   s.t.  A x = b,  l ≤ C x ≤ u,  lb ≤ x ≤ ub
 
-:class:`DaqpSolver` calls daqp's dual active-set method directly on buffers laid out once for
-fixed dimensions; it is the controller's default. :class:`ProxQPSolver` wraps proxsuite's dense
+:class:`DaqpSolver` calls daqp's dual active-set method on buffers laid out once for fixed
+dimensions, in C where the controller's compiled build binds it (``qpctrl.wbc.compiled``:
+CasADi's daqp, one call per step), else through daqp's Python ``solve``; it is the
+controller's default. :class:`ProxQPSolver` wraps proxsuite's dense
 API: built once, then ``update`` + warm-started ``solve`` every step (``qpsolvers.solve_qp``
 would rebuild the solver at every call); it is the backup of daqp and a choice of its own.
 :class:`QpsolversSolver` solves with quadprog through qpsolvers (:func:`make_solver` picks one
@@ -12,10 +14,10 @@ second backend (:func:`solve_reference`, qpsolvers with daqp or quadprog) agrees
 recorded problems.
 
 Why daqp by default: the control QP is small and dense (n = 7-9 accelerations, 8-20 rows).
-On the iiwa's recorded QPs daqp solves one in about 7 µs, proxsuite's update and warm-started
-solve take about 20 µs, and the solutions agree to 5e-9; under callgrind 57 % of a whole
-control step's instructions were proxsuite's, most of them its fixed cost per solve
-(``bench/bench_wbc.py`` measures the step with either solver).
+On the iiwa's recorded QPs daqp's Python ``solve`` takes about 7 µs, the same solve in C about
+3.4 µs, proxsuite's update and warm-started solve about 20 µs, and the solutions agree to
+5e-9; under callgrind 57 % of a whole control step's instructions were proxsuite's, most of
+them its fixed cost per solve (``bench/bench_wbc.py`` measures the step with either solver).
 
 A solution is never trusted because a solver says "solved": :meth:`QPProblem.residuals`
 recomputes the constraint violation independently, and :class:`QPSolution.ok` requires both.
@@ -141,8 +143,9 @@ class DaqpSolver:
     [x bounds (n); C's (n_in); b (n_eq)] (daqp reads the first n as simple bounds) and the
     solution ``x`` [(n,)], all of fixed address.
 
-    Each solve starts from an empty working set: a warm start (daqp's ``Model``, keyword
-    ``update``) measured slower than this cold call on these sizes. ``primal_tol`` = 1e-9:
+    Each solve starts from an empty working set (daqp's ``Model``, warm-started through its
+    keyword ``update``, measured slower than the cold Python call on these sizes).
+    :meth:`bind_compiled` solves the controller's own QP in C. ``primal_tol`` = 1e-9:
     a row violated by more is added to the working set (daqp's default 1e-6 would let a
     solution through at the residual check's own limit)."""
 
@@ -157,6 +160,7 @@ class DaqpSolver:
         self.x = np.zeros(n)
         self.cold_restarts = 0  # no warm start, nothing to restart
         self.generation = 0  # the buffers never change
+        self._compiled: tuple[Any, np.ndarray, np.ndarray] | None = None  # (solver, H, g)
         e = n + n_in
         self._views = [
             ("C", self.rows[:n_in]),
@@ -181,6 +185,17 @@ class DaqpSolver:
         """The solution's buffer (fixed address)."""
         return self.x
 
+    def bind_compiled(self, lib: Any, H: np.ndarray, g: np.ndarray) -> None:
+        """Solve the problems whose H (n, n) and g (n,) are these arrays (fixed addresses,
+        written in place by the caller) in C, one call each (``lib``: a library with
+        ``qpctrl.wbc.compiled``'s daqp entry points); other problems through daqp's Python
+        ``solve``."""
+        from qpctrl.wbc.compiled import CompiledDaqp
+
+        buffers = {"H": H, "f": g, "rows": self.rows, "bu": self.bu, "bl": self.bl}
+        solver = CompiledDaqp(lib, buffers | {"sense": self.sense, "x": self.x}, self.primal_tol)
+        self._compiled = (solver, H, g)
+
     def solve(self, p: QPProblem) -> QPSolution:
         status = self.solve_status(p)
         x = self.x.copy()
@@ -194,13 +209,17 @@ class DaqpSolver:
             for name, view in self._views:
                 if view.size:
                     view[...] = getattr(p, name)
-        x, _, flag, _ = daqp.solve(
-            p.H, p.g, self.rows, self.bu, self.bl, self.sense, primal_tol=self.primal_tol
-        )
-        status = _DAQP_STATUS.get(flag, BACKEND_FAILED)
-        if status == SOLVED:
-            self.x[...] = x
+        c = self._compiled
+        if c is not None and p.H is c[1] and p.g is c[2]:
+            status = _DAQP_STATUS.get(c[0].solve(), BACKEND_FAILED)  # the solution in x
         else:
+            x, _, flag, _ = daqp.solve(
+                p.H, p.g, self.rows, self.bu, self.bl, self.sense, primal_tol=self.primal_tol
+            )
+            status = _DAQP_STATUS.get(flag, BACKEND_FAILED)
+            if status == SOLVED:
+                self.x[...] = x
+        if status != SOLVED:
             self.x[...] = np.nan
         return status
 
