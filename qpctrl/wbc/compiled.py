@@ -26,8 +26,9 @@ hash of its source):
 Each function has two entry points taking one context pointer: ``<name>_call`` and
 ``<name>_call_copy``, the call followed by a list of buffer copies done in C
 (:meth:`CFunction.set_copies`): the controller's build copies its new memory into the state
-it reads and the QP's rows and bounds into proxsuite's model, where numpy assignments cost
-about a microsecond each.
+it reads and the QP's rows and bounds into the solver's buffers (daqp's or proxsuite's
+model), where numpy assignments cost about a microsecond each. With CasADi's daqp found, the
+library also holds the controller's daqp solver in C (:data:`_DAQP_C`, :class:`CompiledDaqp`).
 
 :meth:`QPTrackingController.build_reference` (numpy and pinocchio) is the reference these are
 tested against (``tests/test_wbc.py``: 1e-10 on recorded states).
