@@ -185,8 +185,9 @@ def separated_bound(
     N = int(kw.get("nodes_per_segment") or scenario.spec.planner.nodes_per_segment)
     part = "(d)" if safety else "(c)"
     verbose = bool(kw.get("verbose"))
-    # every start runs to its end: a relaxation stopped early may end higher than its optimum
-    relax = {**kw, "stop_beaten_starts": False}
+    # every start runs to its end, to the optimum: a relaxation stopped early, or on the
+    # barrier's central path, may end higher than its optimum
+    relax = {**kw, "stop_beaten_starts": False, "barrier_target": 0.0}
     opt: list[float] = []
     failed: list[str] = []
     for i, name in enumerate(scenario.segment_names()):

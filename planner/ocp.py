@@ -57,11 +57,12 @@ accelerations (box), durations. The rows of ``g`` are *constraint groups*
   :class:`safemotion.rcm.RcmConstraint` at the nodes (a 5 µm band at the waypoints and the
   check points), insertion depth ``s(q)`` within ``[depth_min, depth_max]`` at the nodes;
 * ``safety``: for every POI and its faces, at every node that is not at rest and at every
-  check point between the nodes: the division-free residual of the face's curve
-  ``curve.speed_residual(k s, k w) <= 0`` with ``s = |v|²``, ``w = (Jvᵀv)ᵀ y``, ``M y = Jvᵀ v``
-  and ``k = (1 − safety_margin)⁻²`` (the curve's condition at speed ``|v| / (1 − margin)``:
-  same mass ``s / w``, see ``ShiftedCurve``). At rest nodes the constraint is left off: its
-  gradient vanishes there (constraint qualification) and it holds trivially.
+  check point between the nodes: the face's curve as a division-free row
+  ``r(k s, k w) <= 0`` (its root form where it has one) with ``s = |v|²``, ``w = yᵀ M y``,
+  ``M y = Jvᵀ v`` and ``k = (1 − safety_margin)⁻²`` (the curve's condition at speed
+  ``|v| / (1 − margin)``: same mass ``s / w``, see ``ShiftedCurve``). At rest nodes the
+  constraint is left off: its gradient vanishes there (constraint qualification) and it holds
+  trivially.
 
 A violated row is reported under its group's label (``OcpResult.violations``,
 :func:`raise_infeasible`).
@@ -96,7 +97,8 @@ Hessian ``∇²_z (λᵀ F)`` are generated as C, compiled once (``safemotion.co
 and scatter-added into the NLP's sparse matrices (:mod:`planner.compiled`); the rows written
 on the decision variables directly (dynamics, midpoint positions, locked path) and the cost
 are differentiated as SX. MUMPS runs with the AMF ordering. Several starts are solved in
-forked worker processes (one per core) that inherit the built NLP.
+forked worker processes (one per core, on machines with enough cores:
+``planner.solve.RACE_MIN_CORES``) that inherit the built NLP.
 """
 
 from __future__ import annotations
@@ -175,6 +177,9 @@ class OcpOptions:
         start_time_limit_s, start_patience: A start's budget (:mod:`planner.budget`).
         stop_beaten_starts: End a start whose cost is not below the objective of one that
             converged (:mod:`planner.budget`); off for the lower bound's relaxations.
+        barrier_target: IPOPT's ``mu_target``: 0 solves for the optimum, a positive value
+            for the point of the barrier's central path at that barrier (strictly inside
+            every inequality, its cost a little above the optimum's; :data:`SAFE_PLAN_BARRIER`).
     """
 
     nodes_per_segment: int
@@ -206,6 +211,7 @@ class OcpOptions:
     start_time_limit_s: float = 600.0
     start_patience: float = 4.0
     stop_beaten_starts: bool = True
+    barrier_target: float = 0.0
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, **overrides: Any) -> OcpOptions:
@@ -321,6 +327,15 @@ def exposure_table(scenario: Scenario, grazing_cos: float = 0.05) -> list[list[l
     return out
 
 
+#: The safe plan's barrier target (``OcpOptions.barrier_target``). Why a positive one: IPOPT
+#: spends about half of a start's iterations taking the barrier from 3e-5 to 1e-9 while the
+#: cycle shortens by about 0.5 %; stopping on the central path at 3e-6 keeps nine tenths of
+#: that and ends with every row strictly met. Measured on the toppra start of every shipped
+#: scenario (against 0; CHANGELOG): 1.1 to 1.8 times fewer iterations, cycles 0.02-0.06 %
+#: longer than the optimum. The lower bound's relaxations and the no-safety optimum solve for
+#: their optimum (0): a relaxation ended above it would not bound anything.
+SAFE_PLAN_BARRIER: float = 3e-6
+
 #: Starts that are already a solved motion of the task (a plan, or its restriction to a
 #: segment, packed exactly: ``from_plan``, ``cycle``) run IPOPT's adaptive barrier rule
 #: (:data:`WARM_IPOPT`): they start at a point that meets the constraints, often on its
@@ -350,6 +365,7 @@ def ipopt_options(opt: OcpOptions) -> dict[str, Any]:
         # at every factorisation and faulted in page by page (about 15 % of a solve's CPU in
         # system time); 200 % keeps it in the heap, and IPOPT doubles it if MUMPS asks
         "mumps_mem_percent": 200,
+        "mu_target": float(opt.barrier_target),
         "nlp_scaling_method": "gradient-based",
         "bound_relax_factor": 1e-10,
         "hessian_approximation": opt.hessian,

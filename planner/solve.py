@@ -34,6 +34,7 @@ from planner.guesses import (
 )
 from planner.ocp import (
     DURATION_CAP_FACTOR,
+    SAFE_PLAN_BARRIER,
     OcpOptions,
     OcpResult,
     TaskOcp,
@@ -141,6 +142,19 @@ def _start_worker(parent_pid: int) -> None:
         os._exit(1)
 
 
+#: The starts race in forked processes on a machine with at least this many cores; on fewer,
+#: one after another (the detour blocks and their start only when no start converged). Why:
+#: on 2 cores the racing blocks slowed the winning toppra start by their share of the cache
+#: and memory bandwidth, for a plan the toppra start alone gave (``pick_place_iiwa``, this
+#: planner, alternating runs: 15.3 and 17.8 s wall racing, 14.5 and 13.4 s one after
+#: another, at half the CPU time; CHANGELOG). Machines with more cores were not measured.
+RACE_MIN_CORES: int = 3
+
+
+def _can_fork() -> bool:
+    return "fork" in mp.get_all_start_methods()
+
+
 def _pool(workers: int) -> Any:
     """A pool of ``workers`` forked processes that inherit this one's state (the built NLP)
     and die with it (:func:`_start_worker`)."""
@@ -227,8 +241,9 @@ def _solve_all(
                 won.append(r)
 
     spans = detours.spans if detours else []
-    workers = min(len(starts) + len(spans), os.cpu_count() or 1)
-    if not parallel or workers < 2 or "fork" not in mp.get_all_start_methods():
+    cores = os.cpu_count() or 1
+    workers = min(len(starts) + len(spans), cores)
+    if not parallel or cores < RACE_MIN_CORES or workers < 2 or not _can_fork():
         out = []
         for g in starts:
             out.append(_solve_here(ocp, _pack(ocp, g), g.name))
@@ -336,7 +351,8 @@ def plan_ocp(
         multistart: Override of ``planner.multistart`` (number of initial guesses).
         verbose: IPOPT progress on stderr.
         parallel: Solve the starts (and the detour blocks beside them) in forked worker
-            processes, one per core, when there are several and cores. Which of two starts
+            processes, one per core, when there are several and at least
+            :data:`RACE_MIN_CORES` cores. Which of two starts
             is kept can depend on it and on their timing: a start ends when it is beaten by
             one that converged first (:mod:`planner.budget`), and the detour blocks' start
             runs only when no start converged before the blocks were solved.
@@ -363,6 +379,7 @@ def plan_ocp(
         "safety": safety,
         "verbose": verbose,
         "stop_beaten_starts": safety,
+        "barrier_target": SAFE_PLAN_BARRIER if safety else 0.0,
         **overrides,
     }
     if nodes_per_segment is not None:
@@ -556,7 +573,7 @@ def _solve_blocks(
     global _BLOCKS
     spans = detour_blocks(scenario)
     workers = min(len(spans), os.cpu_count() or 1)
-    forked = parallel and workers > 1 and "fork" in mp.get_all_start_methods()
+    forked = parallel and workers > 1 and _can_fork()
     _BLOCKS = (scenario, kw, parallel and not forked)
     try:
         if forked:
@@ -611,14 +628,19 @@ def refined_cycle(
     """The OCP at ``factor`` times ``planner.nodes_per_segment``, from one start: ``plan``
     (a Plan of this scenario at the default N; its dwell is skipped) on the finer grid, exactly
     (its acceleration is constant on every old interval), so that it refines the same local
-    optimum: the default N's discretisation error is ``T(plan) / T(refined) - 1``.
+    optimum: the default N's discretisation error is ``T(plan) / T(refined) - 1``. It is
+    solved for the safe plan's barrier target (:data:`planner.ocp.SAFE_PLAN_BARRIER`), as the
+    plan was, so that the error is the grid's alone.
 
     Returns the refined Plan (None when IPOPT did not converge to a feasible point) and the
     solver's result. ``verbose``: progress lines on stderr (problem ``discretisation N=...``).
     """
     N = int(scenario.spec.planner.nodes_per_segment) * int(factor)
     ocp = TaskOcp(
-        scenario, OcpOptions.from_scenario(scenario, nodes_per_segment=N, verbose=verbose)
+        scenario,
+        OcpOptions.from_scenario(
+            scenario, nodes_per_segment=N, verbose=verbose, barrier_target=SAFE_PLAN_BARRIER
+        ),
     )
     q, qd, acc, durations, h = plan_on_grid(plan, N, on_knots=ocp.free_mesh)
     x0 = ocp.pack(q, durations, qd=qd, qdd=acc, h=h if ocp.free_mesh else None)

@@ -366,3 +366,28 @@ def test_fatrop_refuses_a_cycle_and_names_the_way_out(detour):
     cycle, _ = detour
     with pytest.raises(PlannerError, match="periodic.*task.periodic: false"):
         TaskOcp(cycle, OcpOptions.from_scenario(cycle, solver="fatrop", interval_ratio=1))
+
+
+def test_safe_plan_ends_on_the_central_path_and_the_relaxations_at_their_optimum(
+    small, solved, monkeypatch
+):
+    """The safe plan is solved for SAFE_PLAN_BARRIER (IPOPT's mu_target), a little above the
+    optimum; the no-safety optimum for the optimum itself (a bound must not end above it)."""
+    import planner.solve as ps
+    from planner.ocp import SAFE_PLAN_BARRIER, ipopt_options
+
+    assert ipopt_options(OcpOptions.from_scenario(small, barrier_target=2e-6))["mu_target"] == 2e-6
+    seen: list[tuple[bool, float]] = []
+
+    class Recording(TaskOcp):
+        def __init__(self, scenario, options):
+            seen.append((options.safety, options.barrier_target))
+            super().__init__(scenario, options)
+
+    monkeypatch.setattr(ps, "TaskOcp", Recording)
+    _, at_optimum = ps.plan_ocp(small, barrier_target=0.0)
+    ps.plan_ocp(small, safety=False)
+    ps.plan_ocp(small)
+    assert seen == [(True, 0.0), (False, 0.0), (True, SAFE_PLAN_BARRIER)]
+    T, T_opt = solved[1].T_s, at_optimum.T_s
+    assert T_opt - 1e-9 <= T <= 1.003 * T_opt, (T, T_opt)

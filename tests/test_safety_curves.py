@@ -250,6 +250,42 @@ def test_reduced_mass_residual_is_division_free() -> None:
     assert "/" not in str(sh.speed_residual(s, w))
 
 
+@pytest.mark.parametrize("key", list(CURVES))
+def test_root_residual_sign_matches_the_curve(key: str) -> None:
+    """The root form, where a curve has one, has the sign of ``s - v_safe(s/w)^2``; a
+    curve without one says so (None), and a shifted curve has one only without offset."""
+    curve = CURVES[key]
+    s, w = _rng_sw()
+    root = curve.speed_residual_root(s, w)
+    if root is None:
+        assert not isinstance(curve, ReducedMassCurve)
+        if isinstance(curve, ShiftedCurve):
+            assert curve.offset != 0.0 or curve.base.speed_residual_root(s, w) is None
+        return
+    reference = s - curve(s / w) ** 2
+    clear = np.abs(reference) > 1e-9
+    assert clear.sum() > 1500
+    np.testing.assert_array_equal(np.sign(root[clear]), np.sign(reference[clear]))
+    assert curve.speed_residual_root(float(s[0]), float(w[0])) == pytest.approx(root[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("key", ["iso_force", "energy_clamped"])
+def test_root_residual_gradient_matches_finite_differences(key: str) -> None:
+    curve = CURVES[key]
+    s, w = ca.SX.sym("s"), ca.SX.sym("w")
+    expr = curve.speed_residual_root(s, w)
+    grad = ca.Function("g", [s, w], [ca.jacobian(expr, ca.vertcat(s, w))])
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        sv = float(10.0 ** rng.uniform(-2, 0.5))
+        wv = sv / float(10.0 ** rng.uniform(-0.5, 1.5))
+        g = np.asarray(grad(sv, wv)).ravel()
+        hs, hw = 1e-6 * sv, 1e-6 * wv
+        fd_s = curve.speed_residual_root(sv + hs, wv) - curve.speed_residual_root(sv - hs, wv)
+        fd_w = curve.speed_residual_root(sv, wv + hw) - curve.speed_residual_root(sv, wv - hw)
+        np.testing.assert_allclose(g, [fd_s / (2 * hs), fd_w / (2 * hw)], rtol=1e-6, atol=1e-9)
+
+
 def test_generic_residual_at_zero_speed_is_safe() -> None:
     for key in ("table", "shifted", "shifted_table"):
         r = CURVES[key].speed_residual(0.0, 0.0)

@@ -1,10 +1,19 @@
 """Safety of every POI's faces at the moving nodes and the check points (division-free
 residual of the face's curve), the lifted ``M y = Jvᵀ v`` and the hidden faces' prediction.
 
-For POI p and face f with curve c: ``c.speed_residual(k s, k w) <= 0`` with ``s = |v|²``,
-``w = (Jvᵀ v)ᵀ y``, ``M(q) y = Jvᵀ v`` and ``k = (1 − safety_margin)⁻²`` (the curve's
-condition at speed ``|v| / (1 − margin)``). ``M y`` is ``RNEA(q, 0, y)`` without gravity
-(O(n), much smaller than the twin's mass matrix). Hidden faces (exposure table of
+For POI p and face f with curve c: ``r(k s, k w) <= 0`` with ``s = |v|²``, ``w = yᵀ M(q) y``,
+``M(q) y = Jvᵀ v`` and ``k = (1 − safety_margin)⁻²`` (the curve's condition at speed
+``|v| / (1 − margin)``); ``r`` is the curve's root form ``c.speed_residual_root`` where it
+has one (degree 2 in the velocity), else ``c.speed_residual``. ``M y`` is ``RNEA(q, 0, y)``
+without gravity (O(n), much smaller than the twin's mass matrix).
+
+Why ``w = yᵀ M y`` and not ``(Jvᵀ v)ᵀ y``: the two are equal where the lifted equality
+holds (both are ``vᵀ Λ⁻¹ v``), but only the first is never negative at the iterates that
+break it, and the root form takes ``sqrt(a² + C w)``. Measured on the toppra start of every
+shipped scenario (``bench/bench_planner.py``): the root form with ``yᵀ M y`` needs fewer
+IPOPT iterations than the polynomial on each (``rcm_panda`` 185 against 379), the root form
+with ``(Jvᵀ v)ᵀ y`` 895 on ``rcm_panda`` (iterates with ``a² + C w`` near 0), the polynomial
+with ``yᵀ M y`` more than with ``(Jvᵀ v)ᵀ y``. Hidden faces (exposure table of
 :mod:`planner.ocp`) get no speed limit but ``v·a − (c_f − grazing_cos) n(v) <= 0``: the motion
 stays outside the face's exposure cone by the controller's margin (``n``: :func:`hidden_row`).
 At rest nodes both are off: the residual's gradient vanishes there and it holds trivially.
@@ -20,7 +29,20 @@ import numpy as np
 from planner.groups.base import ConstraintGroup, GroupContext, Nlp, Point, Rows
 
 RESIDUAL_SCALE = 0.0625
-"""The residual in units of (0.5 m/s)⁴ (O(1) near the limit)."""
+"""The polynomial residual in units of (0.5 m/s)⁴ (O(1) near the limit)."""
+
+ROOT_RESIDUAL_SCALE = 0.25
+"""The root-form residual in units of (0.5 m/s)²."""
+
+
+def speed_row(curve: Any, s: Any, w: Any) -> Any:
+    """The scaled safety row of ``curve`` at ``s = |v|²``, ``w = vᵀ Λ⁻¹ v`` (module
+    docstring): the root form where the curve has one, else the polynomial residual."""
+    root = curve.speed_residual_root(s, w)
+    if root is not None:
+        return root / ROOT_RESIDUAL_SCALE
+    return curve.speed_residual(s, w) / RESIDUAL_SCALE
+
 
 SPEED_SMOOTHING = 1e-3
 """ε [m/s] of the smooth speed bounds ``sqrt(|v|² + ε²) (− ε)`` of the hidden-face row."""
@@ -63,10 +85,10 @@ class Safety(ConstraintGroup):
                 if sc.with_armature:
                     My = My + ca.DM(ctx.robot.armature) * y
                 s = ca.dot(vp, vp)
-                w = ca.dot(f, y)
+                w = ca.dot(y, My)
                 res, dots = [], []
                 for face in poi.faces:
-                    res.append(face.curve.speed_residual(k * s, k * w) / RESIDUAL_SCALE)
+                    res.append(speed_row(face.curve, k * s, k * w))
                     if face.axis is None:
                         dots.append(ca.SX(0))
                     else:

@@ -286,6 +286,12 @@ class SafetyCurve(ABC):
         m = ops.fmax(s / (w + self.RESIDUAL_EPS), self.RESIDUAL_MASS_FLOOR)
         return s - self._v(m, ops) ** 2
 
+    def speed_residual_root(self, s: NumOrSym, w: NumOrSym) -> NumOrSym | None:
+        """A residual of degree 2 in the velocity, ``<= 0`` iff the speed is safe for
+        ``w >= 0`` [m^2/s^2], or None when the curve has none (then use
+        :meth:`speed_residual`). Same arguments as :meth:`speed_residual`."""
+        return None
+
     @abstractmethod
     def describe(self) -> str:
         """One-paragraph description: model, parameters with units, source."""
@@ -320,10 +326,14 @@ class ReducedMassCurve(SafetyCurve):
     :meth:`speed_residual` returns the last form, ``s^2 - C (w + s/m_H)``: a polynomial in
     ``(s, w)`` (``1/m_H`` is a constant), smooth and defined at ``v = 0``, and valid for
     ``m_H = inf`` (a clamped human who cannot recoil, ``mu = m``). For ``s > 0`` its sign
-    equals the sign of ``s - v_safe(s/w)^2`` (it is that times ``s > 0``). Its root form
-    ``s - a - sqrt(a^2 + C w)`` (``a = C / (2 m_H)``, degree 2 in the velocity instead of 4)
-    was tried as the planner's row: fewer IPOPT iterations on some shipped scenarios, many
-    more and a longer cycle on a trocar one; the polynomial stays (CHANGELOG).
+    equals the sign of ``s - v_safe(s/w)^2`` (it is that times ``s > 0``).
+
+    Root form (:meth:`speed_residual_root`, the planner's row): with ``a = C / (2 m_H)``,
+    ``s^2 - 2 a s - C w <= 0  <=>  (s - a)^2 <= a^2 + C w  <=>  s - a - sqrt(a^2 + C w) <= 0``
+    for ``s, w >= 0`` (where ``s < a`` both hold). Degree 2 in the velocity instead of 4, and
+    smooth wherever ``a^2 + C w > 0``: for ``m_H = inf`` (``a = 0``) not at ``w = 0``, so the
+    planner keeps ``v = 0`` out of its rows (rest nodes) and writes ``w`` in a form that is
+    never negative (:mod:`planner.groups.safety`).
 
     Args:
         C: ``2 E_max`` [J = kg m^2/s^2], e.g. ``F^2 / k``; positive, finite.
@@ -367,6 +377,14 @@ class ReducedMassCurve(SafetyCurve):
 
     def _residual(self, s: NumOrSym, w: NumOrSym, ops: _Ops) -> NumOrSym:
         return s * s - self._C * (w + self._inv_m_H * s)
+
+    def speed_residual_root(self, s: NumOrSym, w: NumOrSym) -> NumOrSym:
+        """``s - a - sqrt(a^2 + C w)`` [m^2/s^2] with ``a = C / (2 m_H)`` (class docstring):
+        ``<= 0`` iff the speed is safe, for ``w >= 0``."""
+        ops = _ops(s, w)
+        s_, w_ = ops.prepare(s), ops.prepare(w)
+        a = 0.5 * self._C * self._inv_m_H
+        return ops.finish(s_ - a - ops.sqrt(a * a + self._C * w_))
 
     def describe(self) -> str:
         text = (
@@ -533,6 +551,14 @@ class ShiftedCurve(SafetyCurve):
             k = 1.0 / (self._scale * self._scale)
             return self._base._residual(k * s, k * w, ops)
         return super()._residual(s, w, ops)
+
+    def speed_residual_root(self, s: NumOrSym, w: NumOrSym) -> NumOrSym | None:
+        """The base's root form at ``(s/scale^2, w/scale^2)`` when ``offset == 0`` (as
+        :meth:`_residual`), else None."""
+        if self._offset != 0.0:
+            return None
+        k = 1.0 / (self._scale * self._scale)
+        return self._base.speed_residual_root(k * s, k * w)
 
     def describe(self) -> str:
         return (
