@@ -5,12 +5,14 @@
 * whole cycle (``--baseline REV``: side by side with git REV, in a temporary worktree, the
   order alternating run by run): ``plan_ocp`` of ``pick_place_iiwa``, ``pick_place_panda`` and
   ``rcm_ur5`` as the CLI runs it (``planner.control_margin`` applied, build, guesses, the
-  detours in parallel, then the starts in parallel), each in its own process: wall and CPU
+  starts as ``plan_ocp`` runs them on this machine: racing with the detours with
+  ``planner.solve.RACE_MIN_CORES`` cores or more, else one after another), each in its own
+  process: wall and CPU
   time (the process and its forked starts), cycle time, and this checkout's checker on the
   plan (closure of the cycle, unsafe samples, limit violations); medians and ratios;
-* split: where one IPOPT iteration's CPU time goes on the whole cycle from the toppra start
-  (factorisations, back-solves, evaluations, the share of iterations with an inertia
-  correction);
+* split: where one IPOPT iteration's CPU time goes on the whole cycle from the toppra start,
+  for the safe plan's barrier target (factorisations, back-solves, evaluations, the share of
+  iterations with an inertia correction);
 * vs N: ``pick_place_iiwa`` (whole cycle) at N in (10, 20, 40, 80) (``--nodes``;
   ``--quick``: (8, 12)): the default N from the nominal start, each finer N from the last
   solution (exact on the finer grid), so that every N refines the same local optimum (from
@@ -62,7 +64,7 @@ from common import OUT_DIR, baseline_checkout, save  # noqa: E402
 
 from planner.api import with_control_margin  # noqa: E402
 from planner.guesses import guesses, plan_on_grid  # noqa: E402
-from planner.ocp import OcpOptions, TaskOcp  # noqa: E402
+from planner.ocp import SAFE_PLAN_BARRIER, OcpOptions, TaskOcp  # noqa: E402
 from planner.solve import finer_start  # noqa: E402
 from safemotion.artifacts import Plan  # noqa: E402
 from safemotion.metrics import evaluate  # noqa: E402
@@ -379,7 +381,8 @@ def _print_whole(table: list[dict]) -> None:
 
 
 def iteration_split(names: tuple[str, ...] = ("pick_place_iiwa", "pick_place_panda")) -> list:
-    """Where one IPOPT iteration's CPU time goes, the whole cycle from the toppra start:
+    """Where one IPOPT iteration's CPU time goes, the whole cycle from the toppra start (for
+    the safe plan's barrier target, as the planner solves it):
     IPOPT's timing statistics (``print_timing_statistics``, CPU columns) per iteration,
     the KKT factorisations (MUMPS factorises inside the augmented-system solve: its time less
     the back-solves), the back-solves, the function evaluations, and the share of iterations
@@ -396,7 +399,10 @@ def iteration_split(names: tuple[str, ...] = ("pick_place_iiwa", "pick_place_pan
                 ("file_print_level", 5),
                 ("print_timing_statistics", "yes"),
             )
-            ocp = TaskOcp(sc, OcpOptions.from_scenario(sc, ipopt_options=extra))
+            opt = OcpOptions.from_scenario(
+                sc, ipopt_options=extra, barrier_target=SAFE_PLAN_BARRIER
+            )
+            ocp = TaskOcp(sc, opt)
             g = guesses(sc, ocp.exposure, ocp.N, 1)[0]
             c0 = time.process_time()
             res = ocp.solve(ocp.pack(g.q, g.durations), g.name)

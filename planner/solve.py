@@ -142,8 +142,9 @@ def _start_worker(parent_pid: int) -> None:
         os._exit(1)
 
 
-#: The starts race in forked processes on a machine with at least this many cores; on fewer,
-#: one after another (the detour blocks and their start only when no start converged). Why:
+#: The safe plan's starts race in forked processes on a machine with at least this many
+#: cores; on fewer, one after another (the detour blocks and their start only when no start
+#: converged). The relaxations, whose starts all run to their end, fork on any machine. Why:
 #: on 2 cores the racing blocks slowed the winning toppra start by their share of the cache
 #: and memory bandwidth, for a plan the toppra start alone gave (``pick_place_iiwa``, this
 #: planner, alternating runs: 15.3 and 17.8 s wall racing, 14.5 and 13.4 s one after
@@ -243,7 +244,10 @@ def _solve_all(
     spans = detours.spans if detours else []
     cores = os.cpu_count() or 1
     workers = min(len(starts) + len(spans), cores)
-    if not parallel or cores < RACE_MIN_CORES or workers < 2 or not _can_fork():
+    # a relaxation runs every start to its end: forked, they share the cores; a race usually
+    # has one winner, whose rivals only slow it on few cores (RACE_MIN_CORES)
+    few_cores = ocp.opt.stop_beaten_starts and cores < RACE_MIN_CORES
+    if not parallel or few_cores or workers < 2 or not _can_fork():
         out = []
         for g in starts:
             out.append(_solve_here(ocp, _pack(ocp, g), g.name))
@@ -351,8 +355,8 @@ def plan_ocp(
         multistart: Override of ``planner.multistart`` (number of initial guesses).
         verbose: IPOPT progress on stderr.
         parallel: Solve the starts (and the detour blocks beside them) in forked worker
-            processes, one per core, when there are several and at least
-            :data:`RACE_MIN_CORES` cores. Which of two starts
+            processes, one per core, when there are several (and, for the safe plan, at
+            least :data:`RACE_MIN_CORES` cores). Which of two starts
             is kept can depend on it and on their timing: a start ends when it is beaten by
             one that converged first (:mod:`planner.budget`), and the detour blocks' start
             runs only when no start converged before the blocks were solved.
@@ -628,19 +632,18 @@ def refined_cycle(
     """The OCP at ``factor`` times ``planner.nodes_per_segment``, from one start: ``plan``
     (a Plan of this scenario at the default N; its dwell is skipped) on the finer grid, exactly
     (its acceleration is constant on every old interval), so that it refines the same local
-    optimum: the default N's discretisation error is ``T(plan) / T(refined) - 1``. It is
-    solved for the safe plan's barrier target (:data:`planner.ocp.SAFE_PLAN_BARRIER`), as the
-    plan was, so that the error is the grid's alone.
+    optimum: the default N's discretisation error is ``T(plan) / T(refined) - 1``. The finer
+    OCP is solved to its optimum, while the plan ended on the barrier's central path
+    (:data:`planner.ocp.SAFE_PLAN_BARRIER`): the error includes that gap (a few 1e-4), so it
+    can only overstate the grid's. Solved for the plan's barrier instead, from the plan (the
+    warm starts' adaptive barrier), ``pick_place_iiwa`` took 1393 iterations instead of 196.
 
     Returns the refined Plan (None when IPOPT did not converge to a feasible point) and the
     solver's result. ``verbose``: progress lines on stderr (problem ``discretisation N=...``).
     """
     N = int(scenario.spec.planner.nodes_per_segment) * int(factor)
     ocp = TaskOcp(
-        scenario,
-        OcpOptions.from_scenario(
-            scenario, nodes_per_segment=N, verbose=verbose, barrier_target=SAFE_PLAN_BARRIER
-        ),
+        scenario, OcpOptions.from_scenario(scenario, nodes_per_segment=N, verbose=verbose)
     )
     q, qd, acc, durations, h = plan_on_grid(plan, N, on_knots=ocp.free_mesh)
     x0 = ocp.pack(q, durations, qd=qd, qdd=acc, h=h if ocp.free_mesh else None)

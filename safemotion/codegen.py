@@ -223,6 +223,17 @@ def _run(jobs: list[_Job], flags: tuple[str, ...], workers: int) -> None:
         )
 
 
+def _digest(functions: Sequence[ca.Function], flags: tuple[str, ...], extra_c: str) -> str:
+    """The cache key of a library: the functions' serialised form (deterministic, and about a
+    third of the time of generating their C: ``pick_place_iiwa``'s point derivatives 0.35 s
+    against 0.9 s, so a cached plan's build skips the C), CasADi's version (its code
+    generator), the appended C and the flags."""
+    h = hashlib.sha256(f"casadi {ca.__version__}\n{' '.join(flags)}\n{extra_c}".encode())
+    for f in functions:
+        h.update(f.serialize().encode())
+    return h.hexdigest()[:20]
+
+
 def compile_libraries(
     groups: Sequence[Sequence[ca.Function]],
     flags: tuple[str, ...] = FLAGS,
@@ -230,10 +241,10 @@ def compile_libraries(
     extra_c: Sequence[str] | None = None,
 ) -> list[str]:
     """Paths of shared libraries, one per group of functions, each with the C of its group
-    compiled by the system's compiler (``$CC``, else ``cc``), cached by the hash of the
-    source and the flags; the missing ones are compiled in parallel (``workers`` compilers,
-    default one per core). ``extra_c[k]`` is C appended to group k's (it may use CasADi's
-    ``casadi_real``, ``casadi_int`` and ``CASADI_SYMBOL_EXPORT``).
+    compiled by the system's compiler (``$CC``, else ``cc``), cached by :func:`_digest`; the
+    missing ones are compiled in parallel (``workers`` compilers, default one per core).
+    ``extra_c[k]`` is C appended to group k's (it may use CasADi's ``casadi_real``,
+    ``casadi_int`` and ``CASADI_SYMBOL_EXPORT``).
 
     Raises:
         SafemotionError: No C compiler, or a compilation failed.
@@ -243,6 +254,11 @@ def compile_libraries(
     with tempfile.TemporaryDirectory() as tmp:
         for k, functions in enumerate(groups):
             name = "_".join(f.name() for f in functions)
+            extra = extra_c[k] if extra_c and extra_c[k] else ""
+            lib = os.path.join(cache_dir(), f"{name}_{_digest(functions, flags, extra)}.so")
+            paths.append(lib)
+            if os.path.exists(lib) or any(j.lib == lib for j in jobs):
+                continue
             folder = os.path.join(tmp, str(k))
             os.makedirs(folder)
             src = os.path.join(folder, name + ".c")
@@ -250,16 +266,10 @@ def compile_libraries(
             for f in functions:
                 cg.add(f)
             cg.generate(folder + os.sep)
-            if extra_c and extra_c[k]:
+            if extra:
                 with open(src, "a") as fh:
-                    fh.write("\n" + extra_c[k])
-            with open(src, "rb") as fh:
-                code = fh.read()
-            digest = hashlib.sha256(code + " ".join(flags).encode()).hexdigest()[:20]
-            lib = os.path.join(cache_dir(), f"{name}_{digest}.so")
-            paths.append(lib)
-            if not os.path.exists(lib) and all(j.lib != lib for j in jobs):
-                jobs.append(_Job(name, src, lib, len(code) / 1e3))
+                    fh.write("\n" + extra)
+            jobs.append(_Job(name, src, lib, os.path.getsize(src) / 1e3))
         if jobs:
             n = workers or _WORKERS[0] or os.cpu_count() or 1
             _run(jobs, flags, max(1, min(n, len(jobs))))
