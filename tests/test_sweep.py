@@ -4,6 +4,7 @@ bad study file, and a scheduler started separately (``dask scheduler`` + ``dask 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -352,6 +353,9 @@ def test_a_worker_with_one_core_runs_the_starts_one_after_another(
     refused = run_task(spec).record
     assert refused["status"] == "error" and "daemonic" in refused["diagnosis"]["message"]
     serial = TaskSpec("k", "serial", 0, point.params, "ocp", point.data, point.digest, False, False)
+    # the lower bound forks its relaxations' starts even without parallel_starts
+    oracle = dataclasses.replace(serial, method="oracle")
+    assert "daemonic" in run_task(oracle).record["diagnosis"]["message"]
     record = run_task(serial).record
     assert record["status"] == "ok", record["diagnosis"]
     assert record["extra"]["parallel_starts"] is False

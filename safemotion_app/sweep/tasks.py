@@ -282,16 +282,14 @@ def _run(
     if spec.method not in METHODS:
         raise SafemotionError(f"unknown method {spec.method!r}; valid: {', '.join(METHODS)}")
     sc = _scenario(spec)
-    if (
-        spec.method in OCP_METHODS
-        and spec.parallel_starts
-        and multiprocessing.current_process().daemon
-        and sc.spec.planner.multistart > 1
-    ):
+    # the lower bound's relaxations fork their starts (planner.solve) whatever parallel_starts
+    forks = spec.method == "oracle" or (spec.parallel_starts and sc.spec.planner.multistart > 1)
+    if spec.method in OCP_METHODS and forks and multiprocessing.current_process().daemon:
         raise RuntimeError(
             "this Dask worker is a daemonic process and cannot fork the OCP's multistart pool "
-            f"(planner.multistart = {sc.spec.planner.multistart}): start the workers with "
-            "DASK_DISTRIBUTED__WORKER__DAEMON=False (safemotion sweep's own cluster does)"
+            f"(method {spec.method}, planner.multistart = {sc.spec.planner.multistart}): start "
+            "the workers with DASK_DISTRIBUTED__WORKER__DAEMON=False (safemotion sweep's own "
+            "cluster does)"
         )
     if spec.method in PLANS:
         plan, extra = _plan(sc, spec.method, spec.parallel_starts)
