@@ -269,34 +269,21 @@ def test_root_residual_sign_matches_the_curve(key: str) -> None:
     assert curve.speed_residual_root(float(s[0]), float(w[0])) == pytest.approx(root[0], rel=1e-12)
 
 
-@pytest.mark.parametrize("key", ["iso_force", "energy_clamped"])
-def test_root_residual_gradient_matches_finite_differences(key: str) -> None:
-    curve = CURVES[key]
-    s, w = ca.SX.sym("s"), ca.SX.sym("w")
-    expr = curve.speed_residual_root(s, w)
-    grad = ca.Function("g", [s, w], [ca.jacobian(expr, ca.vertcat(s, w))])
-    rng = np.random.default_rng(8)
-    for _ in range(20):
-        sv = float(10.0 ** rng.uniform(-2, 0.5))
-        wv = sv / float(10.0 ** rng.uniform(-0.5, 1.5))
-        g = np.asarray(grad(sv, wv)).ravel()
-        hs, hw = 1e-6 * sv, 1e-6 * wv
-        fd_s = curve.speed_residual_root(sv + hs, wv) - curve.speed_residual_root(sv - hs, wv)
-        fd_w = curve.speed_residual_root(sv, wv + hw) - curve.speed_residual_root(sv, wv - hw)
-        np.testing.assert_allclose(g, [fd_s / (2 * hs), fd_w / (2 * hw)], rtol=1e-6, atol=1e-9)
-
-
 def test_generic_residual_at_zero_speed_is_safe() -> None:
     for key in ("table", "shifted", "shifted_table"):
         r = CURVES[key].speed_residual(0.0, 0.0)
         assert math.isfinite(r) and r < 0.0
 
 
-@pytest.mark.parametrize("key", ["iso_force", "energy_clamped", "table", "shifted", "sphere"])
-def test_residual_gradient_matches_finite_differences(key: str) -> None:
-    curve = CURVES[key]
+@pytest.mark.parametrize(
+    ("form", "key"),
+    [("speed_residual", k) for k in ("iso_force", "energy_clamped", "table", "shifted", "sphere")]
+    + [("speed_residual_root", k) for k in ("iso_force", "energy_clamped")],
+)
+def test_residual_gradient_matches_finite_differences(form: str, key: str) -> None:
+    residual = getattr(CURVES[key], form)
     s, w = ca.SX.sym("s"), ca.SX.sym("w")
-    expr = curve.speed_residual(s, w)
+    expr = residual(s, w)
     grad = ca.Function("g", [s, w], [ca.jacobian(expr, ca.vertcat(s, w))])
     rng = np.random.default_rng(7)
     for _ in range(20):
@@ -305,8 +292,8 @@ def test_residual_gradient_matches_finite_differences(key: str) -> None:
         wv = sv / mv
         g = np.asarray(grad(sv, wv)).ravel()
         hs, hw = 1e-6 * sv, 1e-6 * wv
-        fd_s = (curve.speed_residual(sv + hs, wv) - curve.speed_residual(sv - hs, wv)) / (2 * hs)
-        fd_w = (curve.speed_residual(sv, wv + hw) - curve.speed_residual(sv, wv - hw)) / (2 * hw)
+        fd_s = (residual(sv + hs, wv) - residual(sv - hs, wv)) / (2 * hs)
+        fd_w = (residual(sv, wv + hw) - residual(sv, wv - hw)) / (2 * hw)
         scale = 1.0 + np.abs(g)
         # kinks of the table/clip are crossed with probability ~0; tolerance covers FD error
         np.testing.assert_allclose(g, [fd_s, fd_w], rtol=0, atol=1e-5 * scale.max())
