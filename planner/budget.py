@@ -49,8 +49,10 @@ __all__ = ["IterationMonitor", "SharedCaps"]
 #: Patience floors: a start may always run this many iterations and seconds.
 MIN_PATIENCE_ITERATIONS: int = 100
 MIN_PATIENCE_S: float = 60.0
-#: Seconds between two progress lines of a start.
-PROGRESS_EVERY_S: float = 10.0
+#: Seconds between two progress lines of a start: half of the longest silence a long run may
+#: have (10 s), since a phase's header line is followed by the NLP's build before the start's
+#: first line (the xArm7's discretisation check at N = 40 had 11 s of silence at 10 s).
+PROGRESS_EVERY_S: float = 5.0
 
 
 class SharedCaps:

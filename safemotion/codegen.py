@@ -45,8 +45,10 @@ __all__ = [
 FLAGS: tuple[str, ...] = ("-O1",)
 """Default compiler flags."""
 
-PROGRESS_EVERY_S: float = 10.0
-"""Seconds between two "still compiling" lines while compilers run."""
+PROGRESS_EVERY_S: float = 5.0
+"""Seconds between two "still compiling" lines while compilers run: half of the longest
+silence a long run may have (10 s), so that the line before and the work around a
+compilation still leave the terminal silent for less."""
 
 _PROGRESS = [True]
 _WORKERS: list[int | None] = [None]
