@@ -43,10 +43,11 @@ claims: $(STAMP)
 	$(VENV)/bin/safemotion reproduce
 
 # Run the shipped parameter studies on Dask (results/<study>/: records, table, figures,
-# report.md); long: hours on this 2-core machine at full size (docs: Studies). Resumable.
+# report.md), one worker per core as the committed ones were made; about a quarter of an hour
+# on a 2-core machine (docs: Studies). Resumable.
 STUDIES := $(sort $(wildcard studies/*.yaml))
 studies: $(STAMP)
-	@for f in $(STUDIES); do echo "== $$f"; $(VENV)/bin/safemotion sweep $$f --workers 1 || exit 1; done
+	@for f in $(STUDIES); do echo "== $$f"; $(VENV)/bin/safemotion sweep $$f || exit 1; done
 
 # Two pytest workers (the CI machine's cores), one test file per worker at a time, so that a
 # module's fixtures are built once; TEST_WORKERS=0 runs in one process.
