@@ -230,7 +230,7 @@ def _digest(functions: Sequence[ca.Function], flags: tuple[str, ...], extra_c: s
     third of the time of generating their C: ``pick_place_iiwa``'s point derivatives 0.35 s
     against 0.9 s, so a cached plan's build skips the C), CasADi's version (its code
     generator), the appended C and the flags."""
-    h = hashlib.sha256(f"casadi {ca.__version__}\n{' '.join(flags)}\n{extra_c}".encode())
+    h = hashlib.sha256(f"casadi {ca.__version__}\n{' '.join(flags)}\n{extra_c}".encode())  # type: ignore[attr-defined]  # casadi has no stubs for it
     for f in functions:
         h.update(f.serialize().encode())
     return h.hexdigest()[:20]
