@@ -13,7 +13,7 @@ The expressions come from the controller's task and constraint objects (``qpctrl
 ``qpctrl.wbc.constraints``) evaluated on a symbolic :class:`qpctrl.wbc.step.StepData`, the
 same objects and definitions as the numpy build. Two functions per controller (dimensions,
 gains, POI faces and curves are constants of the code; the shared library is cached by the
-hash of its source):
+functions' serialised form, :mod:`safemotion.codegen`):
 
 * ``wbc_build``: the step's data (observer update, h = nle − d̂, the frame Jacobians and
   drift accelerations from the world joint Jacobians and their time variation, the POI
