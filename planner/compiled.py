@@ -7,9 +7,9 @@ is constant per point. Their contribution to the Hessian of the Lagrangian is
 ``∂F/∂z (z_k, p_k) S_k``. Each point's ``∇²_z (λᵀ F)`` and ``∂F/∂z`` is a small dense SX
 expression: it is generated as C, compiled once with the machine's C compiler (cached by the
 functions' serialised form, ``safemotion.codegen``; the point functions' libraries in
-parallel), mapped over the points and scatter-added into the sparse upper triangle by one constant sparse matrix product, instead
-of the expanded SX derivatives of the whole NLP (evaluated by CasADi's virtual machine). Which
-rows and points of a point function are rows of ``g`` comes from the OCP's constraint groups
+parallel), mapped over the points and scatter-added into the sparse upper triangle by one
+constant sparse matrix product, instead of the expanded SX derivatives of the whole NLP
+(evaluated by CasADi's virtual machine). Which rows and points of a point function are rows of ``g`` comes from the OCP's constraint groups
 (:mod:`planner.groups`), through ``lam_index``.
 """
 
