@@ -9,8 +9,9 @@ expression: it is generated as C, compiled once with the machine's C compiler (c
 functions' serialised form, ``safemotion.codegen``; the point functions' libraries in
 parallel), mapped over the points and scatter-added into the sparse upper triangle by one
 constant sparse matrix product, instead of the expanded SX derivatives of the whole NLP
-(evaluated by CasADi's virtual machine). Which rows and points of a point function are rows of ``g`` comes from the OCP's constraint groups
-(:mod:`planner.groups`), through ``lam_index``.
+(evaluated by CasADi's virtual machine). Which rows and points of a point function are rows
+of ``g`` comes from the OCP's constraint groups (:mod:`planner.groups`), through
+``lam_index``.
 """
 
 from __future__ import annotations
